@@ -1,0 +1,88 @@
+"""Small geometric helpers shared by stages: boxes, projection, the ground plane, head-arrow drawing.
+
+Frames and units are those of :mod:`detta_studio.types`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from detta_studio.types import GroundPlane, Intrinsics
+
+
+def xywh_to_xyxy(boxes: np.ndarray) -> np.ndarray:
+    """(N, 4) ``x, y, w, h`` → (N, 4) ``x1, y1, x2, y2`` (pixels)."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    return np.concatenate([boxes[:, :2], boxes[:, :2] + boxes[:, 2:4]], axis=1)
+
+
+def xyxy_to_xywh(boxes: np.ndarray) -> np.ndarray:
+    """(N, 4) ``x1, y1, x2, y2`` → (N, 4) ``x, y, w, h`` (pixels)."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    return np.concatenate([boxes[:, :2], boxes[:, 2:4] - boxes[:, :2]], axis=1)
+
+
+def iou_matrix(a_xywh: np.ndarray, b_xywh: np.ndarray) -> np.ndarray:
+    """Intersection over union of every pair: (N, 4) × (M, 4) boxes ``x, y, w, h`` → (N, M) in [0, 1]."""
+    a = xywh_to_xyxy(np.asarray(a_xywh, dtype=np.float64).reshape(-1, 4))
+    b = xywh_to_xyxy(np.asarray(b_xywh, dtype=np.float64).reshape(-1, 4))
+    top_left = np.maximum(a[:, None, :2], b[None, :, :2])
+    bottom_right = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    intersection = np.prod(np.clip(bottom_right - top_left, 0.0, None), axis=2)
+    area_a = np.prod(a[:, 2:] - a[:, :2], axis=1)
+    area_b = np.prod(b[:, 2:] - b[:, :2], axis=1)
+    union = area_a[:, None] + area_b[None, :] - intersection
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(union > 0, intersection / union, 0.0)
+
+
+def project_points(points_cam: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """(N, 3) camera-frame points (m, z > 0) → (N, 2) pixels, pinhole model without distortion."""
+    p = np.asarray(points_cam, dtype=np.float64)
+    z = p[:, 2]
+    return np.stack([intrinsics.fx * p[:, 0] / z + intrinsics.cx, intrinsics.fy * p[:, 1] / z + intrinsics.cy], axis=1)
+
+
+def pixel_rays(pixels: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """(N, 2) pixels → (N, 3) camera-frame ray directions with z = 1."""
+    px = np.asarray(pixels, dtype=np.float64)
+    return np.stack(
+        [(px[:, 0] - intrinsics.cx) / intrinsics.fx, (px[:, 1] - intrinsics.cy) / intrinsics.fy, np.ones(len(px))], axis=1
+    )
+
+
+def pixels_to_ground(pixels: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane) -> np.ndarray:
+    """(N, 2) pixels of points on the ground (e.g. feet) → (N, 2) ground-plane ``x, y`` metres.
+
+    Rows whose ray does not hit the ground in front of the camera are NaN.
+    """
+    rays = ground.camera_to_ground(pixel_rays(pixels, intrinsics)) - ground.camera_to_ground(np.zeros((1, 3)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = -ground.camera_height_m / rays[:, 2]  # ray origin is at height h; reach z = 0
+    scale = np.where(scale > 0, scale, np.nan)
+    return rays[:, :2] * scale[:, None]
+
+
+def ground_to_pixels(ground_xy: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane, height_m: float = 0.0) -> np.ndarray:
+    """(N, 2) ground-plane ``x, y`` metres at height ``height_m`` above the ground → (N, 2) pixels."""
+    g = np.asarray(ground_xy, dtype=np.float64).reshape(-1, 2)
+    points = np.column_stack([g, np.full(len(g), height_m)])
+    return project_points(ground.ground_to_camera(points), intrinsics)
+
+
+def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray:
+    """Wraps angles to (-pi, pi]."""
+    wrapped = np.mod(np.asarray(angle_rad, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+def head_arrow_vector(yaw_rad: np.ndarray | float, length_px: np.ndarray | float) -> np.ndarray:
+    """How every viewer of the project draws a head yaw in the image: an arrow seen from slightly above.
+
+    Returns (..., 2) pixel offsets from the head. Looking at the camera (yaw 0) draws an arrow straight down
+    (towards the viewer), looking right (+pi/2) to the right, facing away (pi) straight up, foreshortened to half
+    length along the image's y axis.
+    """
+    yaw = np.asarray(yaw_rad, dtype=np.float64)
+    length = np.asarray(length_px, dtype=np.float64)
+    return np.stack([np.sin(yaw) * length, 0.5 * np.cos(yaw) * length], axis=-1)

@@ -1,0 +1,512 @@
+"""Reading MCAP recordings: camera frames (RGB, paired depth, calibration) and the project's JSON channels.
+
+Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rgb8, bgr8, rgba8, bgra8, mono8,
+16UC1 depth in mm, 32FC1 depth in m), ``foxglove.CameraCalibration``, and the ROS 2 ``sensor_msgs/msg/Image``,
+``sensor_msgs/msg/CompressedImage`` and ``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
+and first message; every choice can be overridden.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from mcap.decoder import DecoderFactory
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader, make_reader
+from mcap.records import Channel, Message, Schema
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+
+from detta_studio.errors import DettaError
+from detta_studio.recording import channels
+from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intrinsics
+
+IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
+CALIBRATION_SCHEMAS = {"foxglove.CameraCalibration", "sensor_msgs/msg/CameraInfo"}
+COLOR_ENCODINGS = {"rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC3", "8UC1"}
+DEPTH_ENCODINGS = {"16UC1", "32FC1", "mono16"}
+
+
+class _JsonDecoderFactory(DecoderFactory):
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """One channel of a recording, from the file's summary."""
+
+    topic: str
+    schema: str
+    message_encoding: str
+    message_count: int
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """What a recording holds, read from its summary (no image is decoded).
+
+    ``duration_s`` spans the first to the last camera frame; ``fps`` is frames per second over that span (or the
+    recorded frame rate from metadata when there is one).
+    """
+
+    path: str
+    channels: list[ChannelInfo]
+    image_topic: str
+    depth_topic: str | None
+    calibration_topic: str | None
+    frame_count: int
+    start_ns: int
+    end_ns: int
+    duration_s: float
+    fps: float
+    width: int
+    height: int
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "frames": self.frame_count,
+            "width": self.width,
+            "height": self.height,
+            "duration_s": round(self.duration_s, 6),
+            "fps": round(self.fps, 6),
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "image_topic": self.image_topic,
+            "depth_topic": self.depth_topic,
+            "calibration_topic": self.calibration_topic,
+            "channels": [
+                {"topic": c.topic, "schema": c.schema, "encoding": c.message_encoding, "messages": c.message_count}
+                for c in self.channels
+            ],
+            "metadata": self.metadata,
+        }
+
+
+def _jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a JPEG or PNG header, without decoding the image."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        width, height = struct.unpack(">II", data[16:24])
+        return width, height
+    if data[:2] != b"\xff\xd8":
+        return None
+    position = 2
+    while position + 9 < len(data):
+        if data[position] != 0xFF:
+            return None
+        marker = data[position + 1]
+        length = struct.unpack(">H", data[position + 2 : position + 4])[0]
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            height, width = struct.unpack(">HH", data[position + 5 : position + 9])
+            return width, height
+        position += 2 + length
+    return None
+
+
+def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) -> np.ndarray:
+    """Pixels of a raw image message → (H, W, 3) uint8 RGB, or (H, W) float32 metres for depth encodings."""
+    channels_by_encoding = {"rgb8": 3, "bgr8": 3, "8UC3": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1}
+    if encoding in ("16UC1", "mono16"):
+        rows = np.frombuffer(data, dtype="<u2", count=height * step // 2).reshape(height, step // 2)
+        return rows[:, :width].astype(np.float32) / 1000.0
+    if encoding == "32FC1":
+        rows = np.frombuffer(data, dtype="<f4", count=height * step // 4).reshape(height, step // 4)
+        return rows[:, :width].astype(np.float32)
+    if encoding not in channels_by_encoding:
+        raise ValueError(f"unsupported image encoding {encoding!r}")
+    n = channels_by_encoding[encoding]
+    rows = np.frombuffer(data, dtype=np.uint8, count=height * step).reshape(height, step)
+    pixels = rows[:, : width * n].reshape(height, width, n)
+    if encoding in ("bgr8", "8UC3"):
+        return np.ascontiguousarray(pixels[:, :, ::-1])
+    if encoding == "rgba8":
+        return np.ascontiguousarray(pixels[:, :, :3])
+    if encoding == "bgra8":
+        return np.ascontiguousarray(pixels[:, :, 2::-1])
+    return np.repeat(pixels, 3, axis=2)
+
+
+def _decode_compressed(data: bytes) -> np.ndarray:
+    """JPEG/PNG bytes → (H, W, 3) uint8 RGB."""
+    rgb = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    if rgb is None:
+        raise ValueError("the image data does not decode (not a JPEG/PNG, or corrupt)")
+    return rgb
+
+
+def decode_image(schema_name: str, message: Any) -> np.ndarray:
+    """A decoded image message (protobuf or ROS 2) → RGB (H, W, 3) uint8 or depth (H, W) float32 metres."""
+    if schema_name in ("foxglove.CompressedImage", "sensor_msgs/msg/CompressedImage"):
+        return _decode_compressed(bytes(message.data))
+    if schema_name in ("foxglove.RawImage", "sensor_msgs/msg/Image"):
+        return _decode_raw(message.width, message.height, message.encoding, message.step, bytes(message.data))
+    raise ValueError(f"schema {schema_name!r} is not an image")
+
+
+def decode_calibration(schema_name: str, message: Any) -> Intrinsics:
+    """A CameraCalibration / CameraInfo message → :class:`Intrinsics`."""
+    k = list(message.K if schema_name == "foxglove.CameraCalibration" else message.k)
+    d = list(message.D if schema_name == "foxglove.CameraCalibration" else message.d)
+    if len(k) != 9 or k[0] <= 0 or k[4] <= 0:
+        raise ValueError(f"camera matrix K {k} is not a valid 3x3 intrinsic matrix")
+    distortion = tuple(float(v) for v in d) if any(d) else None
+    return Intrinsics(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(message.width), int(message.height), distortion)
+
+
+class Recording:
+    """An MCAP recording opened for reading frames and channels.
+
+    ``image_topic`` / ``depth_topic`` / ``calibration_topic`` override discovery; ``depth_topic=""`` ignores depth.
+    Depth is paired with each RGB frame by nearest timestamp within ``depth_tolerance_ns``.
+    Raises :class:`DettaError` naming the file for anything unreadable.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        image_topic: str | None = None,
+        depth_topic: str | None = None,
+        calibration_topic: str | None = None,
+        depth_tolerance_ns: int = 20_000_000,
+    ) -> None:
+        self.path = Path(path)
+        self.depth_tolerance_ns = int(depth_tolerance_ns)
+        if not self.path.is_file():
+            raise DettaError(f"{self.path}: no such file")
+        self._stream = open(self.path, "rb")
+        try:
+            self._reader: SeekingReader = make_reader(self._stream)  # type: ignore[assignment]
+            summary = self._reader.get_summary()
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            self._stream.close()
+            raise DettaError(f"{self.path}: not a readable MCAP file ({type(error).__name__}: {error})") from None
+        if summary is None or summary.statistics is None:
+            self._stream.close()
+            raise DettaError(f"{self.path}: MCAP file has no summary (truncated or still being written)")
+        self._summary = summary
+        self._decoder_factories: list[DecoderFactory] = [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
+        self._decoders: dict[int, Callable[[bytes], Any]] = {}
+        self._channels_by_topic = {c.topic: c for c in summary.channels.values()}
+        self._timestamps: np.ndarray | None = None
+        try:
+            self._metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
+            self.image_topic, self.depth_topic, self.calibration_topic = self._discover(image_topic, depth_topic, calibration_topic)
+            self.intrinsics = self._read_intrinsics()
+        except DettaError:
+            self._stream.close()
+            raise
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            self._stream.close()
+            raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
+        self.ground_plane = self._read_ground_plane()
+        self.info = self._read_info()
+
+    # -- discovery ----------------------------------------------------------------------------------------------
+    def _schema_name(self, topic: str) -> str:
+        channel = self._channels_by_topic[topic]
+        schema = self._summary.schemas.get(channel.schema_id)
+        return schema.name if schema else ""
+
+    def _count(self, topic: str) -> int:
+        channel = self._channels_by_topic[topic]
+        return int(self._summary.statistics.channel_message_counts.get(channel.id, 0))
+
+    def _decoder(self, schema: Schema | None, channel: Channel) -> Callable[[bytes], Any]:
+        decoder = self._decoders.get(channel.id)
+        if decoder is None:
+            for factory in self._decoder_factories:
+                decoder = factory.decoder_for(channel.message_encoding, schema)
+                if decoder is not None:
+                    break
+            else:
+                raise DettaError(f"{self.path}: topic {channel.topic}: no decoder for encoding {channel.message_encoding!r}")
+            self._decoders[channel.id] = decoder
+        return decoder
+
+    def _decode(self, schema: Schema | None, channel: Channel, message: Message) -> Any:
+        try:
+            return self._decoder(schema, channel)(message.data)
+        except DettaError:
+            raise
+        except Exception as error:  # decoders raise many types on bad bytes
+            raise DettaError(
+                f"{self.path}: topic {channel.topic}: message at {message.log_time} ns does not decode ({error})"
+            ) from None
+
+    def _first_message(self, topic: str) -> Any:
+        for schema, channel, message in self._reader.iter_messages(topics=[topic]):
+            return self._decode(schema, channel, message)
+        return None
+
+    def _image_kind(self, topic: str) -> str | None:
+        """'color', 'depth' or None (not an image topic, or empty)."""
+        schema = self._schema_name(topic)
+        if schema not in IMAGE_SCHEMAS or self._count(topic) == 0:
+            return None
+        if "Compressed" in schema:
+            return "color"
+        encoding = self._first_message(topic).encoding
+        return "depth" if encoding in DEPTH_ENCODINGS else "color" if encoding in COLOR_ENCODINGS else None
+
+    def _discover(self, image_topic: str | None, depth_topic: str | None, calibration_topic: str | None) -> tuple[str, str | None, str | None]:
+        topics = sorted(self._channels_by_topic)
+        for name, topic in (("image", image_topic), ("depth", depth_topic), ("calibration", calibration_topic)):
+            if topic and topic not in self._channels_by_topic:
+                raise DettaError(f"{self.path}: no {name} topic {topic!r} (topics: {', '.join(topics)})")
+        if image_topic:
+            if self._schema_name(image_topic) not in IMAGE_SCHEMAS:
+                raise DettaError(f"{self.path}: topic {image_topic} has schema {self._schema_name(image_topic)!r}, not an image")
+        kinds = {topic: self._image_kind(topic) for topic in topics}
+        if not image_topic:
+            colors = [t for t in topics if kinds.get(t) == "color"]
+            if not colors:
+                raise DettaError(f"{self.path}: no image topic found (topics: {', '.join(topics) or 'none'})")
+            # Prefer the topic with most frames, then a name that says colour.
+            colors.sort(key=lambda t: (-self._count(t), not any(w in t.lower() for w in ("color", "rgb")), t))
+            image_topic = colors[0]
+        if depth_topic is None:
+            depths = sorted((t for t in topics if kinds.get(t) == "depth"), key=lambda t: (-self._count(t), t))
+            depth_topic = depths[0] if depths else None
+        elif depth_topic == "":
+            depth_topic = None
+        elif self._image_kind(depth_topic) != "depth":
+            raise DettaError(f"{self.path}: topic {depth_topic} is not a depth image (16UC1 or 32FC1)")
+        if not calibration_topic:
+            calibrations = [t for t in topics if self._schema_name(t) in CALIBRATION_SCHEMAS]
+            prefix = image_topic.rsplit("/", 1)[0]
+            calibrations.sort(key=lambda t: (not t.startswith(prefix), t))
+            calibration_topic = calibrations[0] if calibrations else None
+        elif self._schema_name(calibration_topic) not in CALIBRATION_SCHEMAS:
+            raise DettaError(f"{self.path}: topic {calibration_topic} is not a camera calibration")
+        return image_topic, depth_topic, calibration_topic
+
+    def _read_intrinsics(self) -> Intrinsics | None:
+        if not self.calibration_topic:
+            return None
+        message = self._first_message(self.calibration_topic)
+        try:
+            return decode_calibration(self._schema_name(self.calibration_topic), message)
+        except ValueError as error:
+            raise DettaError(f"{self.path}: topic {self.calibration_topic}: {error}") from None
+
+    def _read_ground_plane(self) -> GroundPlane | None:
+        meta = self._metadata.get(channels.METADATA_RECORDING, {})
+        if "camera_height_m" in meta and "pitch_rad" in meta:
+            return GroundPlane(float(meta["camera_height_m"]), float(meta["pitch_rad"]))
+        return None
+
+    def _image_size(self) -> tuple[int, int]:
+        if self.intrinsics is not None:
+            return self.intrinsics.width, self.intrinsics.height
+        schema = self._schema_name(self.image_topic)
+        message = self._first_message(self.image_topic)
+        if "Compressed" in schema:
+            size = _jpeg_or_png_size(bytes(message.data[:65536]))
+            if size is None:
+                raise DettaError(f"{self.path}: topic {self.image_topic}: first image is neither JPEG nor PNG")
+            return size
+        return int(message.width), int(message.height)
+
+    def _read_info(self) -> RecordingInfo:
+        frame_count = self._count(self.image_topic)
+        starts = [i.message_start_time for i in self._summary.chunk_indexes]
+        start_ns = int(min(starts)) if starts else int(self._summary.statistics.message_start_time)
+        end_ns = int(self._summary.statistics.message_end_time)
+        if frame_count:
+            timestamps = self.timestamps_ns
+            start_ns, end_ns = int(timestamps[0]), int(timestamps[-1])
+        duration_s = (end_ns - start_ns) / 1e9
+        fps = (frame_count - 1) / duration_s if frame_count > 1 and duration_s > 0 else 0.0
+        recorded_fps = self._metadata.get(channels.METADATA_RECORDING, {}).get("fps")
+        if recorded_fps:
+            fps = float(recorded_fps)
+        width, height = self._image_size() if frame_count else (0, 0)
+        infos = [
+            ChannelInfo(c.topic, self._schema_name(c.topic), c.message_encoding, self._count(c.topic))
+            for c in sorted(self._summary.channels.values(), key=lambda c: c.topic)
+        ]
+        return RecordingInfo(
+            str(self.path), infos, self.image_topic, self.depth_topic, self.calibration_topic, frame_count,
+            start_ns, end_ns, duration_s, fps, width, height, self._metadata,
+        )
+
+    # -- frames -------------------------------------------------------------------------------------------------
+    @property
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """MCAP metadata records by name."""
+        return self._metadata
+
+    @property
+    def topics(self) -> list[str]:
+        return sorted(self._channels_by_topic)
+
+    @property
+    def timestamps_ns(self) -> np.ndarray:
+        """(frames,) int64 log times of the camera frames (one pass over the image topic, no decoding)."""
+        if self._timestamps is None:
+            try:
+                times = [m.log_time for _, _, m in self._reader.iter_messages(topics=[self.image_topic])]
+            except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+                raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
+            self._timestamps = np.asarray(times, dtype=np.int64)
+        return self._timestamps
+
+    def __len__(self) -> int:
+        return self.info.frame_count
+
+    def _iter_messages(self, topics: list[str], starting_at: int | None = None, ending_before: int | None = None):
+        try:
+            yield from self._reader.iter_messages(topics=topics, starting_at=starting_at, ending_before=ending_before)
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
+
+    def _decode_image(self, schema: Schema | None, channel: Channel, message: Message) -> np.ndarray:
+        decoded = self._decode(schema, channel, message)
+        try:
+            return decode_image(schema.name if schema else "", decoded)
+        except (ValueError, AttributeError) as error:
+            raise DettaError(f"{self.path}: topic {channel.topic}: message at {message.log_time} ns: {error}") from None
+
+    def frames(self, start: int = 0, stop: int | None = None, depth: bool = True) -> Iterator[Frame]:
+        """Yields frames ``start``, ``start+1``, … up to (not including) ``stop``, with paired depth if any."""
+        count = len(self)
+        stop = count if stop is None else min(stop, count)
+        if start >= stop:
+            return
+        starting_at = int(self.timestamps_ns[start]) if start > 0 else None
+        ending_before = int(self.timestamps_ns[stop - 1]) + 1 if stop < count else None
+        depth_topic = self.depth_topic if depth else None
+        if depth_topic is None:
+            for index, (schema, channel, message) in enumerate(
+                self._iter_messages([self.image_topic], starting_at, ending_before), start
+            ):
+                yield self._frame(index, message.log_time, self._decode_image(schema, channel, message), None)
+            return
+        yield from self._frames_with_depth(start, depth_topic, starting_at, ending_before)
+
+    def _frames_with_depth(self, start: int, depth_topic: str, starting_at: int | None, ending_before: int | None) -> Iterator[Frame]:
+        """Merges the colour and depth streams, pairing each colour frame with the depth image nearest in time."""
+        tolerance = self.depth_tolerance_ns
+        stream = self._iter_messages(
+            [self.image_topic, depth_topic],
+            None if starting_at is None else starting_at - tolerance,
+            None if ending_before is None else ending_before + tolerance,
+        )
+        pending: list[tuple] = []  # colour messages waiting for the next depth message
+        previous_depth = None
+        index = start
+        for record in stream:
+            schema, channel, message = record
+            if channel.topic == self.image_topic:
+                if starting_at is not None and message.log_time < starting_at:
+                    continue
+                if ending_before is not None and message.log_time >= ending_before:
+                    continue
+                pending.append(record)
+                continue
+            for colour in pending:
+                yield self._paired(index, colour, previous_depth, record)
+                index += 1
+            pending = []
+            previous_depth = record
+        for colour in pending:
+            yield self._paired(index, colour, previous_depth, None)
+            index += 1
+
+    def _paired(self, index: int, colour: tuple, before: tuple | None, after: tuple | None) -> Frame:
+        time = colour[2].log_time
+        candidates = [c for c in (before, after) if c is not None and abs(c[2].log_time - time) <= self.depth_tolerance_ns]
+        nearest = min(candidates, key=lambda c: abs(c[2].log_time - time)) if candidates else None
+        depth = self._decode_image(*nearest) if nearest else None
+        return self._frame(index, time, self._decode_image(*colour), depth)
+
+    def _frame(self, index: int, timestamp_ns: int, rgb: np.ndarray, depth: np.ndarray | None) -> Frame:
+        if depth is not None and depth.shape != rgb.shape[:2]:
+            raise DettaError(f"{self.path}: depth {depth.shape} and colour {rgb.shape[:2]} differ in size at frame {index}")
+        return Frame(int(timestamp_ns), index, rgb, depth, self.intrinsics, self.ground_plane)
+
+    def frame(self, index: int) -> Frame:
+        """The frame at a 0-based index."""
+        if not 0 <= index < len(self):
+            raise DettaError(f"{self.path}: frame {index} out of range (0..{len(self) - 1})")
+        return next(self.frames(index, index + 1))
+
+    def frame_at(self, timestamp_ns: int) -> Frame:
+        """The frame nearest in time to ``timestamp_ns``."""
+        times = self.timestamps_ns
+        if len(times) == 0:
+            raise DettaError(f"{self.path}: no frames")
+        index = int(np.clip(np.searchsorted(times, timestamp_ns), 1, len(times) - 1)) if len(times) > 1 else 0
+        if index > 0 and abs(times[index - 1] - timestamp_ns) <= abs(times[index] - timestamp_ns):
+            index -= 1
+        return self.frame(index)
+
+    def frame_index_at(self, timestamp_ns: int) -> int:
+        """Index of the frame logged exactly at ``timestamp_ns``, or -1."""
+        times = self.timestamps_ns
+        index = int(np.searchsorted(times, timestamp_ns))
+        return index if index < len(times) and times[index] == timestamp_ns else -1
+
+    def raw_images(self) -> Iterator[tuple[int, Schema, Channel, Message]]:
+        """Yields (index, schema, channel, message) of the image topic without decoding (for copying)."""
+        for index, (schema, channel, message) in enumerate(self._iter_messages([self.image_topic])):
+            yield index, schema, channel, message
+
+    # -- JSON channels ------------------------------------------------------------------------------------------
+    def has_topic(self, topic: str) -> bool:
+        return topic in self._channels_by_topic
+
+    def json_messages(self, topic: str) -> Iterator[dict]:
+        """Yields the decoded JSON messages of a channel in log-time order."""
+        if topic not in self._channels_by_topic:
+            raise DettaError(f"{self.path}: no channel {topic}")
+        for schema, channel, message in self._iter_messages([topic]):
+            decoded = self._decode(schema, channel, message)
+            if not isinstance(decoded, dict) or "frame" not in decoded:
+                raise DettaError(f"{self.path}: topic {topic}: message at {message.log_time} ns has no 'frame' field")
+            yield decoded
+
+    def _by_frame(self, topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
+        result = {}
+        for message in self.json_messages(topic):
+            try:
+                result[int(message["frame"])] = decode(message)
+            except (KeyError, ValueError, TypeError) as error:
+                raise DettaError(f"{self.path}: topic {topic}: frame {message.get('frame')}: bad message ({error})") from None
+        return result
+
+    def detections(self, topic: str = channels.PUBLIC_DETECTIONS) -> dict[int, Detections]:
+        """Detections stored on a channel, by frame index (frames without a message have none)."""
+        return self._by_frame(topic, channels.decode_detections)
+
+    def ground_truth(self) -> dict[int, GroundTruth]:
+        """Ground truth by frame index, from the ``/detta/gt/...`` channels (empty if the recording has none)."""
+        if not self.has_topic(channels.GT_TRACKS):
+            return {}
+        tracks = self._by_frame(channels.GT_TRACKS, lambda m: m)
+        heads = self._by_frame(channels.GT_HEAD, lambda m: m) if self.has_topic(channels.GT_HEAD) else {}
+        skeletons = self._by_frame(channels.GT_SKELETON, lambda m: m) if self.has_topic(channels.GT_SKELETON) else {}
+        try:
+            return {i: channels.decode_ground_truth(m, heads.get(i), skeletons.get(i)) for i, m in tracks.items()}
+        except (KeyError, ValueError, TypeError) as error:
+            raise DettaError(f"{self.path}: ground truth channels: bad message ({error})") from None
+
+    # -- life cycle ---------------------------------------------------------------------------------------------
+    def close(self) -> None:
+        self._stream.close()
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
