@@ -11,7 +11,9 @@ from __future__ import annotations
 import json
 import os
 import struct
+from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from detta_studio.errors import DettaError
 from detta_studio.recording import channels
+from detta_studio.recording.chunks import ChunkReader
 from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intrinsics
 
 IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
@@ -133,7 +136,9 @@ def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) 
         return np.ascontiguousarray(pixels[:, :, :3])
     if encoding == "bgra8":
         return np.ascontiguousarray(pixels[:, :, 2::-1])
-    return np.repeat(pixels, 3, axis=2)
+    if n == 1:
+        return np.repeat(pixels, 3, axis=2)
+    return pixels.copy()
 
 
 def _decode_compressed(data: bytes) -> np.ndarray:
@@ -194,6 +199,7 @@ class Recording:
             self._stream.close()
             raise DettaError(f"{self.path}: MCAP file has no summary (truncated or still being written)")
         self._summary = summary
+        self._chunks = ChunkReader(self._stream, summary)
         self._decoder_factories: list[DecoderFactory] = [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
         self._channels_by_topic = {c.topic: c for c in summary.channels.values()}
@@ -244,7 +250,7 @@ class Recording:
             ) from None
 
     def _first_message(self, topic: str) -> Any:
-        for schema, channel, message in self._reader.iter_messages(topics=[topic]):
+        for schema, channel, message in self.raw_messages([topic]):
             return self._decode(schema, channel, message)
         return None
 
@@ -317,14 +323,21 @@ class Recording:
             return size
         return int(message.width), int(message.height)
 
+    def _first_and_last_time(self, topic: str) -> tuple[int, int]:
+        """Log times of a topic's first and last message (reads only the first and last chunk holding it)."""
+        first = next(self.raw_messages([topic]))[2].log_time
+        last = self._chunks.last_log_time(topic) if self._summary.chunk_indexes else None
+        if last is None:
+            last = next(self._reader.iter_messages(topics=[topic], reverse=True))[2].log_time
+        return int(first), int(last)
+
     def _read_info(self) -> RecordingInfo:
         frame_count = self._count(self.image_topic)
         starts = [i.message_start_time for i in self._summary.chunk_indexes]
         start_ns = int(min(starts)) if starts else int(self._summary.statistics.message_start_time)
         end_ns = int(self._summary.statistics.message_end_time)
         if frame_count:
-            timestamps = self.timestamps_ns
-            start_ns, end_ns = int(timestamps[0]), int(timestamps[-1])
+            start_ns, end_ns = self._first_and_last_time(self.image_topic)
         duration_s = (end_ns - start_ns) / 1e9
         fps = (frame_count - 1) / duration_s if frame_count > 1 and duration_s > 0 else 0.0
         recorded_fps = self._metadata.get(channels.METADATA_RECORDING, {}).get("fps")
@@ -364,9 +377,13 @@ class Recording:
     def __len__(self) -> int:
         return self.info.frame_count
 
-    def _iter_messages(self, topics: list[str], starting_at: int | None = None, ending_before: int | None = None):
+    def raw_messages(self, topics: list[str], starting_at: int | None = None, ending_before: int | None = None) -> Iterator[tuple]:
+        """Yields undecoded (schema, channel, message) records of ``topics`` in log-time order, in [starting_at, ending_before)."""
         try:
-            yield from self._reader.iter_messages(topics=topics, starting_at=starting_at, ending_before=ending_before)
+            if self._summary.chunk_indexes:
+                yield from self._chunks.messages(topics, starting_at, ending_before)
+            else:
+                yield from self._reader.iter_messages(topics=topics, starting_at=starting_at, ending_before=ending_before)
         except (McapError, struct.error, ValueError, EOFError, OSError) as error:
             raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
 
@@ -377,8 +394,12 @@ class Recording:
         except (ValueError, AttributeError) as error:
             raise DettaError(f"{self.path}: topic {channel.topic}: message at {message.log_time} ns: {error}") from None
 
-    def frames(self, start: int = 0, stop: int | None = None, depth: bool = True) -> Iterator[Frame]:
-        """Yields frames ``start``, ``start+1``, … up to (not including) ``stop``, with paired depth if any."""
+    def frames(self, start: int = 0, stop: int | None = None, depth: bool = True, prefetch: int = 2) -> Iterator[Frame]:
+        """Yields frames ``start``, ``start+1``, … up to (not including) ``stop``, with paired depth if any.
+
+        A worker thread decodes up to ``prefetch`` frames ahead of the consumer (image decoding releases the GIL,
+        so it overlaps with the consumer's work); ``prefetch=0`` decodes in the calling thread.
+        """
         count = len(self)
         stop = count if stop is None else min(stop, count)
         if start >= stop:
@@ -387,53 +408,60 @@ class Recording:
         ending_before = int(self.timestamps_ns[stop - 1]) + 1 if stop < count else None
         depth_topic = self.depth_topic if depth else None
         if depth_topic is None:
-            for index, (schema, channel, message) in enumerate(
-                self._iter_messages([self.image_topic], starting_at, ending_before), start
-            ):
-                yield self._frame(index, message.log_time, self._decode_image(schema, channel, message), None)
+            records = self.raw_messages([self.image_topic], starting_at, ending_before)
+            jobs: Iterator[tuple] = ((index, colour, None) for index, colour in enumerate(records, start))
+        else:
+            jobs = self._paired_records(start, depth_topic, starting_at, ending_before)
+        if prefetch <= 0:
+            yield from (self._decode_frame(*job) for job in jobs)
             return
-        yield from self._frames_with_depth(start, depth_topic, starting_at, ending_before)
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="detta-decode") as pool:
+            queue: deque = deque()
+            for job in jobs:
+                queue.append(pool.submit(self._decode_frame, *job))
+                if len(queue) > prefetch:
+                    yield queue.popleft().result()
+            while queue:
+                yield queue.popleft().result()
 
-    def _frames_with_depth(self, start: int, depth_topic: str, starting_at: int | None, ending_before: int | None) -> Iterator[Frame]:
-        """Merges the colour and depth streams, pairing each colour frame with the depth image nearest in time."""
+    def _paired_records(self, start: int, depth_topic: str, starting_at: int | None, ending_before: int | None) -> Iterator[tuple]:
+        """Merges the colour and depth streams without decoding: yields (index, colour record, depth record or
+        None), the depth image being the one nearest in time within the tolerance."""
         tolerance = self.depth_tolerance_ns
-        stream = self._iter_messages(
+        stream = self.raw_messages(
             [self.image_topic, depth_topic],
             None if starting_at is None else starting_at - tolerance,
             None if ending_before is None else ending_before + tolerance,
         )
-        pending: list[tuple] = []  # colour messages waiting for the next depth message
+        pending: list[tuple] = []  # colour records logged after ``previous_depth``, waiting for the next depth
         previous_depth = None
         index = start
         for record in stream:
-            schema, channel, message = record
-            if channel.topic == self.image_topic:
-                if starting_at is not None and message.log_time < starting_at:
-                    continue
-                if ending_before is not None and message.log_time >= ending_before:
-                    continue
-                pending.append(record)
+            log_time = record[2].log_time
+            if record[1].topic == self.image_topic:
+                if (starting_at is None or log_time >= starting_at) and (ending_before is None or log_time < ending_before):
+                    pending.append(record)
                 continue
             for colour in pending:
-                yield self._paired(index, colour, previous_depth, record)
+                yield index, colour, self._nearest(colour, previous_depth, record)
                 index += 1
             pending = []
             previous_depth = record
         for colour in pending:
-            yield self._paired(index, colour, previous_depth, None)
+            yield index, colour, self._nearest(colour, previous_depth, None)
             index += 1
 
-    def _paired(self, index: int, colour: tuple, before: tuple | None, after: tuple | None) -> Frame:
+    def _nearest(self, colour: tuple, before: tuple | None, after: tuple | None) -> tuple | None:
         time = colour[2].log_time
         candidates = [c for c in (before, after) if c is not None and abs(c[2].log_time - time) <= self.depth_tolerance_ns]
-        nearest = min(candidates, key=lambda c: abs(c[2].log_time - time)) if candidates else None
-        depth = self._decode_image(*nearest) if nearest else None
-        return self._frame(index, time, self._decode_image(*colour), depth)
+        return min(candidates, key=lambda c: abs(c[2].log_time - time)) if candidates else None
 
-    def _frame(self, index: int, timestamp_ns: int, rgb: np.ndarray, depth: np.ndarray | None) -> Frame:
+    def _decode_frame(self, index: int, colour: tuple, depth_record: tuple | None) -> Frame:
+        rgb = self._decode_image(*colour)
+        depth = self._decode_image(*depth_record) if depth_record else None
         if depth is not None and depth.shape != rgb.shape[:2]:
             raise DettaError(f"{self.path}: depth {depth.shape} and colour {rgb.shape[:2]} differ in size at frame {index}")
-        return Frame(int(timestamp_ns), index, rgb, depth, self.intrinsics, self.ground_plane)
+        return Frame(int(colour[2].log_time), index, rgb, depth, self.intrinsics, self.ground_plane)
 
     def frame(self, index: int) -> Frame:
         """The frame at a 0-based index."""
@@ -459,8 +487,15 @@ class Recording:
 
     def raw_images(self) -> Iterator[tuple[int, Schema, Channel, Message]]:
         """Yields (index, schema, channel, message) of the image topic without decoding (for copying)."""
-        for index, (schema, channel, message) in enumerate(self._iter_messages([self.image_topic])):
+        for index, (schema, channel, message) in enumerate(self.raw_messages([self.image_topic])):
             yield index, schema, channel, message
+
+    def encoded_image(self, message: Message, schema: Schema | None, channel: Channel) -> tuple[bytes, str] | None:
+        """(bytes, format) of a compressed image message, e.g. to serve a JPEG as it is; None for raw images."""
+        if schema is None or "Compressed" not in schema.name:
+            return None
+        decoded = self._decode(schema, channel, message)
+        return bytes(decoded.data), str(decoded.format)
 
     # -- JSON channels ------------------------------------------------------------------------------------------
     def has_topic(self, topic: str) -> bool:
@@ -470,7 +505,7 @@ class Recording:
         """Yields the decoded JSON messages of a channel in log-time order."""
         if topic not in self._channels_by_topic:
             raise DettaError(f"{self.path}: no channel {topic}")
-        for schema, channel, message in self._iter_messages([topic]):
+        for schema, channel, message in self.raw_messages([topic]):
             decoded = self._decode(schema, channel, message)
             if not isinstance(decoded, dict) or "frame" not in decoded:
                 raise DettaError(f"{self.path}: topic {topic}: message at {message.log_time} ns has no 'frame' field")

@@ -91,6 +91,18 @@ class McapWriter:
         self._sequence += 1
         self._writer.add_message(channel_id, int(timestamp_ns), data, int(timestamp_ns), self._sequence)
 
+    def copy_message(self, schema, channel, message) -> None:
+        """Copies a message read from another MCAP (mcap ``Schema``, ``Channel``, ``Message`` records) unchanged."""
+        if channel.topic not in self._channels:
+            key = f"copied:{schema.name}:{schema.encoding}" if schema else "copied:"
+            if key not in self._schemas:
+                self._schemas[key] = self._writer.register_schema(schema.name, schema.encoding, schema.data) if schema else 0
+            self._channels[channel.topic] = self._writer.register_channel(
+                channel.topic, channel.message_encoding, self._schemas[key], dict(channel.metadata)
+            )
+        self._sequence += 1
+        self._writer.add_message(self._channels[channel.topic], message.log_time, message.data, message.publish_time, self._sequence)
+
     # -- messages -----------------------------------------------------------------------------------------------
     def write_protobuf(self, topic: str, timestamp_ns: int, message: ProtobufMessage) -> None:
         """Writes any protobuf message (e.g. a foxglove schema) on ``topic``."""

@@ -1,0 +1,40 @@
+"""Run a benchmark: print its table and optionally write its figures as JSON.
+
+Benchmarks compare side by side in one run (ratios), because this machine is shared and noisy.
+Examples:
+  detta bench io --json /tmp/io.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+BENCHMARKS: dict[str, str] = {
+    "io": "detta_studio.bench.io",
+}
+"""Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    benchmarks = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
+    for name, module_name in BENCHMARKS.items():
+        module = importlib.import_module(module_name)
+        sub = benchmarks.add_parser(name, help=(module.__doc__ or "").strip().splitlines()[0], description=(module.__doc__ or "").strip(),
+                                    formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(sub)
+        sub.add_argument("--json", metavar="FILE", help="write the figures to this JSON file")
+        sub.set_defaults(benchmark_module=module)
+
+
+def run(args: argparse.Namespace) -> int:
+    from detta_studio.files import atomic_output
+
+    result = args.benchmark_module.run(args)
+    print(args.benchmark_module.format_table(result))
+    if args.json:
+        with atomic_output(args.json) as temporary:
+            temporary.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0

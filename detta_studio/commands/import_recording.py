@@ -1,0 +1,27 @@
+"""Import a video file, an image folder or a MOTChallenge sequence folder into an MCAP recording.
+
+Examples:
+  detta import ../shared/data/mot15/TUD-Campus --out recordings/tud-campus.mcap
+  detta import ../shared/data/mot15/PETS09-S2L1 --video ~/.cache/detta/pets09/vtest.avi --out recordings/pets.mcap
+  detta import clip.mp4 --out clip.mcap
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("source", help="video file, folder of images, or MOTChallenge sequence folder (has seqinfo.ini)")
+    parser.add_argument("--out", required=True, help="MCAP file to write")
+    parser.add_argument("--fps", type=float, help="frame rate for an image folder (default 25) or a video without one")
+    parser.add_argument("--video", help="MOTChallenge sequence without img1/: take the frames from this video")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from detta_studio.recording.importers import import_any
+
+    count = import_any(args.source, args.out, fps=args.fps, video=args.video, progress=not args.no_progress)
+    print(f"wrote {args.out} ({count} frames)")
+    return 0

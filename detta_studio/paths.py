@@ -1,0 +1,12 @@
+"""Where the project keeps generated files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+RECORDINGS_DIR = PROJECT_ROOT / "recordings"
+"""Generated sample recordings (the synthetic scene); ignored by git except its README."""
+
+SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
+"""The real data beside the project (read at run time, never copied)."""

@@ -1,0 +1,125 @@
+"""Drawing results as ``foxglove.ImageAnnotations``: boxes with id labels, head arrows, skeleton lines.
+
+Foxglove and Rerun draw these over the camera image natively. Colours per track id come from
+:func:`track_color`, which every viewer of the project uses.
+"""
+
+from __future__ import annotations
+
+import colorsys
+
+import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.Point2_pb2 import Point2
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
+
+from detta_studio.geometry import head_arrow_vector
+from detta_studio.types import SKELETON_EDGES, GroundTruth, HeadOrientation, Skeleton, Tracks
+
+GROUND_TRUTH_COLOR = (0.1, 0.85, 0.2)
+RAW_COLOR = (0.2, 0.5, 1.0)  # analysis module output (the paper's blue)
+FILTERED_COLOR = (0.7, 0.2, 0.9)  # track-smoothed value (the paper's purple)
+
+
+def track_color(track_id: int) -> tuple[float, float, float]:
+    """A bright, stable RGB colour in [0, 1] for a track id (golden-ratio hue steps)."""
+    hue = (int(track_id) * 0.618033988749895) % 1.0
+    return colorsys.hsv_to_rgb(hue, 0.75, 1.0)
+
+
+def _color(rgb: tuple[float, float, float], alpha: float = 1.0) -> Color:
+    return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
+
+
+def _set_time(annotation, timestamp_ns: int) -> None:
+    annotation.timestamp.seconds, annotation.timestamp.nanos = divmod(int(timestamp_ns), 1_000_000_000)
+
+
+def _points(kind: int, xy: np.ndarray, rgb: tuple[float, float, float], thickness: float, timestamp_ns: int) -> PointsAnnotation:
+    annotation = PointsAnnotation(type=kind, outline_color=_color(rgb), thickness=thickness)
+    annotation.points.extend(Point2(x=float(x), y=float(y)) for x, y in xy)
+    _set_time(annotation, timestamp_ns)
+    return annotation
+
+
+def add_boxes(annotations: ImageAnnotations, timestamp_ns: int, ids: np.ndarray, boxes: np.ndarray,
+              color: tuple[float, float, float] | None = None, label: str = "") -> None:
+    """Adds one closed rectangle and one id label per box (``x, y, w, h`` px); colour per id unless given."""
+    for track_id, (x, y, w, h) in zip(ids, boxes):
+        rgb = color or track_color(track_id)
+        corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
+        annotations.points.append(_points(PointsAnnotation.LINE_LOOP, corners, rgb, 2.0, timestamp_ns))
+        text = TextAnnotation(position=Point2(x=float(x), y=float(y) - 2), text=f"{label}{track_id}", font_size=14,
+                              text_color=_color(rgb), background_color=_color((0, 0, 0), 0.5))
+        _set_time(text, timestamp_ns)
+        annotations.texts.append(text)
+
+
+def add_head_arrows(annotations: ImageAnnotations, timestamp_ns: int, head: HeadOrientation, origins_px: dict[int, np.ndarray],
+                    lengths_px: dict[int, float], color: tuple[float, float, float]) -> None:
+    """Adds one arrow per head (drawn as :func:`geometry.head_arrow_vector` says) from each track's head position."""
+    segments = []
+    for track_id, yaw in zip(head.track_ids, head.yaw_rad):
+        if int(track_id) not in origins_px:
+            continue
+        start = origins_px[int(track_id)]
+        end = start + head_arrow_vector(yaw, lengths_px[int(track_id)])
+        back = head_arrow_vector(yaw, 0.3 * lengths_px[int(track_id)])
+        side = np.array([-back[1], back[0]])
+        segments += [start, end, end, end - back + 0.5 * side, end, end - back - 0.5 * side]
+    if segments:
+        annotations.points.append(_points(PointsAnnotation.LINE_LIST, np.array(segments), color, 2.5, timestamp_ns))
+
+
+def add_skeletons(annotations: ImageAnnotations, timestamp_ns: int, skeleton: Skeleton, color: tuple[float, float, float]) -> None:
+    """Adds the bones (between visible joints) and the visible joints of every skeleton."""
+    segments = []
+    joints = []
+    for xy, visible in zip(skeleton.joints_px, skeleton.visible):
+        for a, b in SKELETON_EDGES:
+            if visible[a] and visible[b]:
+                segments += [xy[a], xy[b]]
+        joints += list(xy[visible])
+    if segments:
+        annotations.points.append(_points(PointsAnnotation.LINE_LIST, np.array(segments), color, 2.0, timestamp_ns))
+    if joints:
+        annotations.points.append(_points(PointsAnnotation.POINTS, np.array(joints), color, 5.0, timestamp_ns))
+
+
+def head_anchors(tracks: Tracks, skeleton: Skeleton | None) -> tuple[dict[int, np.ndarray], dict[int, float]]:
+    """Where to draw each track's head arrow (the skeleton's head joint if known, else the box's top centre
+    lowered by a tenth of its height) and how long (px, ~a quarter of the box width, at least 12)."""
+    origins = {int(i): np.array([x + w / 2, y + 0.1 * h]) for i, (x, y, w, h) in zip(tracks.ids, tracks.boxes)}
+    lengths = {int(i): max(12.0, 0.6 * w) for i, (x, y, w, h) in zip(tracks.ids, tracks.boxes)}
+    if skeleton is not None:
+        for track_id, xy, visible in zip(skeleton.track_ids, skeleton.joints_px, skeleton.visible):
+            if visible[0] and int(track_id) in origins:
+                origins[int(track_id)] = xy[0]
+    return origins, lengths
+
+
+def result_annotations(timestamp_ns: int, tracks: Tracks, head: HeadOrientation | None, skeleton: Skeleton | None) -> ImageAnnotations:
+    """Annotations of one frame's pipeline output: track boxes, filtered head arrows and skeletons."""
+    annotations = ImageAnnotations()
+    add_boxes(annotations, timestamp_ns, tracks.ids, tracks.boxes)
+    if skeleton is not None and len(skeleton):
+        add_skeletons(annotations, timestamp_ns, skeleton, FILTERED_COLOR)
+    if head is not None and len(head):
+        origins, lengths = head_anchors(tracks, skeleton)
+        add_head_arrows(annotations, timestamp_ns, head, origins, lengths, FILTERED_COLOR)
+    return annotations
+
+
+def ground_truth_annotations(timestamp_ns: int, truth: GroundTruth) -> ImageAnnotations:
+    """Annotations of one frame's ground truth, all in green: boxes, head arrows, skeletons."""
+    annotations = ImageAnnotations()
+    counted = ~truth.ignore
+    add_boxes(annotations, timestamp_ns, truth.tracks.ids[counted], truth.tracks.boxes[counted], GROUND_TRUTH_COLOR, "gt ")
+    if truth.skeleton is not None and len(truth.skeleton):
+        add_skeletons(annotations, timestamp_ns, truth.skeleton, GROUND_TRUTH_COLOR)
+    if truth.head is not None and len(truth.head):
+        origins, lengths = head_anchors(truth.tracks, truth.skeleton)
+        add_head_arrows(annotations, timestamp_ns, truth.head, origins, lengths, GROUND_TRUTH_COLOR)
+    return annotations

@@ -1,0 +1,176 @@
+"""Importers: a video file, a folder of images, or a MOTChallenge sequence folder → an MCAP recording.
+
+Images go to ``/camera/color`` as ``foxglove.CompressedImage`` (JPEG files are copied byte for byte, anything else
+is encoded once); a MOTChallenge ``det/det.txt`` becomes ``/detta/public_detections`` and ``gt/gt.txt`` the
+``/detta/gt/tracks`` channel, one message per frame. Frame i is logged at ``round(i * 1e9 / fps)`` ns.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from detta_studio.errors import DettaError
+from detta_studio.progress import progress as progress_bar
+from detta_studio.recording import channels, motchallenge
+from detta_studio.recording.reader import _jpeg_or_png_size
+from detta_studio.recording.writer import McapWriter
+from detta_studio.types import Detections, GroundTruth, Tracks
+
+IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff"}
+VIDEO_SUFFIXES = {".avi", ".mp4", ".mkv", ".mov", ".webm", ".mpg", ".mpeg"}
+
+
+def frame_time_ns(index: int, fps: float) -> int:
+    """Timestamp of frame ``index`` at a constant frame rate, ns."""
+    return int(round(index * 1e9 / fps))
+
+
+def _image_files(folder: Path) -> list[Path]:
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise DettaError(f"{folder}: no image files ({', '.join(sorted(IMAGE_SUFFIXES))})")
+    return files
+
+
+def _encoded_images(files: list[Path], progress: bool) -> Iterator[tuple[bytes, str]]:
+    """Yields (bytes, format) per image file, checking that all have the same size."""
+    size = None
+    for path in progress_bar(files, desc="import", enabled=progress):
+        data = path.read_bytes()
+        header_size = _jpeg_or_png_size(data)
+        if path.suffix.lower() in (".jpg", ".jpeg") and header_size is not None:
+            encoded, fmt = data, "jpeg"
+        else:
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+            if image is None:
+                raise DettaError(f"{path}: not a readable image")
+            header_size = (image.shape[1], image.shape[0])
+            encoded, fmt = cv2.imencode(".png", image)[1].tobytes(), "png"
+        if size is None:
+            size = header_size
+        elif header_size != size:
+            raise DettaError(f"{path}: image is {header_size[0]}x{header_size[1]}, earlier images are {size[0]}x{size[1]}")
+        yield encoded, fmt
+
+
+def _video_frames(path: Path, progress: bool) -> Iterator[bytes]:
+    """Yields each frame of a video as JPEG bytes."""
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise DettaError(f"{path}: not a readable video")
+    total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+    count = 0
+    with progress_bar(desc="import", total=total, enabled=progress) as bar:
+        while True:
+            ok, image = capture.read()
+            if not ok:
+                break
+            count += 1
+            bar.update()
+            yield cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
+    capture.release()
+    if count == 0:
+        raise DettaError(f"{path}: video has no decodable frames")
+
+
+def _video_fps(path: Path) -> float:
+    capture = cv2.VideoCapture(str(path))
+    fps = capture.get(cv2.CAP_PROP_FPS) if capture.isOpened() else 0.0
+    capture.release()
+    return float(fps)
+
+
+def import_video(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, progress: bool = True) -> int:
+    """Video file → MCAP. Returns the number of frames written."""
+    source = Path(source)
+    if not source.is_file():
+        raise DettaError(f"{source}: no such file")
+    fps = fps or _video_fps(source)
+    if not fps or fps <= 0:
+        raise DettaError(f"{source}: the video does not state a frame rate; pass --fps")
+    with McapWriter(out) as writer:
+        writer.write_metadata(channels.METADATA_RECORDING, {"source": "video", "path": str(source), "fps": fps})
+        count = 0
+        for index, jpeg in enumerate(_video_frames(source, progress)):
+            writer.write_compressed_image(channels.COLOR, frame_time_ns(index, fps), jpeg, "jpeg")
+            count += 1
+    return count
+
+
+def import_image_folder(source: str | os.PathLike, out: str | os.PathLike, fps: float = 25.0, progress: bool = True) -> int:
+    """Folder of images (sorted by name) → MCAP. Returns the number of frames written."""
+    source = Path(source)
+    files = _image_files(source)
+    with McapWriter(out) as writer:
+        writer.write_metadata(channels.METADATA_RECORDING, {"source": "images", "path": str(source), "fps": fps})
+        for index, (data, fmt) in enumerate(_encoded_images(files, progress)):
+            writer.write_compressed_image(channels.COLOR, frame_time_ns(index, fps), data, fmt)
+    return len(files)
+
+
+def _find_video(folder: Path) -> Path | None:
+    videos = sorted(p for p in folder.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES)
+    return videos[0] if videos else None
+
+
+def import_motchallenge(
+    source: str | os.PathLike, out: str | os.PathLike, video: str | os.PathLike | None = None, progress: bool = True
+) -> int:
+    """MOTChallenge sequence folder → MCAP with images, public detections and ground truth (where present).
+
+    Frames come from ``img1/`` (or the folder ``seqinfo.ini`` names), else from ``video`` or a video file in the
+    folder. Returns the number of frames written.
+    """
+    source = Path(source)
+    info = motchallenge.read_seqinfo(source / "seqinfo.ini")
+    image_dir = source / info.image_dir
+    detections = motchallenge.read_detections(source / "det" / "det.txt") if (source / "det" / "det.txt").is_file() else None
+    truth = motchallenge.read_ground_truth(source / "gt" / "gt.txt") if (source / "gt" / "gt.txt").is_file() else None
+    if image_dir.is_dir():
+        images: Iterator[tuple[bytes, str]] = _encoded_images(_image_files(image_dir)[: info.length], progress)
+    else:
+        video_path = Path(video) if video else _find_video(source)
+        if video_path is None:
+            raise DettaError(f"{source}: no {info.image_dir}/ folder and no video; pass --video FILE")
+        if not video_path.is_file():
+            raise DettaError(f"{video_path}: no such file")
+        images = ((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress))
+    metadata = {"source": "motchallenge", "sequence": info.name, "path": str(source), "fps": info.fps}
+    count = 0
+    with McapWriter(out) as writer:
+        writer.write_metadata(channels.METADATA_RECORDING, metadata)
+        for index, (data, fmt) in enumerate(images):
+            if index >= info.length:
+                break
+            if index == 0 and _jpeg_or_png_size(data) not in (None, (info.width, info.height)):
+                width, height = _jpeg_or_png_size(data)
+                raise DettaError(f"{source}: images are {width}x{height}, seqinfo.ini says {info.width}x{info.height}")
+            t = frame_time_ns(index, info.fps)
+            writer.write_compressed_image(channels.COLOR, t, data, fmt)
+            if detections is not None:
+                frame_detections = detections.get(index, Detections.empty("public"))
+                writer.write_json(channels.PUBLIC_DETECTIONS, t, channels.encode_detections(index, t, frame_detections))
+            if truth is not None:
+                frame_truth = truth.get(index, GroundTruth(Tracks.empty(), np.zeros(0), np.zeros(0, bool)))
+                for topic, message in channels.encode_ground_truth(index, t, frame_truth).items():
+                    writer.write_json(topic, t, message)
+            count += 1
+    return count
+
+
+def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, video: str | None = None, progress: bool = True) -> int:
+    """Chooses the importer from what ``source`` is: a MOTChallenge folder (has seqinfo.ini), an image folder, or a
+    video file."""
+    source = Path(source)
+    if source.is_dir() and (source / "seqinfo.ini").is_file():
+        return import_motchallenge(source, out, video=video, progress=progress)
+    if source.is_dir():
+        return import_image_folder(source, out, fps=fps or 25.0, progress=progress)
+    if source.is_file():
+        return import_video(source, out, fps=fps, progress=progress)
+    raise DettaError(f"{source}: no such file or folder")

@@ -1,0 +1,67 @@
+"""The MOTChallenge importer on the real TUD-Campus sequence, and the CLI around it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from detta_studio.recording import channels
+from detta_studio.recording.importers import import_motchallenge
+from detta_studio.recording.motchallenge import read_ground_truth
+from detta_studio.recording.reader import Recording
+
+
+def test_tud_campus_import(tud_campus, tmp_path):
+    out = tmp_path / "tud.mcap"
+    assert import_motchallenge(tud_campus, out, progress=False) == 71
+    recording = Recording(out)
+    assert (recording.info.frame_count, recording.info.width, recording.info.height) == (71, 640, 480)
+    assert recording.info.fps == 25.0
+    truth = recording.ground_truth()
+    assert len(truth) == 71
+    assert sum(len(t.tracks) for t in truth.values()) == 359
+    assert len({int(i) for t in truth.values() for i in t.tracks.ids}) == 8
+    detections = recording.detections()
+    expected = sum(1 for line in (tud_campus / "det" / "det.txt").read_text().splitlines() if line.strip())
+    assert sum(len(d) for d in detections.values()) == expected
+    # frame 10 decodes to the same pixels as the JPEG file (copied byte for byte)
+    import cv2
+    original = cv2.cvtColor(cv2.imread(str(tud_campus / "img1" / "000011.jpg")), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(recording.frame(10).rgb, original)
+    # ground truth boxes match gt.txt exactly
+    direct = read_ground_truth(tud_campus / "gt" / "gt.txt")
+    np.testing.assert_array_equal(truth[10].tracks.boxes, direct[10].tracks.boxes)
+
+
+def test_cli_import_then_info_json(tud_campus, tmp_path):
+    out = tmp_path / "tud.mcap"
+    run = subprocess.run([sys.executable, "-m", "detta_studio", "import", str(tud_campus), "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    info = subprocess.run([sys.executable, "-m", "detta_studio", "info", str(out), "--json"], capture_output=True, text=True, timeout=60)
+    assert info.returncode == 0
+    data = json.loads(info.stdout)  # exactly one JSON object
+    assert (data["frames"], data["width"], data["height"]) == (71, 640, 480)
+    topics = {c["topic"]: c for c in data["channels"]}
+    assert topics[channels.PUBLIC_DETECTIONS]["messages"] == 71
+    assert topics[channels.GT_TRACKS]["schema"] == "detta.GroundTruthTracks"
+
+
+def test_pets_import_from_video(shared_data, tmp_path):
+    import pytest
+
+    script = shared_data / "get_pets_video.sh"
+    fetched = subprocess.run(["bash", str(script)], capture_output=True, text=True, timeout=600)
+    if fetched.returncode != 0:
+        pytest.skip(f"PETS09 video unavailable: {fetched.stderr.strip()}")
+    video = fetched.stdout.strip().splitlines()[-1]
+    out = tmp_path / "pets.mcap"
+    assert import_motchallenge(shared_data / "mot15" / "PETS09-S2L1", out, video=video, progress=False) == 795
+    recording = Recording(out)
+    assert (recording.info.width, recording.info.height, recording.info.fps) == (768, 576, 7.0)
+    assert recording.has_topic(channels.PUBLIC_DETECTIONS) and recording.has_topic(channels.GT_TRACKS)
+    truth = recording.ground_truth()
+    assert truth[0].tracks.ground_xy is not None  # PETS gt carries ground-plane metres
