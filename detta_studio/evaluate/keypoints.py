@@ -1,0 +1,109 @@
+"""Attribute metrics against ground truth: PCKh per joint group and pixel offset for skeletons; PCO and mean
+angular error ("angular offset") for head orientation. The paper's definitions:
+
+* **PCKh@alpha**: a visible ground-truth joint is correct when the prediction lies within ``alpha`` times the
+  person's head segment length (``head_size_px``) of it; alpha = 0.5. A missing prediction counts as wrong.
+  Reported per joint group (:data:`JOINT_GROUPS`) and as the mean over the 8 joints, in percent.
+* **offset_px**: mean Euclidean distance (px) between predicted and visible ground-truth joints, over joints
+  that have a prediction.
+* **PCO@45°**: share of heads whose absolute angular error (wrapped to [0, 180°]) is at most 45°, in percent.
+* **mae_deg**: mean absolute angular error in degrees (the paper's "offset" for heads).
+
+Accumulators sum over frames and people; ``result()`` returns plain dicts ready for JSON.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from detta_studio.geometry import iou_matrix, wrap_angle
+from detta_studio.types import JOINT_GROUPS, JOINT_NAMES
+
+
+def match_by_iou(predicted_boxes: np.ndarray, truth_boxes: np.ndarray, min_iou: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """One-to-one matching of predicted to ground-truth boxes (``x, y, w, h``) maximising total IoU, pairs with
+    IoU >= ``min_iou`` kept. Returns (predicted rows, truth rows), equal-length int arrays."""
+    if len(predicted_boxes) == 0 or len(truth_boxes) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    overlap = iou_matrix(predicted_boxes, truth_boxes)
+    rows, cols = linear_sum_assignment(-overlap)
+    keep = overlap[rows, cols] >= min_iou
+    return rows[keep].astype(np.int64), cols[keep].astype(np.int64)
+
+
+def angular_error_rad(predicted_rad: np.ndarray, truth_rad: np.ndarray) -> np.ndarray:
+    """Absolute angular difference in [0, pi], elementwise."""
+    return np.abs(wrap_angle(np.asarray(predicted_rad) - np.asarray(truth_rad)))
+
+
+class SkeletonAccumulator:
+    """Sums PCKh hits and pixel offsets over frames. Joint order :data:`JOINT_NAMES`."""
+
+    def __init__(self, alpha: float = 0.5) -> None:
+        self.alpha = alpha
+        n = len(JOINT_NAMES)
+        self.correct = np.zeros(n, np.int64)
+        self.total = np.zeros(n, np.int64)
+        self.offset_sum = 0.0
+        self.offset_count = 0
+
+    def add(self, predicted_px: np.ndarray, predicted_valid: np.ndarray, truth_px: np.ndarray, truth_visible: np.ndarray,
+            head_size_px: np.ndarray) -> None:
+        """Adds M matched people: ``predicted_px``/``truth_px`` (M, 8, 2) px, ``predicted_valid`` (M, 8) bool (False =
+        no prediction), ``truth_visible`` (M, 8) bool, ``head_size_px`` (M,) px. People without a finite head size
+        are left out."""
+        predicted_px = np.asarray(predicted_px, dtype=np.float64).reshape(-1, len(JOINT_NAMES), 2)
+        truth_px = np.asarray(truth_px, dtype=np.float64).reshape(-1, len(JOINT_NAMES), 2)
+        head = np.asarray(head_size_px, dtype=np.float64).reshape(-1)
+        counted = np.asarray(truth_visible, bool) & np.isfinite(head)[:, None] & (head > 0)[:, None]
+        valid = np.asarray(predicted_valid, bool) & np.isfinite(predicted_px).all(axis=2)
+        distance = np.linalg.norm(np.where(valid[..., None], predicted_px, 0.0) - truth_px, axis=2)
+        hit = valid & (distance <= self.alpha * head[:, None]) & counted
+        self.correct += hit.sum(axis=0)
+        self.total += counted.sum(axis=0)
+        measured = counted & valid
+        self.offset_sum += float(distance[measured].sum())
+        self.offset_count += int(measured.sum())
+
+    def result(self) -> dict:
+        """``{"pckh": {group: %, ..., "mean": %}, "pckh_per_joint": {joint: %}, "offset_px": px, "n": joints}``."""
+        def percent(correct: np.ndarray, total: np.ndarray) -> float | None:
+            return float(100.0 * correct.sum() / total.sum()) if total.sum() else None
+
+        groups = {name: percent(self.correct[list(rows)], self.total[list(rows)]) for name, rows in JOINT_GROUPS.items()}
+        groups["mean"] = percent(self.correct, self.total)
+        return {
+            "pckh": groups,
+            "pckh_per_joint": {name: percent(self.correct[[i]], self.total[[i]]) for i, name in enumerate(JOINT_NAMES)},
+            "offset_px": self.offset_sum / self.offset_count if self.offset_count else None,
+            "n": int(self.total.sum()),
+        }
+
+
+class OrientationAccumulator:
+    """Sums head-orientation errors over frames."""
+
+    def __init__(self, threshold_deg: float = 45.0) -> None:
+        self.threshold_rad = np.deg2rad(threshold_deg)
+        self.errors: list[np.ndarray] = []
+
+    def add(self, predicted_rad: np.ndarray, truth_rad: np.ndarray) -> None:
+        """Adds matched (M,) predictions and ground truth, radians; NaN ground truth is left out, a NaN prediction
+        counts as a miss (error pi)."""
+        truth = np.asarray(truth_rad, dtype=np.float64).reshape(-1)
+        predicted = np.asarray(predicted_rad, dtype=np.float64).reshape(-1)
+        keep = np.isfinite(truth)
+        error = angular_error_rad(np.where(np.isfinite(predicted), predicted, truth + np.pi), truth)
+        self.errors.append(error[keep])
+
+    def result(self) -> dict:
+        """``{"pco": %, "mae_deg": degrees, "n": heads}``."""
+        errors = np.concatenate(self.errors) if self.errors else np.zeros(0)
+        if len(errors) == 0:
+            return {"pco": None, "mae_deg": None, "n": 0}
+        return {
+            "pco": float(100.0 * np.mean(errors <= self.threshold_rad + 1e-12)),
+            "mae_deg": float(np.rad2deg(errors).mean()),
+            "n": int(len(errors)),
+        }
