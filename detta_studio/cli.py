@@ -20,6 +20,9 @@ COMMANDS: dict[str, str] = {
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
     "bench": "detta_studio.commands.bench",
+    "annotate": "detta_studio.commands.annotate",
+    "export": "detta_studio.commands.export",
+    "import-gt": "detta_studio.commands.import_gt",
 }
 """Subcommand name → module implementing it."""
 

@@ -1,0 +1,65 @@
+"""Bring ground truth in: from an annotation file (or database) into a recording's /detta/gt/... channels, or
+into the annotation database to start annotating from it.
+
+GT is a MOTChallenge gt.txt, COCO keypoints or PoseTrack-style JSON with our 8 joints, our annotation JSON, or an
+annotation database (.sqlite). With --out, writes a copy of the recording whose ground-truth channels hold GT (what
+`detta eval ...` reads); with --db, adds GT's rows to that annotation database (frames and tracks it already has
+are kept).
+Examples:
+  detta import-gt /tmp/tud.mcap /tmp/tud.annotations.sqlite --out /tmp/tud-gt.mcap
+  detta import-gt /tmp/tud.mcap /tmp/tud-coco.json --out /tmp/tud-gt.mcap
+  detta import-gt /tmp/tud.mcap ../shared/data/mot15/TUD-Campus/gt/gt.txt --db /tmp/tud.annotations.sqlite
+"""
+
+from __future__ import annotations
+
+import argparse
+
+FORMATS = ("auto", "mot", "coco", "posetrack", "json", "db")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", help="the MCAP recording the ground truth belongs to")
+    parser.add_argument("gt", help="ground-truth file or annotation database")
+    parser.add_argument("--format", default="auto", choices=FORMATS, help="format of GT (default: from its content)")
+    target = parser.add_mutually_exclusive_group(required=True)
+    target.add_argument("--out", help="write a copy of the recording with GT in its /detta/gt/... channels")
+    target.add_argument("--db", help="add GT's rows to this annotation database")
+
+
+def _is_sqlite(path) -> bool:
+    with open(path, "rb") as stream:
+        return stream.read(16) == b"SQLite format 3\x00"
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from annotator.formats import RecordingFacts, import_rows, write_ground_truth
+    from annotator.store import AnnotationStore, RecordingIdentity
+    from detta_studio.errors import DettaError
+    from detta_studio.recording.reader import Recording
+
+    gt = Path(args.gt)
+    if not gt.is_file():
+        raise DettaError(f"{gt}: no such file")
+    with Recording(args.recording) as recording:
+        identity = RecordingIdentity.of(recording)
+        fmt = args.format
+        if fmt == "auto" and _is_sqlite(gt):
+            fmt = "db"
+        if fmt == "db":
+            with AnnotationStore(gt, identity) as source:
+                rows = source.all()
+        else:
+            rows = import_rows(gt, RecordingFacts.of(recording), None if fmt == "auto" else fmt)
+        tracks = len({r.track_id for r in rows})
+        if args.out:
+            config = {"command": "import-gt", "recording": str(recording.path), "gt": str(gt), "format": fmt}
+            frames = write_ground_truth(recording, rows, args.out, config)
+            print(f"wrote {args.out} ({frames} frames, {len(rows)} ground-truth rows, {tracks} tracks)")
+            return 0
+        with AnnotationStore(args.db, identity) as store:
+            result = store.add(rows, client="import-gt", label=f"import {gt.name}")
+        print(f"added {len(result.rows)} rows ({tracks} tracks) to {args.db}; {len(rows) - len(result.rows)} already there")
+    return 0
