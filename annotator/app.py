@@ -277,10 +277,15 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
         recording.close()
         raise
     results_path = Path(config.results) if config.results else (recording.path if prefill.has_results(recording) else None)
-    if results_path is not None and not results_path.is_file():
-        store.close()
-        recording.close()
-        raise DettaError(f"{results_path}: no such results file")
+    if results_path is not None and results_path != recording.path:
+        try:
+            with Recording(results_path) as results:
+                if not prefill.has_results(results):
+                    raise DettaError(f"{results_path}: no {channels.TRACKS} channel (not a results MCAP of `detta run`)")
+        except DettaError:
+            store.close()
+            recording.close()
+            raise
     web = _web_files(Path(config.web_dir))
     images = FrameImages(recording, cache_bytes=config.image_cache_bytes)
     info = recording.info
@@ -304,6 +309,10 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, error: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": _validation_errors(error.errors())}, 422)
+
+    @app.exception_handler(DettaError)
+    async def unusable(_: Request, error: DettaError) -> JSONResponse:
+        return JSONResponse({"detail": str(error)}, 422)  # e.g. a prefill file whose messages do not fit the recording
 
     def frame_index(frame: int) -> int:
         if not 0 <= frame < frames:

@@ -1,0 +1,205 @@
+"""Ground truth in and out: every export format reads back to the same rows, the ground-truth channels written by
+import-gt read back through Recording.ground_truth(), and the commands do it end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from annotator.formats import EXPORTERS, RecordingFacts, detect_format, export_rows, import_rows, write_ground_truth
+from annotator.model import Annotation, ground_truth, head_size_px
+from annotator.store import AnnotationStore, RecordingIdentity, default_db_path
+from detta_studio.cli import main
+from detta_studio.errors import DettaError
+from detta_studio.evaluate.keypoints import SkeletonAccumulator
+from detta_studio.recording import channels, motchallenge
+from detta_studio.recording.reader import Recording
+from tests.annotator.recordings import FRAMES, walker_boxes, walker_joints
+
+
+def sample_rows() -> list[Annotation]:
+    """Rows with everything a row can hold: yaw across the whole circle, occluded and unlabelled joints, ignore."""
+    rows = []
+    for frame in range(0, FRAMES, 3):
+        for track, box in zip((1, 2), walker_boxes(frame)):
+            joints = None
+            if track == 1:
+                xy = walker_joints(box)
+                codes = [2, 2, 2, 1, 2, 2, 0 if frame % 2 else 2, 2]
+                joints = tuple((0.0, 0.0, 0) if c == 0 else (float(x), float(y), c) for (x, y), c in zip(xy, codes))
+            yaw = None if track == 2 and frame % 2 else -179.0 + (37.5 * frame) % 359
+            rows.append(Annotation(frame, track, tuple(float(v) for v in box), yaw, joints,
+                                   ignore=(track == 2 and frame == 0), source="import"))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def facts(recording_path) -> RecordingFacts:
+    with Recording(recording_path) as recording:
+        return RecordingFacts.of(recording)
+
+
+def _key(row: Annotation) -> tuple:
+    return row.frame, row.track_id
+
+
+@pytest.mark.parametrize("fmt", list(EXPORTERS))
+def test_export_then_import_gives_the_same_rows(tmp_path, facts, fmt):
+    rows = sample_rows()
+    out = tmp_path / f"annotations.{fmt}"
+    export_rows(rows, facts, fmt, out)
+    assert detect_format(out) == fmt
+    back = sorted(import_rows(out, facts), key=_key)
+    assert [_key(r) for r in back] == [_key(r) for r in sorted(rows, key=_key)]
+    for original, read in zip(sorted(rows, key=_key), back):
+        assert read.box == pytest.approx(original.box)
+        assert read.ignore == original.ignore
+        if fmt == "mot":  # boxes only
+            assert read.head_yaw_deg is None and read.joints is None
+            continue
+        assert (read.head_yaw_deg is None) == (original.head_yaw_deg is None)
+        if original.head_yaw_deg is not None:
+            assert read.head_yaw_deg == pytest.approx(original.head_yaw_deg)
+        assert read.joints == original.joints
+
+
+def test_mot_export_is_what_motchallenge_reads(tmp_path, facts):
+    out = tmp_path / "gt.txt"
+    export_rows(sample_rows(), facts, "mot", out)
+    truth = motchallenge.read_ground_truth(out)
+    assert sorted(truth) == list(range(0, FRAMES, 3))
+    np.testing.assert_allclose(truth[3].tracks.boxes, walker_boxes(3))
+    assert truth[0].ignore.tolist() == [False, True] and truth[3].ignore.tolist() == [False, False]
+    assert truth[3].tracks.ground_xy is None
+    assert out.read_text().splitlines()[0] == "1,1,20,60,40,120,1,-1,-1,-1"
+
+
+def test_coco_export_fields(tmp_path, facts):
+    out = tmp_path / "coco.json"
+    export_rows(sample_rows(), facts, "coco", out)
+    document = json.loads(out.read_text())
+    category = document["categories"][0]
+    assert category["keypoints"][:2] == ["head", "neck"] and len(category["keypoints"]) == 8
+    assert [1, 2] in category["skeleton"]
+    assert len(document["images"]) == FRAMES and document["images"][3]["frame_index"] == 3
+    first = document["annotations"][0]
+    assert first["image_id"] == 1 and first["track_id"] == 1 and len(first["keypoints"]) == 24
+    assert first["keypoints"][11] == 1  # right shoulder occluded
+    assert first["head_size_px"] == pytest.approx(head_size_px(sample_rows()[0].joints))
+    posetrack = tmp_path / "posetrack.json"
+    export_rows(sample_rows(), facts, "posetrack", posetrack)
+    document = json.loads(posetrack.read_text())
+    assert document["images"][0]["vid_id"] == "walkers" and document["images"][1]["is_labeled"] is False
+    x, y, w, h = document["annotations"][0]["bbox_head"]
+    assert 0.6 * np.hypot(w, h) == pytest.approx(first["head_size_px"])
+
+
+def test_import_gt_writes_channels_that_read_back(tmp_path, recording_path):
+    rows = sample_rows()
+    out = tmp_path / "with-gt.mcap"
+    with Recording(recording_path) as recording:
+        frames = write_ground_truth(recording, rows, out, {"test": True})
+    assert frames == FRAMES
+    with Recording(out) as result:
+        truth = result.ground_truth()
+        assert len(result) == FRAMES and result.has_topic(channels.GT_ANNOTATIONS)
+        assert "detta.ground_truth" in result.metadata
+    assert sorted(truth) == list(range(FRAMES))
+    assert len(truth[1].tracks) == 0  # a frame without rows has nobody in it
+    for frame in range(0, FRAMES, 3):
+        expected = ground_truth([r for r in rows if r.frame == frame])
+        got = truth[frame]
+        np.testing.assert_array_equal(got.tracks.ids, expected.tracks.ids)
+        np.testing.assert_allclose(got.tracks.boxes, expected.tracks.boxes)
+        np.testing.assert_array_equal(got.ignore, expected.ignore)
+        np.testing.assert_allclose(got.head.yaw_rad, expected.head.yaw_rad)
+        np.testing.assert_array_equal(got.skeleton.visible, expected.skeleton.visible)
+        np.testing.assert_allclose(got.skeleton.joints_px, expected.skeleton.joints_px)
+        np.testing.assert_allclose(got.head_size_px, expected.head_size_px)
+    # The ground truth is usable by the keypoint metrics as it is: a perfect prediction scores 100 %.
+    accumulator = SkeletonAccumulator()
+    for got in truth.values():
+        if got.skeleton is not None:
+            s = got.skeleton
+            accumulator.add(s.joints_px, np.isfinite(s.joints_px).all(axis=2), s.joints_px, s.visible, got.head_size_px)
+    assert accumulator.result()["pckh"]["mean"] == 100.0
+
+
+def test_commands_export_and_import_gt_round_trip(tmp_path, recording_path):
+    with Recording(recording_path) as recording:
+        identity = RecordingIdentity.of(recording)
+    db = tmp_path / "walkers.sqlite"
+    with AnnotationStore(db, identity) as store:
+        store.add(sample_rows(), "test", "sample")
+    coco = tmp_path / "coco.json"
+    assert main(["export", str(recording_path), "--db", str(db), "--format", "coco", "--out", str(coco)]) == 0
+    with_gt = tmp_path / "with-gt.mcap"
+    assert main(["import-gt", str(recording_path), str(coco), "--out", str(with_gt)]) == 0
+    from_db = tmp_path / "from-db.mcap"
+    assert main(["import-gt", str(recording_path), str(db), "--out", str(from_db)]) == 0
+    with Recording(with_gt) as a, Recording(from_db) as b:
+        truth_a, truth_b = a.ground_truth(), b.ground_truth()
+    for frame in range(0, FRAMES, 3):
+        np.testing.assert_allclose(truth_a[frame].skeleton.joints_px, truth_b[frame].skeleton.joints_px)
+        np.testing.assert_allclose(truth_a[frame].head.yaw_rad, truth_b[frame].head.yaw_rad)
+    # Into a database: new rows are added, rows already there stay.
+    fresh = tmp_path / "fresh.sqlite"
+    assert main(["import-gt", str(recording_path), str(coco), "--db", str(fresh)]) == 0
+    assert main(["import-gt", str(recording_path), str(coco), "--db", str(fresh)]) == 0
+    with AnnotationStore(fresh, identity) as store:
+        assert len(store.all()) == len(sample_rows())
+
+
+def test_bad_files_name_the_field(tmp_path, facts, capsys):
+    coco = tmp_path / "bad.json"
+    document = json.loads(EXPORTERS["coco"](sample_rows(), facts))
+    document["annotations"][2]["keypoints"][4] = 5000.0  # neck far outside the image
+    coco.write_text(json.dumps(document))
+    with pytest.raises(DettaError, match=r"frame 3, track 1: joints.1: neck at \(52, 5000\) lies outside"):
+        import_rows(coco, facts)
+    document["annotations"][2]["keypoints"] = [1, 2, 3]
+    coco.write_text(json.dumps(document))
+    with pytest.raises(DettaError, match=r"annotations\[2\]\.keypoints: expected a list of 24 numbers"):
+        import_rows(coco, facts)
+    document["categories"][0]["keypoints"] = ["nose"] * 8
+    coco.write_text(json.dumps(document))
+    with pytest.raises(DettaError, match="categories.keypoints: expected the 8 joints"):
+        import_rows(coco, facts)
+    mot = tmp_path / "gt.txt"
+    mot.write_text(f"{FRAMES + 1},1,10,10,20,20,1,-1,-1,-1\n")
+    with pytest.raises(DettaError, match="out of range"):
+        import_rows(mot, facts)
+    assert main(["import-gt", str(facts.name), str(mot), "--out", str(tmp_path / "x.mcap")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_export_needs_the_database_of_that_recording(tmp_path, recording_path, capsys):
+    assert main(["export", str(recording_path), "--format", "mot", "--out", str(tmp_path / "gt.txt")]) == 2
+    assert "no such annotation database" in capsys.readouterr().err
+    other = AnnotationStore(tmp_path / "other.sqlite", RecordingIdentity("other.mcap", 5, 64, 48, 0, 4))
+    other.close()
+    assert main(["export", str(recording_path), "--db", str(tmp_path / "other.sqlite"), "--format", "mot", "--out", "x"]) == 2
+    assert "holds annotations of other.mcap" in capsys.readouterr().err
+    assert default_db_path(recording_path).name == "walkers.annotations.sqlite"
+
+
+def test_motchallenge_ground_truth_starts_an_annotation_database(tmp_path, tud_campus):
+    recording = tmp_path / "tud.mcap"
+    assert main(["import", str(tud_campus), "--out", str(recording), "--no-progress"]) == 0
+    db = tmp_path / "tud.sqlite"
+    assert main(["import-gt", str(recording), str(tud_campus / "gt" / "gt.txt"), "--db", str(db)]) == 0
+    with Recording(recording) as opened:
+        store = AnnotationStore(db, RecordingIdentity.of(opened))
+    rows = store.all()
+    store.close()
+    expected = motchallenge.read_ground_truth(tud_campus / "gt" / "gt.txt")
+    assert len(rows) == sum(len(t.tracks) for t in expected.values()) == 359
+    out = tmp_path / "gt.txt"
+    assert main(["export", str(recording), "--db", str(db), "--format", "mot", "--out", str(out)]) == 0
+    again = motchallenge.read_ground_truth(out)
+    assert sorted(again) == sorted(expected)
+    for frame in expected:
+        np.testing.assert_array_equal(again[frame].tracks.ids, expected[frame].tracks.ids)
+        np.testing.assert_allclose(again[frame].tracks.boxes, expected[frame].tracks.boxes)
