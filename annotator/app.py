@@ -24,7 +24,6 @@ another origin are refused (403).
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import mimetypes
 from dataclasses import dataclass, field, replace
@@ -266,7 +265,7 @@ def _fingerprint(path: Path, identity: RecordingIdentity) -> str:
 
 def create_app(config: AnnotatorConfig) -> FastAPI:
     """A new annotation server for ``config``: opens the recording, the store and the UI files (DettaError if any
-    is unusable) and closes them when the app shuts down."""
+    is unusable); ``app.state.close()`` closes the files."""
     recording = Recording(config.recording)
     try:
         if len(recording) == 0:
@@ -294,17 +293,13 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
     fingerprint = _fingerprint(recording.path, identity)
     sources = [name for name, available in (("gt", recording.has_topic(channels.GT_TRACKS)), ("results", results_path is not None)) if available]
 
-    @contextlib.asynccontextmanager
-    async def lifespan(_: FastAPI):
-        yield
+    def close() -> None:
         store.close()
         recording.close()
 
-    app = FastAPI(title="DetTA annotator", version="1", lifespan=lifespan, max_body_size=config.max_body_bytes,
-                  description=__doc__.split("\n\n")[0])
+    app = FastAPI(title="DetTA annotator", version="1", max_body_size=config.max_body_bytes, description=__doc__.split("\n\n")[0])
     app.add_middleware(_LocalOnly, allowed_hosts=config.allowed_hosts)
-    app.state.store = store
-    app.state.recording = recording
+    app.state.close = close  # the files stay open across ASGI lifespans (test clients start and stop many)
 
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, error: RequestValidationError) -> JSONResponse:

@@ -59,3 +59,4 @@ def serve(config: AnnotatorConfig, host: str, port: int, announce: Callable[[str
         server.run(sockets=[sock])
     finally:
         sock.close()
+        app.state.close()

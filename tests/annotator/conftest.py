@@ -36,6 +36,7 @@ def make_client(tmp_path, recording_path):
     yield make
     for client in clients:
         client.__exit__(None, None, None)
+        client.app.state.close()
 
 
 @pytest.fixture

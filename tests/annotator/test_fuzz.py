@@ -1,0 +1,44 @@
+"""Schemathesis fuzzes every operation of the OpenAPI spec, with valid and invalid inputs: no 500, ever."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+from hypothesis.errors import Unsatisfiable
+
+from annotator.app import LOOPBACK_HOSTS, AnnotatorConfig, create_app
+
+
+@pytest.fixture(scope="module")
+def api_schema(recording_path, results_path, tmp_path_factory):
+    db = tmp_path_factory.mktemp("fuzz") / "fuzz.sqlite"
+    # Schemathesis calls the app as http://testserver; the Host guard is tested in test_api.py.
+    config = AnnotatorConfig(recording=recording_path, db=db, results=results_path, allowed_hosts=(*LOOPBACK_HOSTS, "testserver"))
+    return schemathesis.openapi.from_asgi("/openapi.json", create_app(config))
+
+
+@pytest.mark.parametrize("mode", list(schemathesis.GenerationMode), ids=lambda m: m.value)
+def test_no_request_makes_the_server_fail(api_schema, mode):
+    operations = [result.ok() for result in api_schema.get_all_operations()]
+    assert len(operations) == 15  # every route of the API but the UI files
+    statuses: Counter = Counter()
+    fuzzed = 0
+    for operation in operations:
+        @given(case=operation.as_strategy(generation_mode=mode))
+        @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+        def call(case):
+            response = case.call()
+            statuses[response.status_code] += 1
+            assert response.status_code < 500, f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
+
+        try:
+            call()
+            fuzzed += 1
+        except Unsatisfiable:  # an operation without inputs has no invalid ones
+            assert mode == schemathesis.GenerationMode.NEGATIVE and not operation.path_parameters and not operation.body
+    assert fuzzed >= 12
+    ok = sum(n for status, n in statuses.items() if status < 300)
+    assert ok > 0 if mode == schemathesis.GenerationMode.POSITIVE else statuses[422] > 0, statuses
