@@ -160,6 +160,29 @@ def _browser(url: str, frames: int, requests: int) -> dict:
     return {"step_ms": _percentiles(np.asarray(step) / 1000.0), "jump_ms": _percentiles(np.asarray(jump) / 1000.0)}
 
 
+def _commit_cost(folder: Path, commits: int) -> dict:
+    """Bare SQLite insert + commit in WAL mode, synchronous FULL vs NORMAL, on the disk the db lives on."""
+    import sqlite3
+
+    result = {}
+    for mode in ("FULL", "NORMAL"):
+        db = sqlite3.connect(folder / f"commit-{mode}.sqlite", isolation_level=None)
+        db.execute("PRAGMA journal_mode = WAL")
+        db.execute(f"PRAGMA synchronous = {mode}")
+        db.execute("CREATE TABLE t (x INTEGER)")
+        samples = []
+        for n in range(commits):
+            def commit() -> None:
+                db.execute("BEGIN IMMEDIATE")
+                db.execute("INSERT INTO t VALUES (?)", (n,))
+                db.execute("COMMIT")
+
+            samples.append(_time(commit))
+        db.close()
+        result[f"commit_{mode.lower()}_ms"] = _percentiles(samples)
+    return result
+
+
 def run(args: argparse.Namespace) -> dict:
     from detta_studio.recording.reader import Recording
 
@@ -177,6 +200,7 @@ def run(args: argparse.Namespace) -> dict:
             }
             if args.browser:
                 result["browser"] = _browser(url, info.frame_count, args.requests)
+            result.update(_commit_cost(Path(folder), args.requests))
         finally:
             process.terminate()
             process.wait(timeout=10)
@@ -197,8 +221,10 @@ def format_table(result: dict) -> str:
              ("GET a frame's annotations", result["frame_rows_ms"]),
              ("PUT annotation (with version)", result["put_ms"])]
     if "browser" in result:
-        named += [("browser: next frame (key → drawn)", result["browser"]["step_ms"]),
-                  ("browser: jump to a random frame", result["browser"]["jump_ms"])]
+        named += [("browser: next frame (key → drawn; < 50)", result["browser"]["step_ms"]),
+                  ("browser: jump to a random frame (< 50)", result["browser"]["jump_ms"])]
+    named += [("bare SQLite commit, synchronous=FULL", result["commit_full_ms"]),
+              ("bare SQLite commit, synchronous=NORMAL", result["commit_normal_ms"])]
     for name, figures in named:
         lines.append(f"{name:<44} {figures['p50']:>8.2f} {figures['p95']:>8.2f} {figures['n']:>6}")
     return "\n".join(lines)

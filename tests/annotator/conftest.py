@@ -17,8 +17,8 @@ def recording_path(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def results_path(tmp_path_factory) -> Path:
-    return write_results(tmp_path_factory.mktemp("results") / "walkers-results.mcap")
+def results_path(tmp_path_factory, recording_path) -> Path:
+    return write_results(tmp_path_factory.mktemp("results") / "walkers-results.mcap", recording_path)
 
 
 @pytest.fixture

@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from detta_studio.recording import channels
+from detta_studio.recording.reader import Recording
+from detta_studio.recording.results import McapResultsSink
 from detta_studio.recording.writer import McapWriter
-from detta_studio.types import GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
+from detta_studio.types import Detections, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
 
 WIDTH, HEIGHT, FRAMES, FPS = 320, 240, 30, 10.0
 
@@ -51,23 +53,21 @@ def write_recording(path: Path, with_truth: bool = True) -> Path:
     return path
 
 
-def write_results(path: Path) -> Path:
-    """A results MCAP (frames copied, as `detta run` writes it): tracks 7 (confirmed) and 8 (tentative), yaw and joints
-    for track 7."""
-    with McapWriter(path) as writer:
-        for i in range(FRAMES):
-            t = frame_time_ns(i)
-            writer.write_rgb(channels.COLOR, t, image(i), quality=80)
-            boxes = walker_boxes(i)
-            tracks = Tracks([7, 8], boxes, [i, 0], [TrackState.CONFIRMED, TrackState.TENTATIVE])
-            writer.write_json(channels.TRACKS, t, channels.encode_tracks(i, t, tracks))
-            writer.write_json(channels.HEAD_FILTERED, t, channels.encode_head(i, t, HeadOrientation([7], [np.pi / 2], [1.0])))
+def write_results(path: Path, recording_path: Path) -> Path:
+    """What `detta run` writes for the walkers recording (through the project's results sink): tracks 7 (confirmed)
+    and 8 (tentative), filtered yaw and joints for track 7 (one joint unseen, one outside the image)."""
+    with Recording(recording_path) as recording, McapResultsSink(path, recording, {"test": True}) as sink:
+        for frame in recording.frames():
+            boxes = walker_boxes(frame.index)
+            tracks = Tracks([7, 8], boxes, [frame.index, 0], [TrackState.CONFIRMED, TrackState.TENTATIVE])
+            head = HeadOrientation([7], [np.pi / 2], [1.0])
             joints = walker_joints(boxes[0])[None]
             joints[0, 7] = (-30.0, 50.0)  # outside the image: becomes unlabelled
             visible = np.ones((1, 8), bool)
             visible[0, 6] = False  # not seen: becomes occluded
             skeleton = Skeleton([7], joints, np.full((1, 8), 0.9), visible)
-            writer.write_json(channels.SKELETON_FILTERED, t, channels.encode_skeleton(i, t, skeleton))
+            sink.write(FrameResult(frame, Detections(boxes, [0.9, 0.4], "test"), tracks, head_raw=head, head=head,
+                                   skeleton_raw=skeleton, skeleton=skeleton))
     return path
 
 

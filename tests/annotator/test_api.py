@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from fastapi.testclient import TestClient
 
+from annotator.app import AnnotatorConfig, create_app
 from detta_studio.recording.reader import Recording
 from tests.annotator.recordings import FRAMES, HEIGHT, WIDTH, joints_payload, walker_boxes
 
@@ -198,6 +200,11 @@ def test_prefill_from_ground_truth_and_from_results(make_client, results_path, t
     assert row["head_yaw_deg"] == pytest.approx(90.0) and row["keyframe"] is False and row["source"] == "prefill"
     assert [j[2] for j in row["joints"]] == [2, 2, 2, 2, 2, 2, 1, 0]
     assert make_client(db=tmp_path / "other.sqlite").post("/api/prefill", json={"source": "results"}).status_code == 404
+    # A results MCAP holds the frames too: annotating it directly offers its own results (and the copied truth).
+    own = TestClient(create_app(AnnotatorConfig(recording=results_path, db=tmp_path / "own.sqlite")), base_url="http://127.0.0.1")
+    assert own.get("/api/recording").json()["prefill_sources"] == ["gt", "results"]
+    assert own.post("/api/prefill", json={"source": "results"}).json()["changed"] == FRAMES
+    own.app.state.close()
     assert client.post("/api/prefill", json={"source": "gt", "id_offset": 2**53}).status_code == 422
 
 
