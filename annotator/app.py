@@ -276,7 +276,7 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
         recording.close()
         raise
     results_path = Path(config.results) if config.results else (recording.path if prefill.has_results(recording) else None)
-    if results_path is not None and results_path != recording.path:
+    if config.results:
         try:
             with Recording(results_path) as results:
                 if not prefill.has_results(results):

@@ -135,7 +135,14 @@ def _http(url: str, frames: int, requests: int) -> dict:
 
 def _browser(url: str, frames: int, requests: int) -> dict:
     """Frame-change times measured by the UI itself (window.annotator.frameTimes: change → frame drawn)."""
-    from playwright.sync_api import sync_playwright
+    from detta_studio.errors import DettaError
+
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        raise DettaError("--browser needs playwright (pip install -e '.[dev]') and /usr/bin/chromium") from None
+    if not Path("/usr/bin/chromium").is_file():
+        raise DettaError("--browser needs /usr/bin/chromium (apt-get install -y chromium)")
 
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
              "--disable-background-networking", "--disable-component-update", "--disable-sync"]
