@@ -689,6 +689,7 @@ function ask(title, html) {
   return new Promise((resolve) => {
     dialogDone = (value) => {
       $("dialog").classList.add("hidden");
+      if (document.activeElement) document.activeElement.blur(); // keys go to the tool again
       dialogDone = null;
       resolve(value);
     };
