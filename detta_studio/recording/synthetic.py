@@ -2,7 +2,7 @@
 
 The project's demo data and the test fixture of every stage: a hall seen from a robot's head camera (about 1.35 m
 high, pitched slightly down, Asus-Xtion-like intrinsics), through which people walk along paths on the ground plane:
-they enter from beyond the field of view or through a door at the back, stop, turn their heads, wave, point and
+they enter from beyond the left or right edge of the view, stop, turn their heads, wave, point and
 gesticulate, occlude one another and leave again. Everything is a function of :class:`SceneConfig` (its ``seed``).
 
 How it is made:
@@ -665,7 +665,9 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
 
     joints_body = [head_centre, body["neck_joint"], arms[-1][0], arms[1][0], arms[-1][1], arms[1][1], arms[-1][2], arms[1][2]]
     joints = np.stack([cam(p) for p in joints_body])
-    radii = np.array([0.1, 0.12, 0.1, 0.1, 0.06, 0.06, 0.05, 0.05]) * w + 0.05
+    # How far in front of each joint the body's own surface may be: the head's radius, the shoulders' bulk over
+    # the base of the neck seen from the side, the shoulder and arm radii; plus slack. Metres.
+    radii = np.array([0.17, 0.25, 0.17, 0.17, 0.11, 0.11, 0.1, 0.1]) * w
     crown = cam(head_centre + head_rotation @ np.array([0.0, 0.0, head_radii[2]]))
     head_forward = to_ground @ head_rotation @ np.array([0.0, 1.0, 0.0])
     return Body(joints, radii, crown, head_forward, primitives)
@@ -680,14 +682,16 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
 class SyntheticFrame:
     """One rendered frame and its exact ground truth.
 
-    ``frame``: the camera frame as a recording gives it (JPEG-free RGB; depth in metres with the sensor noise
-    model, 0 = unknown). ``ground_truth``: see :meth:`SyntheticScene.render`. ``person_ids``: (H, W) int64, the
-    track id of the person seen at each pixel, 0 for the background. ``parts``: (H, W) int8 :class:`Part` seen at
-    each pixel, -1 for the background. ``true_depth``: (H, W) float32 noise-free camera z of what each pixel sees, m.
+    ``frame``: the camera frame as a recording gives it (RGB before JPEG; depth in metres with the sensor noise
+    model, 0 = unknown). ``ground_truth``: see :meth:`SyntheticScene.render`. ``joints_camera``: (N, 8, 3) the GT
+    joints in the camera frame, m, rows as the ground truth's. ``person_ids``: (H, W) int64, the track id of the
+    person seen at each pixel, 0 for the background. ``parts``: (H, W) int8 :class:`Part` seen at each pixel, -1 for
+    the background. ``true_depth``: (H, W) float32 noise-free camera z of what each pixel sees, m.
     """
 
     frame: Frame
     ground_truth: GroundTruth
+    joints_camera: np.ndarray
     person_ids: np.ndarray
     parts: np.ndarray
     true_depth: np.ndarray
@@ -785,13 +789,13 @@ class SyntheticScene:
         image = cv2.GaussianBlur(rgb, (3, 3), 0.6)  # the lens's softness; also anti-aliases the edges
         image += noise.integers(-2, 3, image.shape, dtype=np.int8) * np.float32(1.0 / 255.0)  # sensor noise
         rgb8 = cv2.convertScaleAbs(image, alpha=255.0)  # rounds and saturates to uint8
-        truth = self._ground_truth(index, people, depth, person_row)
+        truth, joints_camera = self._ground_truth(index, people, depth, person_row)
         ids = np.zeros(len(present) + 1, np.int64)
         ids[[row for row, *_ in people]] = [plan.track_id for _, plan, *_ in people]
         frame = Frame(
             config.timestamp_ns(index), index, rgb8, _sensor_depth(depth, config, noise), self.intrinsics, self.ground_plane
         )
-        return SyntheticFrame(frame, truth, ids[person_row], parts, depth)
+        return SyntheticFrame(frame, truth, joints_camera, ids[person_row], parts, depth)
 
     def frames(self) -> Iterator[SyntheticFrame]:
         """Renders every frame in order."""
@@ -838,7 +842,8 @@ class SyntheticScene:
         rgb[rows, cols] *= factor[..., None].astype(np.float32)
 
     # -- ground truth -------------------------------------------------------------------------------------------
-    def _ground_truth(self, index: int, people: list, depth: np.ndarray, person_row: np.ndarray) -> GroundTruth:
+    def _ground_truth(self, index: int, people: list, depth: np.ndarray, person_row: np.ndarray) -> tuple[GroundTruth, np.ndarray]:
+        """The frame's ground truth (see :meth:`render`) and the (N, 8, 3) camera-frame joints of its rows."""
         k = self.intrinsics
         people = sorted(people, key=lambda p: p[1].track_id)
         boxes, visibility, ground_xy, velocity, ages, yaws, joints_px, visible, head_sizes = ([] for _ in range(9))
@@ -880,7 +885,8 @@ class SyntheticScene:
             ids, np.array(joints_px).reshape(n, len(JOINT_NAMES), 2), np.ones((n, len(JOINT_NAMES))),
             np.array(visible, bool).reshape(n, len(JOINT_NAMES)),
         )
-        return GroundTruth(tracks, np.array(visibility).reshape(n), np.zeros(n, bool), head, skeleton, np.array(head_sizes).reshape(n))
+        truth = GroundTruth(tracks, np.array(visibility).reshape(n), np.zeros(n, bool), head, skeleton, np.array(head_sizes).reshape(n))
+        return truth, np.array([body.joints for _, _, _, body, _ in people]).reshape(n, len(JOINT_NAMES), 3)
 
 
 def _sensor_depth(depth: np.ndarray, config: SceneConfig, rng: np.random.Generator) -> np.ndarray:
@@ -925,32 +931,26 @@ def _clear_of_obstacles(waypoints: np.ndarray, margin: float = 0.45) -> bool:
     return True
 
 
-def _edge_points(rng: np.random.Generator) -> list[np.ndarray]:
-    """Where a visit enters or leaves: beyond the left or right edge of the view, or through the back door
-    (two points: in the corridor, then just inside the hall)."""
-    where = rng.choice(["left", "right", "door"], p=[0.4, 0.4, 0.2])
-    if where == "door":
-        x = rng.uniform(ROOM.door_x[0] + 0.35, ROOM.door_x[1] - 0.35)
-        return [np.array([x, ROOM.back_wall_y + 1.5]), np.array([x, ROOM.back_wall_y - 1.2])]
+def _edge_point(rng: np.random.Generator) -> np.ndarray:
+    """Where a visit enters or leaves: beyond the left or right edge of the view, 1.4-8.5 m from the camera."""
     y = rng.uniform(1.4, 8.5)
-    side = -1.0 if where == "left" else 1.0
-    return [np.array([side * (HALF_FOV_SLOPE * y + 1.1), y])]
+    side = rng.choice([-1.0, 1.0])
+    return np.array([side * (HALF_FOV_SLOPE * y + 1.1), y])
 
 
 def _random_plan(rng: np.random.Generator, track_id: int, start_s: float, appearance: Appearance) -> VisitPlan:
     """A random walk: in from an edge, through 1-3 points in view (pausing at some), out at an edge."""
     for _ in range(100):
-        entry, leave = _edge_points(rng), _edge_points(rng)[::-1]
+        entry, leave = _edge_point(rng), _edge_point(rng)
         inner_count = int(rng.integers(1, 4))
         y = rng.uniform(1.8, 9.2, inner_count)
         inner = np.column_stack([rng.uniform(-0.55, 0.55, inner_count) * y, y])
-        direction = leave[-1] - entry[0]
-        inner = inner[np.argsort(inner @ direction)]
-        waypoints = np.array([*entry, *inner, *leave])
+        inner = inner[np.argsort(inner @ (leave - entry))]
+        waypoints = np.array([entry, *inner, leave])
         if _clear_of_obstacles(waypoints) and np.all(np.linalg.norm(np.diff(waypoints, axis=0), axis=1) > 0.5):
             break
     stops = []
-    for k in range(len(entry), len(entry) + inner_count):
+    for k in range(1, 1 + inner_count):
         if rng.random() < 0.5:
             stops.append(
                 Stop(
