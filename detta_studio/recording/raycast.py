@@ -162,11 +162,14 @@ class RoundCone:
     The intersection follows Inigo Quilez's closed form for rounded cones (iquilezles.org, "intersectors").
     """
 
-    def __init__(self, a: np.ndarray, b: np.ndarray, radius_a: float, radius_b: float) -> None:
+    def __init__(self, a: np.ndarray, b: np.ndarray, radius_a: float, radius_b: float, cut: tuple[np.ndarray, float] | None = None) -> None:
+        """``cut``: (n, d) keeps only the part where n·p <= d (open there, like a skirt's hem); the camera must be
+        on the kept side, so no ray sees the inside."""
         self.a = np.asarray(a, dtype=np.float64)
         self.b = np.asarray(b, dtype=np.float64)
         self.radius_a = float(radius_a)
         self.radius_b = float(radius_b)
+        self.cut = cut
 
     def window(self, rays: PixelRays) -> Window:
         """The pixels the cone may cover: it is the convex hull of its end spheres, so the union of theirs."""
@@ -207,6 +210,9 @@ class RoundCone:
         t_a = np.where(h1 > 0, -m3 - np.sqrt(np.maximum(h1, 0)), np.inf)
         t_b = np.where(h2 > 0, -m6 - np.sqrt(np.maximum(h2, 0)), np.inf)
         t = np.where(on_body, t_body, np.where(h > 0, np.minimum(t_a, t_b), np.inf)).astype(np.float32)
+        if self.cut is not None:
+            normal, offset = self.cut
+            t = np.where(t * (d @ np.asarray(normal, np.float32)) <= offset, t, np.inf)
         hit = np.isfinite(t)
         tf = np.where(hit, t, 0)[..., None]
         point = tf * d

@@ -136,14 +136,17 @@ SHOE_COLOURS = ((0.08, 0.08, 0.08), (0.85, 0.85, 0.83), (0.30, 0.20, 0.12), (0.2
 class Appearance:
     """What a person looks like. Colours are RGB in [0, 1].
 
-    ``height_m``: standing height, m. ``build``: width relative to an average body (about 0.9-1.15).
-    ``hair_style``: ``short``, ``long`` or ``bald``. ``top_style``: ``tshirt``, ``longsleeve``, ``striped`` or
-    ``jacket`` (``second_colour`` is the stripes' or the shirt's under the jacket). ``shorts``: bare shins.
-    ``backpack``: its colour, or None.
+    ``height_m``: standing height, m. ``build``: width relative to an average body (about 0.9-1.15);
+    ``shoulders`` and ``hips``: their widths relative to that (figures differ). ``hair_style``: ``short``, ``long``
+    or ``bald``. ``top_style``: ``tshirt``, ``longsleeve``, ``striped`` or ``jacket`` (``second_colour`` is the
+    stripes' or the shirt's under the jacket). ``legwear``: ``trousers``, ``shorts`` (bare shins) or ``skirt`` (to the
+    knees, in the trousers' colour). ``backpack``: its colour, or None.
     """
 
     height_m: float
     build: float
+    shoulders: float
+    hips: float
     skin: tuple[float, float, float]
     hair: tuple[float, float, float]
     hair_style: str
@@ -151,7 +154,7 @@ class Appearance:
     top_style: str
     second_colour: tuple[float, float, float]
     trousers: tuple[float, float, float]
-    shorts: bool
+    legwear: str
     shoes: tuple[float, float, float]
     backpack: tuple[float, float, float] | None
     beard: bool
@@ -167,23 +170,34 @@ def _random_colour(rng: np.random.Generator) -> tuple[float, float, float]:
 
 
 def random_appearance(rng: np.random.Generator) -> Appearance:
-    """Draws a plausible person: height 1.55-1.95 m, a skin tone, hair, and an outfit."""
+    """Draws a plausible person: a figure (broader shoulders or broader hips, taller or shorter on average), a skin
+    tone, hair, and an outfit."""
     pick = lambda palette: tuple(palette[rng.integers(len(palette))])  # noqa: E731
-    hair_style = str(rng.choice(["short", "long", "bald"], p=[0.55, 0.37, 0.08]))
+    broad_shoulders = rng.random() < 0.5
+    if broad_shoulders:
+        height, shoulders, hips = rng.normal(1.78, 0.07), rng.uniform(1.0, 1.07), rng.uniform(0.95, 1.02)
+        hair_style = str(rng.choice(["short", "long", "bald"], p=[0.78, 0.1, 0.12]))
+        legwear = str(rng.choice(["trousers", "shorts"], p=[0.85, 0.15]))
+    else:
+        height, shoulders, hips = rng.normal(1.65, 0.07), rng.uniform(0.88, 0.96), rng.uniform(1.02, 1.1)
+        hair_style = str(rng.choice(["short", "long"], p=[0.3, 0.7]))
+        legwear = str(rng.choice(["trousers", "shorts", "skirt"], p=[0.6, 0.1, 0.3]))
     return Appearance(
-        height_m=float(np.clip(rng.normal(1.72, 0.08), 1.55, 1.95)),
+        height_m=float(np.clip(height, 1.5, 1.97)),
         build=float(rng.uniform(0.92, 1.12)),
+        shoulders=float(shoulders),
+        hips=float(hips),
         skin=pick(SKIN_TONES),
         hair=pick(HAIR_COLOURS),
         hair_style=hair_style,
         top=_random_colour(rng),
         top_style=str(rng.choice(["tshirt", "longsleeve", "striped", "jacket"], p=[0.35, 0.25, 0.15, 0.25])),
         second_colour=_random_colour(rng),
-        trousers=pick(TROUSER_COLOURS),
-        shorts=bool(rng.random() < 0.12),
+        trousers=pick(TROUSER_COLOURS) if legwear != "skirt" else _random_colour(rng),
+        legwear=legwear,
         shoes=pick(SHOE_COLOURS),
         backpack=_random_colour(rng) if rng.random() < 0.25 else None,
-        beard=bool(hair_style != "long" and rng.random() < 0.15),
+        beard=bool(broad_shoulders and hair_style != "long" and rng.random() < 0.25),
     )
 
 
@@ -518,8 +532,8 @@ def _arm_directions(side: int, state: PoseState) -> tuple[np.ndarray, np.ndarray
     leg_phase = state.gait_phase + (0.0 if side > 0 else np.pi)  # an arm swings with the opposite leg
     swing = 0.38 * swing_amount * np.sin(leg_phase) - 0.04
     bend = 0.22 + 0.35 * swing_amount * max(0.0, np.sin(leg_phase))
-    upper = _unit(np.array([side * 0.12, np.sin(swing), -np.cos(swing)]))
-    fore = _unit(np.array([side * 0.05, np.sin(swing + bend), -np.cos(swing + bend)]))
+    upper = _unit(np.array([side * 0.16, np.sin(swing), -np.cos(swing)]))
+    fore = _unit(np.array([side * 0.1, np.sin(swing + bend), -np.cos(swing + bend)]))
     weight = state.gesture if state.gesture_arm == side else np.zeros(len(GESTURES))
     t = state.time_s
     if weight.sum() > 0:
@@ -560,6 +574,7 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
     """Forward kinematics: poses an articulated body and returns its joints and primitives (camera frame)."""
     s = appearance.height_m / 1.75  # lengths scale with height
     w = s * appearance.build  # widths also with build
+    shoulder_w, hip_w = w * appearance.shoulders, w * appearance.hips
     hs = s**0.4  # heads vary less than bodies
     amount = state.hip_swing / MAX_HIP_SWING_RAD
     body = {}  # named points in the body frame: x right, y forward, z up, origin on the floor between the feet
@@ -571,7 +586,7 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
         hip_angle = state.hip_swing * np.sin(phase)
         knee_angle = 0.05 + 2.3 * state.hip_swing * max(0.0, np.cos(phase + 0.4)) ** 2
         shin_angle = hip_angle - knee_angle
-        hip = np.array([side * 0.09 * w, 0.0, 0.93 * s])
+        hip = np.array([side * 0.09 * hip_w, 0.0, 0.93 * s])
         knee = hip + 0.43 * s * _unit(np.array([side * 0.02, np.sin(hip_angle), -np.cos(hip_angle)]))
         ankle = knee + 0.43 * s * np.array([0.0, np.sin(shin_angle), -np.cos(shin_angle)])
         foot = np.array([0.0, np.cos(shin_angle - 0.25), np.sin(shin_angle - 0.25)])
@@ -591,14 +606,14 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
     body["chest"] = spine(np.array([0.0, -0.005 * s, 1.3 * s]))
     body["neck_joint"] = spine(np.array([0.0, -0.01 * s, 1.455 * s]))
     body["neck_base"] = spine(np.array([0.0, -0.015 * s, 1.42 * s]))
-    body["shoulder_top"] = {side: spine(np.array([side * 0.155 * w, -0.012 * s, 1.4 * s])) for side in (-1, 1)}
+    body["shoulder_top"] = {side: spine(np.array([side * 0.155 * shoulder_w, -0.012 * s, 1.4 * s])) for side in (-1, 1)}
     pivot = spine(np.array([0.0, -0.005 * s, 1.555 * s]))
     head_rotation = _rot_z(state.head_yaw) @ _rot_x(-state.head_pitch)
     head_radii = np.array([0.077, 0.097, 0.113]) * hs
     body["head"] = pivot + head_rotation @ np.array([0.0, 0.012, 0.075]) * hs
     arms = {}
     for side in (-1, 1):
-        shoulder = spine(np.array([side * 0.175 * w, -0.01 * s, 1.425 * s]))
+        shoulder = spine(np.array([side * 0.175 * shoulder_w, -0.01 * s, 1.425 * s]))
         upper, fore = _arm_directions(side, state)
         elbow = shoulder + 0.29 * s * upper
         wrist = elbow + 0.255 * s * fore
@@ -627,17 +642,26 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
         primitives.append((primitive, painter, part))
 
     trousers = Solid(a.trousers, 0.07)
-    add(Ellipsoid(cam(pelvis), cam_axes(_rot_z(0.08 * amount * np.sin(state.gait_phase))), np.array([0.165 * w, 0.11 * w, 0.12 * s])), trousers, Part.PELVIS)
+    add(Ellipsoid(cam(pelvis), cam_axes(_rot_z(0.08 * amount * np.sin(state.gait_phase))), np.array([0.165 * hip_w, 0.11 * w, 0.12 * s])), trousers, Part.PELVIS)
     shirt = Top(top, a.top_style, a.second_colour)
     add(Ellipsoid(cam(body["torso"]), cam_axes(lean), np.array([0.162 * w, 0.108 * w, 0.3 * s])), shirt, Part.TORSO)
-    add(Ellipsoid(cam(body["chest"]), cam_axes(lean), np.array([0.158 * w, 0.106 * w, 0.15 * s])), shirt, Part.TORSO)
+    add(Ellipsoid(cam(body["chest"]), cam_axes(lean), np.array([0.158 * shoulder_w, 0.106 * w, 0.15 * s])), shirt, Part.TORSO)
+    if a.legwear == "skirt":  # a flared cone cut open at the hem, swinging out with the knees
+        knees_y = [legs[side][1][1] for side in (-1, 1)]
+        hem_z = 0.56 * s
+        hem = np.array([0.0, float(np.mean(knees_y)), hem_z - 0.08 * s])
+        hem_radius = max(0.23 * hip_w, abs(knees_y[0] - knees_y[1]) / 2 + 0.09 * w)
+        down = cam_axes(np.array([0.0, 0.0, -1.0]))
+        cut = (down, float(down @ cam(np.array([0.0, 0.0, hem_z]))))
+        add(RoundCone(cam(pelvis + [0.0, 0.0, 0.02 * s]), cam(hem), 0.19 * hip_w, hem_radius, cut), trousers, Part.PELVIS)
     for side in (-1, 1):  # the shoulders slope from the neck to the arms
         add(RoundCone(cam(body["neck_base"]), cam(body["shoulder_top"][side]), 0.07 * w, 0.068 * w), Solid(top, 0.03), Part.TORSO)
     add(RoundCone(cam(body["neck_base"]), cam(pivot), 0.058 * w, 0.048 * w), skin, Part.NECK)
     for side in (-1, 1):
         hip, knee, ankle, heel, toe = legs[side]
-        add(RoundCone(cam(hip), cam(knee), 0.085 * w, 0.056 * w), Sleeve(a.trousers, a.skin, 1.6 if a.shorts else 2.0), Part.THIGH)
-        add(RoundCone(cam(knee), cam(ankle), 0.054 * w, 0.039 * w), skin if a.shorts else trousers, Part.SHIN)
+        bare_thigh = {"trousers": 2.0, "shorts": 0.6, "skirt": -1.0}[a.legwear]
+        add(RoundCone(cam(hip), cam(knee), 0.085 * w, 0.056 * w), Sleeve(a.trousers, a.skin, bare_thigh), Part.THIGH)
+        add(RoundCone(cam(knee), cam(ankle), 0.054 * w, 0.039 * w), trousers if a.legwear == "trousers" else skin, Part.SHIN)
         add(RoundCone(cam(heel), cam(toe), foot_radius, 0.034 * w), Solid(a.shoes, 0.0), Part.FOOT)
         shoulder, elbow, wrist, fore = arms[side]
         add(RoundCone(cam(shoulder), cam(elbow), 0.054 * w, 0.039 * w), Sleeve(top, a.skin, sleeve_hem), Part.UPPER_ARM)
