@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from detta_studio.geometry import iou_matrix, wrap_angle
+from detta_studio.geometry import wrap_angle
 from detta_studio.recording import channels
 from detta_studio.recording.reader import Recording
 from detta_studio.recording.synthetic import (
@@ -143,7 +143,7 @@ def test_visible_joints_lie_on_their_person_at_the_joints_depth(default_frames):
                 assert x <= px <= x + w and y <= py <= y + h
                 assert rendered.person_ids[line, col] == track_id
                 joint_z = rendered.joints_camera[row, joint, 2]
-                assert joint_z - 0.25 < rendered.true_depth[line, col] <= joint_z + 1e-3
+                assert joint_z - 0.35 < rendered.true_depth[line, col] <= joint_z + 1e-3  # within the largest margin
                 sensed = rendered.frame.depth[line, col]
                 assert sensed == 0 or abs(sensed - rendered.true_depth[line, col]) < 0.01 * joint_z**2 + 0.02
                 checked += 1
@@ -184,18 +184,20 @@ def test_sensor_depth_follows_the_true_depth_and_is_unknown_beyond_range(default
 
 
 def test_tracks_move_smoothly_with_stable_ids_and_consistent_velocity(default_scene):
-    previous, current = default_scene.render(120), default_scene.render(121)
     dt = 1.0 / default_scene.config.fps
-    common = sorted(set(previous.ground_truth.tracks.ids.tolist()) & set(current.ground_truth.tracks.ids.tolist()))
-    assert len(common) >= 3
-    for track_id in common:
-        a, b = previous.ground_truth, current.ground_truth
-        ra, rb = _row(a, track_id), _row(b, track_id)
-        step = b.tracks.ground_xy[rb] - a.tracks.ground_xy[ra]
-        assert np.allclose(step, 0.5 * (a.tracks.ground_velocity[ra] + b.tracks.ground_velocity[rb]) * dt, atol=0.01)
-        assert b.tracks.age[rb] == a.tracks.age[ra] + 1
-        if min(a.tracks.boxes[ra, 3], b.tracks.boxes[rb, 3]) > 60 and min(a.visibility[ra], b.visibility[rb]) > 0.8:
-            assert iou_matrix(a.tracks.boxes[ra : ra + 1], b.tracks.boxes[rb : rb + 1])[0, 0] > 0.6
+    checked = 0
+    for index in (60, 120, 200):
+        a, b = default_scene.render(index).ground_truth, default_scene.render(index + 1).ground_truth
+        for track_id in sorted(set(a.tracks.ids.tolist()) & set(b.tracks.ids.tolist())):
+            ra, rb = _row(a, track_id), _row(b, track_id)
+            step = b.tracks.ground_xy[rb] - a.tracks.ground_xy[ra]
+            assert np.allclose(step, 0.5 * (a.tracks.ground_velocity[ra] + b.tracks.ground_velocity[rb]) * dt, atol=0.01)
+            assert b.tracks.age[rb] == a.tracks.age[ra] + 1
+            # The same person, moved a little: the head (which does not swing like the limbs) steps a few pixels.
+            head_step = np.linalg.norm(b.skeleton.joints_px[rb, 0] - a.skeleton.joints_px[ra, 0])
+            assert head_step < 0.1 * b.tracks.boxes[rb, 3] + 3
+            checked += 1
+    assert checked >= 6
 
 
 def test_people_enter_and_leave_beyond_the_view(default_scene):

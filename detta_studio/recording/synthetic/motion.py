@@ -17,13 +17,14 @@ from detta_studio.recording.synthetic.config import SceneConfig
 from detta_studio.recording.synthetic.hall import clear_of_obstacles
 from detta_studio.recording.synthetic.people import GESTURES, LEG_LENGTH_M, MAX_HIP_SWING_RAD, Appearance, PoseState, random_appearance
 
+
 @dataclass(frozen=True)
 class Stop:
     """A pause at waypoint ``at`` (index into :attr:`VisitPlan.waypoints`) for ``duration_s`` seconds.
 
     ``face_camera``: turn the body towards the camera. ``gesture``: ``wave``, ``point``, ``talk`` or None, with
     ``arm`` ``left`` or ``right``; ``point_azimuth_rad``: where a point goes, relative to the body's forward
-    direction (+ = to the person's left, counter-clockwise seen from above).
+    direction (+ = to the person's left, counter-clockwise seen from above); an arm points at most 20° across.
     """
 
     at: int
@@ -49,7 +50,8 @@ class Glance:
 @dataclass(frozen=True)
 class VisitPlan:
     """One person's walk through the scene: from ``waypoints[0]`` (at scene time ``start_s``, s) along the
-    ``waypoints`` (K, 2) ground-plane metres at ``speed_mps``, pausing at ``stops``, looking as ``glances`` say."""
+    ``waypoints`` (K >= 2, 2) ground-plane metres at ``speed_mps``, pausing at ``stops`` (at waypoints 1 … K-1),
+    looking as ``glances`` say. The visit ends at the last waypoint: plans should end beyond the view."""
 
     track_id: int
     appearance: Appearance
@@ -58,6 +60,20 @@ class VisitPlan:
     speed_mps: float
     stops: tuple[Stop, ...] = ()
     glances: tuple[Glance, ...] = (Glance(0.0, "ahead"),)
+
+    def __post_init__(self) -> None:
+        waypoints = np.asarray(self.waypoints, dtype=np.float64)
+        if waypoints.ndim != 2 or waypoints.shape[1] != 2 or len(waypoints) < 2:
+            raise ValueError(f"VisitPlan {self.track_id}: waypoints must be (K >= 2, 2), got shape {waypoints.shape}")
+        if np.any(np.linalg.norm(np.diff(waypoints, axis=0), axis=1) < 1e-3):
+            raise ValueError(f"VisitPlan {self.track_id}: consecutive waypoints must differ")
+        if self.speed_mps <= 0:
+            raise ValueError(f"VisitPlan {self.track_id}: speed_mps must be positive, got {self.speed_mps}")
+        for stop in self.stops:
+            if not 1 <= stop.at < len(waypoints) or stop.duration_s <= 0:
+                raise ValueError(f"VisitPlan {self.track_id}: {stop} must be at a waypoint 1..{len(waypoints) - 1} and last > 0 s")
+        if not self.glances or any(g.kind not in ("ahead", "camera", "angle") for g in self.glances):
+            raise ValueError(f"VisitPlan {self.track_id}: glances must be 'ahead', 'camera' or 'angle' (at least one)")
 
 
 SMOOTH_PATH_S = 0.35  # temporal smoothing of positions (rounds corners, eases in and out of stops), s
@@ -227,14 +243,15 @@ def random_plan(rng: np.random.Generator, track_id: int, start_s: float, appeara
     stops = []
     for k in range(1, 1 + inner_count):
         if rng.random() < 0.5:
+            arm = str(rng.choice(["left", "right"]))
             stops.append(
                 Stop(
                     at=k,
                     duration_s=float(rng.uniform(1.5, 5.0)),
                     face_camera=bool(rng.random() < 0.5),
                     gesture=[None, *GESTURES][rng.choice(4, p=[0.3, 0.25, 0.25, 0.2])],
-                    arm=str(rng.choice(["left", "right"])),
-                    point_azimuth_rad=float(rng.uniform(-1.0, 1.0)),
+                    arm=arm,
+                    point_azimuth_rad=float(rng.uniform(-0.3, 1.2)) * (1.0 if arm == "left" else -1.0),  # its own side
                 )
             )
     duration_s = np.sum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)) / speed + sum(stop.duration_s for stop in stops)

@@ -272,7 +272,8 @@ def _arm_directions(side: int, state: PoseState) -> tuple[np.ndarray, np.ndarray
     t = state.time_s
     if weight.sum() > 0:
         sway = 0.45 * np.sin(2 * np.pi * 1.7 * t)
-        azimuth = state.point_azimuth
+        # An arm points forward or to its own side: across the chest it would pass through the body.
+        azimuth = float(np.clip(state.point_azimuth, -1.3, 0.35) if side > 0 else np.clip(state.point_azimuth, -0.35, 1.3))
         targets = {
             "wave": (_unit(np.array([side * 0.9, 0.3, -0.05])), _unit(np.array([side * np.sin(sway), 0.25, np.cos(sway)]))),
             "point": (_unit(np.array([-np.sin(azimuth), np.cos(azimuth), 0.05])),) * 2,
