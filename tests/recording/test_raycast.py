@@ -88,3 +88,18 @@ def test_canvas_keeps_the_nearest_surface():
     assert canvas.part[120, 160] == 1 and canvas.depth[120, 160] == pytest.approx(1.9, abs=1e-3)
     assert canvas.part[120, 160 + 40] == 2  # beside the near sphere, the far one shows
     assert canvas.part[5, 5] == -1 and np.isinf(canvas.depth[5, 5])
+
+
+def test_a_cut_round_cone_shows_only_the_kept_side():
+    rays = PixelRays(INTRINSICS)
+    a, b = np.array([0.0, -0.2, 2.5]), np.array([0.0, 0.3, 2.5])  # vertical in the image, axis along +y (down)
+    whole = RoundCone(a, b, 0.1, 0.15)
+    cut = RoundCone(a, b, 0.1, 0.15, cut=(np.array([0.0, 1.0, 0.0]), 0.1))  # keeps y <= 0.1 m
+    depth_whole, _, _ = whole.intersect(rays, rays.image)
+    depth_cut, _, _ = cut.intersect(rays, rays.image)
+    kept = _hit_points(rays, depth_cut)
+    assert kept[:, 1].max() <= 0.1 + 1e-4
+    below = _hit_points(rays, depth_whole)
+    assert below[:, 1].max() > 0.3  # the whole cone reaches further
+    both = np.isfinite(depth_cut)
+    assert np.allclose(depth_cut[both], depth_whole[both])  # where kept, it is the same surface

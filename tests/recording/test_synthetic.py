@@ -254,3 +254,14 @@ def test_occlusion_lowers_only_the_farther_persons_visibility_and_boxes_stay_amo
     assert not crossing.skeleton.visible[far].all()
     height_apart, height_crossing = apart.tracks.boxes[_row(apart, 6), 3], crossing.tracks.boxes[far, 3]
     assert height_crossing == pytest.approx(height_apart, rel=0.08)  # the box covers the hidden parts too
+
+
+def test_bad_configs_and_plans_name_what_is_wrong():
+    with pytest.raises(ValueError, match="SceneConfig.fps"):
+        SceneConfig(fps=0)
+    with pytest.raises(ValueError, match="SceneConfig.people"):
+        SceneConfig(people=-1)
+    with pytest.raises(ValueError, match="waypoints"):
+        _walker(1, [(0.0, 3.0)])
+    with pytest.raises(ValueError, match="glances"):
+        _walker(1, [(0.0, 3.0), (1.0, 3.0)], glances=[Glance(0.0, "sideways")])

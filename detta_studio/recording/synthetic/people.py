@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detta_studio.recording.synthetic.raycast import Ellipsoid, Painter, RoundCone
+from detta_studio.recording.synthetic.raycast import Ellipsoid, Painter, Primitive, RoundCone
 from detta_studio.types import GroundPlane
+
 
 class Part(enum.IntEnum):
     """Body parts, as labelled in :attr:`SyntheticFrame.parts`."""
@@ -53,7 +54,7 @@ class Appearance:
     ``shoulders`` and ``hips``: their widths relative to that (figures differ). ``hair_style``: ``short``, ``long``
     or ``bald``. ``top_style``: ``tshirt``, ``longsleeve``, ``striped`` or ``jacket`` (``second_colour`` is the
     stripes' or the shirt's under the jacket). ``legwear``: ``trousers``, ``shorts`` (bare shins) or ``skirt`` (to the
-    knees, in the trousers' colour). ``backpack``: its colour, or None.
+    knees, in the trousers' colour). ``backpack``: its colour, or None. ``beard``: on the lower face, hair-coloured.
     """
 
     height_m: float
@@ -85,7 +86,10 @@ def _random_colour(rng: np.random.Generator) -> tuple[float, float, float]:
 def random_appearance(rng: np.random.Generator) -> Appearance:
     """Draws a plausible person: a figure (broader shoulders or broader hips, taller or shorter on average), a skin
     tone, hair, and an outfit."""
-    pick = lambda palette: tuple(palette[rng.integers(len(palette))])  # noqa: E731
+
+    def pick(palette: tuple) -> tuple[float, float, float]:
+        return tuple(palette[rng.integers(len(palette))])
+
     broad_shoulders = rng.random() < 0.5
     if broad_shoulders:
         height, shoulders, hips = rng.normal(1.78, 0.07), rng.uniform(1.0, 1.07), rng.uniform(0.95, 1.02)
@@ -302,7 +306,7 @@ class Body:
     joint_radii: np.ndarray
     crown: np.ndarray
     head_forward: np.ndarray
-    primitives: list[tuple[Ellipsoid | RoundCone, Painter, Part]]
+    primitives: list[tuple[Primitive, Painter, Part]]
 
 
 def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> Body:
@@ -374,9 +378,9 @@ def pose_body(appearance: Appearance, state: PoseState, ground: GroundPlane) -> 
     forearm_paint = Solid(top, 0.06) if long_sleeves else skin
     thigh_paint = {"trousers": trousers, "shorts": Sleeve(a.trousers, a.skin, hem=0.6), "skirt": skin}[a.legwear]
     shin_paint = trousers if a.legwear == "trousers" else skin
-    primitives: list[tuple[Ellipsoid | RoundCone, Painter, Part]] = []
+    primitives: list[tuple[Primitive, Painter, Part]] = []
 
-    def add(primitive: Ellipsoid | RoundCone, painter: Painter, part: Part) -> None:
+    def add(primitive: Primitive, painter: Painter, part: Part) -> None:
         primitives.append((primitive, painter, part))
 
     add(Ellipsoid(cam(pelvis), cam_axes(_rot_z(0.08 * amount * np.sin(state.gait_phase))), np.array([0.165 * hip_w, 0.11 * w, 0.12 * s])), trousers, Part.PELVIS)

@@ -211,8 +211,8 @@ class RoundCone:
         t_b = np.where(h2 > 0, -m6 - np.sqrt(np.maximum(h2, 0)), np.inf)
         t = np.where(on_body, t_body, np.where(h > 0, np.minimum(t_a, t_b), np.inf)).astype(np.float32)
         if self.cut is not None:
-            normal, offset = self.cut
-            t = np.where(t * (d @ np.asarray(normal, np.float32)) <= offset, t, np.inf)
+            cut_normal, cut_offset = self.cut
+            t = np.where(t * (d @ np.asarray(cut_normal, np.float32)) <= cut_offset, t, np.inf)
         hit = np.isfinite(t)
         tf = np.where(hit, t, 0)[..., None]
         point = tf * d
