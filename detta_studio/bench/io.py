@@ -1,7 +1,9 @@
 """Reading and decoding camera frames from an MCAP, against bare ``cv2.imdecode`` of the same JPEG bytes.
 
-Both run in the same process, alternating, on the same bytes; the figure that matters is the ratio
-(recording frames/s ÷ bare-decode frames/s; target >= 0.9). Depth is not read.
+All run in the same process, alternating, on the same bytes; the figure that matters is the ratio
+(recording frames/s ÷ bare-decode frames/s; target >= 0.9). ``Recording.frames()`` decodes in a worker thread
+ahead of the consumer (its default); ``prefetch=0`` decodes in the calling thread, like the bare loop. Opening the
+recording is included in its time. Depth is not read.
 """
 
 from __future__ import annotations
@@ -26,13 +28,15 @@ def _bare_decode(jpegs: list[bytes]) -> float:
     return time.perf_counter() - start
 
 
-def _recording_decode(path: str) -> tuple[float, int]:
+def _recording_decode(path: str, prefetch: int) -> float:
+    """Seconds to open the recording and decode all its colour frames."""
     from detta_studio.recording.reader import Recording
 
     start = time.perf_counter()
     with Recording(path) as recording:
-        count = sum(1 for _ in recording.frames(depth=False))
-    return time.perf_counter() - start, count
+        for _ in recording.frames(depth=False, prefetch=prefetch):
+            pass
+    return time.perf_counter() - start
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -47,11 +51,11 @@ def run(args: argparse.Namespace) -> dict:
     if not encoded or any(e is None or e[1].lower() not in ("jpeg", "jpg") for e in encoded):
         raise DettaError(f"{path}: the camera topic does not hold JPEG frames only")
     jpegs = [data for data, _ in encoded]
-    bare, ours = [], []
+    bare, ours, serial = [], [], []
     for _ in range(max(1, args.repeats)):
         bare.append(_bare_decode(jpegs))
-        seconds, count = _recording_decode(path)
-        ours.append(seconds)
+        ours.append(_recording_decode(path, prefetch=2))
+        serial.append(_recording_decode(path, prefetch=0))
     frames = len(jpegs)
     result = {
         "recording": path,
@@ -60,9 +64,11 @@ def run(args: argparse.Namespace) -> dict:
         "height": info.height,
         "frames_per_s": frames / min(ours),
         "bare_decode_frames_per_s": frames / min(bare),
+        "serial_frames_per_s": frames / min(serial),
         "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, Python {platform.python_version()}",
     }
     result["ratio"] = result["frames_per_s"] / result["bare_decode_frames_per_s"]
+    result["serial_ratio"] = result["serial_frames_per_s"] / result["bare_decode_frames_per_s"]
     return result
 
 
@@ -70,7 +76,8 @@ def format_table(result: dict) -> str:
     return "\n".join([
         f"{result['frames']} frames {result['width']}x{result['height']} from {result['recording']}",
         f"{'reader':<28} {'frames/s':>10}",
-        f"{'Recording.frames()':<28} {result['frames_per_s']:>10.1f}",
-        f"{'bare cv2.imdecode':<28} {result['bare_decode_frames_per_s']:>10.1f}",
-        f"ratio {result['ratio']:.3f} (target >= 0.9)",
+        f"{'Recording.frames()':<34} {result['frames_per_s']:>10.1f}",
+        f"{'Recording.frames(prefetch=0)':<34} {result['serial_frames_per_s']:>10.1f}",
+        f"{'bare cv2.imdecode':<34} {result['bare_decode_frames_per_s']:>10.1f}",
+        f"ratio {result['ratio']:.3f} (target >= 0.9); decoding in the calling thread: {result['serial_ratio']:.3f}",
     ])

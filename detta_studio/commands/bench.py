@@ -13,6 +13,7 @@ import json
 
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
+    "synthetic": "detta_studio.bench.synthetic",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

@@ -49,7 +49,8 @@ def _timestamp(message: ProtobufMessage, timestamp_ns: int) -> None:
 
 
 class McapWriter:
-    """Writes one MCAP file atomically (to ``<name>.tmp-<pid>``, renamed on :meth:`close`).
+    """Writes one MCAP file atomically (to ``<name>.tmp-<pid>``, renamed on :meth:`close`), each chunk holding
+    messages of one channel.
 
     Use as a context manager. Channels are registered on first use; JSON channels of the project get the schema of
     :data:`channels.TOPIC_SCHEMAS`.
@@ -61,7 +62,12 @@ class McapWriter:
         self._temporary = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
         self._stream = open(self._temporary, "wb")
         kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
-        self._writer = Writer(self._stream, compression=kind)
+        self._chunk_size = 1 << 20
+        self._writer = Writer(self._stream, chunk_size=self._chunk_size, compression=kind)
+        # Messages are written per channel in blocks of about one chunk, so every chunk holds one channel: a reader
+        # of the colour frames then never decompresses depth, and the reverse.
+        self._blocks: dict[int, list[tuple[int, bytes, int, int]]] = {}
+        self._block_bytes: dict[int, int] = {}
         self._writer.start(profile=profile, library="detta-studio")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -87,9 +93,21 @@ class McapWriter:
             self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.JSON, self._schemas[schema_name])
         return self._channels[topic]
 
-    def _add(self, channel_id: int, timestamp_ns: int, data: bytes) -> None:
+    def _add(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None) -> None:
+        """Queues a message in its channel's block; a full block is written as chunks of its own."""
         self._sequence += 1
-        self._writer.add_message(channel_id, int(timestamp_ns), data, int(timestamp_ns), self._sequence)
+        block = self._blocks.setdefault(channel_id, [])
+        block.append((int(log_time), data, int(log_time if publish_time is None else publish_time), self._sequence))
+        self._block_bytes[channel_id] = self._block_bytes.get(channel_id, 0) + len(data)
+        if self._block_bytes[channel_id] >= self._chunk_size:
+            self._write_block(channel_id)
+
+    def _write_block(self, channel_id: int) -> None:
+        self._writer.flush()  # end the chunk in progress, which holds another channel's block
+        for log_time, data, publish_time, sequence in self._blocks.pop(channel_id, []):
+            self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
+        self._writer.flush()
+        self._block_bytes[channel_id] = 0
 
     def copy_message(self, schema, channel, message) -> None:
         """Copies a message read from another MCAP (mcap ``Schema``, ``Channel``, ``Message`` records) unchanged."""
@@ -100,8 +118,7 @@ class McapWriter:
             self._channels[channel.topic] = self._writer.register_channel(
                 channel.topic, channel.message_encoding, self._schemas[key], dict(channel.metadata)
             )
-        self._sequence += 1
-        self._writer.add_message(self._channels[channel.topic], message.log_time, message.data, message.publish_time, self._sequence)
+        self._add(self._channels[channel.topic], message.log_time, message.data, message.publish_time)
 
     # -- messages -----------------------------------------------------------------------------------------------
     def write_protobuf(self, topic: str, timestamp_ns: int, message: ProtobufMessage) -> None:
@@ -178,6 +195,8 @@ class McapWriter:
         if self._closed:
             return
         self._closed = True
+        for channel_id in list(self._blocks):
+            self._write_block(channel_id)
         self._writer.finish()
         self._stream.close()
         os.replace(self._temporary, self.path)

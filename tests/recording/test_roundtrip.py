@@ -215,3 +215,22 @@ def test_info_reads_the_summary_without_decoding_images(tmp_path, monkeypatch):
     monkeypatch.setattr(cv2, "imdecode", lambda *a, **k: pytest.fail("info decoded an image"))
     info = Recording(path).info
     assert (info.frame_count, info.width, info.height, info.start_ns, info.end_ns) == (5, 64, 48, 0, 40)
+
+
+def test_every_chunk_holds_one_channel(tmp_path):
+    """Colour readers never decompress depth: the writer groups each channel's messages into chunks of its own."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / "blocks.mcap"
+    with McapWriter(path) as writer:
+        for i in range(40):
+            t = i * 10
+            writer.write_rgb(channels.COLOR, t, np.random.default_rng(i).integers(0, 255, (240, 320, 3), np.uint8))
+            writer.write_depth(channels.DEPTH, t, np.full((240, 320), 1.0 + i, np.float32))
+            writer.write_json(channels.DETECTIONS, t, channels.encode_detections(i, t, Detections.empty()))
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert len(summary.chunk_indexes) > 3
+    assert all(len(chunk.message_index_offsets) == 1 for chunk in summary.chunk_indexes)
+    recording = Recording(path)
+    assert [f.depth[0, 0] for f in recording.frames()] == [1.0 + i for i in range(40)]  # still paired in time order

@@ -27,7 +27,7 @@ Modules: :mod:`.config` (:class:`SceneConfig`), :mod:`.people` (appearance, pain
 renderer), :mod:`.scene` (rendering frames with ground truth, writing MCAP).
 """
 
-from detta_studio.recording.synthetic.config import SceneConfig
+from detta_studio.recording.synthetic.config import RENDERER_VERSION, SceneConfig
 from detta_studio.recording.synthetic.motion import Glance, Motion, Stop, VisitPlan, random_plans, sample_motion
 from detta_studio.recording.synthetic.people import GESTURES, HEAD_PARTS, Appearance, Body, Part, PoseState, pose_body, random_appearance
 from detta_studio.recording.synthetic.scene import SyntheticFrame, SyntheticScene, render_synthetic_frame, write_synthetic_recording
@@ -41,6 +41,7 @@ __all__ = [
     "Motion",
     "Part",
     "PoseState",
+    "RENDERER_VERSION",
     "SceneConfig",
     "Stop",
     "SyntheticFrame",

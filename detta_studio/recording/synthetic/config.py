@@ -6,6 +6,9 @@ from dataclasses import dataclass, fields
 
 from detta_studio.types import GroundPlane, Intrinsics
 
+RENDERER_VERSION = 1
+"""Raised whenever a change to the renderer changes its output, so cached sample recordings are rendered again."""
+
 
 @dataclass(frozen=True)
 class SceneConfig:

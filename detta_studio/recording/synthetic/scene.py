@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from detta_studio.geometry import project_points, wrap_angle
+from detta_studio.progress import progress as progress_bar
 from detta_studio.recording import channels
-from detta_studio.recording.synthetic.config import SceneConfig
+from detta_studio.recording.synthetic.config import RENDERER_VERSION, SceneConfig
 from detta_studio.recording.synthetic.hall import LIGHT_DIRECTION, render_background
 from detta_studio.recording.synthetic.motion import Motion, VisitPlan, random_plans, sample_motion
 from detta_studio.recording.synthetic.people import Body, camera_rotation, pose_body
@@ -242,11 +242,11 @@ def write_synthetic_recording(path: str | os.PathLike, config: SceneConfig = Sce
     """
     scene = SyntheticScene(config)
     with McapWriter(path) as writer:
-        recording = {"source": "synthetic", **{name: getattr(config, name) for name in ("seed", "fps", "camera_height_m", "pitch_rad", "people", "width", "height")}}
+        recording = {"source": "synthetic", "renderer_version": RENDERER_VERSION, **{name: getattr(config, name) for name in ("seed", "fps", "camera_height_m", "pitch_rad", "people", "width", "height")}}
         writer.write_metadata(channels.METADATA_RECORDING, {**recording, "frames": config.frame_count})
         writer.write_config({"synthetic": config.to_dict()})
         writer.write_calibration(channels.CALIBRATION, 0, scene.intrinsics)
-        for rendered in tqdm(scene.frames(), total=len(scene), desc="synthetic", unit="frame", disable=None if progress else True):
+        for rendered in progress_bar(scene.frames(), desc="synthetic", total=len(scene), enabled=progress):
             frame = rendered.frame
             writer.write_rgb(channels.COLOR, frame.timestamp_ns, frame.rgb, quality=config.jpeg_quality)
             writer.write_depth(channels.DEPTH, frame.timestamp_ns, frame.depth)

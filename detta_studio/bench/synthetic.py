@@ -1,7 +1,8 @@
-"""How real do the synthetic people look to real detectors? OpenCV's HOG people detector and MediaPipe Pose on the
-synthetic scene's ground-truth people.
+"""Synthetic scene: render time, and how real its people look to real detectors (OpenCV HOG, MediaPipe Pose).
 
-Run: ``python benchmarks/synthetic_realism.py [--seed 0] [--stride 3]``. Prints JSON with the figures.
+Example: ``detta bench synthetic --seed 0 --stride 3 --json /tmp/synthetic.json``.
+
+* Render time: CPU seconds per frame of ``SyntheticScene.render`` over the frames used below.
 
 * HOG: ``cv2.HOGDescriptor_getDefaultPeopleDetector``, ``detectMultiScale(winStride=(8, 8))`` on full frames. A GT
   person counts when it is at least 90 % visible, at least ``--min-height`` px tall and its box does not touch the
@@ -18,7 +19,7 @@ Run: ``python benchmarks/synthetic_realism.py [--seed 0] [--stride 3]``. Prints 
 from __future__ import annotations
 
 import argparse
-import json
+import time
 
 import cv2
 import numpy as np
@@ -49,12 +50,13 @@ def square_crop(rgb: np.ndarray, box: np.ndarray, padding: float = 0.3, size: in
     return crop, x0, y0, scale
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--stride", type=int, default=3, help="use every n-th frame")
-    parser.add_argument("--min-height", type=float, default=100.0, help="px")
-    args = parser.parse_args()
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    parser.add_argument("--stride", type=int, default=3, help="use every n-th frame of the default 300 (default 3)")
+    parser.add_argument("--min-height", type=float, default=100.0, help="smallest person counted, px (default 100)")
+
+
+def run(args: argparse.Namespace) -> dict:
     import mediapipe as mp  # imported late: slow, and prints a harmless protobuf warning
 
     config = SceneConfig(seed=args.seed)
@@ -68,8 +70,11 @@ def main() -> None:
     errors: dict[int, list[tuple[float, float, float]]] = {j: [] for j in POSE_LANDMARKS}
     offsets: list[np.ndarray] = []  # MediaPipe minus GT, in head sizes, all six joints
     by_yaw: dict[int, list[bool]] = {b: [] for b in range(4)}  # PCKh@0.5 hits by |head yaw| in 45° bins
+    render_seconds = 0.0
     for index in range(0, len(scene), args.stride):
+        started = time.process_time()
         rendered = scene.render(index)
+        render_seconds += time.process_time() - started
         rgb, truth = rendered.frame.rgb, rendered.ground_truth
         boxes = truth.tracks.boxes
         touching = (boxes[:, 0] <= 0) | (boxes[:, 1] <= 0) | (boxes[:, 0] + boxes[:, 2] >= config.width) | (boxes[:, 1] + boxes[:, 3] >= config.height)
@@ -104,6 +109,7 @@ def main() -> None:
     report = {
         "seed": args.seed,
         "frames": len(range(0, len(scene), args.stride)),
+        "render_cpu_ms_per_frame": round(1000 * render_seconds / len(range(0, len(scene), args.stride)), 1),
         "people": people,
         "hog_detections": hog_detections,
         "hog_recall_iou50_raw_boxes": round(found_raw / max(people, 1), 3),
@@ -118,8 +124,15 @@ def main() -> None:
         "mediapipe_median_offset_head_sizes_xy": np.round(np.median(np.array(offsets), axis=0), 3).tolist() if offsets else None,
         "median_head_size_px": round(float(np.median([h for e in errors.values() for _, _, h in e])), 1),
     }
-    print(json.dumps(report, indent=2))
+    return report
 
 
-if __name__ == "__main__":
-    main()
+def format_table(report: dict) -> str:
+    lines = [f"synthetic seed {report['seed']}: {report['frames']} frames, {report['people']} people counted, "
+             f"render {report['render_cpu_ms_per_frame']} ms CPU per frame"]
+    lines.append(f"HOG recall @IoU0.5: {report['hog_recall_iou50_shrunk_boxes']:.3f} (windows shrunk as peopledetect.py), "
+                 f"{report['hog_recall_iou50_raw_boxes']:.3f} (raw windows)")
+    lines.append(f"MediaPipe pose found in {report['mediapipe_pose_found']:.3f} of crops")
+    for joint, error in report["mediapipe_median_error_px"].items():
+        lines.append(f"  {joint:<15} median error {error:5.1f} px  PCKh@0.5 {report['mediapipe_pckh50'][joint]:.3f}")
+    return "\n".join(lines)
