@@ -3,7 +3,6 @@
 Benchmarks compare side by side in one run (ratios), because this machine is shared and noisy.
 Examples:
   detta bench io --json /tmp/io.json
-  detta bench annotator --browser
 """
 
 from __future__ import annotations
@@ -14,7 +13,7 @@ import json
 
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
-    "annotator": "detta_studio.bench.annotator",
+    "synthetic": "detta_studio.bench.synthetic",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 
