@@ -10,8 +10,8 @@ Field by field (README, section "Annotation files", says the same for readers of
   one category ``person`` whose ``keypoints`` are the 8 names of :data:`JOINT_NAMES` and ``skeleton`` the bones
   (1-based), annotations with ``track_id``, ``bbox`` ``[x, y, w, h]``, ``keypoints`` 8 × ``x, y, v`` (v: 0 not
   labelled, 1 occluded, 2 visible; all zero when the person has no skeleton), ``num_keypoints``, and three fields
-  of ours: ``head_yaw_deg`` (degrees, project convention, or null), ``head_size_px`` (head-to-neck distance, the
-  PCKh normaliser, or null) and ``ignore`` (0/1).
+  of ours: ``head_yaw_deg`` (degrees, project convention, or null), ``head_size_px`` (the crown-to-neck segment
+  PCKh normalises by, :func:`annotator.model.head_size_px`, or null) and ``ignore`` (0/1).
 * ``posetrack`` — the COCO layout as PoseTrack 2018 writes it: images add ``vid_id``, ``frame_id``
   (= frame index), ``nframes`` and ``is_labeled``; annotations add ``bbox_head``, a square around the head joint
   whose diagonal × 0.6 is ``head_size_px`` (PoseTrack's PCKh rule).
@@ -128,7 +128,7 @@ def coco_document(rows: list[Annotation], facts: RecordingFacts, posetrack: bool
         annotations.append(annotation)
     info = {"description": f"DetTA Studio annotations of {facts.name}", "recording": facts.name, "frames": facts.frames,
             "fps": facts.fps, "head_yaw": "degrees; 0 = looking at the camera, +90 = towards the image's right, 180 = away",
-            "head_size_px": "head-to-neck distance in pixels (the PCKh normaliser)"}
+            "head_size_px": "crown-to-neck segment in pixels, 1.65 x the head-to-neck distance (the PCKh normaliser)"}
     return {"info": info, "images": images, "annotations": annotations, "categories": [_category()]}
 
 
@@ -184,7 +184,7 @@ def export_rows(rows: list[Annotation], facts: RecordingFacts, fmt: str, out: st
 def read_mot(path: Path, facts: RecordingFacts) -> list[Annotation]:
     rows = []
     for frame, truth in sorted(motchallenge.read_ground_truth(path).items()):
-        rows += from_ground_truth(frame, truth, source="import", keyframe=True)
+        rows += from_ground_truth(frame, truth, (facts.width, facts.height))
     return rows
 
 

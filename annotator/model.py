@@ -9,8 +9,9 @@ Joints are the 8 of :data:`JOINT_NAMES` as ``(x, y, v)`` with the COCO visibilit
 (``x, y`` meaningless, written as 0, 0), 1 = labelled but occluded (the position is the annotator's estimate),
 2 = labelled and visible. Joints whose codes are all 0 are stored as ``None`` (no skeleton).
 
-The head joint is the centre of the head, the neck is where the neck meets the shoulders; the PCKh head size of a
-person is the head-to-neck distance (:func:`head_size_px`).
+The head joint is the centre of the head, the neck is where the neck meets the shoulders (as the synthetic scene
+places them). The PCKh head size of a person is the crown-to-neck segment, estimated from those two joints
+(:func:`head_size_px`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,11 @@ from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skelet
 
 NOT_LABELLED, OCCLUDED, VISIBLE = 0, 1, 2
 """COCO joint visibility codes."""
+
+CROWN_TO_NECK_PER_HEAD_TO_NECK = 1.65
+"""Crown-to-neck distance over head-centre-to-neck distance, measured on the synthetic scene's exact ground truth
+(median 1.65, 5–95 %: 1.62–1.67, 242 people-frames of `detta synth --duration 4`): the factor that turns the two
+annotated joints into the head segment PCKh normalises by, the same segment the synthetic scene reports."""
 
 MAX_TRACK_ID = 2**53 - 1
 """Largest track id (the largest integer a browser's JavaScript number holds exactly)."""
@@ -180,10 +186,11 @@ def _check_joint(index: int, joint: tuple, width: int, height: int) -> list[Prob
 
 
 def head_size_px(joints: tuple[Joint, ...] | None) -> float:
-    """The PCKh head size of a person: the head-to-neck distance (px), NaN unless both are labelled."""
+    """The PCKh head size of a person (px): the crown-to-neck segment, :data:`CROWN_TO_NECK_PER_HEAD_TO_NECK` × the
+    head-to-neck distance; NaN unless both joints are labelled."""
     if joints is None or joints[0][2] == NOT_LABELLED or joints[1][2] == NOT_LABELLED:
         return math.nan
-    return math.hypot(joints[0][0] - joints[1][0], joints[0][1] - joints[1][1])
+    return CROWN_TO_NECK_PER_HEAD_TO_NECK * math.hypot(joints[0][0] - joints[1][0], joints[0][1] - joints[1][1])
 
 
 def wrap_degrees(yaw_deg: float) -> float:
@@ -219,19 +226,25 @@ def ground_truth(rows: list[Annotation]) -> GroundTruth:
     return GroundTruth(tracks, np.ones(n), np.array([r.ignore for r in rows], bool), head, skeleton, sizes)
 
 
-def from_ground_truth(frame: int, truth: GroundTruth, source: str = "import", keyframe: bool = True) -> list[Annotation]:
+def from_ground_truth(frame: int, truth: GroundTruth, size: tuple[int, int], source: str = "import",
+                      keyframe: bool = True) -> list[Annotation]:
     """One frame's :class:`GroundTruth` → rows (the inverse of :func:`ground_truth`): yaw in degrees; a joint is
-    ``v = 2`` where visible, 1 where not visible but with confidence > 0 and a position, else 0."""
+    ``v = 2`` where visible, 1 where not visible but with confidence > 0 and a position inside the ``size``
+    (width, height) image, else 0 (a row cannot hold a joint outside the image)."""
+    width, height = size
     yaws = {}
     if truth.head is not None:
         yaws = {int(i): wrap_degrees(np.degrees(y)) for i, y in zip(truth.head.track_ids, truth.head.yaw_rad)}
     joints = {}
     if truth.skeleton is not None:
-        for track_id, xy, confidence, visible in zip(truth.skeleton.track_ids, truth.skeleton.joints_px,
-                                                      truth.skeleton.confidence, truth.skeleton.visible):
-            joints[int(track_id)] = tuple(
-                _joint_from(x, y, c, seen) for (x, y), c, seen in zip(xy, confidence, visible)
-            )
+        xy = truth.skeleton.joints_px
+        with np.errstate(invalid="ignore"):
+            inside = np.isfinite(xy).all(axis=2) & (xy[..., 0] >= 0) & (xy[..., 0] <= width) & (xy[..., 1] >= 0) & (xy[..., 1] <= height)
+        codes = np.where(truth.skeleton.visible, VISIBLE, np.where(truth.skeleton.confidence > 0, OCCLUDED, NOT_LABELLED))
+        codes = np.where(inside, codes, NOT_LABELLED)
+        for track_id, points, row_codes in zip(truth.skeleton.track_ids, xy, codes):
+            joints[int(track_id)] = tuple((float(x), float(y), int(c)) if c else (0.0, 0.0, NOT_LABELLED)
+                                          for (x, y), c in zip(points, row_codes))
     rows = []
     for track_id, box, ignore in zip(truth.tracks.ids, truth.tracks.boxes, truth.ignore):
         rows.append(normalise(Annotation(
@@ -240,11 +253,3 @@ def from_ground_truth(frame: int, truth: GroundTruth, source: str = "import", ke
             keyframe=keyframe, source=source,
         )))
     return rows
-
-
-def _joint_from(x: float, y: float, confidence: float, visible: bool) -> Joint:
-    if not (np.isfinite(x) and np.isfinite(y)):
-        return (0.0, 0.0, NOT_LABELLED)
-    if visible:
-        return (float(x), float(y), VISIBLE)
-    return (float(x), float(y), OCCLUDED) if confidence > 0 else (0.0, 0.0, NOT_LABELLED)

@@ -28,7 +28,7 @@ def ground_truth_rows(recording: Recording) -> list[Annotation]:
     """The recording's own ground truth as rows (empty if it has none); DettaError for a row that is not valid."""
     rows = []
     for frame, truth in sorted(recording.ground_truth().items()):
-        rows += from_ground_truth(frame, truth, source="import", keyframe=True)
+        rows += from_ground_truth(frame, truth, (recording.info.width, recording.info.height))
     info = recording.info
     return checked(rows, info.width, info.height, info.frame_count, f"{recording.path}: ground truth")
 

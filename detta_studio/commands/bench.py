@@ -3,6 +3,7 @@
 Benchmarks compare side by side in one run (ratios), because this machine is shared and noisy.
 Examples:
   detta bench io --json /tmp/io.json
+  detta bench annotator --browser
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import json
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
     "synthetic": "detta_studio.bench.synthetic",
+    "annotator": "detta_studio.bench.annotator",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

@@ -203,3 +203,42 @@ def test_motchallenge_ground_truth_starts_an_annotation_database(tmp_path, tud_c
     for frame in expected:
         np.testing.assert_array_equal(again[frame].tracks.ids, expected[frame].tracks.ids)
         np.testing.assert_allclose(again[frame].tracks.boxes, expected[frame].tracks.boxes)
+
+
+def test_the_synthetic_scenes_ground_truth_survives_prefill_export_and_import_gt(tmp_path):
+    from annotator.prefill import ground_truth_rows
+    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+
+    path = tmp_path / "synthetic.mcap"
+    write_synthetic_recording(path, SceneConfig(seed=3, duration_s=1.0, people=4), progress=False)
+    with Recording(path) as recording:
+        rows = ground_truth_rows(recording)
+        facts = RecordingFacts.of(recording)
+        original = recording.ground_truth()
+        exported = tmp_path / "synthetic.json"
+        export_rows(rows, facts, "json", exported)
+        out = tmp_path / "again.mcap"
+        write_ground_truth(recording, import_rows(exported, facts), out, {"test": True})
+    with Recording(out) as again:
+        truth = again.ground_truth()
+        assert again.depth_topic is not None  # every other channel is copied
+    compared = 0
+    for frame, expected in original.items():
+        got = truth[frame]
+        np.testing.assert_array_equal(got.tracks.ids, expected.tracks.ids)
+        np.testing.assert_allclose(got.tracks.boxes, expected.tracks.boxes)
+        yaw = dict(zip(expected.head.track_ids.tolist(), expected.head.yaw_rad))
+        np.testing.assert_allclose(got.head.yaw_rad, [yaw[i] for i in got.head.track_ids.tolist()], atol=1e-9)
+        ours = {int(i): k for k, i in enumerate(got.skeleton.track_ids)} if got.skeleton is not None else {}
+        for k, track_id in enumerate(expected.skeleton.track_ids.tolist()):
+            seen = expected.skeleton.visible[k]
+            if not seen.any() and track_id not in ours:
+                continue  # every joint outside the image: no skeleton to annotate
+            mine = ours[track_id]
+            np.testing.assert_array_equal(got.skeleton.visible[mine], seen)
+            np.testing.assert_allclose(got.skeleton.joints_px[mine][seen], expected.skeleton.joints_px[k][seen])
+            # Our head size (from the head and neck joints) matches the scene's crown-to-neck segment within a few %.
+            if np.isfinite(got.head_size_px[mine]):
+                assert got.head_size_px[mine] == pytest.approx(expected.head_size_px[k], rel=0.05)
+                compared += 1
+    assert compared > 20

@@ -25,8 +25,8 @@ def test_check_and_ground_truth_round_trip():
     assert truth.head.yaw_rad == pytest.approx([-math.pi / 4])
     assert truth.skeleton.visible[0].tolist() == [True, True, False, True, True, False, True, True]
     assert np.isnan(truth.skeleton.joints_px[0, 5]).all()
-    assert truth.head_size_px[0] == pytest.approx(head_size_px(row.joints)) == pytest.approx(math.sqrt(2))
-    back = {r.track_id: r for r in from_ground_truth(2, truth)}
+    assert truth.head_size_px[0] == pytest.approx(head_size_px(row.joints)) == pytest.approx(1.65 * math.sqrt(2))
+    back = {r.track_id: r for r in from_ground_truth(2, truth, (320, 240))}
     assert back[5].joints == normalise(row).joints and back[5].head_yaw_deg == pytest.approx(-45.0)
     assert back[1].ignore and back[1].joints is None and back[1].head_yaw_deg is None
 
