@@ -355,8 +355,9 @@ class AnnotationStore:
                 (track_id, first, last))]
             frames = [r.frame for r in moving]
             taken = [f for (f,) in db.execute(
-                f"SELECT frame FROM annotations WHERE track_id = ? AND frame IN ({','.join('?' * len(frames))})",
-                (to_track_id, *frames))] if frames else []
+                "SELECT frame FROM annotations WHERE track_id = ? AND frame IN "
+                "(SELECT frame FROM annotations WHERE track_id = ? AND frame BETWEEN ? AND ?) ORDER BY frame",
+                (to_track_id, track_id, first, last))]
             if taken:
                 shown = ", ".join(map(str, taken[:10])) + (" …" if len(taken) > 10 else "")
                 raise TrackConflict(f"track {to_track_id} already has a box in frame(s) {shown}", taken)
