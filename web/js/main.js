@@ -828,6 +828,8 @@ function hitTest(point) {
     const handle = handles(row.box).findIndex((h) => distance(h, point) <= tolerance);
     if (handle >= 0) return { kind: "resize", row, handle: HANDLE_NAMES[handle] };
   }
+  const tip = [...rowsHere().values()].find((r) => r.head_yaw_deg !== null && distance(arrowTip(r), point) <= tolerance);
+  if (tip) return { kind: "yaw", row: tip }; // any person's arrow turns, selected or not
   const under = [...rowsHere().values()].filter((r) => inside(r.box, point)).sort((a, b) => a.box[2] * a.box[3] - b.box[2] * b.box[3]);
   if (under.length) return { kind: "move", row: under[0] };
   return { kind: "draw" };
