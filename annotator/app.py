@@ -24,6 +24,7 @@ another origin are refused (403).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import mimetypes
 from dataclasses import dataclass, field, replace
@@ -266,26 +267,19 @@ def _fingerprint(path: Path, identity: RecordingIdentity) -> str:
 def create_app(config: AnnotatorConfig) -> FastAPI:
     """A new annotation server for ``config``: opens the recording, the store and the UI files (DettaError if any
     is unusable); ``app.state.close()`` closes the files."""
-    recording = Recording(config.recording)
-    try:
+    with contextlib.ExitStack() as opened:  # on any error, close what was opened
+        recording = opened.enter_context(Recording(config.recording))
         if len(recording) == 0:
             raise DettaError(f"{config.recording}: has no camera frames")
         identity = RecordingIdentity.of(recording)
-        store = AnnotationStore(config.db_path, identity)
-    except BaseException:
-        recording.close()
-        raise
-    results_path = Path(config.results) if config.results else (recording.path if prefill.has_results(recording) else None)
-    if config.results:
-        try:
+        store = opened.enter_context(AnnotationStore(config.db_path, identity))
+        results_path = Path(config.results) if config.results else (recording.path if prefill.has_results(recording) else None)
+        if config.results:
             with Recording(results_path) as results:
                 if not prefill.has_results(results):
                     raise DettaError(f"{results_path}: no {channels.TRACKS} channel (not a results MCAP of `detta run`)")
-        except DettaError:
-            store.close()
-            recording.close()
-            raise
-    web = _web_files(Path(config.web_dir))
+        web = _web_files(Path(config.web_dir))
+        opened.pop_all()  # the app owns them now
     images = FrameImages(recording, cache_bytes=config.image_cache_bytes)
     info = recording.info
     width, height, frames = info.width, info.height, info.frame_count
