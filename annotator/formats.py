@@ -9,7 +9,8 @@ Field by field (README, section "Annotation files", says the same for readers of
 * ``coco`` — COCO keypoints: one image per frame (``id`` = frame + 1, plus ``frame_index`` and ``timestamp_ns``),
   one category ``person`` whose ``keypoints`` are the 8 names of :data:`JOINT_NAMES` and ``skeleton`` the bones
   (1-based), annotations with ``track_id``, ``bbox`` ``[x, y, w, h]``, ``keypoints`` 8 × ``x, y, v`` (v: 0 not
-  labelled, 1 occluded, 2 visible; all zero when the person has no skeleton), ``num_keypoints``, and three fields
+  labelled, 1 occluded, 2 visible; all zero when the person has no skeleton), ``num_keypoints``, ``iscrowd``
+  (1 = not to be scored, as COCO tools read it), and three fields
   of ours: ``head_yaw_deg`` (degrees, project convention, or null), ``head_size_px`` (the crown-to-neck segment
   PCKh normalises by, :func:`annotator.model.head_size_px`, or null) and ``ignore`` (0/1).
 * ``posetrack`` — the COCO layout as PoseTrack 2018 writes it: images add ``vid_id``, ``frame_id``
@@ -100,7 +101,7 @@ def _coco_annotation(number: int, row: Annotation) -> dict:
         "track_id": row.track_id,
         "bbox": list(row.box),
         "area": row.box[2] * row.box[3],
-        "iscrowd": 0,
+        "iscrowd": int(row.ignore),  # what COCO tools skip; ``ignore`` says the same
         "keypoints": _keypoints(row),
         "num_keypoints": 0 if row.joints is None else sum(1 for _, _, v in row.joints if v != NOT_LABELLED),
         "head_yaw_deg": row.head_yaw_deg,

@@ -86,6 +86,7 @@ def test_coco_export_fields(tmp_path, facts):
     assert len(document["images"]) == FRAMES and document["images"][3]["frame_index"] == 3
     first = document["annotations"][0]
     assert first["image_id"] == 1 and first["track_id"] == 1 and len(first["keypoints"]) == 24
+    assert [(a["iscrowd"], a["ignore"]) for a in document["annotations"][:2]] == [(0, 0), (1, 1)]
     assert first["keypoints"][11] == 1  # right shoulder occluded
     assert first["head_size_px"] == pytest.approx(head_size_px(sample_rows()[0].joints))
     posetrack = tmp_path / "posetrack.json"
