@@ -66,7 +66,7 @@ export function drawRow(ctx, row, { selected, px, edges, showLabels }) {
   ctx.setLineDash(row.keyframe ? [] : [6 * px, 4 * px]);
   ctx.strokeRect(x, y, w, h);
   ctx.setLineDash([]);
-  const label = `${row.track_id}${row.keyframe ? "" : " ·"}`;
+  const label = `${row.track_id}${row.keyframe ? "" : " ·"}${row.ignore ? " ignore" : ""}`;
   ctx.font = `${13 * px}px system-ui, sans-serif`;
   const textWidth = ctx.measureText(label).width;
   ctx.fillStyle = "rgba(0, 0, 0, 0.6)";

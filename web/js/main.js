@@ -578,6 +578,16 @@ async function copyPrevious() {
   updatePanel();
 }
 
+function toggleIgnore() {
+  const row = selectedRow();
+  if (!row) return;
+  row.ignore = !row.ignore;
+  row.keyframe = true;
+  save(row);
+  draw();
+  updatePanel();
+}
+
 function toggleKeyframe() {
   const row = selectedRow();
   if (!row) return;
@@ -750,7 +760,7 @@ function updatePanel() {
   $("track-details").innerHTML = `<table>
     <tr><td>box</td><td>${box}</td></tr>
     <tr><td>head yaw</td><td id="yaw-value">${row.head_yaw_deg === null ? "–" : `${row.head_yaw_deg.toFixed(1)}°`}</td></tr>
-    <tr><td>kind</td><td>${row.keyframe ? "keyframe" : "not a keyframe"} · ${row.source}</td></tr>
+    <tr><td>kind</td><td>${row.keyframe ? "keyframe" : "not a keyframe"} · ${row.source}${row.ignore ? " · ignored (not scored)" : ""}</td></tr>
     ${joints}</table>`;
   for (const element of $("track-details").querySelectorAll("tr.joint")) {
     element.addEventListener("click", () => startSkeleton(Number(element.dataset.joint)));
@@ -1007,6 +1017,7 @@ function handleKey(k, lower, shift) {
   else if (lower === "m") mergeInto();
   else if (lower === "c") copyPrevious();
   else if (lower === "e") toggleKeyframe();
+  else if (lower === "x") toggleIgnore();
   else if (lower === "l") interpolateSelected("linear");
   else if (lower === "g") interpolateSelected("gh");
   else if ((k === "Delete" || k === "Backspace") && shift) deleteTrack();
