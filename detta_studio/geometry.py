@@ -23,17 +23,16 @@ def xyxy_to_xywh(boxes: np.ndarray) -> np.ndarray:
 
 
 def iou_matrix(a_xywh: np.ndarray, b_xywh: np.ndarray) -> np.ndarray:
-    """Intersection over union of every pair: (N, 4) × (M, 4) boxes ``x, y, w, h`` → (N, M) in [0, 1]."""
-    a = xywh_to_xyxy(np.asarray(a_xywh, dtype=np.float64).reshape(-1, 4))
-    b = xywh_to_xyxy(np.asarray(b_xywh, dtype=np.float64).reshape(-1, 4))
-    top_left = np.maximum(a[:, None, :2], b[None, :, :2])
-    bottom_right = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    intersection = np.prod(np.clip(bottom_right - top_left, 0.0, None), axis=2)
-    area_a = np.prod(a[:, 2:] - a[:, :2], axis=1)
-    area_b = np.prod(b[:, 2:] - b[:, :2], axis=1)
-    union = area_a[:, None] + area_b[None, :] - intersection
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(union > 0, intersection / union, 0.0)
+    """Intersection over union of every pair: (N, 4) × (M, 4) boxes ``x, y, w, h`` → (N, M) in [0, 1]
+    (0 where the union is empty)."""
+    a = np.asarray(a_xywh, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b_xywh, dtype=np.float64).reshape(-1, 4)
+    left, top, width, height = a[:, 0:1], a[:, 1:2], a[:, 2:3], a[:, 3:4]
+    overlap_w = np.minimum(left + width, b[:, 0] + b[:, 2]) - np.maximum(left, b[:, 0])
+    overlap_h = np.minimum(top + height, b[:, 1] + b[:, 3]) - np.maximum(top, b[:, 1])
+    intersection = np.maximum(overlap_w, 0.0, out=overlap_w) * np.maximum(overlap_h, 0.0, out=overlap_h)
+    union = width * height + b[:, 2] * b[:, 3] - intersection
+    return intersection / np.where(union > 0, union, np.inf)
 
 
 def project_points(points_cam: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
@@ -63,10 +62,11 @@ def pixels_to_ground(pixels: np.ndarray, intrinsics: Intrinsics, ground: GroundP
     return rays[:, :2] * scale[:, None]
 
 
-def ground_to_pixels(ground_xy: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane, height_m: float = 0.0) -> np.ndarray:
-    """(N, 2) ground-plane ``x, y`` metres at height ``height_m`` above the ground → (N, 2) pixels."""
+def ground_to_pixels(ground_xy: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane, height_m: float | np.ndarray = 0.0) -> np.ndarray:
+    """(N, 2) ground-plane ``x, y`` metres at height ``height_m`` above the ground (a number, or (N,) per point)
+    → (N, 2) pixels."""
     g = np.asarray(ground_xy, dtype=np.float64).reshape(-1, 2)
-    points = np.column_stack([g, np.full(len(g), height_m)])
+    points = np.column_stack([g, np.broadcast_to(np.asarray(height_m, dtype=np.float64), (len(g),))])
     return project_points(ground.ground_to_camera(points), intrinsics)
 
 
@@ -86,3 +86,18 @@ def head_arrow_vector(yaw_rad: np.ndarray | float, length_px: np.ndarray | float
     yaw = np.asarray(yaw_rad, dtype=np.float64)
     length = np.asarray(length_px, dtype=np.float64)
     return np.stack([np.sin(yaw) * length, 0.5 * np.cos(yaw) * length], axis=-1)
+
+
+def standing_heights_m(boxes_xywh: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane) -> np.ndarray:
+    """(N,) height in metres of a person standing on the ground at each box's bottom centre whose head reaches the
+    box's top edge (NaN where the bottom edge lies above the horizon). Pinhole model, no roll."""
+    boxes = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4)
+    feet = np.stack([boxes[:, 0] + boxes[:, 2] / 2, boxes[:, 1] + boxes[:, 3]], axis=1)
+    forward = pixels_to_ground(feet, intrinsics, ground)[:, 1]  # ground y of the foot point, m
+    s, c = np.sin(ground.pitch_rad), np.cos(ground.pitch_rad)
+    v = (boxes[:, 1] - intrinsics.cy) / intrinsics.fy  # top edge: camera y / z of the head
+    # A point at height H above (·, forward) has camera y = c·b − s·forward, z = s·b + c·forward with b = h − H;
+    # the head is seen at the top edge where y − v·z = 0.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        below_camera = forward * (s + v * c) / (c - v * s)
+    return ground.camera_height_m - below_camera

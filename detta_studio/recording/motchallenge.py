@@ -145,3 +145,63 @@ def write_tracks(path: str | os.PathLike, tracks_by_frame: dict[int, Tracks]) ->
             lines.append(f"{frame + 1},{track_id},{x:.2f},{y:.2f},{w:.2f},{h:.2f},1,-1,-1,-1\n")
     with atomic_output(path) as temporary:
         temporary.write_text("".join(lines))
+
+
+@dataclass(frozen=True)
+class Sequence:
+    """One MOTChallenge sequence folder: its info, public detections and (where found) ground truth, 0-based frames."""
+
+    folder: Path
+    info: SequenceInfo
+    detections: dict[int, Detections]
+    ground_truth: dict[int, GroundTruth] | None
+
+
+def read_sequence(folder: str | os.PathLike, gt_root: str | os.PathLike | None = None) -> Sequence:
+    """Reads ``folder/seqinfo.ini``, ``folder/det/det.txt`` and the ground truth ``gt/gt.txt`` from ``folder`` or,
+    when given, from ``gt_root/<sequence folder name>/gt/gt.txt`` (a tree of the same layout)."""
+    folder = Path(folder)
+    info = read_seqinfo(folder / "seqinfo.ini")
+    det_path = folder / "det" / "det.txt"
+    if not det_path.is_file():
+        raise DettaError(f"{folder}: no det/det.txt")
+    gt_path = (Path(gt_root) / folder.name if gt_root else folder) / "gt" / "gt.txt"
+    truth = read_ground_truth(gt_path) if gt_path.is_file() else None
+    return Sequence(folder, info, read_detections(det_path), truth)
+
+
+def find_sequences(root: str | os.PathLike, names: list[str] | None = None) -> list[Path]:
+    """Sequence folders (those holding a ``seqinfo.ini``) directly under ``root``, sorted by name; ``names`` selects
+    some (DettaError for a name that is not there)."""
+    root = Path(root)
+    if (root / "seqinfo.ini").is_file():
+        folders = [root]
+    elif root.is_dir():
+        folders = sorted(p for p in root.iterdir() if (p / "seqinfo.ini").is_file())
+    else:
+        raise DettaError(f"{root}: no such folder")
+    if names:
+        by_name = {p.name: p for p in folders}
+        missing = [n for n in names if n not in by_name]
+        if missing:
+            raise DettaError(f"{root}: no sequence {', '.join(missing)} (have: {', '.join(by_name) or 'none'})")
+        folders = [by_name[n] for n in names]
+    if not folders:
+        raise DettaError(f"{root}: no MOTChallenge sequence folders (with seqinfo.ini)")
+    return folders
+
+
+def read_tracks(path: str | os.PathLike) -> dict[int, Tracks]:
+    """Tracker results in MOTChallenge format → tracks by 0-based frame (ids from the 2nd column)."""
+    rows = read_mot_rows(path)
+    frames = rows[:, 0].astype(np.int64) - 1
+    ids = rows[:, 1].astype(np.int64)
+    duplicated = _duplicated_ids(frames, ids)
+    if duplicated is not None:
+        raise DettaError(f"{path}: id {duplicated[1]} appears twice in frame {duplicated[0] + 1}")
+    result = {}
+    for frame in np.unique(frames):
+        selected = frames == frame
+        n = int(selected.sum())
+        result[int(frame)] = Tracks(ids[selected], rows[selected, 2:6], np.zeros(n, np.int64), np.full(n, TrackState.CONFIRMED, np.int8))
+    return result

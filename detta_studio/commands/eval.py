@@ -1,0 +1,117 @@
+"""Evaluate results against ground truth.
+
+  detta eval mot: multi-object tracking scores (HOTA, CLEAR MOT, IDF1) per sequence and combined, through TrackEval's
+  metric code. Ground truth: a gt.txt, a MOTChallenge sequence folder, a folder of sequence folders, or an MCAP with
+  ground-truth channels. Tracks: a MOTChallenge results file, a folder of <sequence>.txt files, or a results MCAP
+  (/detta/tracks); omit --tracks when --gt is a results MCAP holding both.
+Examples:
+  detta eval mot --gt ../shared/data/reference/motmetrics_TUD/TUD-Campus/gt.txt --tracks ../shared/data/reference/motmetrics_TUD/TUD-Campus/test.txt
+  detta eval mot --gt ../shared/data/mot15 --tracks /tmp/results/ --json /tmp/scores.json
+  detta eval mot --gt /tmp/results.mcap
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    kinds = parser.add_subparsers(dest="evaluation", metavar="WHAT", required=True)
+    mot = kinds.add_parser("mot", help="multi-object tracking: HOTA, CLEAR MOT (MOTA, MOTP, FP, FN, IDS, FM, MT/PT/ML), IDF1",
+                           description=(__doc__ or "").strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    mot.add_argument("--gt", required=True, help="gt.txt, sequence folder, folder of sequence folders, or MCAP with ground truth")
+    mot.add_argument("--tracks", help="results .txt, folder of <sequence>.txt, or results MCAP (default: the --gt MCAP)")
+    mot.add_argument("--drop-tracks-on-ignored", action="store_true",
+                     help="also drop tracker boxes matched to ignored ground truth (MOT16+ style; default MOT15 style keeps them)")
+    mot.add_argument("--json", metavar="FILE", help="write the scores to this JSON file")
+    mot.set_defaults(evaluate=run_mot)
+
+
+def run(args: argparse.Namespace) -> int:
+    return args.evaluate(args)
+
+
+def _mcap_tracks(path: Path) -> tuple[dict, dict, int]:
+    """(ground truth, tracks, frames) from an MCAP: ground-truth channels and /detta/tracks."""
+    from detta_studio.errors import DettaError
+    from detta_studio.recording import channels
+    from detta_studio.recording.reader import Recording
+
+    with Recording(path) as recording:
+        truth = recording.ground_truth()
+        tracks = {}
+        if recording.has_topic(channels.TRACKS):
+            tracks = {int(m["frame"]): channels.decode_tracks(m) for m in recording.json_messages(channels.TRACKS)}
+        frames = len(recording)
+    if not truth and not tracks:
+        raise DettaError(f"{path}: neither ground truth (/detta/gt/tracks) nor tracks (/detta/tracks)")
+    return truth, tracks, frames
+
+
+def _sequences(gt: Path, tracks: Path | None) -> dict:
+    """{name: (ground truth, tracks, frames)} from the --gt and --tracks arguments."""
+    from detta_studio.errors import DettaError
+    from detta_studio.recording import motchallenge
+
+    if not gt.exists():
+        raise DettaError(f"{gt}: no such file or folder")
+    if tracks is not None and not tracks.exists():
+        raise DettaError(f"{tracks}: no such file or folder")
+    if gt.suffix == ".mcap":
+        truth, own_tracks, frames = _mcap_tracks(gt)
+        if not truth:
+            raise DettaError(f"{gt}: no ground truth (/detta/gt/tracks)")
+        if tracks is None:
+            if not own_tracks:
+                raise DettaError(f"{gt}: no /detta/tracks; pass --tracks")
+            return {gt.stem: (truth, own_tracks, frames)}
+        return {gt.stem: (truth, _track_file(tracks, gt.stem), frames)}
+    if tracks is None:
+        raise DettaError("--tracks is needed unless --gt is a results MCAP")
+    if gt.is_file():
+        return {gt.parent.name if gt.name == "gt.txt" else gt.stem: (motchallenge.read_ground_truth(gt), _track_file(tracks, gt.parent.name), None)}
+    sequences = {}
+    for folder in motchallenge.find_sequences(gt):
+        truth_path = folder / "gt" / "gt.txt"
+        if not truth_path.is_file():
+            continue
+        result = tracks / f"{folder.name}.txt" if tracks.is_dir() else tracks
+        if tracks.is_dir() and not result.is_file():
+            continue
+        info = motchallenge.read_seqinfo(folder / "seqinfo.ini")
+        sequences[folder.name] = (motchallenge.read_ground_truth(truth_path), _track_file(result, folder.name), info.length)
+    if not sequences:
+        raise DettaError(f"{gt}: no sequence with gt/gt.txt and a matching results file in {tracks}")
+    return sequences
+
+
+def _track_file(path: Path, name: str) -> dict:
+    from detta_studio.errors import DettaError
+    from detta_studio.recording import motchallenge
+
+    if path.suffix == ".mcap":
+        return _mcap_tracks(path)[1]
+    if path.is_dir():
+        path = path / f"{name}.txt"
+        if not path.is_file():
+            raise DettaError(f"{path}: no such results file")
+    return motchallenge.read_tracks(path)
+
+
+def run_mot(args: argparse.Namespace) -> int:
+    import json
+
+    from detta_studio.evaluate import mot
+    from detta_studio.files import atomic_output
+
+    sequences = _sequences(Path(args.gt), Path(args.tracks) if args.tracks else None)
+    scores = mot.evaluate(sequences, drop_tracks_on_ignored=args.drop_tracks_on_ignored)
+    print(mot.format_table(scores))
+    if args.json:
+        scores["settings"] = {"gt": args.gt, "tracks": args.tracks, "drop_tracks_on_ignored": args.drop_tracks_on_ignored,
+                              "match": "IoU >= 0.5", "MOTP": "mean IoU of matched pairs, %"}
+        with atomic_output(args.json) as temporary:
+            temporary.write_text(json.dumps(scores, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0

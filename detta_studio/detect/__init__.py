@@ -1,0 +1,93 @@
+"""Person detectors behind one interface, registered by name, and fusion of several of them.
+
+A detector turns a :class:`~detta_studio.types.Frame` into :class:`~detta_studio.types.Detections`: person boxes
+``x, y, w, h`` in pixels (the whole visible person, head to feet) with scores in [0, 1], so that boxes of different
+detectors can be compared and fused. ``make_detector("hog,depth", recording, config)`` runs both on every frame
+and keeps, of boxes overlapping by more than ``fusion_nms_iou``, the one with the highest score.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from detta_studio.detect.depth_upper_body import DepthConfig, DepthUpperBodyDetector
+from detta_studio.detect.hog import HogConfig, HogDetector
+from detta_studio.detect.replay import ReplayConfig, ReplayDetector
+from detta_studio.errors import DettaError
+from detta_studio.types import Detections, Frame
+
+if TYPE_CHECKING:
+    from detta_studio.recording.reader import Recording
+
+
+class Detector(Protocol):
+    """``detect`` once per frame."""
+
+    def detect(self, frame: Frame) -> Detections: ...
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """Configuration of every detector; :func:`make_detector` picks the parts for the detectors it builds."""
+
+    hog: HogConfig = field(default_factory=HogConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    fusion_nms_iou: float = 0.5
+    """Fusion keeps the best-scoring of boxes overlapping more than this IoU (across and within detectors)."""
+
+
+def non_maximum_suppression(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
+    """Indices (sorted by descending score) of the boxes kept by greedy NMS: a box is dropped when it overlaps a
+    better-scoring kept box by more than ``iou_threshold``. (N, 4) ``x, y, w, h`` px, (N,) scores."""
+    if len(boxes) == 0:
+        return np.zeros(0, np.int64)
+    import cv2
+
+    kept = cv2.dnn.NMSBoxes(boxes.tolist(), scores.tolist(), score_threshold=-np.inf, nms_threshold=float(iou_threshold))
+    kept = np.asarray(kept, dtype=np.int64).reshape(-1)
+    return kept[np.argsort(-scores[kept], kind="stable")]
+
+
+class FusedDetector:
+    """Runs several detectors on each frame and merges their boxes with NMS (``source`` = "fused")."""
+
+    def __init__(self, detectors: dict[str, Detector], nms_iou: float) -> None:
+        self.detectors = detectors
+        self.nms_iou = nms_iou
+
+    def detect(self, frame: Frame) -> Detections:
+        results = [detector.detect(frame) for detector in self.detectors.values()]
+        boxes = np.concatenate([r.boxes for r in results])
+        scores = np.concatenate([r.scores for r in results])
+        kept = non_maximum_suppression(boxes, scores, self.nms_iou)
+        return Detections(boxes[kept], scores[kept], "fused")
+
+
+DETECTORS: dict[str, Callable[[Recording | None, DetectionConfig], Detector]] = {
+    "hog": lambda recording, config: HogDetector(config.hog),
+    "depth": lambda recording, config: DepthUpperBodyDetector(config.depth),
+    "replay": lambda recording, config: ReplayDetector.from_recording(recording, config.replay),
+}
+"""Detector name → factory taking the recording (used by ``replay``) and a :class:`DetectionConfig`."""
+
+
+def make_detector(spec: str, recording: Recording | None = None, config: DetectionConfig | None = None) -> Detector:
+    """A detector from a name (``hog``) or comma-separated names (``hog,depth``: fused with NMS)."""
+    config = config or DetectionConfig()
+    names = [name.strip() for name in spec.split(",") if name.strip()]
+    if not names:
+        raise DettaError(f"detector spec {spec!r} names no detector (choose from {', '.join(DETECTORS)})")
+    unknown = [name for name in names if name not in DETECTORS]
+    if unknown:
+        raise DettaError(f"unknown detector {', '.join(unknown)} (choose from {', '.join(DETECTORS)})")
+    if len(set(names)) != len(names):
+        raise DettaError(f"detector spec {spec!r} names a detector twice")
+    detectors = {name: DETECTORS[name](recording, config) for name in names}
+    if len(detectors) == 1:
+        return detectors[names[0]]
+    return FusedDetector(detectors, config.fusion_nms_iou)

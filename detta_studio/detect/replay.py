@@ -1,0 +1,48 @@
+"""``replay``: detections stored in the recording (``/detta/public_detections``, e.g. imported from a MOTChallenge
+``det.txt``), looked up by the frame's index and filtered by score."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from detta_studio.errors import DettaError
+from detta_studio.recording import channels
+from detta_studio.types import Detections, Frame
+
+if TYPE_CHECKING:
+    from detta_studio.recording.reader import Recording
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """``min_score``: stored detections below this score are dropped (on the file's own scale)."""
+
+    min_score: float = 0.0
+
+
+class ReplayDetector:
+    """Replays detections by frame index; frames without stored detections have none."""
+
+    def __init__(self, detections_by_frame: dict[int, Detections], config: ReplayConfig | None = None) -> None:
+        self.config = config or ReplayConfig()
+        self._by_frame = {
+            index: Detections(d.boxes[d.scores >= self.config.min_score], d.scores[d.scores >= self.config.min_score], "replay")
+            for index, d in detections_by_frame.items()
+        }
+
+    @classmethod
+    def from_recording(cls, recording: Recording | None, config: ReplayConfig | None = None) -> ReplayDetector:
+        """Reads the recording's ``/detta/public_detections``; DettaError without a recording or that channel."""
+        if recording is None:
+            raise DettaError("the replay detector needs a recording with /detta/public_detections")
+        if not recording.has_topic(channels.PUBLIC_DETECTIONS):
+            raise DettaError(f"{recording.path}: no {channels.PUBLIC_DETECTIONS} channel to replay "
+                             "(import a MOTChallenge folder with det/det.txt, or choose another detector)")
+        return cls(recording.detections(), config)
+
+    def detect(self, frame: Frame) -> Detections:
+        found = self._by_frame.get(frame.index)
+        return found if found is not None else Detections(np.zeros((0, 4)), np.zeros(0), "replay")

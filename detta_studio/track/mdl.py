@@ -1,0 +1,341 @@
+"""``mdl``: the paper's tracker — hypothesis generation and MDL model selection (Leibe et al. PAMI'08, as used by
+Jafari et al. ICRA'14 and the DetTA pipeline).
+
+Every frame, with arrays over all hypotheses H and all detections D of a sliding time window:
+
+1. **Extend**: every hypothesis kept from the previous frame predicts its box with a constant-velocity Kalman filter
+   (image plane, ``cx, cy, w, h`` px) and takes the detection that fits it best (optimal assignment on IoU with the
+   prediction, gate ``iou_gate``); unmatched ones continue on their prediction.
+2. **Grow**: from every current detection with score >= ``seed_score`` a new hypothesis is grown *backwards in
+   time*: a Kalman filter started at the detection runs over the window's earlier frames (newest first) and at each
+   takes the detection that best fits its prediction (no exclusivity: the set is overcomplete). A grown
+   hypothesis whose detections are exactly those of an extended one is dropped as a duplicate.
+3. **Score**: hypothesis i's merit ``Q_ii = Σ_d w_d·((1 − ε₂) + ε₂·s_d·f_id·a_id) − ε₁`` over its detections d, with
+   ``w_d = exp(−age_d / decay_s)`` (older evidence counts less), ``s_d`` the detection score, ``f_id`` the motion
+   agreement (IoU of the detection with the hypothesis' prediction) and ``a_id`` the appearance agreement
+   (Bhattacharyya coefficient between the detection's colour histogram and the hypothesis' running histogram; 1
+   without a frame). Interactions ``Q_ij = −½·(shared evidence) − ½·ε₃·IoU_ij`` penalise detections claimed by both
+   and physical overlap (IoU of the current boxes above ``overlap_iou``).
+4. **Select** the subset maximising ``mᵀ Q m`` (:func:`detta_studio.track.selection.select`: exact per small
+   connected component, greedy with a bound above ``exact_limit``).
+5. **Identity**: an extended hypothesis keeps its id; a selected grown hypothesis takes over the id of the
+   previously selected hypothesis it shares most detections with (at least ``inherit_min_shared``), if that one
+   was not selected, else gets a new id. Selected hypotheses are the next frame's set.
+
+Output: selected hypotheses with at least ``min_hits`` detections, CONFIRMED when they have a detection in this
+frame, LOST (predicted box) for ``report_lost_s`` seconds after their last one; deleted after ``max_lost_s``.
+Ground-plane position and velocity (when the frame has intrinsics and a ground plane) are the foot point of the
+box and of the box moved by its velocity, mapped to the ground.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from detta_studio.geometry import iou_matrix
+from detta_studio.track.base import Clock, boxes_to_state, ground_positions, state_to_boxes, valid_detections
+from detta_studio.track import kalman
+from detta_studio.track.online import assign, enlarge
+from detta_studio.track.selection import select
+from detta_studio.types import Detections, Frame, Tracks, TrackState
+
+HISTOGRAM_BINS = (8, 4)
+"""Hue × saturation bins of the appearance histograms."""
+
+
+@dataclass(frozen=True)
+class MdlConfig:
+    """Parameters of the ``mdl`` tracker (scores on the detector's scale, times in seconds).
+
+    The defaults were chosen once, for all MOT15 sequences together (see BENCHMARKS.md, "Tracking").
+    """
+
+    min_score: float = 0.3
+    """Detections below this score are not used at all."""
+    seed_score: float = 0.95
+    """Detections at or above this score seed new hypotheses."""
+    iou_gate: float = 0.3
+    """Minimum IoU between a detection and a hypothesis' (possibly enlarged) prediction."""
+    window_s: float = 1.0
+    """Length of the detection window hypotheses are grown back over and scored on."""
+    max_window_frames: int = 15
+    """At most this many past frames are searched when growing a hypothesis."""
+    decay_s: float = 1.0
+    """Time constant of the evidence weight exp(−age/decay_s)."""
+    model_cost: float = 1.0
+    """ε₁: the cost of one more hypothesis in the explanation (MDL model cost)."""
+    evidence_weight: float = 0.5
+    """ε₂: share of a detection's evidence that depends on its score, motion and appearance agreement."""
+    overlap_cost: float = 2.0
+    """ε₃: weight of the physical-overlap interaction."""
+    overlap_iou: float = 0.5
+    """Current boxes overlapping more than this interact."""
+    inherit_min_shared: int = 2
+    """A grown hypothesis needs this many shared detections to take over an older hypothesis' id."""
+    min_hits: int = 2
+    """Hypotheses with fewer detections are tracked but not reported."""
+    max_lost_s: float = 1.5
+    """A hypothesis without a detection for longer than this is deleted."""
+    report_lost_s: float = 0.0
+    """Seconds after its last detection during which a hypothesis is reported with its predicted box (LOST)."""
+    lost_box_growth_per_s: float = 0.5
+    """Relative enlargement per second of a lost hypothesis' predicted box for gating."""
+    accel_std: float = 2.0
+    """Process noise, box heights per s²."""
+    meas_std: float = 0.05
+    """Measurement noise, box heights."""
+    appearance_rate: float = 0.2
+    """Weight of a new detection in a hypothesis' running colour histogram."""
+    exact_limit: int = 12
+    """Connected components of the selection problem up to this size are solved exactly."""
+
+
+def colour_histograms(rgb: np.ndarray | None, boxes: np.ndarray) -> np.ndarray | None:
+    """(M, B) normalised hue-saturation histograms of the torso region of each box (the middle half in width,
+    20–60 % of the height, clipped to the image), or None without an image. Rows sum to 1 (uniform when empty)."""
+    if rgb is None:
+        return None
+    bins = int(np.prod(HISTOGRAM_BINS))
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    height, width = hsv.shape[:2]
+    x0 = np.clip(boxes[:, 0] + 0.25 * boxes[:, 2], 0, width).astype(int)
+    x1 = np.clip(boxes[:, 0] + 0.75 * boxes[:, 2], 0, width).astype(int)
+    y0 = np.clip(boxes[:, 1] + 0.2 * boxes[:, 3], 0, height).astype(int)
+    y1 = np.clip(boxes[:, 1] + 0.6 * boxes[:, 3], 0, height).astype(int)
+    result = np.full((len(boxes), bins), 1.0 / bins)
+    for row in np.flatnonzero((x1 > x0) & (y1 > y0)):  # one OpenCV call per detection (not per track)
+        crop = hsv[y0[row] : y1[row], x0[row] : x1[row]]
+        histogram = cv2.calcHist([crop], [0, 1], None, list(HISTOGRAM_BINS), [0, 180, 0, 256]).ravel()
+        result[row] = histogram / max(histogram.sum(), 1.0)
+    return result
+
+
+def ground_motion(boxes: np.ndarray, velocity_px: np.ndarray, frame: Frame | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Ground position (N, 2) m and velocity (N, 2) m/s of boxes moving at ``velocity_px`` (N, 4) of
+    ``cx, cy, w, h`` px/s: the foot points now and 0.1 s later mapped to the ground. (None, None) without geometry."""
+    now = ground_positions(boxes, frame)
+    if now is None:
+        return None, None
+    step = 0.1
+    later = ground_positions(state_to_boxes(boxes_to_state(boxes) + step * velocity_px), frame)
+    return now, (later - now) / step
+
+
+class MdlTracker:
+    """The ``mdl`` tracker (see the module docstring). Ids start at 1 and belong to this instance."""
+
+    name = "mdl"
+
+    def __init__(self, config: MdlConfig | None = None) -> None:
+        self.config = config or MdlConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets all hypotheses, the detection window, the clock and the id counter."""
+        self._clock = Clock()
+        self._frame_count = 0
+        self._next_id = 1
+        # Detection window: one column per detection of the last window_s seconds.
+        self._window_boxes = np.zeros((0, 4))
+        self._window_scores = np.zeros(0)
+        self._window_time_ns = np.zeros(0, np.int64)
+        self._window_frame = np.zeros(0, np.int64)
+        self._window_hist: np.ndarray | None = None
+        # Hypotheses: one row each.
+        self._x = np.zeros((0, 8))  # box filter state: cx, cy, w, h (px), then their rates (px/s)
+        self._P = np.zeros((0, 3))  # its shared per-dimension covariance (kalman module)
+        self._support = np.zeros((0, 0))  # (H, D) motion fit in (0, 1] of each member detection, 0 = not a member
+        self._ids = np.zeros(0, np.int64)
+        self._hits = np.zeros(0, np.int64)
+        self._age = np.zeros(0, np.int64)
+        self._lost_s = np.zeros(0)
+        self._appearance: np.ndarray | None = None  # (H, B) running histograms
+        self.last_selection = None
+        """The :class:`~detta_studio.track.selection.Selection` of the latest frame (for inspection and tests)."""
+
+    def __len__(self) -> int:
+        return len(self._ids)
+
+    # -- one frame ----------------------------------------------------------------------------------------------
+    def update(self, detections: Detections, timestamp_ns: int, frame: Frame | None = None) -> Tracks:
+        """Tracks one frame: ``detections`` at ``timestamp_ns``; ``frame`` (optional) gives pixels and geometry."""
+        cfg = self.config
+        dt = self._clock.step(timestamp_ns)
+        boxes, scores = valid_detections(detections)
+        keep = scores >= cfg.min_score
+        boxes, scores = boxes[keep], scores[keep]
+        histograms = colour_histograms(frame.rgb if frame is not None else None, boxes)
+        self._drop_old_window(int(timestamp_ns))
+        if histograms is None:
+            self._appearance = self._window_hist = None
+        self._frame_count += 1
+
+        # 1. Extend the kept hypotheses.
+        if dt > 0 and len(self):
+            kalman.predict(self._x, self._P, dt, cfg.accel_std * np.maximum(self._x[:, 3], 1.0))
+            self._lost_s = self._lost_s + dt
+            self._age = self._age + 1
+        predicted = state_to_boxes(self._x[:, :4])
+        fit = iou_matrix(enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * self._lost_s), boxes)
+        rows, cols = assign(fit, cfg.iou_gate)
+        current_fit = np.zeros((len(self), len(boxes)))
+        current_fit[rows, cols] = np.maximum(iou_matrix(predicted[rows], boxes[cols]).diagonal(), 1e-3)
+        kalman.update(self._x, self._P, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
+        self._hits[rows] += 1
+        self._lost_s[rows] = 0.0
+        if histograms is not None and self._appearance is not None and len(rows):
+            self._appearance[rows] = (1 - cfg.appearance_rate) * self._appearance[rows] + cfg.appearance_rate * histograms[cols]
+        first_new_column = len(self._window_scores)
+        self._append_window(boxes, scores, int(timestamp_ns), histograms)
+        extended_support = np.concatenate([self._support, current_fit], axis=1)
+        extended_count = len(self)
+
+        # 2. Grow new hypotheses backwards from the current detections.
+        seeds = np.flatnonzero(scores >= cfg.seed_score)
+        grown_support, grown_velocity = self._grow(boxes[seeds], first_new_column + seeds)
+        members_old = extended_support > 0
+        members_new = grown_support > 0
+        shared = members_new.astype(float) @ members_old.T.astype(float)
+        duplicate = (shared == members_new.sum(1)[:, None]) & (shared == members_old.sum(1)[None, :])
+        fresh = ~duplicate.any(axis=1)
+        seeds, grown_support, grown_velocity = seeds[fresh], grown_support[fresh], grown_velocity[fresh]
+
+        support = np.concatenate([extended_support, grown_support])
+        x = np.concatenate([self._x, np.concatenate([boxes_to_state(boxes[seeds]), grown_velocity], axis=1)])
+        P = np.concatenate([self._P, kalman.initial_covariance(cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3])])
+        ids = np.concatenate([self._ids, np.zeros(len(seeds), np.int64)])
+        hits = np.concatenate([self._hits, (grown_support > 0).sum(1)])
+        member_times = np.where(grown_support > 0, self._window_time_ns[None, :], np.iinfo(np.int64).max)
+        first_seen = member_times.min(axis=1) if len(seeds) else np.zeros(0, np.int64)
+        age_frames = np.rint((int(timestamp_ns) - first_seen) / 1e9 * self._frame_rate_estimate()).astype(np.int64)
+        age = np.concatenate([self._age, age_frames])
+        lost_s = np.concatenate([self._lost_s, np.zeros(len(seeds))])
+        appearance = None
+        if histograms is not None:
+            previous = self._appearance if self._appearance is not None else histograms[:0].copy()
+            if len(previous) < extended_count:  # first frame with pixels: start every model from its detection
+                previous = np.full((extended_count, histograms.shape[1]), 1.0 / histograms.shape[1])
+            appearance = np.concatenate([previous, histograms[seeds]])
+
+        # 3.–4. Score and select.
+        current_boxes = state_to_boxes(x[:, :4])
+        Q = self._selection_matrix(support, appearance, current_boxes, int(timestamp_ns))
+        selection = select(Q, cfg.exact_limit)
+        self.last_selection = selection
+        chosen = selection.chosen & (lost_s <= cfg.max_lost_s)
+
+        # 5. Identity.
+        ids = self._assign_ids(ids, chosen, support, extended_count)
+
+        self._x, self._P = x[chosen], P[chosen]
+        self._support = support[chosen]
+        self._ids, self._hits, self._age, self._lost_s = ids[chosen], hits[chosen], age[chosen], lost_s[chosen]
+        self._appearance = appearance[chosen] if appearance is not None else None
+        return self._output(frame)
+
+    # -- steps --------------------------------------------------------------------------------------------------
+    def _frame_rate_estimate(self) -> float:
+        if len(np.unique(self._window_frame)) < 2:
+            return 1.0
+        span = (self._window_time_ns.max() - self._window_time_ns.min()) / 1e9
+        frames = self._window_frame.max() - self._window_frame.min()
+        return frames / span if span > 0 else 1.0
+
+    def _drop_old_window(self, timestamp_ns: int) -> None:
+        keep = self._window_time_ns >= timestamp_ns - int(self.config.window_s * 1e9)
+        if keep.all():
+            return
+        self._window_boxes, self._window_scores = self._window_boxes[keep], self._window_scores[keep]
+        self._window_time_ns, self._window_frame = self._window_time_ns[keep], self._window_frame[keep]
+        if self._window_hist is not None:
+            self._window_hist = self._window_hist[keep]
+        self._support = self._support[:, keep]
+
+    def _append_window(self, boxes: np.ndarray, scores: np.ndarray, timestamp_ns: int, histograms: np.ndarray | None) -> None:
+        self._window_boxes = np.concatenate([self._window_boxes, boxes])
+        self._window_scores = np.concatenate([self._window_scores, scores])
+        self._window_time_ns = np.concatenate([self._window_time_ns, np.full(len(boxes), timestamp_ns, np.int64)])
+        self._window_frame = np.concatenate([self._window_frame, np.full(len(boxes), self._frame_count, np.int64)])
+        if histograms is not None:
+            previous = self._window_hist if self._window_hist is not None and len(self._window_hist) == len(self._window_scores) - len(boxes) else None
+            if previous is None:
+                previous = np.full((len(self._window_scores) - len(boxes), histograms.shape[1]), 1.0 / histograms.shape[1])
+            self._window_hist = np.concatenate([previous, histograms])
+
+    def _grow(self, seed_boxes: np.ndarray, seed_columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grows one hypothesis per seed backwards through the window. Returns its support (S, D) and its forward
+        velocity (S, 4) px/s."""
+        cfg = self.config
+        count = len(seed_boxes)
+        support = np.zeros((count, len(self._window_scores)))
+        support[np.arange(count), seed_columns] = 1.0
+        if count == 0:
+            return support, np.zeros((0, 4))
+        x = np.concatenate([boxes_to_state(seed_boxes), np.zeros((count, 4))], axis=1)
+        P = kalman.initial_covariance(cfg.meas_std * seed_boxes[:, 3], 2.0 * seed_boxes[:, 3])
+        lost = np.zeros(count)
+        current_frame = self._frame_count
+        past_frames = np.unique(self._window_frame[self._window_frame < current_frame])[::-1][: cfg.max_window_frames]
+        previous_ns = int(self._window_time_ns[seed_columns[0]])
+        for past in past_frames:
+            columns = np.flatnonzero(self._window_frame == past)
+            time_ns = int(self._window_time_ns[columns[0]])
+            step = (previous_ns - time_ns) / 1e9  # positive: time runs backwards for this filter
+            previous_ns = time_ns
+            kalman.predict(x, P, step, cfg.accel_std * np.maximum(x[:, 3], 1.0))
+            lost += step
+            alive = lost <= cfg.max_lost_s
+            predicted = state_to_boxes(x[:, :4])
+            fit = iou_matrix(enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * lost), self._window_boxes[columns])
+            best = np.argmax(fit, axis=1)
+            found = alive & (fit[np.arange(count), best] >= cfg.iou_gate)
+            rows = np.flatnonzero(found)
+            chosen_columns = columns[best[rows]]
+            support[rows, chosen_columns] = np.maximum(iou_matrix(predicted[rows], self._window_boxes[chosen_columns]).diagonal(), 1e-3)
+            kalman.update(x, P, rows, boxes_to_state(self._window_boxes[chosen_columns]), cfg.meas_std * self._window_boxes[chosen_columns, 3])
+            lost[rows] = 0.0
+        return support, -x[:, 4:]
+
+    def _selection_matrix(self, support: np.ndarray, appearance: np.ndarray | None, boxes: np.ndarray, timestamp_ns: int) -> np.ndarray:
+        """The (H, H) matrix Q of the module docstring."""
+        cfg = self.config
+        members = support > 0
+        weight = np.exp(-(timestamp_ns - self._window_time_ns) / 1e9 / cfg.decay_s)  # (D,)
+        agreement = support * self._window_scores[None, :]
+        if appearance is not None and self._window_hist is not None:
+            agreement = agreement * (np.sqrt(appearance) @ np.sqrt(self._window_hist).T)
+        evidence = members * weight[None, :] * ((1 - cfg.evidence_weight) + cfg.evidence_weight * agreement)
+        shared = 0.5 * (evidence @ members.T + members @ evidence.T)
+        overlap = iou_matrix(boxes, boxes)
+        overlap = np.where(overlap > cfg.overlap_iou, overlap, 0.0)
+        Q = -0.5 * shared - 0.5 * cfg.overlap_cost * overlap
+        np.fill_diagonal(Q, evidence.sum(axis=1) - cfg.model_cost)
+        return Q
+
+    def _assign_ids(self, ids: np.ndarray, chosen: np.ndarray, support: np.ndarray, extended_count: int) -> np.ndarray:
+        """Ids of the chosen hypotheses: kept, inherited from an unchosen older hypothesis, or new."""
+        cfg = self.config
+        ids = ids.copy()
+        new_rows = np.flatnonzero(chosen & (np.arange(len(ids)) >= extended_count))
+        orphans = np.flatnonzero(~chosen[:extended_count] & (ids[:extended_count] > 0))
+        if len(new_rows) and len(orphans):
+            members = (support > 0).astype(float)
+            shared = members[new_rows] @ members[orphans].T
+            rows, cols = assign(shared, float(cfg.inherit_min_shared))
+            ids[new_rows[rows]] = ids[orphans[cols]]
+        unnamed = new_rows[ids[new_rows] == 0]
+        ids[unnamed] = np.arange(self._next_id, self._next_id + len(unnamed))
+        self._next_id += len(unnamed)
+        return ids
+
+    def _output(self, frame: Frame | None) -> Tracks:
+        cfg = self.config
+        seen = self._lost_s == 0
+        shown = (self._hits >= cfg.min_hits) & (seen | (self._lost_s <= cfg.report_lost_s))
+        boxes = state_to_boxes(self._x[shown, :4])
+        state = np.where(seen[shown], TrackState.CONFIRMED, TrackState.LOST).astype(np.int8)
+        ground_xy, ground_velocity = ground_motion(boxes, self._x[shown, 4:], frame)
+        return Tracks(self._ids[shown], boxes, self._age[shown], state, ground_xy, ground_velocity)
