@@ -13,6 +13,7 @@ Bad input handling, the same for all trackers (tested in ``tests/track/test_bad_
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from detta_studio.errors import DettaError
 from detta_studio.geometry import pixels_to_ground
@@ -75,3 +76,21 @@ def state_to_boxes(state: np.ndarray) -> np.ndarray:
     """(N, 4) ``cx, cy, w, h`` → (N, 4) ``x, y, w, h`` (sizes clipped to >= 1 px)."""
     size = np.maximum(state[:, 2:4], 1.0)
     return np.concatenate([state[:, :2] - size / 2, size], axis=1)
+
+
+def assign(similarity: np.ndarray, minimum: float) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal assignment (Hungarian) of rows to columns of an (N, M) similarity matrix, maximising the summed
+    similarity over pairs whose similarity is at least ``minimum`` (> 0); other pairs are never matched.
+
+    Returns (rows, cols) int arrays of the matched pairs.
+    """
+    gated = np.where(similarity >= minimum, similarity, 0.0)
+    rows, cols = linear_sum_assignment(gated, maximize=True)
+    keep = gated[rows, cols] > 0
+    return rows[keep], cols[keep]
+
+
+def enlarge(boxes: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    """(N, 4) boxes ``x, y, w, h`` scaled about their centres by (N,) factors."""
+    grow = (factor - 1.0)[:, None] * boxes[:, 2:]
+    return np.concatenate([boxes[:, :2] - grow / 2, boxes[:, 2:] + grow], axis=1)

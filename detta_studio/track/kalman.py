@@ -1,66 +1,74 @@
-"""A batched constant-velocity Kalman filter: one state row per track, one vectorised call per frame for all rows.
+"""A batched constant-velocity Kalman filter: one row per track, one compiled call per frame for all rows.
 
-State of row i: ``x[i] = (p_1 … p_d, v_1 … v_d)`` — d positions in some unit u (pixels for image boxes, metres on the
-ground plane) and their rates in u/s.
+Row layout of a filter table ``F`` (N, 2d + 3): ``(p_1 … p_d, v_1 … v_d, P_pp, P_pv, P_vv)`` — d positions in some
+unit u (pixels for image boxes, metres on the ground plane), their rates in u/s, and the covariance (below).
 
 Motion model over Δt seconds (the same Δt for all rows, from the frame timestamps): ``p ← p + Δt·v``, ``v ← v``;
 process noise is white acceleration of standard deviation σₐ (u/s²): ``Q = σₐ²·[[Δt⁴/4, Δt³/2], [Δt³/2, Δt²]]``
 per dimension, the discretised continuous-white-noise model. Measurement: ``z = p + e``, ``e ~ N(0, σₘ²)`` per
-dimension.
+dimension. Predict: ``P ← F P Fᵀ + Q``; update: ``K = P Hᵀ / (H P Hᵀ + σₘ²)``, ``x ← x + K (z − H x)``,
+``P ← (I − K H) P``.
 
 All d dimensions of one row share the same σₐ and σₘ (both scale with the tracked person's size), and F, H, Q, R
 act on each dimension separately, so every dimension of a row has the same 2×2 covariance
-``[[P_pp, P_pv], [P_pv, P_vv]]``. Storing it once per row — ``P``: (N, 3) = ``(P_pp, P_pv, P_vv)`` in u², u²/s,
-u²/s² — is exact and makes predict and update a handful of element-wise array operations, whatever N.
+``[[P_pp, P_pv], [P_pv, P_vv]]`` (u², u²/s, u²/s²). Storing it once per row is exact.
 
-The functions work in place on ``x`` (N, 2d) and ``P`` (N, 3), which may be views into a larger table.
+The functions are compiled with numba and work in place on the table (which may be a column slice of a larger
+one); their cost is a few microseconds for any N up to thousands.
 """
 
 from __future__ import annotations
 
-import functools
-
+import numba
 import numpy as np
 
 
-def initial_covariance(position_std: np.ndarray, velocity_std: np.ndarray) -> np.ndarray:
-    """(M, 3) covariance rows for uncorrelated position (M,) u and velocity (M,) u/s standard deviations."""
-    position_std = np.asarray(position_std, dtype=np.float64)
-    velocity_std = np.broadcast_to(np.asarray(velocity_std, dtype=np.float64), position_std.shape)
-    return np.stack([position_std**2, np.zeros_like(position_std), velocity_std**2], axis=1)
+def initial_rows(positions: np.ndarray, position_std: np.ndarray, velocity_std: np.ndarray, velocities: np.ndarray | None = None) -> np.ndarray:
+    """(M, 2d + 3) new rows at ``positions`` (M, d) moving at ``velocities`` (M, d) u/s (default 0), with
+    uncorrelated initial standard deviations ``position_std`` (M,) u and ``velocity_std`` (M,) u/s."""
+    positions = np.asarray(positions, dtype=np.float64)
+    m, d = positions.shape
+    rows = np.zeros((m, 2 * d + 3))
+    rows[:, :d] = positions
+    if velocities is not None:
+        rows[:, d : 2 * d] = velocities
+    rows[:, 2 * d] = np.broadcast_to(np.asarray(position_std, dtype=np.float64), (m,)) ** 2
+    rows[:, 2 * d + 2] = np.broadcast_to(np.asarray(velocity_std, dtype=np.float64), (m,)) ** 2
+    return rows
 
 
-@functools.lru_cache(maxsize=64)
-def _transition(dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(3, 3) matrix T and (3,) vector n with ``(P_pp, P_pv, P_vv) ← P·T + σₐ²·n`` = ``F P Fᵀ + Q`` over Δt."""
-    transition = np.array([[1.0, 0.0, 0.0], [2 * dt_s, 1.0, 0.0], [dt_s * dt_s, dt_s, 1.0]])
-    noise = np.array([dt_s**4 / 4, dt_s**3 / 2, dt_s**2])
-    return transition, noise
-
-
-def predict(x: np.ndarray, P: np.ndarray, dt_s: float, accel_std: np.ndarray) -> None:
+@numba.njit(cache=True)
+def predict(filters: np.ndarray, dt_s: float, accel_std: np.ndarray) -> None:
     """Advances every row by ``dt_s`` seconds, in place (``dt_s <= 0`` changes nothing); ``accel_std`` (N,) u/s²."""
-    if dt_s <= 0 or len(x) == 0:
+    if dt_s <= 0:
         return
-    d = x.shape[1] // 2
-    x[:, :d] += dt_s * x[:, d:]
-    transition, noise = _transition(float(dt_s))
-    P[:] = P @ transition + np.multiply.outer(accel_std * accel_std, noise)
+    d = (filters.shape[1] - 3) // 2
+    dt2 = dt_s * dt_s
+    for i in range(filters.shape[0]):
+        row = filters[i]
+        for k in range(d):
+            row[k] += dt_s * row[d + k]
+        q = accel_std[i] * accel_std[i]
+        pp, pv, vv = row[2 * d], row[2 * d + 1], row[2 * d + 2]
+        row[2 * d] = pp + 2.0 * dt_s * pv + dt2 * vv + q * dt2 * dt2 / 4.0
+        row[2 * d + 1] = pv + dt_s * vv + q * dt2 * dt_s / 2.0
+        row[2 * d + 2] = vv + q * dt2
 
 
-def update(x: np.ndarray, P: np.ndarray, rows: np.ndarray, measurements: np.ndarray, meas_std: np.ndarray) -> None:
-    """Corrects rows (M,) int with position measurements (M, d) of standard deviation ``meas_std`` (M,) u, in place."""
-    m = len(rows)
-    if m == 0:
-        return
-    d = x.shape[1] // 2
-    covariance = P[rows]
-    pp, pv = covariance[:, 0], covariance[:, 1]
-    inverse_innovation_var = 1.0 / (pp + meas_std * meas_std)
-    gain = covariance[:, :2] * inverse_innovation_var[:, None]  # (M, 2): position and velocity gain
-    innovation = measurements - x[rows, :d]
-    x[rows] += (gain[:, :, None] * innovation[:, None, :]).reshape(m, 2 * d)
-    # (I − K H) P: P_pp and P_pv scale by (1 − K_p); P_vv loses K_v·P_pv.
-    corrected = covariance * (1.0 - gain[:, :1])
-    corrected[:, 2] = covariance[:, 2] - gain[:, 1] * pv
-    P[rows] = corrected
+@numba.njit(cache=True)
+def update(filters: np.ndarray, rows: np.ndarray, measurements: np.ndarray, meas_std: np.ndarray) -> None:
+    """Corrects ``rows`` (M,) int with position measurements (M, d) of standard deviation ``meas_std`` (M,) u."""
+    d = (filters.shape[1] - 3) // 2
+    for m in range(rows.shape[0]):
+        row = filters[rows[m]]
+        pp, pv, vv = row[2 * d], row[2 * d + 1], row[2 * d + 2]
+        inverse_innovation_var = 1.0 / (pp + meas_std[m] * meas_std[m])
+        gain_p = pp * inverse_innovation_var
+        gain_v = pv * inverse_innovation_var
+        for k in range(d):
+            innovation = measurements[m, k] - row[k]
+            row[k] += gain_p * innovation
+            row[d + k] += gain_v * innovation
+        row[2 * d] = pp * (1.0 - gain_p)
+        row[2 * d + 1] = pv * (1.0 - gain_p)
+        row[2 * d + 2] = vv - gain_v * pv

@@ -36,9 +36,8 @@ import cv2
 import numpy as np
 
 from detta_studio.geometry import iou_matrix
-from detta_studio.track.base import Clock, boxes_to_state, ground_positions, state_to_boxes, valid_detections
 from detta_studio.track import kalman
-from detta_studio.track.online import assign, enlarge
+from detta_studio.track.base import Clock, assign, boxes_to_state, enlarge, ground_positions, state_to_boxes, valid_detections
 from detta_studio.track.selection import select
 from detta_studio.types import Detections, Frame, Tracks, TrackState
 
@@ -59,7 +58,7 @@ class MdlConfig:
     """Detections at or above this score seed new hypotheses."""
     iou_gate: float = 0.3
     """Minimum IoU between a detection and a hypothesis' (possibly enlarged) prediction."""
-    window_s: float = 1.0
+    window_s: float = 2.0
     """Length of the detection window hypotheses are grown back over and scored on."""
     max_window_frames: int = 15
     """At most this many past frames are searched when growing a hypothesis."""
@@ -77,13 +76,13 @@ class MdlConfig:
     """A grown hypothesis needs this many shared detections to take over an older hypothesis' id."""
     min_hits: int = 2
     """Hypotheses with fewer detections are tracked but not reported."""
-    max_lost_s: float = 1.5
+    max_lost_s: float = 1.0
     """A hypothesis without a detection for longer than this is deleted."""
     report_lost_s: float = 0.0
     """Seconds after its last detection during which a hypothesis is reported with its predicted box (LOST)."""
     lost_box_growth_per_s: float = 0.5
     """Relative enlargement per second of a lost hypothesis' predicted box for gating."""
-    accel_std: float = 2.0
+    accel_std: float = 1.0
     """Process noise, box heights per s²."""
     meas_std: float = 0.05
     """Measurement noise, box heights."""
@@ -145,8 +144,7 @@ class MdlTracker:
         self._window_frame = np.zeros(0, np.int64)
         self._window_hist: np.ndarray | None = None
         # Hypotheses: one row each.
-        self._x = np.zeros((0, 8))  # box filter state: cx, cy, w, h (px), then their rates (px/s)
-        self._P = np.zeros((0, 3))  # its shared per-dimension covariance (kalman module)
+        self._filters = np.zeros((0, 11))  # box filters (kalman row layout): cx, cy, w, h (px), rates (px/s), covariance
         self._support = np.zeros((0, 0))  # (H, D) motion fit in (0, 1] of each member detection, 0 = not a member
         self._ids = np.zeros(0, np.int64)
         self._hits = np.zeros(0, np.int64)
@@ -175,15 +173,15 @@ class MdlTracker:
 
         # 1. Extend the kept hypotheses.
         if dt > 0 and len(self):
-            kalman.predict(self._x, self._P, dt, cfg.accel_std * np.maximum(self._x[:, 3], 1.0))
+            kalman.predict(self._filters, dt, cfg.accel_std * np.maximum(self._filters[:, 3], 1.0))
             self._lost_s = self._lost_s + dt
             self._age = self._age + 1
-        predicted = state_to_boxes(self._x[:, :4])
+        predicted = state_to_boxes(self._filters[:, :4])
         fit = iou_matrix(enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * self._lost_s), boxes)
         rows, cols = assign(fit, cfg.iou_gate)
         current_fit = np.zeros((len(self), len(boxes)))
         current_fit[rows, cols] = np.maximum(iou_matrix(predicted[rows], boxes[cols]).diagonal(), 1e-3)
-        kalman.update(self._x, self._P, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
+        kalman.update(self._filters, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
         self._hits[rows] += 1
         self._lost_s[rows] = 0.0
         if histograms is not None and self._appearance is not None and len(rows):
@@ -204,8 +202,8 @@ class MdlTracker:
         seeds, grown_support, grown_velocity = seeds[fresh], grown_support[fresh], grown_velocity[fresh]
 
         support = np.concatenate([extended_support, grown_support])
-        x = np.concatenate([self._x, np.concatenate([boxes_to_state(boxes[seeds]), grown_velocity], axis=1)])
-        P = np.concatenate([self._P, kalman.initial_covariance(cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3])])
+        filters = np.concatenate([self._filters, kalman.initial_rows(
+            boxes_to_state(boxes[seeds]), cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3], grown_velocity)])
         ids = np.concatenate([self._ids, np.zeros(len(seeds), np.int64)])
         hits = np.concatenate([self._hits, (grown_support > 0).sum(1)])
         member_times = np.where(grown_support > 0, self._window_time_ns[None, :], np.iinfo(np.int64).max)
@@ -221,7 +219,7 @@ class MdlTracker:
             appearance = np.concatenate([previous, histograms[seeds]])
 
         # 3.–4. Score and select.
-        current_boxes = state_to_boxes(x[:, :4])
+        current_boxes = state_to_boxes(filters[:, :4])
         Q = self._selection_matrix(support, appearance, current_boxes, int(timestamp_ns))
         selection = select(Q, cfg.exact_limit)
         self.last_selection = selection
@@ -230,7 +228,7 @@ class MdlTracker:
         # 5. Identity.
         ids = self._assign_ids(ids, chosen, support, extended_count)
 
-        self._x, self._P = x[chosen], P[chosen]
+        self._filters = filters[chosen]
         self._support = support[chosen]
         self._ids, self._hits, self._age, self._lost_s = ids[chosen], hits[chosen], age[chosen], lost_s[chosen]
         self._appearance = appearance[chosen] if appearance is not None else None
@@ -274,8 +272,7 @@ class MdlTracker:
         support[np.arange(count), seed_columns] = 1.0
         if count == 0:
             return support, np.zeros((0, 4))
-        x = np.concatenate([boxes_to_state(seed_boxes), np.zeros((count, 4))], axis=1)
-        P = kalman.initial_covariance(cfg.meas_std * seed_boxes[:, 3], 2.0 * seed_boxes[:, 3])
+        backwards = kalman.initial_rows(boxes_to_state(seed_boxes), cfg.meas_std * seed_boxes[:, 3], 2.0 * seed_boxes[:, 3])
         lost = np.zeros(count)
         current_frame = self._frame_count
         past_frames = np.unique(self._window_frame[self._window_frame < current_frame])[::-1][: cfg.max_window_frames]
@@ -285,19 +282,19 @@ class MdlTracker:
             time_ns = int(self._window_time_ns[columns[0]])
             step = (previous_ns - time_ns) / 1e9  # positive: time runs backwards for this filter
             previous_ns = time_ns
-            kalman.predict(x, P, step, cfg.accel_std * np.maximum(x[:, 3], 1.0))
+            kalman.predict(backwards, step, cfg.accel_std * np.maximum(backwards[:, 3], 1.0))
             lost += step
             alive = lost <= cfg.max_lost_s
-            predicted = state_to_boxes(x[:, :4])
+            predicted = state_to_boxes(backwards[:, :4])
             fit = iou_matrix(enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * lost), self._window_boxes[columns])
             best = np.argmax(fit, axis=1)
             found = alive & (fit[np.arange(count), best] >= cfg.iou_gate)
             rows = np.flatnonzero(found)
             chosen_columns = columns[best[rows]]
             support[rows, chosen_columns] = np.maximum(iou_matrix(predicted[rows], self._window_boxes[chosen_columns]).diagonal(), 1e-3)
-            kalman.update(x, P, rows, boxes_to_state(self._window_boxes[chosen_columns]), cfg.meas_std * self._window_boxes[chosen_columns, 3])
+            kalman.update(backwards, rows, boxes_to_state(self._window_boxes[chosen_columns]), cfg.meas_std * self._window_boxes[chosen_columns, 3])
             lost[rows] = 0.0
-        return support, -x[:, 4:]
+        return support, -backwards[:, 4:8]
 
     def _selection_matrix(self, support: np.ndarray, appearance: np.ndarray | None, boxes: np.ndarray, timestamp_ns: int) -> np.ndarray:
         """The (H, H) matrix Q of the module docstring."""
@@ -335,7 +332,7 @@ class MdlTracker:
         cfg = self.config
         seen = self._lost_s == 0
         shown = (self._hits >= cfg.min_hits) & (seen | (self._lost_s <= cfg.report_lost_s))
-        boxes = state_to_boxes(self._x[shown, :4])
+        boxes = state_to_boxes(self._filters[shown, :4])
         state = np.where(seen[shown], TrackState.CONFIRMED, TrackState.LOST).astype(np.int8)
-        ground_xy, ground_velocity = ground_motion(boxes, self._x[shown, 4:], frame)
+        ground_xy, ground_velocity = ground_motion(boxes, self._filters[shown, 4:8], frame)
         return Tracks(self._ids[shown], boxes, self._age[shown], state, ground_xy, ground_velocity)

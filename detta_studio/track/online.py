@@ -1,50 +1,48 @@
 """``online``: Kalman + Hungarian tracking by detection, vectorised over all tracks.
 
-Per frame (one call of :meth:`OnlineTracker.update`), with arrays over all N tracks and M detections:
+Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M detections at once:
 
-1. predict every track's box state ``(cx, cy, w, h)`` px with a constant-velocity Kalman filter over Δt seconds;
-2. first association: detections with score >= ``high_score`` against all tracks, cost ``1 − IoU`` between the
-   detection and the predicted box, where the predicted box of a track unseen for τ seconds is enlarged by
-   ``1 + lost_box_growth_per_s·τ`` (its position is less certain); the assignment maximising the summed IoU
-   over pairs with IoU >= ``iou_gate`` (Hungarian, ``scipy.optimize.linear_sum_assignment``);
-3. second association: the remaining confirmed and lost tracks against detections with
-   ``low_score <= score < high_score``, gate ``low_iou_gate`` (ByteTrack's idea: weak detections only continue
-   tracks, they never start one); both stages are solved as one assignment in which strong pairs come first;
+1. predict every track's box state ``(cx, cy, w, h)`` px with a constant-velocity Kalman filter over Δt seconds
+   (:mod:`detta_studio.track.kalman`);
+2. association similarity (N, M): the IoU between a detection and a track's predicted box, the box of a track
+   unseen for τ seconds enlarged by ``1 + lost_box_growth_per_s·τ`` (its position is less certain). Strong
+   detections (score >= ``high_score``) pair with any track at IoU >= ``iou_gate``; weak ones
+   (``low_score <= score < high_score``) only continue a confirmed or lost track, at IoU >= ``low_iou_gate``
+   (ByteTrack's idea: weak detections never start a track). Strong pairs carry a bonus larger than any sum of
+   IoUs, so one optimal assignment first matches as many strong pairs as possible and gives weak detections
+   only to the tracks left over;
+3. the assignment maximising the summed similarity (Hungarian, ``scipy.optimize.linear_sum_assignment``);
 4. Kalman correction of matched tracks; unmatched tentative tracks die; unmatched confirmed tracks become LOST
    (bridging: the box is the prediction) and die after ``max_lost_s`` seconds without a detection;
-5. unmatched detections with score >= ``new_track_score`` start TENTATIVE tracks, confirmed after
-   ``confirm_hits`` consecutive matches.
+5. unmatched detections with score >= ``new_track_score`` start tracks, confirmed after ``confirm_hits``
+   consecutive matches (1: at once).
 
 Output: CONFIRMED tracks matched in this frame, and LOST tracks for the first ``report_lost_s`` seconds of their
 gap. Ground-plane position and velocity come from a second Kalman filter on the boxes' foot points when the frame
 has intrinsics and a ground plane.
 
-All per-track quantities live in one (N, 24) float64 table (columns below), so that dropping or adding tracks is
-one array operation, and every step is a fixed number of array operations whatever N.
+All per-track quantities live in one (N, 22) float64 table (columns below): dropping or adding tracks is one array
+operation, and the per-frame steps are a fixed number of array operations and compiled (numba) kernels over the
+whole table, whatever N.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-
-from detta_studio.geometry import iou_matrix
 from detta_studio.track import kalman
-from detta_studio.track.base import Clock, boxes_to_state, ground_positions, state_to_boxes, valid_detections
+from detta_studio.track.base import Clock, assign, boxes_to_state, ground_positions, state_to_boxes, valid_detections
 from detta_studio.types import Detections, Frame, Tracks, TrackState
 
 TENTATIVE, CONFIRMED, LOST = int(TrackState.TENTATIVE), int(TrackState.CONFIRMED), int(TrackState.LOST)
 
 # Columns of the track table.
-BOX_X = slice(0, 8)  # cx, cy, w, h (px), then their rates (px/s)
-BOX_P = slice(8, 11)  # shared per-dimension covariance of the box filter (kalman module)
-GROUND_X = slice(11, 15)  # x, y (m), then vx, vy (m/s) on the ground plane
-GROUND_P = slice(15, 18)
+BOX = slice(0, 11)  # box filter (kalman row layout): cx, cy, w, h (px), their rates (px/s), covariance
+GROUND = slice(11, 18)  # ground filter: x, y (m), vx, vy (m/s), covariance
 LOST_S, HITS, AGE, ID, STATE, HAS_GROUND = 18, 19, 20, 21, 22, 23
-DETECTION = slice(24, 28)  # the latest matched detection's box x, y, w, h (px)
-COLUMNS = 28
+COLUMNS = 24
 
 
 @dataclass(frozen=True)
@@ -55,15 +53,15 @@ class OnlineConfig:
     """
 
     high_score: float = 0.7
-    """Detections at or above this score take part in the first association."""
+    """Strong detections: at or above this score (they may start and continue any track)."""
     low_score: float = 0.3
     """Detections in [low_score, high_score) may only continue a confirmed or lost track."""
     new_track_score: float = 0.95
     """An unmatched detection at or above this score starts a tentative track."""
     iou_gate: float = 0.3
-    """Minimum IoU between a detection and a (possibly enlarged) predicted box in the first association."""
+    """Minimum IoU between a strong detection and a (possibly enlarged) predicted box."""
     low_iou_gate: float = 0.5
-    """Minimum IoU in the second association."""
+    """Minimum IoU between a weak detection and a confirmed or lost track's predicted box."""
     confirm_hits: int = 1
     """Consecutive matches that confirm a tentative track (1 = confirmed at birth)."""
     max_lost_s: float = 1.0
@@ -84,22 +82,58 @@ class OnlineConfig:
     """Measurement noise of a foot point projected to the ground, m."""
 
 
-def assign(similarity: np.ndarray, minimum: float) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal assignment (Hungarian) of rows to columns of an (N, M) similarity matrix, maximising the summed
-    similarity over pairs whose similarity is at least ``minimum`` (> 0); other pairs are never matched.
+@numba.njit(cache=True)
+def association_similarity(table: np.ndarray, boxes: np.ndarray, scores: np.ndarray, growth_per_s: float, high_score: float,
+                           low_score: float, iou_gate: float, low_iou_gate: float) -> np.ndarray:
+    """(N, M) similarity of step 2 (module docstring): IoU, plus a bonus of ``min(N, M) + 1`` for strong pairs,
+    0 for pairs that may not match. The IoU is :func:`detta_studio.geometry.iou_matrix`'s (tested equal)."""
+    n, m = table.shape[0], boxes.shape[0]
+    similarity = np.zeros((n, m))
+    bonus = min(n, m) + 1.0
+    for i in range(n):
+        growth = 1.0 + growth_per_s * table[i, LOST_S]
+        width, height = max(table[i, 2], 1.0) * growth, max(table[i, 3], 1.0) * growth
+        left, top = table[i, 0] - width / 2, table[i, 1] - height / 2
+        tentative = table[i, STATE] == TENTATIVE
+        for j in range(m):
+            strong = scores[j] >= high_score
+            if scores[j] < low_score or (tentative and not strong):
+                continue
+            overlap_w = min(left + width, boxes[j, 0] + boxes[j, 2]) - max(left, boxes[j, 0])
+            overlap_h = min(top + height, boxes[j, 1] + boxes[j, 3]) - max(top, boxes[j, 1])
+            if overlap_w <= 0 or overlap_h <= 0:
+                continue
+            intersection = overlap_w * overlap_h
+            iou = intersection / (width * height + boxes[j, 2] * boxes[j, 3] - intersection)
+            if strong and iou >= iou_gate:
+                similarity[i, j] = iou + bonus
+            elif not strong and iou >= low_iou_gate:
+                similarity[i, j] = iou
+    return similarity
 
-    Returns (rows, cols) int arrays of the matched pairs.
-    """
-    gated = np.where(similarity >= minimum, similarity, 0.0)
-    rows, cols = linear_sum_assignment(gated, maximize=True)
-    keep = gated[rows, cols] > 0
-    return rows[keep], cols[keep]
 
-
-def enlarge(boxes: np.ndarray, factor: np.ndarray) -> np.ndarray:
-    """(N, 4) boxes ``x, y, w, h`` scaled about their centres by (N,) factors."""
-    grow = (factor - 1.0)[:, None] * boxes[:, 2:]
-    return np.concatenate([boxes[:, :2] - grow / 2, boxes[:, 2:] + grow], axis=1)
+@numba.njit(cache=True)
+def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirm_hits: int, max_lost_s: float) -> np.ndarray:
+    """Step 4's bookkeeping, in place: hits, time lost and state of every track; returns the (N,) alive mask."""
+    n = table.shape[0]
+    matched = np.zeros(n, np.bool_)
+    for row in matched_rows:
+        matched[row] = True
+    alive = np.empty(n, np.bool_)
+    for i in range(n):
+        tentative = table[i, STATE] == TENTATIVE
+        if matched[i]:
+            table[i, HITS] += 1.0
+            table[i, LOST_S] = 0.0
+            if not tentative or table[i, HITS] >= confirm_hits:
+                table[i, STATE] = CONFIRMED
+            alive[i] = True
+        else:
+            table[i, HITS] = 0.0
+            if not tentative:
+                table[i, STATE] = LOST
+            alive[i] = not tentative and table[i, LOST_S] <= max_lost_s
+    return alive
 
 
 class OnlineTracker:
@@ -120,7 +154,6 @@ class OnlineTracker:
     def __len__(self) -> int:
         return len(self._table)
 
-    # -- one frame ----------------------------------------------------------------------------------------------
     def update(self, detections: Detections, timestamp_ns: int, frame: Frame | None = None) -> Tracks:
         """Tracks one frame: ``detections`` at ``timestamp_ns``; ``frame`` (optional) gives camera geometry."""
         cfg = self.config
@@ -130,30 +163,26 @@ class OnlineTracker:
 
         # 1. Predict.
         if dt > 0 and len(table):
-            kalman.predict(table[:, BOX_X], table[:, BOX_P], dt, cfg.accel_std * np.maximum(table[:, 3], 1.0))
+            kalman.predict(table[:, BOX], dt, cfg.accel_std * np.maximum(table[:, 3], 1.0))
             table[:, LOST_S : AGE + 1] += (dt, 0.0, 1.0)
             if table[:, HAS_GROUND].any():
-                kalman.predict(table[:, GROUND_X], table[:, GROUND_P], dt, np.full(len(table), cfg.ground_accel_std_mps2))
+                kalman.predict(table[:, GROUND], dt, np.full(len(table), cfg.ground_accel_std_mps2))
 
         # 2.–3. Associate.
-        track_rows, det_rows = self._associate(boxes, scores)
+        if len(table) and len(boxes):
+            similarity = association_similarity(table, boxes, scores, cfg.lost_box_growth_per_s, cfg.high_score,
+                                                cfg.low_score, cfg.iou_gate, cfg.low_iou_gate)
+            track_rows, det_rows = assign(similarity, 1e-9)
+        else:
+            track_rows, det_rows = np.zeros(0, np.int64), np.zeros(0, np.int64)
 
         # 4. Correct, update life cycles, drop the dead.
         matched_boxes = boxes[det_rows]
-        table[track_rows, DETECTION] = matched_boxes
-        kalman.update(table[:, BOX_X], table[:, BOX_P], track_rows, boxes_to_state(matched_boxes), cfg.meas_std * matched_boxes[:, 3])
+        kalman.update(table[:, BOX], track_rows, boxes_to_state(matched_boxes), cfg.meas_std * matched_boxes[:, 3])
         ground_xy = ground_positions(boxes, frame)
         if ground_xy is not None:
             self._update_ground(track_rows, ground_xy[det_rows])
-        matched = np.zeros(len(table), bool)
-        matched[track_rows] = True
-        tentative = table[:, STATE] == TENTATIVE
-        hits = (table[:, HITS] + 1.0) * matched
-        table[:, HITS] = hits
-        table[:, LOST_S] *= ~matched
-        confirmed = matched & (~tentative | (hits >= cfg.confirm_hits))
-        table[:, STATE] = np.where(confirmed, CONFIRMED, np.where(matched, TENTATIVE, LOST))
-        alive = matched | (~tentative & (table[:, LOST_S] <= cfg.max_lost_s))
+        alive = advance_life_cycle(table, track_rows, cfg.confirm_hits, cfg.max_lost_s)
         if not alive.all():
             table = table[alive]
 
@@ -165,53 +194,25 @@ class OnlineTracker:
         self._table = table
         return self._output(ground_xy is not None)
 
-    def _associate(self, boxes: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Both association stages as one assignment; returns matched (track rows, detection rows).
-
-        Strong pairs (score >= high_score, IoU >= iou_gate) carry a bonus larger than any sum of IoUs, so the
-        assignment first matches as many strong pairs as possible and uses weak detections (low_score <= score <
-        high_score, IoU >= low_iou_gate, never with a tentative track) only for the tracks left over.
-        """
-        cfg = self.config
-        table = self._table
-        if len(table) == 0 or len(boxes) == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        # Predicted boxes, enlarged while a track is lost.
-        size = np.maximum(table[:, 2:4], 1.0) * (1.0 + cfg.lost_box_growth_per_s * table[:, LOST_S : LOST_S + 1])
-        iou = iou_matrix(np.concatenate([table[:, 0:2] - size / 2, size], axis=1), boxes)
-        strong = scores >= cfg.high_score
-        if strong.all():
-            return assign(iou, cfg.iou_gate)
-        weak = ~strong & (scores >= cfg.low_score)
-        allowed = (strong & (iou >= cfg.iou_gate)) | (weak & (iou >= cfg.low_iou_gate) & (table[:, STATE:STATE + 1] != TENTATIVE))
-        bonus = float(min(iou.shape) + 1)
-        rows, cols = assign(np.where(allowed, iou + bonus * strong, 0.0), cfg.iou_gate * 1e-3)
-        return rows, cols
-
     def _update_ground(self, rows: np.ndarray, ground_xy: np.ndarray) -> None:
         cfg = self.config
         table = self._table
         finite = np.isfinite(ground_xy).all(axis=1)
         rows, ground_xy = rows[finite], ground_xy[finite]
         fresh = table[rows, HAS_GROUND] == 0
-        started = rows[fresh]  # first ground measurement of a track: the state starts there
-        table[started, 11:13] = ground_xy[fresh]
-        table[started, 13:15] = 0.0
-        table[started, GROUND_P] = kalman.initial_covariance(np.full(len(started), cfg.ground_meas_std_m), 2.0)
+        started = rows[fresh]  # first ground measurement of a track: its filter starts there
+        table[started, GROUND] = kalman.initial_rows(ground_xy[fresh], cfg.ground_meas_std_m, 2.0)
         table[started, HAS_GROUND] = 1.0
-        kalman.update(table[:, GROUND_X], table[:, GROUND_P], rows[~fresh], ground_xy[~fresh], np.full(int((~fresh).sum()), cfg.ground_meas_std_m))
+        kalman.update(table[:, GROUND], rows[~fresh], ground_xy[~fresh], np.full(int((~fresh).sum()), cfg.ground_meas_std_m))
 
     def _new_rows(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> np.ndarray:
         cfg = self.config
         m = len(boxes)
         rows = np.zeros((m, COLUMNS))
-        rows[:, 0:4] = boxes_to_state(boxes)
-        rows[:, DETECTION] = boxes
-        rows[:, BOX_P] = kalman.initial_covariance(cfg.meas_std * boxes[:, 3], cfg.init_velocity_std * boxes[:, 3])
+        rows[:, BOX] = kalman.initial_rows(boxes_to_state(boxes), cfg.meas_std * boxes[:, 3], cfg.init_velocity_std * boxes[:, 3])
         if ground_xy is not None:
             known = np.isfinite(ground_xy).all(axis=1)
-            rows[known, 11:13] = ground_xy[known]
-            rows[known, GROUND_P] = kalman.initial_covariance(np.full(int(known.sum()), cfg.ground_meas_std_m), 2.0)
+            rows[known, GROUND] = kalman.initial_rows(ground_xy[known], cfg.ground_meas_std_m, 2.0)
             rows[:, HAS_GROUND] = known
         rows[:, HITS] = 1
         rows[:, ID] = np.arange(self._next_id, self._next_id + m)
@@ -226,7 +227,7 @@ class OnlineTracker:
         rows = table[shown]
         ground_xy = ground_velocity = None
         if with_ground:
-            known = rows[:, HAS_GROUND:HAS_GROUND + 1] > 0
+            known = rows[:, HAS_GROUND : HAS_GROUND + 1] > 0
             ground_xy = np.where(known, rows[:, 11:13], np.nan)
             ground_velocity = np.where(known, rows[:, 13:15], np.nan)
         return Tracks(rows[:, ID].astype(np.int64), state_to_boxes(rows[:, 0:4]), rows[:, AGE].astype(np.int64),
