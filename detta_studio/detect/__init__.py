@@ -48,7 +48,9 @@ def non_maximum_suppression(boxes: np.ndarray, scores: np.ndarray, iou_threshold
         return np.zeros(0, np.int64)
     import cv2
 
-    kept = cv2.dnn.NMSBoxes(boxes.tolist(), scores.tolist(), score_threshold=-np.inf, nms_threshold=float(iou_threshold))
+    # OpenCV keeps only scores above a non-negative threshold: shift the scores so that all of them pass.
+    shifted = (scores - scores.min() + 1.0).tolist()
+    kept = cv2.dnn.NMSBoxes(boxes.tolist(), shifted, score_threshold=0.0, nms_threshold=float(iou_threshold))
     kept = np.asarray(kept, dtype=np.int64).reshape(-1)
     return kept[np.argsort(-scores[kept], kind="stable")]
 

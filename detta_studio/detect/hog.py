@@ -66,7 +66,7 @@ class HogDetector:
         gray = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
         stride = (cfg.win_stride_px, cfg.win_stride_px)
         windows, margins = self._hog.detectMultiScale(gray, winStride=stride, padding=(8, 8), scale=cfg.scale_step,
-                                                      useMeanshiftGrouping=False, finalThreshold=0)
+                                                      useMeanshiftGrouping=False, groupThreshold=0)
         windows = np.asarray(windows, dtype=np.float64).reshape(-1, 4) / cfg.upscale
         scores = 1.0 / (1.0 + np.exp(-2.0 * np.asarray(margins, dtype=np.float64).reshape(-1)))
         left, top, width, height = PERSON_IN_WINDOW

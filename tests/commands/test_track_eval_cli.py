@@ -1,0 +1,71 @@
+"""``detta track``, ``detta eval mot`` and ``detta bench tracking`` end to end, and their one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from detta_studio.cli import main
+from detta_studio.recording import motchallenge
+
+
+@pytest.fixture(scope="module")
+def tud_recording(tud_campus, tmp_path_factory):
+    from detta_studio.recording.importers import import_motchallenge
+
+    path = tmp_path_factory.mktemp("tud") / "tud.mcap"
+    import_motchallenge(tud_campus, path, progress=False)
+    return path
+
+
+def test_track_writes_mot_results_and_a_results_mcap(tud_recording, tmp_path, capsys):
+    out, results = tmp_path / "tracks.txt", tmp_path / "results.mcap"
+    assert main(["track", str(tud_recording), "--detector", "replay", "--tracker", "online", "--out", str(out),
+                 "--results", str(results), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "71 frames" in printed and "MOTA" in printed
+    tracks = motchallenge.read_tracks(out)
+    assert len(tracks) > 60 and all(len(t) <= 10 for t in tracks.values())
+    assert main(["eval", "mot", "--gt", str(results), "--json", str(tmp_path / "scores.json")]) == 0
+    scores = json.loads((tmp_path / "scores.json").read_text())
+    assert scores["combined"]["MOTA"] > 55 and scores["combined"]["GT"] == 8
+    assert main(["eval", "mot", "--gt", str(tmp_path / "missing.mcap")]) == 2
+
+
+def test_eval_mot_on_the_reference_pair(shared_data, tmp_path, capsys):
+    folder = shared_data / "reference" / "motmetrics_TUD" / "TUD-Campus"
+    assert main(["eval", "mot", "--gt", str(folder / "gt.txt"), "--tracks", str(folder / "test.txt"), "--json", str(tmp_path / "s.json")]) == 0
+    combined = json.loads((tmp_path / "s.json").read_text())["combined"]
+    assert (combined["FP"], combined["FN"], combined["IDS"]) == (13, 150, 7)
+
+
+def test_eval_mot_names_the_malformed_line(shared_data, tmp_path, capsys):
+    folder = shared_data / "reference" / "motmetrics_TUD" / "TUD-Campus"
+    broken = tmp_path / "broken.txt"
+    lines = (folder / "test.txt").read_text().splitlines()
+    lines[4] = "5,1,abc,10,20,30,1,-1,-1,-1"
+    broken.write_text("\n".join(lines))
+    assert main(["eval", "mot", "--gt", str(folder / "gt.txt"), "--tracks", str(broken)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.count("\n") == 0 and "broken.txt:5" in error
+
+
+def test_track_with_an_unknown_detector_is_a_user_error(tud_recording, capsys):
+    assert main(["track", str(tud_recording), "--detector", "yolo", "--no-progress"]) == 2
+    assert "unknown detector" in capsys.readouterr().err
+
+
+def test_bench_tracking_json_shape(shared_data, tmp_path, capsys):
+    path = tmp_path / "bench.json"
+    assert main(["bench", "tracking", "--data", str(shared_data / "mot15"), "--seqs", "TUD-Campus,KITTI-17", "--repeats", "1",
+                 "--no-progress", "--json", str(path)]) == 0
+    result = json.loads(path.read_text())
+    names = {"mdl", "online", "trackers.sort", "trackers.bytetrack", "trackers.ocsort"}
+    assert set(result["sequences"]) == {"TUD-Campus", "KITTI-17"}
+    assert all(set(rows) == names for rows in result["sequences"].values())
+    assert set(result["combined"]) == names
+    for row in result["combined"].values():
+        assert set(row) == {"MOTA", "IDF1", "HOTA", "IDS", "FP", "FN", "MOTP", "fps"}
+        assert 0 < row["MOTP"] <= 100 and row["fps"] > 0 and np.isfinite(row["MOTA"])
