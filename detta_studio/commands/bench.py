@@ -4,6 +4,7 @@ Benchmarks compare side by side in one run (ratios), because this machine is sha
 Examples:
   detta bench io --json /tmp/io.json
   detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
+  detta bench tracking-scale --json /tmp/tracking-scale.json
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import json
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
     "tracking": "detta_studio.bench.tracking",
+    "tracking-scale": "detta_studio.bench.tracking_scale",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

@@ -4,14 +4,15 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
 
 1. predict every track's box state ``(cx, cy, w, h)`` px with a constant-velocity Kalman filter over Δt seconds
    (:mod:`detta_studio.track.kalman`);
-2. association similarity (N, M): the IoU between a detection and a track's predicted box, the box of a track
+2. association similarity of the candidate pairs: the IoU between a detection and a track's predicted box, the box of a track
    unseen for τ seconds enlarged by ``1 + lost_box_growth_per_s·τ`` (its position is less certain). Strong
    detections (score >= ``high_score``) pair with any track at IoU >= ``iou_gate``; weak ones
    (``low_score <= score < high_score``) only continue a confirmed or lost track, at IoU >= ``low_iou_gate``
    (ByteTrack's idea: weak detections never start a track). Strong pairs carry a bonus larger than any sum of
    IoUs, so one optimal assignment first matches as many strong pairs as possible and gives weak detections
    only to the tracks left over;
-3. the assignment maximising the summed similarity (Hungarian, ``scipy.optimize.linear_sum_assignment``);
+3. the assignment maximising the summed similarity (Hungarian, ``scipy.optimize.linear_sum_assignment``, per
+   group of conflicting pairs: :func:`detta_studio.track.base.assign_pairs`);
 4. Kalman correction of matched tracks; unmatched tentative tracks die; unmatched confirmed tracks become LOST
    (bridging: the box is the prediction) and die after ``max_lost_s`` seconds without a detection;
 5. unmatched detections with score >= ``new_track_score`` start tracks, confirmed after ``confirm_hits``
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from detta_studio.track import kalman
-from detta_studio.track.base import Clock, assign, boxes_to_state, ground_positions, state_to_boxes, valid_detections
+from detta_studio.track.base import Clock, assign_pairs, boxes_to_state, ground_positions, state_to_boxes, valid_detections
 from detta_studio.types import Detections, Frame, Tracks, TrackState
 
 TENTATIVE, CONFIRMED, LOST = int(TrackState.TENTATIVE), int(TrackState.CONFIRMED), int(TrackState.LOST)
@@ -83,19 +84,34 @@ class OnlineConfig:
 
 
 @numba.njit(cache=True)
-def association_similarity(table: np.ndarray, boxes: np.ndarray, scores: np.ndarray, growth_per_s: float, high_score: float,
-                           low_score: float, iou_gate: float, low_iou_gate: float) -> np.ndarray:
-    """(N, M) similarity of step 2 (module docstring): IoU, plus a bonus of ``min(N, M) + 1`` for strong pairs,
-    0 for pairs that may not match. The IoU is :func:`detta_studio.geometry.iou_matrix`'s (tested equal)."""
+def association_pairs(table: np.ndarray, boxes: np.ndarray, scores: np.ndarray, growth_per_s: float, high_score: float,
+                      low_score: float, iou_gate: float, low_iou_gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The allowed pairs of step 2 (module docstring): (K,) track rows, (K,) detection rows and their similarity —
+    the IoU (:func:`detta_studio.geometry.iou_matrix`'s, tested equal), plus a bonus of ``min(N, M) + 1`` for
+    strong pairs.
+
+    Only boxes that can overlap are compared: detections sorted by their left edge, each track looks at those whose
+    left edge lies within its horizontal reach, so the cost grows with the number of nearby pairs, not N × M.
+    """
     n, m = table.shape[0], boxes.shape[0]
-    similarity = np.zeros((n, m))
+    capacity = 4 * (n + m) + 16
+    pair_rows, pair_cols, pair_values = np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity)
+    count = 0
+    if n == 0 or m == 0:
+        return pair_rows[:0], pair_cols[:0], pair_values[:0]
+    order = np.argsort(boxes[:, 0])
+    lefts = boxes[order, 0]
+    widest = boxes[:, 2].max()
     bonus = min(n, m) + 1.0
     for i in range(n):
         growth = 1.0 + growth_per_s * table[i, LOST_S]
         width, height = max(table[i, 2], 1.0) * growth, max(table[i, 3], 1.0) * growth
         left, top = table[i, 0] - width / 2, table[i, 1] - height / 2
         tentative = table[i, STATE] == TENTATIVE
-        for j in range(m):
+        first = np.searchsorted(lefts, left - widest)
+        last = np.searchsorted(lefts, left + width, side="right")
+        for k in range(first, last):
+            j = order[k]
             strong = scores[j] >= high_score
             if scores[j] < low_score or (tentative and not strong):
                 continue
@@ -106,10 +122,19 @@ def association_similarity(table: np.ndarray, boxes: np.ndarray, scores: np.ndar
             intersection = overlap_w * overlap_h
             iou = intersection / (width * height + boxes[j, 2] * boxes[j, 3] - intersection)
             if strong and iou >= iou_gate:
-                similarity[i, j] = iou + bonus
+                value = iou + bonus
             elif not strong and iou >= low_iou_gate:
-                similarity[i, j] = iou
-    return similarity
+                value = iou
+            else:
+                continue
+            if count == capacity:
+                capacity *= 2
+                pair_rows, pair_cols, pair_values = (np.concatenate((pair_rows, np.empty(capacity - count, np.int64))),
+                                                     np.concatenate((pair_cols, np.empty(capacity - count, np.int64))),
+                                                     np.concatenate((pair_values, np.empty(capacity - count))))
+            pair_rows[count], pair_cols[count], pair_values[count] = i, j, value
+            count += 1
+    return pair_rows[:count], pair_cols[:count], pair_values[:count]
 
 
 @numba.njit(cache=True)
@@ -169,12 +194,9 @@ class OnlineTracker:
                 kalman.predict(table[:, GROUND], dt, np.full(len(table), cfg.ground_accel_std_mps2))
 
         # 2.–3. Associate.
-        if len(table) and len(boxes):
-            similarity = association_similarity(table, boxes, scores, cfg.lost_box_growth_per_s, cfg.high_score,
-                                                cfg.low_score, cfg.iou_gate, cfg.low_iou_gate)
-            track_rows, det_rows = assign(similarity, 1e-9)
-        else:
-            track_rows, det_rows = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        pairs = association_pairs(table, boxes, scores, cfg.lost_box_growth_per_s, cfg.high_score, cfg.low_score,
+                                  cfg.iou_gate, cfg.low_iou_gate)
+        track_rows, det_rows = assign_pairs(*pairs, len(table), len(boxes))
 
         # 4. Correct, update life cycles, drop the dead.
         matched_boxes = boxes[det_rows]

@@ -8,7 +8,7 @@ import pytest
 from detta_studio.errors import DettaError
 from detta_studio.geometry import iou_matrix
 from detta_studio.track import TRACKERS, make_tracker
-from detta_studio.track.online import TENTATIVE, association_similarity, COLUMNS
+from detta_studio.track.online import COLUMNS, TENTATIVE, association_pairs
 from detta_studio.types import Detections
 
 GOOD = [100.0, 50.0, 40.0, 100.0]
@@ -74,7 +74,9 @@ def test_association_similarity_uses_the_project_iou():
     table[:, 22] = TENTATIVE + 1  # confirmed
     boxes = np.column_stack([rng.uniform(20, 150, (9, 2)), rng.uniform(20, 80, (9, 2))])
     scores = np.full(9, 0.99)
-    similarity = association_similarity(table, boxes, scores, 0.5, 0.7, 0.3, 0.0001, 0.5)
+    rows, cols, values = association_pairs(table, boxes, scores, 0.5, 0.7, 0.3, 0.0001, 0.5)
+    similarity = np.zeros((6, 9))
+    similarity[rows, cols] = values
     predicted = np.column_stack([table[:, 0:2] - table[:, 2:4] / 2, table[:, 2:4]])
     iou = iou_matrix(predicted, boxes)
     bonus = min(table.shape[0], len(boxes)) + 1

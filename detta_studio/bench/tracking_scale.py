@@ -1,0 +1,145 @@
+"""Cost per frame of the trackers at 10, 50, 200 and 1000 simultaneous people (synthetic motion), and where it goes.
+
+The synthetic crowd keeps its density constant as it grows: N people of 40×100 px walk at 20–60 px/s with
+changing headings over a square image whose area grows with N (about 8 people per 640×480 screen). Each frame's
+detections are the true boxes with 2 px noise, 10 % missed, plus 5 % false boxes; scores in [0.5, 1]. Every
+tracker sees the same frames (10 frames/s); the cost is the CPU time of its ``update`` calls over the run, after a
+warm-up of ``--warmup`` frames. The breakdown of the ``online`` tracker's time comes from a separate profiled run
+(cProfile: cumulative time of its steps; profiling slows Python calls, so the shares are approximate).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+SIZES = (10, 50, 200, 1000)
+FPS = 10.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--people", default=",".join(map(str, SIZES)), help="comma-separated crowd sizes (default 10,50,200,1000)")
+    parser.add_argument("--frames", type=int, default=60, help="frames per run (default 60)")
+    parser.add_argument("--warmup", type=int, default=10, help="frames before timing starts (default 10)")
+    parser.add_argument("--trackers", default="online,mdl,trackers.sort", help="comma-separated trackers (default online,mdl,trackers.sort)")
+    parser.add_argument("--mdl-max-people", type=int, default=200, help="run mdl only up to this crowd size (default 200)")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def synthetic_crowd(people: int, frames: int, seed: int = 0) -> list:
+    """Detections per frame of a crowd of ``people`` walkers (see the module docstring)."""
+    from detta_studio.types import Detections
+
+    rng = np.random.default_rng(seed)
+    side = np.sqrt(people / 8.0 * 640 * 480)
+    position = rng.uniform(0, side, (people, 2))
+    heading = rng.uniform(0, 2 * np.pi, people)
+    speed = rng.uniform(20, 60, people)
+    size = np.array([40.0, 100.0])
+    result = []
+    for _ in range(frames):
+        heading += rng.normal(0, 0.1, people)
+        position += (speed / FPS)[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+        position %= side
+        seen = rng.random(people) >= 0.1
+        boxes = np.column_stack([position[seen], np.broadcast_to(size, (int(seen.sum()), 2))]) + rng.normal(0, 2, (int(seen.sum()), 4)) * [1, 1, 0.2, 0.2]
+        clutter = int(round(0.05 * people))
+        false_boxes = np.column_stack([rng.uniform(0, side, (clutter, 2)), np.broadcast_to(size, (clutter, 2))])
+        all_boxes = np.concatenate([boxes, false_boxes])
+        scores = np.concatenate([rng.uniform(0.8, 1.0, len(boxes)), rng.uniform(0.5, 0.9, clutter)])
+        result.append(Detections(all_boxes, scores, "synthetic"))
+    return result
+
+
+def _runner(name: str):
+    from detta_studio.bench.tracking import runners
+
+    return runners([name])[name]
+
+
+def run(args: argparse.Namespace) -> dict:
+    import cProfile
+    import pstats
+    import warnings
+
+    from detta_studio.errors import DettaError
+    from detta_studio.track import make_tracker
+
+    try:
+        sizes = [int(v) for v in args.people.split(",") if v.strip()]
+    except ValueError:
+        raise DettaError(f"--people {args.people!r}: expected comma-separated integers") from None
+    if not sizes or min(sizes) <= 0 or args.frames <= args.warmup:
+        raise DettaError("--people must be positive and --frames larger than --warmup")
+    names = [n.strip() for n in args.trackers.split(",") if n.strip()]
+    rows: dict[str, dict[str, float | None]] = {}
+    breakdown: dict[str, dict[str, float]] = {}
+    for people in sizes:
+        detections = synthetic_crowd(people, args.frames, args.seed)
+        by_frame = dict(enumerate(detections))
+        row: dict[str, float | None] = {}
+        for name in names:
+            if name == "mdl" and people > args.mdl_max_people:
+                row[name] = None
+                continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _, warm = _runner(name)(dict(list(by_frame.items())[: args.warmup]), FPS, args.warmup)
+                _, total = _runner(name)(by_frame, FPS, args.frames)
+            row[name] = 1e3 * total / args.frames  # ms per frame (the warm-up run compiled and cached everything)
+        rows[str(people)] = row
+        if "online" in names:
+            tracker = make_tracker("online")
+            profile = cProfile.Profile()
+            profile.enable()
+            for t, d in enumerate(detections):
+                tracker.update(d, int(round(t * 1e9 / FPS)))
+            profile.disable()
+            breakdown[str(people)] = _shares(pstats.Stats(profile))
+    return {
+        "ms_per_frame": rows,
+        "online_breakdown_percent": breakdown,
+        "frames": args.frames,
+        "machine": f"{platform.machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}",
+    }
+
+
+STEPS = {
+    "predict": ("kalman.py", "predict"),
+    "similarity (IoU, gating)": ("online.py", "association_pairs"),
+    "assignment (Hungarian)": ("base.py", "assign_pairs"),
+    "correction": ("kalman.py", "update"),
+    "life cycle": ("online.py", "advance_life_cycle"),
+    "new tracks": ("online.py", "_new_rows"),
+    "output (Tracks record)": ("online.py", "_output"),
+}
+
+
+def _shares(stats) -> dict[str, float]:
+    """Cumulative time of each step of :data:`STEPS` as a percentage of ``OnlineTracker.update``'s."""
+    cumulative = {}
+    for (filename, _, function), (_, _, _, cumtime, _) in stats.stats.items():
+        cumulative[(filename.rsplit("/", 1)[-1], function)] = cumulative.get((filename.rsplit("/", 1)[-1], function), 0.0) + cumtime
+    total = cumulative.get(("online.py", "update"), 0.0)
+    shares = {step: 100 * cumulative.get(key, 0.0) / total for step, key in STEPS.items()} if total else {}
+    shares["other"] = 100 - sum(shares.values()) if shares else 0.0
+    return shares
+
+
+def format_table(result: dict) -> str:
+    rows = result["ms_per_frame"]
+    names = list(next(iter(rows.values())))
+    lines = [f"{'people':>8}" + "".join(f"{n:>20}" for n in names) + "   (ms per frame, CPU time of update)"]
+    for people, row in rows.items():
+        lines.append(f"{people:>8}" + "".join(f"{row[n]:>20.3f}" if row[n] is not None else f"{'not run':>20}" for n in names))
+    if result["online_breakdown_percent"]:
+        steps = list(next(iter(result["online_breakdown_percent"].values())))
+        lines.append("")
+        lines.append("where the online tracker's time goes (% of update, profiled run):")
+        lines.append(f"{'people':>8}" + "".join(f"{s[:14]:>16}" for s in steps))
+        for people, shares in result["online_breakdown_percent"].items():
+            lines.append(f"{people:>8}" + "".join(f"{shares[s]:>16.1f}" for s in steps))
+    return "\n".join(lines)
