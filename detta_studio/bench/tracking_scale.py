@@ -4,8 +4,8 @@ The synthetic crowd keeps its density constant as it grows: N people of 40×100 
 changing headings over a square image whose area grows with N (about 8 people per 640×480 screen). Each frame's
 detections are the true boxes with 2 px noise, 10 % missed, plus 5 % false boxes; scores in [0.5, 1]. Every
 tracker sees the same frames (10 frames/s); the cost is the CPU time of its ``update`` calls over the run, after a
-warm-up of ``--warmup`` frames. The breakdown of the ``online`` tracker's time comes from a separate profiled run
-(cProfile: cumulative time of its steps; profiling slows Python calls, so the shares are approximate).
+warm-up of ``--warmup`` frames. The breakdown of the ``online`` tracker's time comes from a separate run with a timer around each
+of its steps.
 """
 
 from __future__ import annotations
@@ -61,12 +61,9 @@ def _runner(name: str):
 
 
 def run(args: argparse.Namespace) -> dict:
-    import cProfile
-    import pstats
     import warnings
 
     from detta_studio.errors import DettaError
-    from detta_studio.track import make_tracker
 
     try:
         sizes = [int(v) for v in args.people.split(",") if v.strip()]
@@ -92,13 +89,7 @@ def run(args: argparse.Namespace) -> dict:
             row[name] = 1e3 * total / args.frames  # ms per frame (the warm-up run compiled and cached everything)
         rows[str(people)] = row
         if "online" in names:
-            tracker = make_tracker("online")
-            profile = cProfile.Profile()
-            profile.enable()
-            for t, d in enumerate(detections):
-                tracker.update(d, int(round(t * 1e9 / FPS)))
-            profile.disable()
-            breakdown[str(people)] = _shares(pstats.Stats(profile))
+            breakdown[str(people)] = _online_breakdown(detections, args.warmup)
     return {
         "ms_per_frame": rows,
         "online_breakdown_percent": breakdown,
@@ -107,26 +98,44 @@ def run(args: argparse.Namespace) -> dict:
     }
 
 
-STEPS = {
-    "predict": ("kalman.py", "predict"),
-    "similarity (IoU, gating)": ("online.py", "association_pairs"),
-    "assignment (Hungarian)": ("base.py", "assign_pairs"),
-    "correction": ("kalman.py", "update"),
-    "life cycle": ("online.py", "advance_life_cycle"),
-    "new tracks": ("online.py", "_new_rows"),
-    "output (Tracks record)": ("online.py", "_output"),
-}
+STEPS = ("_predict", "_associate", "_correct", "_start", "_output")
+"""The online tracker's steps (methods of OnlineTracker), in the order ``update`` runs them."""
 
 
-def _shares(stats) -> dict[str, float]:
-    """Cumulative time of each step of :data:`STEPS` as a percentage of ``OnlineTracker.update``'s."""
-    cumulative = {}
-    for (filename, _, function), (_, _, _, cumtime, _) in stats.stats.items():
-        cumulative[(filename.rsplit("/", 1)[-1], function)] = cumulative.get((filename.rsplit("/", 1)[-1], function), 0.0) + cumtime
-    total = cumulative.get(("online.py", "update"), 0.0)
-    shares = {step: 100 * cumulative.get(key, 0.0) / total for step, key in STEPS.items()} if total else {}
-    shares["other"] = 100 - sum(shares.values()) if shares else 0.0
+def _online_breakdown(detections: list, warmup: int) -> dict[str, float]:
+    """Share (%) of the online tracker's CPU time per step: each step method of one tracker instance is wrapped
+    with a timer (the instrumentation costs about a microsecond per call; "other" is ``update``'s own work —
+    timestamps, dropping invalid boxes, the ground-plane projection)."""
+    from detta_studio.track import make_tracker
+
+    tracker = make_tracker("online")
+    spent = {step: 0.0 for step in STEPS}
+
+    def timed(step: str, method):
+        def wrapper(*args):
+            start = time.process_time()
+            result = method(*args)
+            spent[step] += time.process_time() - start
+            return result
+        return wrapper
+
+    for step in STEPS:
+        setattr(tracker, step, timed(step, getattr(tracker, step)))
+    total = 0.0
+    for t, d in enumerate(detections):
+        if t == warmup:
+            spent = dict.fromkeys(STEPS, 0.0)
+            total = 0.0
+        start = time.process_time()
+        tracker.update(d, int(round(t * 1e9 / FPS)))
+        total += time.process_time() - start
+    shares = {LABELS[step]: 100 * spent[step] / total for step in STEPS}
+    shares["other"] = 100 - sum(shares.values())
     return shares
+
+
+LABELS = {"_predict": "predict", "_associate": "pairs+Hungarian", "_correct": "correct+life", "_start": "new tracks",
+          "_output": "output record"}
 
 
 def format_table(result: dict) -> str:
@@ -138,7 +147,7 @@ def format_table(result: dict) -> str:
     if result["online_breakdown_percent"]:
         steps = list(next(iter(result["online_breakdown_percent"].values())))
         lines.append("")
-        lines.append("where the online tracker's time goes (% of update, profiled run):")
+        lines.append("where the online tracker's time goes (% of update):")
         lines.append(f"{'people':>8}" + "".join(f"{s[:14]:>16}" for s in steps))
         for people, shares in result["online_breakdown_percent"].items():
             lines.append(f"{people:>8}" + "".join(f"{shares[s]:>16.1f}" for s in steps))

@@ -181,40 +181,49 @@ class OnlineTracker:
 
     def update(self, detections: Detections, timestamp_ns: int, frame: Frame | None = None) -> Tracks:
         """Tracks one frame: ``detections`` at ``timestamp_ns``; ``frame`` (optional) gives camera geometry."""
-        cfg = self.config
         dt = self._clock.step(timestamp_ns)
         boxes, scores = valid_detections(detections)
-        table = self._table
+        self._predict(dt)
+        track_rows, det_rows = self._associate(boxes, scores)
+        ground_xy = ground_positions(boxes, frame)
+        self._correct(track_rows, boxes[det_rows], None if ground_xy is None else ground_xy[det_rows])
+        starts = scores >= self.config.new_track_score
+        starts[det_rows] = False
+        if starts.any():
+            self._start(boxes[starts], None if ground_xy is None else ground_xy[starts])
+        return self._output(ground_xy is not None)
 
-        # 1. Predict.
+    def _predict(self, dt: float) -> None:
+        """Step 1."""
+        cfg = self.config
+        table = self._table
         if dt > 0 and len(table):
             kalman.predict(table[:, BOX], dt, cfg.accel_std * np.maximum(table[:, 3], 1.0))
             table[:, LOST_S : AGE + 1] += (dt, 0.0, 1.0)
             if table[:, HAS_GROUND].any():
                 kalman.predict(table[:, GROUND], dt, np.full(len(table), cfg.ground_accel_std_mps2))
 
-        # 2.–3. Associate.
-        pairs = association_pairs(table, boxes, scores, cfg.lost_box_growth_per_s, cfg.high_score, cfg.low_score,
+    def _associate(self, boxes: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Steps 2–3: matched (track rows, detection rows)."""
+        cfg = self.config
+        pairs = association_pairs(self._table, boxes, scores, cfg.lost_box_growth_per_s, cfg.high_score, cfg.low_score,
                                   cfg.iou_gate, cfg.low_iou_gate)
-        track_rows, det_rows = assign_pairs(*pairs, len(table), len(boxes))
+        return assign_pairs(*pairs, len(self._table), len(boxes))
 
-        # 4. Correct, update life cycles, drop the dead.
-        matched_boxes = boxes[det_rows]
-        kalman.update(table[:, BOX], track_rows, boxes_to_state(matched_boxes), cfg.meas_std * matched_boxes[:, 3])
-        ground_xy = ground_positions(boxes, frame)
+    def _correct(self, track_rows: np.ndarray, boxes: np.ndarray, ground_xy: np.ndarray | None) -> None:
+        """Step 4: Kalman correction with the matched boxes (and their ground positions), life cycles, deletion."""
+        cfg = self.config
+        table = self._table
+        kalman.update(table[:, BOX], track_rows, boxes_to_state(boxes), cfg.meas_std * boxes[:, 3])
         if ground_xy is not None:
-            self._update_ground(track_rows, ground_xy[det_rows])
+            self._update_ground(track_rows, ground_xy)
         alive = advance_life_cycle(table, track_rows, cfg.confirm_hits, cfg.max_lost_s)
         if not alive.all():
-            table = table[alive]
+            self._table = table[alive]
 
-        # 5. Start tracks.
-        starts = scores >= cfg.new_track_score
-        starts[det_rows] = False
-        if starts.any():
-            table = np.concatenate([table, self._new_rows(boxes[starts], None if ground_xy is None else ground_xy[starts])])
-        self._table = table
-        return self._output(ground_xy is not None)
+    def _start(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> None:
+        """Step 5: new tracks for the unmatched strong detections."""
+        self._table = np.concatenate([self._table, self._new_rows(boxes, ground_xy)])
 
     def _update_ground(self, rows: np.ndarray, ground_xy: np.ndarray) -> None:
         cfg = self.config
