@@ -14,6 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="detta-demo", help="folder for the outputs (default ./detta-demo)")
     parser.add_argument("--no-serve", action="store_true", help="do not serve the viewer at the end")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--detector", default="depth", help="detector(s) for the tracking stage (default depth; depth,hog is slower)")
+    parser.add_argument("--tracker", default="mdl", help="tracker for the tracking stage (default mdl, the paper's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,5 +36,33 @@ def run(args: argparse.Namespace) -> int:
     print(f"recording: {recording_path} ({info.frame_count} frames {info.width}x{info.height}, "
           f"{info.duration_s:.1f} s, depth {'yes' if info.depth_topic else 'no'}, ground truth "
           f"{'yes' if any(c.topic.startswith('/detta/gt/') for c in info.channels) else 'no'})")
+    track_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
     print(f"outputs are in {out.resolve()}")
     return 0
+
+
+def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, progress: bool) -> dict:
+    """Detects and tracks the people of the recording, scores the tracks against its ground truth, writes
+    ``tracks.txt`` (MOTChallenge format), ``tracking.json`` (scores) and ``tracking.png``; prints the scores."""
+    import json
+
+    from detta_studio.evaluate import mot
+    from detta_studio.files import atomic_output
+    from detta_studio.recording import motchallenge
+    from detta_studio.recording.reader import Recording
+    from detta_studio.track.figure import tracking_figure
+    from detta_studio.track.run import track_recording
+
+    with Recording(recording_path) as recording:
+        run = track_recording(recording, detector, tracker, progress=progress)
+        truth = recording.ground_truth()
+        scores = mot.evaluate({"synthetic": (truth, run.tracks, len(recording))})
+        tracking_figure(recording, run, truth, scores, out / "tracking.png", f"{detector} + {tracker} on the synthetic scene")
+    motchallenge.write_tracks(out / "tracks.txt", run.tracks)
+    with atomic_output(out / "tracking.json") as temporary:
+        temporary.write_text(json.dumps({"detector": detector, "tracker": tracker, **scores}, indent=2) + "\n")
+    combined = scores["combined"]
+    print(f"tracking ({detector} + {tracker}): MOTA {combined['MOTA']:.1f} %, IDF1 {combined['IDF1']:.1f} %, "
+          f"HOTA {combined['HOTA']:.1f} %, IDS {combined['IDS']}, FP {combined['FP']}, FN {combined['FN']} "
+          f"against the synthetic ground truth; {run.track_ids} track ids -> tracking.png, tracks.txt, tracking.json")
+    return scores

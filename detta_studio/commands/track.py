@@ -11,13 +11,17 @@ from __future__ import annotations
 import argparse
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from detta_studio.detect import DETECTORS
-    from detta_studio.track import TRACKERS
+DETECTOR_NAMES = ("hog", "depth", "replay")
+"""The names of :data:`detta_studio.detect.DETECTORS` and :data:`detta_studio.track.TRACKERS`, for the help text
+(written out so that ``detta --help`` imports neither; a test checks they agree)."""
+TRACKER_NAMES = ("mdl", "online")
 
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", help="MCAP recording")
-    parser.add_argument("--detector", default="replay", help=f"detector name or comma-separated names fused with NMS ({', '.join(DETECTORS)}; default replay)")
-    parser.add_argument("--tracker", default="online", choices=list(TRACKERS), help="tracker (default online)")
+    parser.add_argument("--detector", default="replay",
+                        help=f"detector name, or comma-separated names fused with NMS ({', '.join(DETECTOR_NAMES)}; default replay)")
+    parser.add_argument("--tracker", default="online", help=f"tracker ({', '.join(TRACKER_NAMES)}; default online)")
     parser.add_argument("--min-score", type=float, help="replay: drop stored detections below this score")
     parser.add_argument("--out", help="write the tracks here in MOTChallenge format (frame,id,left,top,width,height,1,-1,-1,-1)")
     parser.add_argument("--results", help="write a results MCAP (frames, detections, tracks, annotations) here")

@@ -10,8 +10,9 @@
    ``window_width_m`` wide, placed with the ROI's 3D position) is resized to the template's grid and made binary:
    pixels within ``foreground_depth_m`` of the ROI's distance are the person. It is compared with a
    head-and-shoulders template — a silhouette drawn from average body proportions (head 0.2 m wide and 0.25 m
-   tall, shoulders 0.45 m wide), not learnt from data — searched over small horizontal shifts; the score is the
-   share of template cells that agree, in [0, 1].
+   tall, shoulders 0.45 m wide), not learnt from data — searched over small horizontal shifts; the agreement is
+   the share of template cells that agree, in [0, 1], and ROIs below ``min_score`` are dropped. The reported
+   score maps the agreement through a logistic (``score_midpoint``, ``score_scale``).
 3. Boxes cover the whole person, from the top of the head to the ground point below the ROI, ``person_width_m``
    wide.
 
@@ -60,6 +61,11 @@ class DepthConfig:
     """Horizontal search range of the template around the ROI centre."""
     min_score: float = 0.85
     """Template agreement needed (a bare pillar of a person's size scores about 0.8, a person 0.9)."""
+    score_midpoint: float = 0.8
+    score_scale: float = 0.025
+    """Reported score = 1 / (1 + exp(−(agreement − score_midpoint) / score_scale)): 0.5 at the agreement of a bare
+    pillar, 0.88 at ``min_score``, 0.98 at 0.9 — so that the trackers' score thresholds (chosen on MOT15's
+    Faster R-CNN scores, whose median is about 0.97) treat a clear head-and-shoulders match as a confident detection."""
     person_width_m: float = 0.55
 
 
@@ -102,7 +108,8 @@ class DepthUpperBodyDetector:
         if not keep.any():
             return empty
         centres, tops, scores, shifts = centres[keep], tops[keep], scores[keep], shifts[keep]
-        return Detections(self._boxes(frame, centres, tops, shifts), scores, "depth")
+        confidence = 1.0 / (1.0 + np.exp(-(scores - cfg.score_midpoint) / cfg.score_scale))
+        return Detections(self._boxes(frame, centres, tops, shifts), confidence, "depth")
 
     def _regions_of_interest(self, frame: Frame) -> np.ndarray:
         """(K, 3) ROIs: ground ``x, y`` of the object's centre (m) and the height of its top (m)."""

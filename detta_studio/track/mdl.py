@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.sparse import csr_matrix
 
 from detta_studio.geometry import iou_matrix
 from detta_studio.track import kalman
@@ -196,7 +197,7 @@ class MdlTracker:
         grown_support, grown_velocity = self._grow(boxes[seeds], first_new_column + seeds)
         members_old = extended_support > 0
         members_new = grown_support > 0
-        shared = members_new.astype(float) @ members_old.T.astype(float)
+        shared = (csr_matrix(members_new, dtype=np.float64) @ csr_matrix(members_old, dtype=np.float64).T).toarray()
         duplicate = (shared == members_new.sum(1)[:, None]) & (shared == members_old.sum(1)[None, :])
         fresh = ~duplicate.any(axis=1)
         seeds, grown_support, grown_velocity = seeds[fresh], grown_support[fresh], grown_velocity[fresh]
@@ -299,13 +300,16 @@ class MdlTracker:
     def _selection_matrix(self, support: np.ndarray, appearance: np.ndarray | None, boxes: np.ndarray, timestamp_ns: int) -> np.ndarray:
         """The (H, H) matrix Q of the module docstring."""
         cfg = self.config
-        members = support > 0
+        members = (support > 0).astype(np.float64)
         weight = np.exp(-(timestamp_ns - self._window_time_ns) / 1e9 / cfg.decay_s)  # (D,)
         agreement = support * self._window_scores[None, :]
         if appearance is not None and self._window_hist is not None:
             agreement = agreement * (np.sqrt(appearance) @ np.sqrt(self._window_hist).T)
         evidence = members * weight[None, :] * ((1 - cfg.evidence_weight) + cfg.evidence_weight * agreement)
-        shared = 0.5 * (evidence @ members.T + members @ evidence.T)
+        # [i, j]: evidence of i's detections that j also claims (hypotheses hold few of the window's detections:
+        # a sparse product).
+        claimed = (csr_matrix(evidence) @ csr_matrix(members).T).toarray()
+        shared = 0.5 * (claimed + claimed.T)
         overlap = iou_matrix(boxes, boxes)
         overlap = np.where(overlap > cfg.overlap_iou, overlap, 0.0)
         Q = -0.5 * shared - 0.5 * cfg.overlap_cost * overlap

@@ -69,3 +69,16 @@ def test_bench_tracking_json_shape(shared_data, tmp_path, capsys):
     for row in result["combined"].values():
         assert set(row) == {"MOTA", "IDF1", "HOTA", "IDS", "FP", "FN", "MOTP", "fps"}
         assert 0 < row["MOTP"] <= 100 and row["fps"] > 0 and np.isfinite(row["MOTA"])
+
+
+def test_help_names_every_detector_and_tracker():
+    from detta_studio.commands import track
+    from detta_studio.detect import DETECTORS
+    from detta_studio.track import TRACKERS
+
+    assert set(track.DETECTOR_NAMES) == set(DETECTORS) and set(track.TRACKER_NAMES) == set(TRACKERS)
+
+
+def test_track_with_an_unknown_tracker_is_a_user_error(tud_recording, capsys):
+    assert main(["track", str(tud_recording), "--tracker", "sort", "--no-progress"]) == 2
+    assert "unknown tracker" in capsys.readouterr().err

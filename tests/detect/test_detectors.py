@@ -58,7 +58,7 @@ def test_depth_detector_finds_the_visible_people():
     iou = iou_matrix(truth, result.boxes)
     assert len(result) == 2 and result.source == "depth"
     assert (iou[:2].max(axis=1) >= 0.5).all()
-    assert (result.scores >= 0.85).all() and (result.scores <= 1).all()
+    assert (result.scores >= 0.85).all() and (result.scores <= 1).all()  # agreement >= 0.85 maps to >= 0.88
 
 
 def test_depth_detector_rejects_a_pillar_and_handles_missing_data():
