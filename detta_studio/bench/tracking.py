@@ -147,6 +147,8 @@ def run(args: argparse.Namespace) -> dict:
         }
         if "trackers.sort" in combined:
             verdict["fps_ratio_vs_trackers.sort"] = combined[best]["fps"] / combined["trackers.sort"]["fps"]
+    from dataclasses import asdict
+
     from detta_studio.track import TrackingConfig
 
     return {
@@ -155,15 +157,9 @@ def run(args: argparse.Namespace) -> dict:
         "verdict": verdict,
         "data": str(args.data),
         "gt_root": args.gt_root,
-        "config": _config_json(TrackingConfig()),
+        "config": asdict(TrackingConfig()),
         "machine": f"{platform.machine()}, {platform.python_version()}, {time.strftime('%Y-%m-%d')}",
     }
-
-
-def _config_json(config) -> dict:
-    from dataclasses import asdict
-
-    return asdict(config)
 
 
 def format_table(result: dict) -> str:

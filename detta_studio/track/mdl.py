@@ -170,6 +170,8 @@ class MdlTracker:
         self._drop_old_window(int(timestamp_ns))
         if histograms is None:
             self._appearance = self._window_hist = None
+        elif self._appearance is None:  # the first frame with pixels: kept hypotheses start from a uniform model
+            self._appearance = np.full((len(self), histograms.shape[1]), 1.0 / histograms.shape[1])
         self._frame_count += 1
 
         # 1. Extend the kept hypotheses.
@@ -185,7 +187,7 @@ class MdlTracker:
         kalman.update(self._filters, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
         self._hits[rows] += 1
         self._lost_s[rows] = 0.0
-        if histograms is not None and self._appearance is not None and len(rows):
+        if histograms is not None:
             self._appearance[rows] = (1 - cfg.appearance_rate) * self._appearance[rows] + cfg.appearance_rate * histograms[cols]
         first_new_column = len(self._window_scores)
         self._append_window(boxes, scores, int(timestamp_ns), histograms)
@@ -207,17 +209,10 @@ class MdlTracker:
             boxes_to_state(boxes[seeds]), cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3], grown_velocity)])
         ids = np.concatenate([self._ids, np.zeros(len(seeds), np.int64)])
         hits = np.concatenate([self._hits, (grown_support > 0).sum(1)])
-        member_times = np.where(grown_support > 0, self._window_time_ns[None, :], np.iinfo(np.int64).max)
-        first_seen = member_times.min(axis=1) if len(seeds) else np.zeros(0, np.int64)
-        age_frames = np.rint((int(timestamp_ns) - first_seen) / 1e9 * self._frame_rate_estimate()).astype(np.int64)
-        age = np.concatenate([self._age, age_frames])
+        first_frame = np.where(grown_support > 0, self._window_frame[None, :], self._frame_count).min(axis=1, initial=self._frame_count)
+        age = np.concatenate([self._age, self._frame_count - first_frame])
         lost_s = np.concatenate([self._lost_s, np.zeros(len(seeds))])
-        appearance = None
-        if histograms is not None:
-            previous = self._appearance if self._appearance is not None else histograms[:0].copy()
-            if len(previous) < extended_count:  # first frame with pixels: start every model from its detection
-                previous = np.full((extended_count, histograms.shape[1]), 1.0 / histograms.shape[1])
-            appearance = np.concatenate([previous, histograms[seeds]])
+        appearance = None if histograms is None else np.concatenate([self._appearance, histograms[seeds]])
 
         # 3.–4. Score and select.
         current_boxes = state_to_boxes(filters[:, :4])
@@ -236,13 +231,6 @@ class MdlTracker:
         return self._output(frame)
 
     # -- steps --------------------------------------------------------------------------------------------------
-    def _frame_rate_estimate(self) -> float:
-        if len(np.unique(self._window_frame)) < 2:
-            return 1.0
-        span = (self._window_time_ns.max() - self._window_time_ns.min()) / 1e9
-        frames = self._window_frame.max() - self._window_frame.min()
-        return frames / span if span > 0 else 1.0
-
     def _drop_old_window(self, timestamp_ns: int) -> None:
         keep = self._window_time_ns >= timestamp_ns - int(self.config.window_s * 1e9)
         if keep.all():

@@ -22,7 +22,7 @@ Output: CONFIRMED tracks matched in this frame, and LOST tracks for the first ``
 gap. Ground-plane position and velocity come from a second Kalman filter on the boxes' foot points when the frame
 has intrinsics and a ground plane.
 
-All per-track quantities live in one (N, 22) float64 table (columns below): dropping or adding tracks is one array
+All per-track quantities live in one (N, 24) float64 table (columns below): dropping or adding tracks is one array
 operation, and the per-frame steps are a fixed number of array operations and compiled (numba) kernels over the
 whole table, whatever N.
 """
