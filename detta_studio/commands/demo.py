@@ -15,7 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-serve", action="store_true", help="do not serve the viewer at the end")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--detector", default="depth", help="detector(s) for the tracking stage (default depth; depth,hog is slower)")
-    parser.add_argument("--tracker", default="mdl", help="tracker for the tracking stage (default mdl, the paper's)")
+    parser.add_argument("--tracker", default="online", help="tracker for the tracking stage (default online; mdl is the paper's)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -59,12 +59,14 @@ class DepthConfig:
     """Template grid, rows × columns."""
     max_shift_m: float = 0.1
     """Horizontal search range of the template around the ROI centre."""
-    min_score: float = 0.85
-    """Template agreement needed (a bare pillar of a person's size scores about 0.8, a person 0.9)."""
-    score_midpoint: float = 0.8
+    min_score: float = 0.78
+    """Template agreement needed. Chosen on the synthetic scene of seed 1 (not the demo's seed 0): there the ROIs of
+    people scored 0.6–0.97 (84 % at or above 0.78), those of anything else at most 0.76. A limit: a bare, headless
+    cylinder 0.5 m across and 1.7 m tall scores 0.79–0.80 and passes; one 0.6 m across scores 0.7."""
+    score_midpoint: float = 0.75
     score_scale: float = 0.025
-    """Reported score = 1 / (1 + exp(−(agreement − score_midpoint) / score_scale)): 0.5 at the agreement of a bare
-    pillar, 0.88 at ``min_score``, 0.98 at 0.9 — so that the trackers' score thresholds (chosen on MOT15's
+    """Reported score = 1 / (1 + exp(−(agreement − score_midpoint) / score_scale)): 0.5 about where other objects
+    stop, 0.77 at ``min_score``, 0.98 at 0.85 — so that the trackers' score thresholds (chosen on MOT15's
     Faster R-CNN scores, whose median is about 0.97) treat a clear head-and-shoulders match as a confident detection."""
     person_width_m: float = 0.55
 

@@ -14,8 +14,10 @@ Every frame, with arrays over all hypotheses H and all detections D of a sliding
    ``w_d = exp(−age_d / decay_s)`` (older evidence counts less), ``s_d`` the detection score, ``f_id`` the motion
    agreement (IoU of the detection with the hypothesis' prediction) and ``a_id`` the appearance agreement
    (Bhattacharyya coefficient between the detection's colour histogram and the hypothesis' running histogram; 1
-   without a frame). Interactions ``Q_ij = −½·(shared evidence) − ½·ε₃·IoU_ij`` penalise detections claimed by both
-   and physical overlap (IoU of the current boxes above ``overlap_iou``).
+   without a frame). Interactions ``Q_ij = −½·(shared evidence) − ½·ε₃·o_ij`` penalise detections claimed by both
+   and physical overlap ``o_ij``: with camera geometry, ``exp(−d²/(2·(overlap_distance_m/2)²))`` for two hypotheses
+   closer than ``overlap_distance_m`` on the ground (people occluding each other in the image are not in each
+   other's way); without it, the IoU of the current boxes where above ``overlap_iou``.
 4. **Select** the subset maximising ``mᵀ Q m`` (:func:`detta_studio.track.selection.select`: exact per small
    connected component, greedy with a bound above ``exact_limit``).
 5. **Identity**: an extended hypothesis keeps its id; a selected grown hypothesis takes over the id of the
@@ -24,8 +26,8 @@ Every frame, with arrays over all hypotheses H and all detections D of a sliding
 
 Output: selected hypotheses with at least ``min_hits`` detections, CONFIRMED when they have a detection in this
 frame, LOST (predicted box) for ``report_lost_s`` seconds after their last one; deleted after ``max_lost_s``.
-Ground-plane position and velocity (when the frame has intrinsics and a ground plane) are the foot point of the
-box and of the box moved by its velocity, mapped to the ground.
+Every hypothesis also has a constant-velocity Kalman filter on the ground plane (metres) when the frames have
+intrinsics and a ground plane, fed with its detections' foot points; tracks then carry its position and velocity.
 """
 
 from __future__ import annotations
@@ -72,7 +74,13 @@ class MdlConfig:
     overlap_cost: float = 2.0
     """ε₃: weight of the physical-overlap interaction."""
     overlap_iou: float = 0.5
-    """Current boxes overlapping more than this interact."""
+    """Without camera geometry: current boxes overlapping more than this interact."""
+    overlap_distance_m: float = 0.5
+    """With camera geometry: hypotheses closer than this on the ground interact."""
+    ground_accel_std_mps2: float = 2.0
+    """Process noise of the ground-plane filter, m/s²."""
+    ground_meas_std_m: float = 0.3
+    """Measurement noise of a foot point projected to the ground, m."""
     inherit_min_shared: int = 2
     """A grown hypothesis needs this many shared detections to take over an older hypothesis' id."""
     min_hits: int = 2
@@ -146,6 +154,7 @@ class MdlTracker:
         self._window_hist: np.ndarray | None = None
         # Hypotheses: one row each.
         self._filters = np.zeros((0, 11))  # box filters (kalman row layout): cx, cy, w, h (px), rates (px/s), covariance
+        self._ground = np.zeros((0, 7))  # ground filters (kalman row layout, m): x, y, vx, vy, covariance; NaN = none yet
         self._support = np.zeros((0, 0))  # (H, D) motion fit in (0, 1] of each member detection, 0 = not a member
         self._ids = np.zeros(0, np.int64)
         self._hits = np.zeros(0, np.int64)
@@ -177,6 +186,7 @@ class MdlTracker:
         # 1. Extend the kept hypotheses.
         if dt > 0 and len(self):
             kalman.predict(self._filters, dt, cfg.accel_std * np.maximum(self._filters[:, 3], 1.0))
+            kalman.predict(self._ground, dt, np.full(len(self), cfg.ground_accel_std_mps2))
             self._lost_s = self._lost_s + dt
             self._age = self._age + 1
         predicted = state_to_boxes(self._filters[:, :4])
@@ -187,6 +197,9 @@ class MdlTracker:
         kalman.update(self._filters, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
         self._hits[rows] += 1
         self._lost_s[rows] = 0.0
+        ground_xy = ground_positions(boxes, frame)
+        if ground_xy is not None:
+            self._update_ground(rows, ground_xy[cols])
         if histograms is not None:
             self._appearance[rows] = (1 - cfg.appearance_rate) * self._appearance[rows] + cfg.appearance_rate * histograms[cols]
         first_new_column = len(self._window_scores)
@@ -207,6 +220,7 @@ class MdlTracker:
         support = np.concatenate([extended_support, grown_support])
         filters = np.concatenate([self._filters, kalman.initial_rows(
             boxes_to_state(boxes[seeds]), cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3], grown_velocity)])
+        ground = np.concatenate([self._ground, self._new_ground_rows(boxes[seeds], grown_velocity, frame)])
         ids = np.concatenate([self._ids, np.zeros(len(seeds), np.int64)])
         hits = np.concatenate([self._hits, (grown_support > 0).sum(1)])
         first_frame = np.where(grown_support > 0, self._window_frame[None, :], self._frame_count).min(axis=1, initial=self._frame_count)
@@ -215,8 +229,8 @@ class MdlTracker:
         appearance = None if histograms is None else np.concatenate([self._appearance, histograms[seeds]])
 
         # 3.–4. Score and select.
-        current_boxes = state_to_boxes(filters[:, :4])
-        Q = self._selection_matrix(support, appearance, current_boxes, int(timestamp_ns))
+        overlap = self._physical_overlap(state_to_boxes(filters[:, :4]), ground[:, :2] if ground_xy is not None else None)
+        Q = self._selection_matrix(support, appearance, overlap, int(timestamp_ns))
         selection = select(Q, cfg.exact_limit)
         self.last_selection = selection
         chosen = selection.chosen & (lost_s <= cfg.max_lost_s)
@@ -224,7 +238,7 @@ class MdlTracker:
         # 5. Identity.
         ids = self._assign_ids(ids, chosen, support, extended_count)
 
-        self._filters = filters[chosen]
+        self._filters, self._ground = filters[chosen], ground[chosen]
         self._support = support[chosen]
         self._ids, self._hits, self._age, self._lost_s = ids[chosen], hits[chosen], age[chosen], lost_s[chosen]
         self._appearance = appearance[chosen] if appearance is not None else None
@@ -285,7 +299,36 @@ class MdlTracker:
             lost[rows] = 0.0
         return support, -backwards[:, 4:8]
 
-    def _selection_matrix(self, support: np.ndarray, appearance: np.ndarray | None, boxes: np.ndarray, timestamp_ns: int) -> np.ndarray:
+    def _update_ground(self, rows: np.ndarray, ground_xy: np.ndarray) -> None:
+        """Ground-filter correction of the matched hypotheses (a first measurement starts the filter)."""
+        cfg = self.config
+        finite = np.isfinite(ground_xy).all(axis=1)
+        rows, ground_xy = rows[finite], ground_xy[finite]
+        fresh = np.isnan(self._ground[rows, 0])
+        self._ground[rows[fresh]] = kalman.initial_rows(ground_xy[fresh], cfg.ground_meas_std_m, 2.0)
+        kalman.update(self._ground, rows[~fresh], ground_xy[~fresh], np.full(int((~fresh).sum()), cfg.ground_meas_std_m))
+
+    def _new_ground_rows(self, boxes: np.ndarray, velocity_px: np.ndarray, frame: Frame | None) -> np.ndarray:
+        """Ground filters of grown hypotheses: at the seed's foot point, moving as its image velocity implies
+        (NaN rows without geometry)."""
+        position, velocity = ground_motion(boxes, velocity_px, frame)
+        if position is None:
+            return np.full((len(boxes), 7), np.nan)
+        rows = kalman.initial_rows(position, self.config.ground_meas_std_m, 1.0, velocity)
+        rows[~np.isfinite(rows[:, :4]).all(axis=1)] = np.nan
+        return rows
+
+    def _physical_overlap(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> np.ndarray:
+        """(H, H) physical overlap o_ij of the module docstring (0 for pairs that do not interact)."""
+        cfg = self.config
+        if ground_xy is not None:
+            distance = np.linalg.norm(ground_xy[:, None, :] - ground_xy[None, :, :], axis=2)
+            close = np.nan_to_num(distance, nan=np.inf) < cfg.overlap_distance_m
+            return np.where(close, np.exp(-(np.nan_to_num(distance) ** 2) / (2 * (cfg.overlap_distance_m / 2) ** 2)), 0.0)
+        overlap = iou_matrix(boxes, boxes)
+        return np.where(overlap > cfg.overlap_iou, overlap, 0.0)
+
+    def _selection_matrix(self, support: np.ndarray, appearance: np.ndarray | None, overlap: np.ndarray, timestamp_ns: int) -> np.ndarray:
         """The (H, H) matrix Q of the module docstring."""
         cfg = self.config
         members = (support > 0).astype(np.float64)
@@ -298,8 +341,6 @@ class MdlTracker:
         # a sparse product).
         claimed = (csr_matrix(evidence) @ csr_matrix(members).T).toarray()
         shared = 0.5 * (claimed + claimed.T)
-        overlap = iou_matrix(boxes, boxes)
-        overlap = np.where(overlap > cfg.overlap_iou, overlap, 0.0)
         Q = -0.5 * shared - 0.5 * cfg.overlap_cost * overlap
         np.fill_diagonal(Q, evidence.sum(axis=1) - cfg.model_cost)
         return Q
@@ -326,5 +367,7 @@ class MdlTracker:
         shown = (self._hits >= cfg.min_hits) & (seen | (self._lost_s <= cfg.report_lost_s))
         boxes = state_to_boxes(self._filters[shown, :4])
         state = np.where(seen[shown], TrackState.CONFIRMED, TrackState.LOST).astype(np.int8)
-        ground_xy, ground_velocity = ground_motion(boxes, self._filters[shown, 4:8], frame)
+        ground_xy = ground_velocity = None
+        if frame is not None and frame.intrinsics is not None and frame.ground_plane is not None:
+            ground_xy, ground_velocity = self._ground[shown, 0:2], self._ground[shown, 2:4]
         return Tracks(self._ids[shown], boxes, self._age[shown], state, ground_xy, ground_velocity)
