@@ -82,3 +82,17 @@ def test_help_names_every_detector_and_tracker():
 def test_track_with_an_unknown_tracker_is_a_user_error(tud_recording, capsys):
     assert main(["track", str(tud_recording), "--tracker", "sort", "--no-progress"]) == 2
     assert "unknown tracker" in capsys.readouterr().err
+
+
+def test_bench_tracking_takes_ground_truth_from_another_tree(shared_data, tmp_path):
+    import shutil
+
+    sequence = tmp_path / "data" / "TUD-Campus"
+    (sequence / "det").mkdir(parents=True)
+    shutil.copy(shared_data / "mot15" / "TUD-Campus" / "seqinfo.ini", sequence)
+    shutil.copy(shared_data / "mot15" / "TUD-Campus" / "det" / "det.txt", sequence / "det")
+    assert main(["bench", "tracking", "--data", str(tmp_path / "data"), "--trackers", "online", "--repeats", "1", "--no-progress"]) == 2
+    path = tmp_path / "bench.json"
+    assert main(["bench", "tracking", "--data", str(tmp_path / "data"), "--gt-root", str(shared_data / "mot15"),
+                 "--trackers", "online", "--repeats", "1", "--no-progress", "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["sequences"]["TUD-Campus"]["online"]["MOTA"] > 55
