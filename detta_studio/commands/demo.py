@@ -45,11 +45,14 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
     """Detects and tracks the people of the recording, scores the tracks against its ground truth, writes
     ``tracks.txt`` (MOTChallenge format), ``tracking.json`` (scores) and ``tracking.png``; prints the scores."""
     import json
+    from dataclasses import asdict
 
+    from detta_studio.detect import DetectionConfig
     from detta_studio.evaluate import mot
     from detta_studio.files import atomic_output
     from detta_studio.recording import motchallenge
     from detta_studio.recording.reader import Recording
+    from detta_studio.track import TrackingConfig
     from detta_studio.track.figure import tracking_figure
     from detta_studio.track.run import track_recording
 
@@ -60,7 +63,8 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
         tracking_figure(recording, run, truth, scores, out / "tracking.png", f"{detector} + {tracker} on the synthetic scene")
     motchallenge.write_tracks(out / "tracks.txt", run.tracks)
     with atomic_output(out / "tracking.json") as temporary:
-        temporary.write_text(json.dumps({"detector": detector, "tracker": tracker, **scores}, indent=2) + "\n")
+        config = {"detector": detector, "tracker": tracker, "detection": asdict(DetectionConfig()), "tracking": asdict(TrackingConfig())}
+        temporary.write_text(json.dumps({"config": config, **scores}, indent=2) + "\n")
     combined = scores["combined"]
     print(f"tracking ({detector} + {tracker}): MOTA {combined['MOTA']:.1f} %, IDF1 {combined['IDF1']:.1f} %, "
           f"HOTA {combined['HOTA']:.1f} %, IDS {combined['IDS']}, FP {combined['FP']}, FN {combined['FN']} "
