@@ -15,6 +15,7 @@ import json
 
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
+    "synthetic": "detta_studio.bench.synthetic",
     "tracking": "detta_studio.bench.tracking",
     "tracking-scale": "detta_studio.bench.tracking_scale",
 }

@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from rgbd_scene import GROUND, INTRINSICS, PERSON_TOP_M, person_box, render
+from tests.rgbd_scene import GROUND, INTRINSICS, PERSON_TOP_M, person_box, render
 
 from detta_studio.detect import DETECTORS, DetectionConfig, FusedDetector, HogConfig, make_detector
 from detta_studio.detect.replay import ReplayConfig, ReplayDetector
@@ -62,7 +62,7 @@ def test_depth_detector_finds_the_visible_people():
 
 
 def test_depth_detector_rejects_a_pillar_and_handles_missing_data():
-    import rgbd_scene
+    from tests import rgbd_scene
 
     detector = make_detector("depth")
     headless = (rgbd_scene.BODY_TOP_M, rgbd_scene.HEAD_RADIUS_M, rgbd_scene.BODY_RADIUS_M)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rgbd_scene import GROUND, INTRINSICS, person_box
+from tests.rgbd_scene import GROUND, INTRINSICS, person_box
 
 from detta_studio.track import TRACKERS, make_tracker
 from detta_studio.types import Detections, Frame
