@@ -88,12 +88,17 @@ def head_arrow_vector(yaw_rad: np.ndarray | float, length_px: np.ndarray | float
     return np.stack([np.sin(yaw) * length, 0.5 * np.cos(yaw) * length], axis=-1)
 
 
+def foot_points(boxes_xywh: np.ndarray) -> np.ndarray:
+    """(N, 4) boxes ``x, y, w, h`` → (N, 2) bottom-centre pixels (where a standing person touches the ground)."""
+    boxes = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4)
+    return np.stack([boxes[:, 0] + boxes[:, 2] / 2, boxes[:, 1] + boxes[:, 3]], axis=1)
+
+
 def standing_heights_m(boxes_xywh: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane) -> np.ndarray:
     """(N,) height in metres of a person standing on the ground at each box's bottom centre whose head reaches the
     box's top edge (NaN where the bottom edge lies above the horizon). Pinhole model, no roll."""
     boxes = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4)
-    feet = np.stack([boxes[:, 0] + boxes[:, 2] / 2, boxes[:, 1] + boxes[:, 3]], axis=1)
-    forward = pixels_to_ground(feet, intrinsics, ground)[:, 1]  # ground y of the foot point, m
+    forward = pixels_to_ground(foot_points(boxes), intrinsics, ground)[:, 1]  # ground y of the foot point, m
     s, c = np.sin(ground.pitch_rad), np.cos(ground.pitch_rad)
     v = (boxes[:, 1] - intrinsics.cy) / intrinsics.fy  # top edge: camera y / z of the head
     # A point at height H above (·, forward) has camera y = c·b − s·forward, z = s·b + c·forward with b = h − H;

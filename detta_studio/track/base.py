@@ -1,6 +1,6 @@
 """What every tracker shares: cleaning detections, the clock (Δt from timestamps), ground-plane positions.
 
-Bad input handling, the same for all trackers (tested in ``tests/track/test_bad_input.py``):
+Bad input handling, the same for all trackers (tested in ``tests/track/test_tracker_bad_input.py``):
 
 * detection rows whose box or score is not finite, or whose width or height is <= 0, are dropped before tracking;
 * an empty :class:`Detections` is a frame without detections (tracks are predicted, missed, and may be lost);
@@ -16,7 +16,7 @@ import numba
 import numpy as np
 
 from detta_studio.errors import DettaError
-from detta_studio.geometry import pixels_to_ground
+from detta_studio.geometry import foot_points, pixels_to_ground
 from detta_studio.types import Detections, Frame
 
 
@@ -49,14 +49,6 @@ class Clock:
         dt = (timestamp_ns - self.last_ns) / 1e9
         self.last_ns = timestamp_ns
         return dt
-
-    def reset(self) -> None:
-        self.last_ns = None
-
-
-def foot_points(boxes: np.ndarray) -> np.ndarray:
-    """(N, 4) boxes ``x, y, w, h`` → (N, 2) bottom-centre pixels (where a standing person touches the ground)."""
-    return np.stack([boxes[:, 0] + boxes[:, 2] / 2, boxes[:, 1] + boxes[:, 3]], axis=1)
 
 
 def ground_positions(boxes: np.ndarray, frame: Frame | None) -> np.ndarray | None:
