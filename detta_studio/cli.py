@@ -23,6 +23,8 @@ COMMANDS: dict[str, str] = {
     "annotate": "detta_studio.commands.annotate",
     "export": "detta_studio.commands.export",
     "import-gt": "detta_studio.commands.import_gt",
+    "track": "detta_studio.commands.track",
+    "eval": "detta_studio.commands.eval",
 }
 """Subcommand name → module implementing it."""
 

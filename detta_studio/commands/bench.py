@@ -4,6 +4,8 @@ Benchmarks compare side by side in one run (ratios), because this machine is sha
 Examples:
   detta bench io --json /tmp/io.json
   detta bench annotator --browser
+  detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
+  detta bench tracking-scale --json /tmp/tracking-scale.json
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
     "synthetic": "detta_studio.bench.synthetic",
     "annotator": "detta_studio.bench.annotator",
+    "tracking": "detta_studio.bench.tracking",
+    "tracking-scale": "detta_studio.bench.tracking_scale",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 
