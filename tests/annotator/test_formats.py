@@ -186,7 +186,7 @@ def test_export_needs_the_database_of_that_recording(tmp_path, recording_path, c
     assert default_db_path(recording_path).name == "walkers.annotations.sqlite"
 
 
-def test_motchallenge_ground_truth_starts_an_annotation_database(tmp_path, tud_campus):
+def test_motchallenge_ground_truth_starts_an_annotation_database_and_exports_for_eval_mot(tmp_path, tud_campus):
     recording = tmp_path / "tud.mcap"
     assert main(["import", str(tud_campus), "--out", str(recording), "--no-progress"]) == 0
     db = tmp_path / "tud.sqlite"
@@ -204,6 +204,14 @@ def test_motchallenge_ground_truth_starts_an_annotation_database(tmp_path, tud_c
     for frame in expected:
         np.testing.assert_array_equal(again[frame].tracks.ids, expected[frame].tracks.ids)
         np.testing.assert_allclose(again[frame].tracks.boxes, expected[frame].tracks.boxes)
+    # `detta eval mot` takes the export as tracks against the original gt.txt, and the MCAP import-gt writes as gt.
+    with_gt = tmp_path / "tud-gt.mcap"
+    assert main(["import-gt", str(recording), str(db), "--out", str(with_gt)]) == 0
+    for truth in (tud_campus / "gt" / "gt.txt", with_gt):
+        scores = tmp_path / "scores.json"
+        assert main(["eval", "mot", "--gt", str(truth), "--tracks", str(out), "--json", str(scores)]) == 0
+        combined = json.loads(scores.read_text())["combined"]
+        assert (combined["MOTA"], combined["HOTA"], combined["IDS"], combined["TP"]) == (100.0, 100.0, 0, 359)
 
 
 def test_the_synthetic_scenes_ground_truth_survives_prefill_export_and_import_gt(tmp_path):
