@@ -184,10 +184,13 @@ class AnnotationStore:
             raise DettaError(f"{self.path}: is a folder, not an annotation database")
         if identity is None and not self.path.is_file():
             raise DettaError(f"{self.path}: no such annotation database")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        except (OSError, sqlite3.OperationalError) as error:
+            raise DettaError(f"{self.path}: cannot open or create the annotation database ({error}); pass another --db") from None
+        try:
             self._db.execute("PRAGMA busy_timeout = 10000")
             self._db.execute("PRAGMA journal_mode = WAL")
             self._db.execute("PRAGMA synchronous = FULL")
@@ -197,7 +200,11 @@ class AnnotationStore:
                         db.execute(statement)
                 self._check_identity(db, identity)
         except sqlite3.DatabaseError as error:
-            raise DettaError(f"{self.path}: not a usable annotation database ({error})") from None
+            self._db.close()
+            raise DettaError(f"{self.path}: not a usable annotation database ({error}); pass another --db") from None
+        except DettaError:
+            self._db.close()
+            raise
         self.identity = identity or self._stored_identity()
 
     # -- plumbing -----------------------------------------------------------------------------------------------
