@@ -79,6 +79,7 @@ Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
 Visibility = Annotated[int, Strict(), Field(ge=0, le=2, description="0 not labelled, 1 occluded, 2 visible")]
 TrackId = Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID)]
+FrameNumber = Annotated[int, Strict(), Field(ge=0, le=2**62, description="0-based frame index")]
 Version = Annotated[int, Strict(), Field(ge=0, le=2**62)]
 FramePath = Annotated[int, PathParam(ge=0, le=2**62, description="0-based frame index")]
 TrackPath = Annotated[int, PathParam(ge=0, le=MAX_TRACK_ID)]
@@ -151,15 +152,15 @@ class PrefillOut(ActionOut):
 class RelabelIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     to_track_id: TrackId
-    first: Annotated[int, Strict(), Field(ge=0)] = 0
-    last: Annotated[int, Strict(), Field(ge=0)] | None = Field(None, description="last frame (inclusive); null = to the end")
+    first: FrameNumber = 0
+    last: FrameNumber | None = Field(None, description="last frame (inclusive); null = to the end")
 
 
 class InterpolateIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     method: Literal[tuple(interpolate.INTERPOLATORS)] = "linear"  # type: ignore[valid-type]  # the registered names
-    first: Annotated[int, Strict(), Field(ge=0)] = 0
-    last: Annotated[int, Strict(), Field(ge=0)] | None = None
+    first: FrameNumber = 0
+    last: FrameNumber | None = Field(None, description="last frame (inclusive); null = to the end")
 
 
 class PrefillIn(BaseModel):

@@ -164,6 +164,7 @@ def test_change_id_split_and_merge(client):
     assert merged.status_code == 200
     assert [r["frame"] for r in client.get("/api/tracks/2/annotations").json()["annotations"]] == [0, 1, 3, 8]
     assert client.post("/api/tracks/2/relabel", json={"to_track_id": 2}).status_code == 422
+    assert client.post("/api/tracks/2/relabel", json={"to_track_id": 5, "last": 2**64}).status_code == 422  # found by the fuzzer
 
 
 def test_linear_interpolation_between_keyframes(client):
