@@ -261,7 +261,7 @@ class Recording:
             return None
         if "Compressed" in schema:
             return "color"
-        encoding = self._first_message(topic).encoding
+        encoding = self._channels_by_topic[topic].metadata.get("encoding") or self._first_message(topic).encoding
         return "depth" if encoding in DEPTH_ENCODINGS else "color" if encoding in COLOR_ENCODINGS else None
 
     def _discover(self, image_topic: str | None, depth_topic: str | None, calibration_topic: str | None) -> tuple[str, str | None, str | None]:

@@ -75,14 +75,14 @@ class McapWriter:
         self._closed = False
 
     # -- registration -------------------------------------------------------------------------------------------
-    def _protobuf_channel(self, topic: str, message_class: type[ProtobufMessage]) -> int:
+    def _protobuf_channel(self, topic: str, message_class: type[ProtobufMessage], metadata: dict[str, str] | None = None) -> int:
         if topic not in self._channels:
             name = message_class.DESCRIPTOR.full_name
             if name not in self._schemas:
                 self._schemas[name] = self._writer.register_schema(
                     name=name, encoding=SchemaEncoding.Protobuf, data=_file_descriptor_set(message_class)
                 )
-            self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.Protobuf, self._schemas[name])
+            self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.Protobuf, self._schemas[name], metadata or {})
         return self._channels[topic]
 
     def _json_channel(self, topic: str, schema_name: str) -> int:
@@ -153,7 +153,9 @@ class McapWriter:
             frame_id=frame_id, width=width, height=height, encoding=encoding, step=width * pixels.itemsize, data=pixels.tobytes()
         )
         _timestamp(message, timestamp_ns)
-        self.write_protobuf(topic, timestamp_ns, message)
+        # The encoding in the channel's metadata lets readers classify the topic from the summary alone.
+        channel = self._protobuf_channel(topic, RawImage, {"encoding": encoding})
+        self._add(channel, timestamp_ns, message.SerializeToString())
 
     def write_calibration(self, topic: str, timestamp_ns: int, intrinsics: Intrinsics, frame_id: str = "camera") -> None:
         """Writes ``foxglove.CameraCalibration`` (plumb-bob distortion, identity rectification)."""

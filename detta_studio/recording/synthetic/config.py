@@ -6,7 +6,7 @@ from dataclasses import dataclass, fields
 
 from detta_studio.types import GroundPlane, Intrinsics
 
-RENDERER_VERSION = 1
+RENDERER_VERSION = 2
 """Raised whenever a change to the renderer changes its output, so cached sample recordings are rendered again."""
 
 
