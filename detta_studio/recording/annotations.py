@@ -1,6 +1,7 @@
 """Drawing results as ``foxglove.ImageAnnotations``: boxes with id labels, head arrows, skeleton lines.
 
-Foxglove and Rerun draw these over the camera image natively. Colours per track id come from
+Foxglove draws these over the camera image natively (Rerun's own MCAP loader shows them only as protobuf
+messages; :mod:`detta_studio.viz.rerun_importer` draws results files in Rerun). Colours per track id come from
 :func:`track_color`, which every viewer of the project uses.
 """
 
@@ -88,16 +89,37 @@ def add_skeletons(annotations: ImageAnnotations, timestamp_ns: int, skeleton: Sk
         annotations.points.append(_points(PointsAnnotation.POINTS, np.array(joints), color, 5.0, timestamp_ns))
 
 
-def head_anchors(tracks: Tracks, skeleton: Skeleton | None) -> tuple[dict[int, np.ndarray], dict[int, float]]:
-    """Where to draw each track's head arrow (the skeleton's head joint if known, else the box's top centre
-    lowered by a tenth of its height) and how long (px, ~a quarter of the box width, at least 12)."""
-    origins = {int(i): np.array([x + w / 2, y + 0.1 * h]) for i, (x, y, w, h) in zip(tracks.ids, tracks.boxes)}
-    lengths = {int(i): max(12.0, 0.6 * w) for i, (x, y, w, h) in zip(tracks.ids, tracks.boxes)}
-    if skeleton is not None:
-        for track_id, xy, visible in zip(skeleton.track_ids, skeleton.joints_px, skeleton.visible):
-            if visible[0] and int(track_id) in origins:
-                origins[int(track_id)] = xy[0]
+def head_anchor_arrays(tracks: Tracks, skeleton: Skeleton | None) -> tuple[np.ndarray, np.ndarray]:
+    """Where to draw each track's head arrow and how long, for all N tracks at once: (N, 2) origins px (the
+    skeleton's head joint where visible, else the box's top centre lowered by a tenth of its height) and (N,)
+    lengths px (0.6 of the box width, at least 12)."""
+    x, y, w, h = np.asarray(tracks.boxes, dtype=np.float64).reshape(-1, 4).T
+    origins = np.stack([x + w / 2, y + 0.1 * h], axis=1)
+    lengths = np.maximum(12.0, 0.6 * w)
+    if skeleton is not None and len(skeleton) and len(tracks):
+        rows = index_of(tracks.ids, skeleton.track_ids)
+        use = (rows >= 0) & skeleton.visible[:, 0]
+        origins[rows[use]] = skeleton.joints_px[use, 0]
     return origins, lengths
+
+
+def index_of(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Row of each of ``wanted`` (M,) in the unique ``ids`` (N,), -1 where absent: (M,) int64."""
+    ids = np.asarray(ids, dtype=np.int64)
+    wanted = np.asarray(wanted, dtype=np.int64)
+    if len(ids) == 0:
+        return np.full(len(wanted), -1, np.int64)
+    order = np.argsort(ids, kind="stable")
+    position = np.clip(np.searchsorted(ids[order], wanted), 0, len(ids) - 1)
+    rows = order[position]
+    return np.where(ids[rows] == wanted, rows, -1).astype(np.int64)
+
+
+def head_anchors(tracks: Tracks, skeleton: Skeleton | None) -> tuple[dict[int, np.ndarray], dict[int, float]]:
+    """:func:`head_anchor_arrays` keyed by track id."""
+    origins, lengths = head_anchor_arrays(tracks, skeleton)
+    ids = [int(i) for i in tracks.ids]
+    return dict(zip(ids, origins)), dict(zip(ids, lengths.tolist()))
 
 
 def result_annotations(timestamp_ns: int, tracks: Tracks, head: HeadOrientation | None, skeleton: Skeleton | None) -> ImageAnnotations:

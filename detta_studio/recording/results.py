@@ -3,20 +3,27 @@
 The output holds the input's camera images, calibration and ground truth (copied byte for byte), the result
 channels of :mod:`channels` (detections, tracks, raw and filtered head and skeleton), and
 ``foxglove.ImageAnnotations`` on ``/detta/annotations`` (results) and ``/detta/gt/annotations`` (ground truth) so
-Foxglove and Rerun draw them over the image. Metadata ``detta.config`` holds the configuration used and
+Foxglove draws them over the image. Metadata ``detta.config`` holds the configuration used and
 ``detta.results`` names the source recording.
+
+:func:`read_results` reads such a file back into :class:`FrameResult` s (for the viewers), and
+:func:`check_results_source` tells whether a results file belongs to a given recording.
 """
 
 from __future__ import annotations
 
+import json
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
 
+from detta_studio.errors import DettaError
 from detta_studio.recording import channels
 from detta_studio.recording.annotations import ground_truth_annotations, result_annotations
 from detta_studio.recording.reader import Recording
 from detta_studio.recording.writer import McapWriter
-from detta_studio.types import FrameResult
+from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks
 
 METADATA_RESULTS = "detta.results"
 
@@ -86,3 +93,91 @@ class McapResultsSink:
             self.close()
         else:
             self.abort()
+
+
+@dataclass(frozen=True)
+class StoredResults:
+    """The pipeline output held by a results MCAP, by 0-based frame index of the source recording.
+
+    ``source``: the ``detta.results`` metadata (source path, frame count, first and last frame time in ns).
+    ``config``: the configuration that produced the file. A dict of head / skeleton records is empty when the
+    module was off; ``ground_truth`` is empty when the source had none.
+    """
+
+    path: str
+    source: dict[str, str]
+    config: dict[str, Any]
+    detections: dict[int, Detections]
+    tracks: dict[int, Tracks]
+    head_raw: dict[int, HeadOrientation] = field(default_factory=dict)
+    head: dict[int, HeadOrientation] = field(default_factory=dict)
+    skeleton_raw: dict[int, Skeleton] = field(default_factory=dict)
+    skeleton: dict[int, Skeleton] = field(default_factory=dict)
+    ground_truth: dict[int, GroundTruth] = field(default_factory=dict)
+
+    def result(self, frame: Frame) -> FrameResult:
+        """The :class:`FrameResult` of ``frame`` (matched by its index)."""
+        i = frame.index
+        return FrameResult(
+            frame=frame,
+            detections=self.detections.get(i, Detections.empty()),
+            tracks=self.tracks.get(i, Tracks.empty()),
+            head_raw=self.head_raw.get(i),
+            head=self.head.get(i),
+            skeleton_raw=self.skeleton_raw.get(i),
+            skeleton=self.skeleton.get(i),
+            ground_truth=self.ground_truth.get(i),
+        )
+
+
+def is_results_file(recording: Recording) -> bool:
+    """True when ``recording`` was written by :class:`McapResultsSink`."""
+    return METADATA_RESULTS in recording.metadata
+
+
+def read_results(results: Recording) -> StoredResults:
+    """Reads every result channel of a results MCAP. Raises DettaError naming the file when it is not a results
+    file or lacks the tracks channel."""
+    if not is_results_file(results):
+        raise DettaError(f"{results.path}: not a results file (no {METADATA_RESULTS} metadata; write one with detta run)")
+    if not results.has_topic(channels.TRACKS):
+        raise DettaError(f"{results.path}: no channel {channels.TRACKS}: the results file is incomplete")
+
+    def by_frame(topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
+        if not results.has_topic(topic):
+            return {}
+        decoded = {}
+        for message in results.json_messages(topic):
+            try:
+                decoded[int(message["frame"])] = decode(message)
+            except (KeyError, ValueError, TypeError) as error:
+                raise DettaError(f"{results.path}: topic {topic}: frame {message.get('frame')}: bad message ({error})") from None
+        return decoded
+
+    config_json = results.metadata.get(channels.METADATA_CONFIG, {}).get("json", "{}")
+    return StoredResults(
+        path=str(results.path),
+        source=dict(results.metadata[METADATA_RESULTS]),
+        config=json.loads(config_json),
+        detections=by_frame(channels.DETECTIONS, channels.decode_detections),
+        tracks=by_frame(channels.TRACKS, channels.decode_tracks),
+        head_raw=by_frame(channels.HEAD_RAW, channels.decode_head),
+        head=by_frame(channels.HEAD_FILTERED, channels.decode_head),
+        skeleton_raw=by_frame(channels.SKELETON_RAW, channels.decode_skeleton),
+        skeleton=by_frame(channels.SKELETON_FILTERED, channels.decode_skeleton),
+        ground_truth=results.ground_truth(),
+    )
+
+
+def check_results_source(results: StoredResults, recording: Recording) -> None:
+    """Raises DettaError when ``results`` were not computed on ``recording``: its frame count or the times of its
+    first and last frame differ from what the results file's ``detta.results`` metadata records."""
+    info = recording.info
+    expected = (str(info.frame_count), str(info.start_ns), str(info.end_ns))
+    recorded = tuple(results.source.get(key) for key in ("source_frames", "source_start_ns", "source_end_ns"))
+    if recorded != expected:
+        raise DettaError(
+            f"{results.path}: results of {results.source.get('source_recording', 'another recording')} "
+            f"({recorded[0]} frames, {recorded[1]}..{recorded[2]} ns), not of {recording.path} "
+            f"({expected[0]} frames, {expected[1]}..{expected[2]} ns)"
+        )
