@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "import": "detta_studio.commands.import_recording",
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
+    "rerun": "detta_studio.commands.rerun_view",
     "bench": "detta_studio.commands.bench",
 }
 """Subcommand name → module implementing it."""

@@ -1,14 +1,16 @@
 """Drawing results as ``foxglove.ImageAnnotations``: boxes with id labels, head arrows, skeleton lines.
 
-Foxglove draws these over the camera image natively (Rerun's own MCAP loader shows them only as protobuf
-messages; :mod:`detta_studio.viz.rerun_importer` draws results files in Rerun). Colours per track id come from
-:func:`track_color`, which every viewer of the project uses.
+Foxglove draws these over the camera image natively. Rerun's own MCAP loader (0.41) does not draw
+``ImageAnnotations`` (it shows them as protobuf messages only), and viser shows images: for those,
+:func:`draw_annotations` rasterises the very same annotations into the image with OpenCV, so every viewer shows
+one drawing. Colours per track id come from :func:`track_color`, which every viewer of the project uses.
 """
 
 from __future__ import annotations
 
 import colorsys
 
+import cv2
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
@@ -46,13 +48,15 @@ def _points(kind: int, xy: np.ndarray, rgb: tuple[float, float, float], thicknes
 
 
 def add_boxes(annotations: ImageAnnotations, timestamp_ns: int, ids: np.ndarray, boxes: np.ndarray,
-              color: tuple[float, float, float] | None = None, label: str = "") -> None:
-    """Adds one closed rectangle and one id label per box (``x, y, w, h`` px); colour per id unless given."""
+              color: tuple[float, float, float] | None = None, label: str = "", label_below: bool = False) -> None:
+    """Adds one closed rectangle and one id label per box (``x, y, w, h`` px); colour per id unless given. The
+    label sits above the box's top-left corner, or below its bottom-left corner with ``label_below``."""
     for track_id, (x, y, w, h) in zip(ids, boxes):
         rgb = color or track_color(track_id)
         corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
         annotations.points.append(_points(PointsAnnotation.LINE_LOOP, corners, rgb, 2.0, timestamp_ns))
-        text = TextAnnotation(position=Point2(x=float(x), y=float(y) - 2), text=f"{label}{track_id}", font_size=14,
+        baseline = y + h + 16 if label_below else y - 2
+        text = TextAnnotation(position=Point2(x=float(x), y=float(baseline)), text=f"{label}{track_id}", font_size=14,
                               text_color=_color(rgb), background_color=_color((0, 0, 0), 0.5))
         _set_time(text, timestamp_ns)
         annotations.texts.append(text)
@@ -122,15 +126,18 @@ def head_anchors(tracks: Tracks, skeleton: Skeleton | None) -> tuple[dict[int, n
     return dict(zip(ids, origins)), dict(zip(ids, lengths.tolist()))
 
 
-def result_annotations(timestamp_ns: int, tracks: Tracks, head: HeadOrientation | None, skeleton: Skeleton | None) -> ImageAnnotations:
-    """Annotations of one frame's pipeline output: track boxes, filtered head arrows and skeletons."""
+def result_annotations(timestamp_ns: int, tracks: Tracks, head: HeadOrientation | None, skeleton: Skeleton | None,
+                       head_raw: HeadOrientation | None = None, skeleton_raw: Skeleton | None = None) -> ImageAnnotations:
+    """Annotations of one frame's pipeline output: track boxes, the raw observations (blue, when given) under the
+    filtered head arrows and skeletons (purple)."""
     annotations = ImageAnnotations()
     add_boxes(annotations, timestamp_ns, tracks.ids, tracks.boxes)
-    if skeleton is not None and len(skeleton):
-        add_skeletons(annotations, timestamp_ns, skeleton, FILTERED_COLOR)
-    if head is not None and len(head):
-        origins, lengths = head_anchors(tracks, skeleton)
-        add_head_arrows(annotations, timestamp_ns, head, origins, lengths, FILTERED_COLOR)
+    for kind_head, kind_skeleton, color in ((head_raw, skeleton_raw, RAW_COLOR), (head, skeleton, FILTERED_COLOR)):
+        if kind_skeleton is not None and len(kind_skeleton):
+            add_skeletons(annotations, timestamp_ns, kind_skeleton, color)
+        if kind_head is not None and len(kind_head):
+            origins, lengths = head_anchors(tracks, kind_skeleton)
+            add_head_arrows(annotations, timestamp_ns, kind_head, origins, lengths, color)
     return annotations
 
 
@@ -138,10 +145,54 @@ def ground_truth_annotations(timestamp_ns: int, truth: GroundTruth) -> ImageAnno
     """Annotations of one frame's ground truth, all in green: boxes, head arrows, skeletons."""
     annotations = ImageAnnotations()
     counted = ~truth.ignore
-    add_boxes(annotations, timestamp_ns, truth.tracks.ids[counted], truth.tracks.boxes[counted], GROUND_TRUTH_COLOR, "gt ")
+    add_boxes(annotations, timestamp_ns, truth.tracks.ids[counted], truth.tracks.boxes[counted], GROUND_TRUTH_COLOR, "gt ",
+              label_below=True)
     if truth.skeleton is not None and len(truth.skeleton):
         add_skeletons(annotations, timestamp_ns, truth.skeleton, GROUND_TRUTH_COLOR)
     if truth.head is not None and len(truth.head):
         origins, lengths = head_anchors(truth.tracks, truth.skeleton)
         add_head_arrows(annotations, timestamp_ns, truth.head, origins, lengths, GROUND_TRUTH_COLOR)
     return annotations
+
+
+def _rgb255(color: Color) -> tuple[int, int, int]:
+    """A foxglove colour as an RGB tuple of 0-255 (the images here are RGB, so no channel swap)."""
+    return (round(255 * color.r), round(255 * color.g), round(255 * color.b))
+
+
+def draw_annotations(rgb: np.ndarray, *annotations: ImageAnnotations) -> np.ndarray:
+    """Rasterises ``foxglove.ImageAnnotations`` into a copy of an (H, W, 3) uint8 RGB image, as Foxglove draws
+    them: points, line loops, strips and lists with their thickness (px) and outline colour, and texts (font size
+    in px) on their background. Returns the new image."""
+    canvas = np.ascontiguousarray(rgb).copy()
+    for message in annotations:
+        for points in message.points:
+            xy = np.array([(p.x, p.y) for p in points.points], np.float64).reshape(-1, 2)
+            if len(xy) == 0:
+                continue
+            color = _rgb255(points.outline_color)
+            thickness = max(1, round(points.thickness))
+            pixels = np.round(xy).astype(np.int32)
+            if points.type == PointsAnnotation.POINTS:
+                for x, y in pixels:
+                    cv2.circle(canvas, (int(x), int(y)), max(1, thickness // 2), color, -1, cv2.LINE_AA)
+            elif points.type == PointsAnnotation.LINE_LIST:
+                segments = list(pixels[: len(pixels) // 2 * 2].reshape(-1, 2, 2))
+                cv2.polylines(canvas, segments, False, color, thickness, cv2.LINE_AA)
+            else:
+                cv2.polylines(canvas, [pixels], points.type == PointsAnnotation.LINE_LOOP, color, thickness, cv2.LINE_AA)
+        for text in message.texts:
+            scale = max(text.font_size, 8.0) / 30.0
+            (width, height), baseline = cv2.getTextSize(text.text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+            x, y = round(text.position.x), round(text.position.y)
+            if text.background_color.a > 0:
+                top, bottom = max(0, y - height - 2), min(canvas.shape[0], y + baseline)
+                left, right = max(0, x), min(canvas.shape[1], x + width + 2)
+                if bottom > top and right > left:
+                    patch = canvas[top:bottom, left:right].astype(np.float32)
+                    background = np.array(_rgb255(text.background_color), np.float32)
+                    alpha = text.background_color.a
+                    canvas[top:bottom, left:right] = np.round(patch * (1 - alpha) + background * alpha).astype(np.uint8)
+            cv2.putText(canvas, text.text, (x + 1, y - 1), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                        _rgb255(text.text_color), 1, cv2.LINE_AA)
+    return canvas

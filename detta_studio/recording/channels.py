@@ -34,6 +34,7 @@ HEAD_FILTERED = "/detta/head/filtered"
 SKELETON_RAW = "/detta/skeleton/raw"
 SKELETON_FILTERED = "/detta/skeleton/filtered"
 ANNOTATIONS = "/detta/annotations"  # foxglove.ImageAnnotations drawing the results
+ANNOTATED_IMAGE = "/detta/annotated_image"  # foxglove.CompressedImage: the frame with both annotations drawn in
 
 METADATA_RECORDING = "detta.recording"  # str→str: source, fps, camera_height_m, pitch_rad, seed…
 METADATA_CONFIG = "detta.config"  # {"json": <the configuration used, as JSON>}

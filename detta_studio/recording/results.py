@@ -1,9 +1,11 @@
 """The results MCAP: a sink that writes the pipeline's :class:`FrameResult` s beside a copy of the input's frames.
 
 The output holds the input's camera images, calibration and ground truth (copied byte for byte), the result
-channels of :mod:`channels` (detections, tracks, raw and filtered head and skeleton), and
+channels of :mod:`channels` (detections, tracks, raw and filtered head and skeleton),
 ``foxglove.ImageAnnotations`` on ``/detta/annotations`` (results) and ``/detta/gt/annotations`` (ground truth) so
-Foxglove draws them over the image. Metadata ``detta.config`` holds the configuration used and
+Foxglove draws them over the image, and ``/detta/annotated_image``: the frame with both drawn in
+(:func:`annotations.draw_annotations`), which Rerun's own MCAP loader shows, since it does not draw
+``ImageAnnotations``. Metadata ``detta.config`` holds the configuration used and
 ``detta.results`` names the source recording.
 
 :func:`read_results` reads such a file back into :class:`FrameResult` s (for the viewers), and
@@ -20,7 +22,7 @@ from typing import Any
 
 from detta_studio.errors import DettaError
 from detta_studio.recording import channels
-from detta_studio.recording.annotations import ground_truth_annotations, result_annotations
+from detta_studio.recording.annotations import draw_annotations, ground_truth_annotations, result_annotations
 from detta_studio.recording.reader import Recording
 from detta_studio.recording.writer import McapWriter
 from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks
@@ -29,9 +31,12 @@ METADATA_RESULTS = "detta.results"
 
 
 class McapResultsSink:
-    """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order."""
+    """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order.
+    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size)."""
 
-    def __init__(self, path: str | os.PathLike, recording: Recording, config: dict, copy_depth: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike, recording: Recording, config: dict, copy_depth: bool = False,
+                 annotated_images: bool = True) -> None:
+        self._annotated_images = annotated_images
         self._writer = McapWriter(path)
         self._recording = recording
         for name, values in recording.metadata.items():
@@ -75,9 +80,13 @@ class McapResultsSink:
         for topic, skeleton in ((channels.SKELETON_RAW, result.skeleton_raw), (channels.SKELETON_FILTERED, result.skeleton)):
             if skeleton is not None:
                 write(topic, t, channels.encode_skeleton(frame, t, skeleton))
-        self._writer.write_annotations(channels.ANNOTATIONS, t, result_annotations(t, result.tracks, result.head, result.skeleton))
+        drawn = [ground_truth_annotations(t, result.ground_truth)] if result.ground_truth is not None else []
+        drawn.append(result_annotations(t, result.tracks, result.head, result.skeleton, result.head_raw, result.skeleton_raw))
+        self._writer.write_annotations(channels.ANNOTATIONS, t, drawn[-1])
         if result.ground_truth is not None:
-            self._writer.write_annotations(channels.GT_ANNOTATIONS, t, ground_truth_annotations(t, result.ground_truth))
+            self._writer.write_annotations(channels.GT_ANNOTATIONS, t, drawn[0])
+        if self._annotated_images:
+            self._writer.write_rgb(channels.ANNOTATED_IMAGE, t, draw_annotations(result.frame.rgb, *drawn), quality=85)
 
     def close(self) -> None:
         self._writer.close()

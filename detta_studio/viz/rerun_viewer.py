@@ -1,7 +1,8 @@
 """The Rerun web viewer bundled with rerun-sdk, served on 127.0.0.1 by the ``rerun`` CLI.
 
 The Rust binary shipped in the ``rerun_cli`` package runs directly (not the Python wrapper script, whose death can
-leave the binary running), in its own process group, so :meth:`RerunWebViewer.stop` ends exactly what it started.
+leave the binary running), in its own process group, so :meth:`RerunWebViewer.stop` ends exactly what it started;
+on Linux it also gets SIGTERM if the detta process dies without stopping it.
 It serves the viewer page on ``web_port`` and a gRPC proxy on ``grpc_port`` that SDKs log to and viewers read
 from (it keeps the data for viewers that connect later, up to ``server_memory_limit``).
 
@@ -12,12 +13,14 @@ running in the browser, still tries to reach rerun.io for fonts and telemetry; i
 
 from __future__ import annotations
 
+import ctypes
 import importlib.util
 import json
 import os
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,6 +43,13 @@ def rerun_binary() -> Path:
     if not binary.is_file():
         raise DettaError(f"{binary}: the rerun CLI binary is missing from the rerun-sdk install")
     return binary
+
+
+def _end_with_parent() -> None:
+    """In the child, before exec (Linux): deliver SIGTERM to it when the thread that started it dies, even by
+    SIGKILL, so no viewer outlives its detta process."""
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def analytics_off_environment(config_home: Path) -> dict[str, str]:
@@ -102,7 +112,8 @@ class RerunWebViewer:
                    "--web-viewer-port", str(self.web_port), "--server-memory-limit", self.server_memory_limit,
                    *map(str, self.files)]
         self._process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                         env=analytics_off_environment(self._scratch / "config"), start_new_session=True)
+                                         env=analytics_off_environment(self._scratch / "config"), start_new_session=True,
+                                         preexec_fn=_end_with_parent if sys.platform.startswith("linux") else None)
         log.close()
         alive = lambda: self._process is not None and self._process.poll() is None  # noqa: E731
         if not (wait_until_listening(self.grpc_port, START_TIMEOUT_S, alive)

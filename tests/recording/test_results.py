@@ -52,7 +52,9 @@ def test_results_mcap_has_frames_results_annotations_and_config(tmp_path):
     annotations = ImageAnnotations.FromString(first[2].data)
     kinds = sorted(p.type for p in annotations.points)
     assert len(annotations.texts) == 1 and annotations.texts[0].text == "1"
-    assert len(kinds) == 4  # box loop, skeleton lines, skeleton points, head arrow
+    assert len(kinds) == 5  # box loop, skeleton lines, skeleton points, raw and filtered head arrows
+    assert schemas[channels.ANNOTATED_IMAGE] == "foxglove.CompressedImage"
+    assert results.image_topic == channels.COLOR  # the drawn copy is not mistaken for the camera
     box = annotations.points[0]
     assert [(p.x, p.y) for p in box.points] == [(10, 5), (30, 5), (30, 45), (10, 45)]
 
