@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
     "rerun": "detta_studio.commands.rerun_view",
+    "view": "detta_studio.commands.view",
     "bench": "detta_studio.commands.bench",
 }
 """Subcommand name → module implementing it."""

@@ -24,12 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from detta_studio.progress import progress
     from detta_studio.viz.options import RerunOutput
-    from detta_studio.viz.replay import frame_results
+    from detta_studio.viz.replay import show_in_rerun
 
-    output = RerunOutput.from_args(args, Path(args.source).stem, required=True)
-    with frame_results(args.source) as (results, count), output:
-        for result in progress(results, desc="rerun", total=count, enabled=not args.no_progress):
-            output.write(result)
+    show_in_rerun(args.source, RerunOutput.from_args(args, Path(args.source).stem, required=True), not args.no_progress)
     return 0

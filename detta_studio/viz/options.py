@@ -50,7 +50,7 @@ class RerunOutput:
 
     def __init__(self, rrd: str | os.PathLike | None = None, serve: bool = False, serve_port: int = DEFAULT_SERVE_PORT,
                  grpc_port: int = DEFAULT_GRPC_PORT, depth: bool = False, recording_name: str | None = None,
-                 announce=print) -> None:
+                 announce=lambda message: print(message, flush=True)) -> None:
         if rrd is None and not serve:
             raise DettaError("nothing to write: pass --rrd FILE, --serve or both")
         if rrd is not None and Path(rrd).suffix != ".rrd":

@@ -15,6 +15,7 @@ def check_port_free(port: int, what: str, host: str = LOOPBACK) -> None:
     if not 0 < port < 65536:
         raise DettaError(f"{what} {port}: not a TCP port (1..65535)")
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as servers do: a closed port in TIME_WAIT is free
         try:
             probe.bind((host, port))
         except OSError:

@@ -7,9 +7,11 @@ import contextlib
 import os
 from collections.abc import Iterator
 
+from detta_studio.progress import progress
 from detta_studio.recording.reader import Recording
 from detta_studio.recording.results import StoredResults, is_results_file, read_results
 from detta_studio.types import Detections, FrameResult, Tracks
+from detta_studio.viz.options import RerunOutput
 
 
 @contextlib.contextmanager
@@ -27,3 +29,10 @@ def _results(recording: Recording, stored: StoredResults | None, truth: dict) ->
             yield stored.result(frame)
         else:
             yield FrameResult(frame, Detections.empty(), Tracks.empty(), ground_truth=truth.get(frame.index))
+
+
+def show_in_rerun(path: str | os.PathLike, output: RerunOutput, show_progress: bool = True) -> None:
+    """Logs every frame result of ``path`` to ``output`` (which then keeps serving if it serves)."""
+    with frame_results(path) as (results, count), output:
+        for result in progress(results, desc="rerun", total=count, enabled=show_progress):
+            output.write(result)

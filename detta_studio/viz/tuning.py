@@ -1,0 +1,217 @@
+"""Live re-filtering for the viser app: run the temporal filters and the free-flight scheduler again over the raw
+observations cached from a results file, with new gains and strides, and score raw and filtered against ground
+truth.
+
+The loop is the pipeline's, with :mod:`detta_studio.filters` doing the work: per frame each attribute's
+:class:`FreeFlightScheduler` picks the tracks analysed at its stride, only their cached observations reach the
+:class:`HeadFilter` / :class:`SkeletonFilter` (the other tracks are predicted), and the filter banks follow the
+tracks. A results file holds observations only where the module ran, so replaying a stride needs a file written
+at a smaller one (stride 1 allows every stride).
+
+Scores (:mod:`detta_studio.evaluate.keypoints`): every counted ground-truth person matched to a track by box IoU
+in a frame is scored in that frame; a track without an estimate there counts as a miss (PCO, PCKh).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, match_by_iou
+from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+from detta_studio.recording.annotations import index_of
+from detta_studio.recording.results import StoredResults
+from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skeleton, Tracks
+
+MIN_IOU = 0.5
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """What the viser panel sets: the filter (family and g-h gains ``head_g``/``head_h``, ``body_g``/``body_h``,
+    ``wrist_g``/``wrist_h``) and the frames between two analyses of a track for each attribute (>= 1)."""
+
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    head_stride: int = 1
+    skeleton_stride: int = 1
+
+    def __post_init__(self) -> None:
+        if self.head_stride < 1 or self.skeleton_stride < 1:
+            raise ValueError(f"strides must be >= 1, got head {self.head_stride}, skeleton {self.skeleton_stride}")
+
+
+@dataclass(frozen=True)
+class TruthMatch:
+    """Ground truth assigned to tracks in one frame: ``track_ids`` (M,) and, for each, the ground-truth
+    ``yaw_rad`` (M,) (NaN without), ``joints_px`` (M, 8, 2), ``visible`` (M, 8) (False without) and
+    ``head_size_px`` (M,) (NaN without)."""
+
+    track_ids: np.ndarray
+    yaw_rad: np.ndarray
+    joints_px: np.ndarray
+    visible: np.ndarray
+    head_size_px: np.ndarray
+
+    @classmethod
+    def of(cls, tracks: Tracks, truth: GroundTruth | None) -> TruthMatch:
+        n = len(JOINT_NAMES)
+        if truth is None or len(tracks) == 0:
+            return cls(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n, 2)), np.zeros((0, n), bool), np.zeros(0))
+        counted = ~truth.ignore
+        track_rows, truth_rows = match_by_iou(tracks.boxes, truth.tracks.boxes[counted], MIN_IOU)
+        truth_ids = truth.tracks.ids[counted][truth_rows]
+        m = len(truth_ids)
+        yaw, joints = np.full(m, np.nan), np.full((m, n, 2), np.nan)
+        visible, head_size = np.zeros((m, n), bool), np.full(m, np.nan)
+        if truth.head is not None and len(truth.head):
+            rows = index_of(truth.head.track_ids, truth_ids)
+            yaw[rows >= 0] = truth.head.yaw_rad[rows[rows >= 0]]
+        if truth.skeleton is not None and len(truth.skeleton):
+            rows = index_of(truth.skeleton.track_ids, truth_ids)
+            found = rows >= 0
+            joints[found] = truth.skeleton.joints_px[rows[found]]
+            visible[found] = truth.skeleton.visible[rows[found]]
+            if truth.head_size_px is not None:
+                head_size[found] = truth.head_size_px[rows[found]]
+        return cls(tracks.ids[track_rows], yaw, joints, visible, head_size)
+
+
+@dataclass(frozen=True)
+class CachedSequence:
+    """Everything re-filtering needs, per frame (lists of length T): ``timestamps_ns`` (T,), the tracks, the
+    cached raw observations (None where the module was off), and the ground truth matched to the tracks."""
+
+    timestamps_ns: np.ndarray
+    tracks: list[Tracks]
+    head_raw: list[HeadOrientation | None]
+    skeleton_raw: list[Skeleton | None]
+    truth: list[TruthMatch]
+
+    @classmethod
+    def from_results(cls, stored: StoredResults, timestamps_ns: np.ndarray) -> CachedSequence:
+        """From a results file; ``timestamps_ns`` (T,) of the source recording's frames."""
+        frames = range(len(timestamps_ns))
+        tracks = [stored.tracks.get(i, Tracks.empty()) for i in frames]
+        return cls(
+            np.asarray(timestamps_ns, np.int64),
+            tracks,
+            [stored.head_raw.get(i) for i in frames],
+            [stored.skeleton_raw.get(i) for i in frames],
+            [TruthMatch.of(tracks[i], stored.ground_truth.get(i)) for i in frames],
+        )
+
+    def __len__(self) -> int:
+        return len(self.timestamps_ns)
+
+    @property
+    def has_head(self) -> bool:
+        return any(h is not None for h in self.head_raw)
+
+    @property
+    def has_skeleton(self) -> bool:
+        return any(s is not None for s in self.skeleton_raw)
+
+
+@dataclass(frozen=True)
+class Refiltered:
+    """The filtered estimates of every frame (None where the attribute has no observations), the scores
+    (:func:`score`) of the raw observations and of the filtered estimates, and how long it took (s)."""
+
+    head: list[HeadOrientation | None]
+    skeleton: list[Skeleton | None]
+    scores: dict
+    seconds: float
+
+
+def _head_subset(head: HeadOrientation | None, ids: np.ndarray) -> HeadOrientation | None:
+    if head is None:
+        return None
+    keep = np.isin(head.track_ids, ids)
+    return HeadOrientation(head.track_ids[keep], head.yaw_rad[keep], head.confidence[keep])
+
+
+def _skeleton_subset(skeleton: Skeleton | None, ids: np.ndarray) -> Skeleton | None:
+    if skeleton is None:
+        return None
+    keep = np.isin(skeleton.track_ids, ids)
+    return Skeleton(skeleton.track_ids[keep], skeleton.joints_px[keep], skeleton.confidence[keep], skeleton.visible[keep])
+
+
+def refilter(sequence: CachedSequence, tuning: Tuning) -> Refiltered:
+    """Runs schedulers and filters over the whole sequence with ``tuning``; scores raw and filtered."""
+    start = time.perf_counter()
+    head_filter, skeleton_filter = HeadFilter(tuning.filter), SkeletonFilter(tuning.filter)
+    head_schedule, skeleton_schedule = FreeFlightScheduler(tuning.head_stride), FreeFlightScheduler(tuning.skeleton_stride)
+    with_head, with_skeleton = sequence.has_head, sequence.has_skeleton
+    heads: list[HeadOrientation | None] = []
+    skeletons: list[Skeleton | None] = []
+    for t, tracks, head_raw, skeleton_raw in zip(sequence.timestamps_ns, sequence.tracks, sequence.head_raw, sequence.skeleton_raw):
+        ids = tracks.ids
+        if with_head:
+            due = ids[head_schedule.select(ids)]
+            heads.append(head_filter.step(ids, int(t), _head_subset(head_raw, due)))
+        else:
+            heads.append(None)
+        if with_skeleton:
+            due = ids[skeleton_schedule.select(ids)]
+            skeletons.append(skeleton_filter.step(ids, int(t), _skeleton_subset(skeleton_raw, due)))
+        else:
+            skeletons.append(None)
+    scores = {"raw": score(sequence, sequence.head_raw, sequence.skeleton_raw), "filtered": score(sequence, heads, skeletons)}
+    return Refiltered(heads, skeletons, scores, time.perf_counter() - start)
+
+
+def score(sequence: CachedSequence, heads: list[HeadOrientation | None], skeletons: list[Skeleton | None]) -> dict:
+    """``{"head": {"pco", "mae_deg", "n"} or None, "skeleton": {"pckh": {...}, "offset_px", "n", ...} or None}``
+    of per-frame estimates against the matched ground truth."""
+    orientation, joints = OrientationAccumulator(), SkeletonAccumulator()
+    scored_head = scored_skeleton = False
+    n_joints = len(JOINT_NAMES)
+    for truth, head, skeleton in zip(sequence.truth, heads, skeletons):
+        if head is not None:
+            scored_head = True
+            has_truth = np.isfinite(truth.yaw_rad)
+            rows = index_of(head.track_ids, truth.track_ids[has_truth])
+            predicted = np.full(len(rows), np.nan)
+            predicted[rows >= 0] = head.yaw_rad[rows[rows >= 0]]
+            orientation.add(predicted, truth.yaw_rad[has_truth])
+        if skeleton is not None:
+            scored_skeleton = True
+            rows = index_of(skeleton.track_ids, truth.track_ids)
+            found = rows >= 0
+            predicted = np.full((len(rows), n_joints, 2), np.nan)
+            valid = np.zeros((len(rows), n_joints), bool)
+            predicted[found] = skeleton.joints_px[rows[found]]
+            valid[found] = skeleton.visible[rows[found]]
+            joints.add(predicted, valid, truth.joints_px, truth.visible, truth.head_size_px)
+    return {"head": orientation.result() if scored_head else None, "skeleton": joints.result() if scored_skeleton else None}
+
+
+def track_curves(sequence: CachedSequence, refiltered: Refiltered, track_id: int) -> dict[str, np.ndarray]:
+    """(T,) series of one track for plotting, NaN where absent: ``yaw_raw_deg``, ``yaw_filtered_deg``,
+    ``yaw_truth_deg``, and the mean joint error against ground truth ``joint_error_raw_px``,
+    ``joint_error_filtered_px``."""
+    frames = len(sequence)
+    curves = {name: np.full(frames, np.nan) for name in
+              ("yaw_raw_deg", "yaw_filtered_deg", "yaw_truth_deg", "joint_error_raw_px", "joint_error_filtered_px")}
+    wanted = np.array([track_id], np.int64)
+    for i in range(frames):
+        truth = sequence.truth[i]
+        truth_row = index_of(truth.track_ids, wanted)[0]
+        if truth_row >= 0:
+            curves["yaw_truth_deg"][i] = np.rad2deg(truth.yaw_rad[truth_row])
+        for kind, head, skeleton in (("raw", sequence.head_raw[i], sequence.skeleton_raw[i]),
+                                     ("filtered", refiltered.head[i], refiltered.skeleton[i])):
+            if head is not None:
+                row = index_of(head.track_ids, wanted)[0]
+                if row >= 0:
+                    curves[f"yaw_{kind}_deg"][i] = np.rad2deg(head.yaw_rad[row])
+            if skeleton is not None and truth_row >= 0:
+                row = index_of(skeleton.track_ids, wanted)[0]
+                both = truth.visible[truth_row] & (skeleton.visible[row] if row >= 0 else False)
+                if row >= 0 and both.any():
+                    error = np.linalg.norm(skeleton.joints_px[row] - truth.joints_px[truth_row], axis=1)
+                    curves[f"joint_error_{kind}_px"][i] = float(error[both].mean())
+    return curves
