@@ -100,7 +100,6 @@ class RerunOutput:
             if self.rrd is not None:
                 self.announce(f"wrote {self.rrd}")
             if self.viewer is not None:
-                self.announce(f"serving the Rerun web viewer at {self.viewer.url} (Ctrl-C to stop)")
                 self._serve_until_interrupted()
         finally:
             self._stop_viewer()
@@ -108,6 +107,7 @@ class RerunOutput:
     def _serve_until_interrupted(self) -> None:
         previous = signal.signal(signal.SIGTERM, _end_on_sigterm)
         try:
+            self.announce(f"serving the Rerun web viewer at {self.viewer.url} (Ctrl-C to stop)")
             self.viewer.wait()
         except KeyboardInterrupt:
             pass

@@ -47,6 +47,13 @@ def _truth(index: int) -> GroundTruth:
                        skeleton, 0.15 * h)
 
 
+def _textured_image(index: int) -> np.ndarray:
+    """A gradient with seeded noise: thousands of distinct colours, as a camera image has (the browser tests tell
+    a shown image from the viewer's flat UI by that)."""
+    noise = np.random.default_rng(index).integers(0, 48, (HEIGHT, WIDTH, 3))
+    return np.clip(gradient_image(index * 10, HEIGHT, WIDTH).astype(int) // 2 + noise, 0, 255).astype(np.uint8)
+
+
 def write_recording(path: Path, frames: int = FRAMES, depth: bool = True) -> Path:
     """A small RGB-D recording with calibration, ground plane and full ground truth, 10 fps."""
     intrinsics = Intrinsics(120.0, 120.0, WIDTH / 2, HEIGHT / 2, WIDTH, HEIGHT)
@@ -55,7 +62,7 @@ def write_recording(path: Path, frames: int = FRAMES, depth: bool = True) -> Pat
         writer.write_calibration(channels.CALIBRATION, 0, intrinsics)
         for i in range(frames):
             t = 1_000_000_000 + i * 100_000_000
-            writer.write_rgb(channels.COLOR, t, gradient_image(i * 10, HEIGHT, WIDTH))
+            writer.write_rgb(channels.COLOR, t, _textured_image(i))
             if depth:
                 writer.write_depth(channels.DEPTH, t, np.full((HEIGHT, WIDTH), 3.0, np.float32) + 0.01 * i)
             for topic, message in channels.encode_ground_truth(i, t, _truth(i)).items():
