@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +22,8 @@ if TYPE_CHECKING:
 
 DEFAULT_SERVE_PORT = 9090
 DEFAULT_GRPC_PORT = 9876
+LIVE_FLUSH_FRAMES = 15
+"""Frames buffered before a served viewer gets them (about a second of video)."""
 
 
 def add_rerun_options(parser: argparse.ArgumentParser) -> None:
@@ -79,9 +82,11 @@ class RerunOutput:
         if self.serve:
             self.viewer = RerunWebViewer(self.serve_port, self.grpc_port).start()
             self.announce(f"Rerun web viewer: {self.viewer.url}")
+        config = RerunConfig(depth=self.depth)
+        if self.viewer is not None:
+            config = replace(config, flush_every=LIVE_FLUSH_FRAMES)
         try:
-            self._sink = RerunSink.open(self.rrd, self.viewer.grpc_url if self.viewer else None,
-                                        RerunConfig(depth=self.depth), self.recording_name)
+            self._sink = RerunSink.open(self.rrd, self.viewer.grpc_url if self.viewer else None, config, self.recording_name)
         except BaseException:
             self._stop_viewer()
             raise

@@ -80,13 +80,16 @@ JOINT_SERIES = tuple(f"{joint} {axis}" for joint in JOINT_NAMES for axis in ("x"
 @dataclass(frozen=True)
 class RerunConfig:
     """What the Rerun sink logs. ``jpeg_quality``: of the logged images (1-100). ``depth``: log depth images too
-    (large). ``curves``: log the per-track time series. ``flush_every``: frames buffered before they are sent.
-    ``min_iou``: box overlap for assigning ground truth to a track."""
+    (large). ``curves``: log the per-track time series. ``flush_every``: frames buffered before they are sent
+    (fewer, larger sends are faster: each entity costs a call per send; a live viewer wants a small value for
+    latency), and at most ``max_buffered_mb`` of images. ``min_iou``: box overlap for assigning ground truth to a
+    track."""
 
     jpeg_quality: int = 85
     depth: bool = False
     curves: bool = True
-    flush_every: int = 30
+    flush_every: int = 300
+    max_buffered_mb: float = 64.0
     min_iou: float = 0.5
 
 
@@ -309,6 +312,7 @@ class RerunSink:
         self._temporary: Path | None = None
         self._closed = False
         self._pending = 0
+        self._pending_bytes = 0
         stream.log("/", annotation_context(), static=True)
         for entity, archetype, style in STATIC_STYLES:
             stream.log(entity, archetype.from_fields(**style), static=True)
@@ -379,7 +383,7 @@ class RerunSink:
         if self.config.curves:
             self._log_curves(frame, t, result)
         self._pending += 1
-        if self._pending >= self.config.flush_every:
+        if self._pending >= self.config.flush_every or self._pending_bytes >= 1e6 * self.config.max_buffered_mb:
             self.flush()
 
     def _log_image(self, result: FrameResult) -> None:
@@ -388,6 +392,7 @@ class RerunSink:
         if not ok:
             raise ValueError(f"frame {frame.index}: JPEG encoding failed")
         self._frame_rows[CAMERA].add(frame.index, frame.timestamp_ns, blob=[jpeg.tobytes()], media_type=["image/jpeg"])
+        self._pending_bytes += jpeg.nbytes
         if self.config.depth and frame.depth is not None:
             self._stream.set_time("frame", sequence=frame.index)
             self._stream.set_time("time", timestamp=np.datetime64(frame.timestamp_ns, "ns"))
@@ -464,7 +469,7 @@ class RerunSink:
             skeletons.send(self._stream)
         for series in self._series.values():
             series.send(self._stream)
-        self._pending = 0
+        self._pending = self._pending_bytes = 0
 
     def close(self) -> None:
         """Sends what is buffered, finishes the stream and moves the ``.rrd`` file into place."""

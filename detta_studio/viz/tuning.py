@@ -14,6 +14,7 @@ in a frame is scored in that frame; a track without an estimate there counts as 
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -113,6 +114,11 @@ class CachedSequence:
     def has_skeleton(self) -> bool:
         return any(s is not None for s in self.skeleton_raw)
 
+    @functools.cached_property
+    def raw_scores(self) -> dict:
+        """:func:`score` of the raw observations (every cached one, as they are: what the filters start from)."""
+        return score(self, self.head_raw, self.skeleton_raw)
+
 
 @dataclass(frozen=True)
 class Refiltered:
@@ -126,16 +132,22 @@ class Refiltered:
 
 
 def _head_subset(head: HeadOrientation | None, ids: np.ndarray) -> HeadOrientation | None:
+    """The observations of the tracks ``ids`` (the record itself when it has no others)."""
     if head is None:
         return None
     keep = np.isin(head.track_ids, ids)
+    if keep.all():
+        return head
     return HeadOrientation(head.track_ids[keep], head.yaw_rad[keep], head.confidence[keep])
 
 
 def _skeleton_subset(skeleton: Skeleton | None, ids: np.ndarray) -> Skeleton | None:
+    """As :func:`_head_subset`, for skeletons."""
     if skeleton is None:
         return None
     keep = np.isin(skeleton.track_ids, ids)
+    if keep.all():
+        return skeleton
     return Skeleton(skeleton.track_ids[keep], skeleton.joints_px[keep], skeleton.confidence[keep], skeleton.visible[keep])
 
 
@@ -159,7 +171,7 @@ def refilter(sequence: CachedSequence, tuning: Tuning) -> Refiltered:
             skeletons.append(skeleton_filter.step(ids, int(t), _skeleton_subset(skeleton_raw, due)))
         else:
             skeletons.append(None)
-    scores = {"raw": score(sequence, sequence.head_raw, sequence.skeleton_raw), "filtered": score(sequence, heads, skeletons)}
+    scores = {"raw": sequence.raw_scores, "filtered": score(sequence, heads, skeletons)}
     return Refiltered(heads, skeletons, scores, time.perf_counter() - start)
 
 
