@@ -348,6 +348,8 @@ class RerunSink:
         if rrd_path is None and viewer_url is None:
             raise ValueError("RerunSink.open needs an rrd_path, a viewer_url or both")
         stream = rr.RecordingStream(APPLICATION_ID)
+        stream.set_log_time_enabled(False)  # only the recording's own timelines: frame and time
+        stream.set_log_tick_enabled(False)
         sinks = []
         temporary = None
         if rrd_path is not None:

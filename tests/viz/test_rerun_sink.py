@@ -122,6 +122,17 @@ def test_blueprint_lays_out_camera_and_curves(rrd):
     assert origins == {"camera/image", "curves/yaw_deg", "curves/yaw_error_deg", "curves/joints_px", "curves/joint_error_px"}
 
 
+def test_depth_is_logged_in_metres_when_asked_for(viz_results, viz_recording, tmp_path):
+    out = tmp_path / "depth.rrd"
+    with Recording(viz_recording) as recording, RerunSink.open(out, config=RerunConfig(depth=True)) as sink:
+        stored = read_results(Recording(viz_results))
+        for frame in recording.frames(0, 3):
+            sink.write(stored.result(frame))
+    depth = _columns(out)["/camera/depth"]
+    assert depth["frame"] == [0, 1, 2] and "DepthImage:buffer" in depth
+    assert depth["DepthImage:meter"][0] == [1.0]
+
+
 def test_failed_run_leaves_no_rrd(viz_results, tmp_path):
     out = tmp_path / "x.rrd"
     with pytest.raises(RuntimeError):

@@ -82,6 +82,20 @@ def test_a_results_file_without_tracks_is_refused(viz_recording, tmp_path):
     assert result.returncode == 2 and "not a results file" in result.stderr and "Traceback" not in result.stderr
 
 
+def test_a_results_file_missing_its_tracks_channel_is_refused(viz_recording, tmp_path):
+    from detta_studio.recording import channels
+    from detta_studio.recording.results import METADATA_RESULTS
+    from detta_studio.recording.writer import McapWriter
+
+    broken = tmp_path / "broken.mcap"
+    with McapWriter(broken) as writer:
+        writer.write_metadata(METADATA_RESULTS, {"source_recording": str(viz_recording)})
+        writer.write_rgb(channels.COLOR, 0, np.zeros((8, 8, 3), np.uint8))
+    result = _detta("view", str(viz_recording), "--results", str(broken), "--port", str(free_port()))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "broken.mcap: no channel /detta/tracks" in result.stderr
+
+
 def test_a_port_in_use_is_refused(viz_recording):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
