@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -32,11 +32,27 @@ MIN_IOU = 0.5
 @dataclass(frozen=True)
 class Tuning:
     """What the viser panel sets: the filter (family and g-h gains ``head_g``/``head_h``, ``body_g``/``body_h``,
-    ``wrist_g``/``wrist_h``) and the frames between two analyses of a track for each attribute (>= 1)."""
+    ``wrist_g``/``wrist_h``) and the frames between two analyses of a track for each attribute (>= 1);
+    ``stagger`` spreads the tracks over the stride's phases, as the pipeline's scheduler does by default."""
 
     filter: FilterConfig = field(default_factory=FilterConfig)
     head_stride: int = 1
     skeleton_stride: int = 1
+    stagger: bool = True
+
+    @classmethod
+    def of_run(cls, config: dict) -> Tuning:
+        """The tuning a results file was made with: its configuration's ``filter`` and ``schedule`` (strides,
+        stagger) where present and valid, else the defaults. (An adaptive schedule is replayed as a fixed one.)"""
+        names = {f.name for f in fields(FilterConfig)}
+        given = config.get("filter") if isinstance(config.get("filter"), dict) else {}
+        schedule = config.get("schedule") if isinstance(config.get("schedule"), dict) else {}
+        try:
+            return cls(FilterConfig(**{k: v for k, v in given.items() if k in names}),
+                       int(schedule.get("head_stride", 1)), int(schedule.get("skeleton_stride", 1)),
+                       bool(schedule.get("stagger", True)))
+        except (TypeError, ValueError):
+            return cls()
 
     def __post_init__(self) -> None:
         if self.head_stride < 1 or self.skeleton_stride < 1:
@@ -155,7 +171,8 @@ def refilter(sequence: CachedSequence, tuning: Tuning) -> Refiltered:
     """Runs schedulers and filters over the whole sequence with ``tuning``; scores raw and filtered."""
     start = time.perf_counter()
     head_filter, skeleton_filter = HeadFilter(tuning.filter), SkeletonFilter(tuning.filter)
-    head_schedule, skeleton_schedule = FreeFlightScheduler(tuning.head_stride), FreeFlightScheduler(tuning.skeleton_stride)
+    head_schedule = FreeFlightScheduler(tuning.head_stride, tuning.stagger)
+    skeleton_schedule = FreeFlightScheduler(tuning.skeleton_stride, tuning.stagger)
     with_head, with_skeleton = sequence.has_head, sequence.has_skeleton
     heads: list[HeadOrientation | None] = []
     skeletons: list[Skeleton | None] = []

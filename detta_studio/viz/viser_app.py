@@ -232,7 +232,7 @@ class ViserApp:
             return
         from detta_studio.viz.tuning import Tuning
 
-        base = Tuning(filter=_configured_filter(state.stored.config))
+        base = Tuning.of_run(state.stored.config)
         self._base_tuning = base
         config = base.filter
         with gui.add_folder("Head yaw filter"):
@@ -432,24 +432,6 @@ class ViserApp:
 def _css(color: tuple[float, float, float]) -> str:
     r, g, b = _rgb255(color)
     return f"rgb({r}, {g}, {b})"
-
-
-def _configured_filter(config: dict):
-    """The filter configuration a results file was made with (keys of :class:`FilterConfig` found at the top
-    level of its config or under ``filter``), else the defaults."""
-    from dataclasses import fields
-
-    from detta_studio.filters import FilterConfig
-
-    names = {f.name for f in fields(FilterConfig)}
-    found = {k: v for k, v in config.items() if k in names}
-    nested = config.get("filter")
-    if isinstance(nested, dict):
-        found.update({k: v for k, v in nested.items() if k in names})
-    try:
-        return FilterConfig(**found)
-    except (TypeError, ValueError):
-        return FilterConfig()
 
 
 def _percent(value: float | None) -> str:

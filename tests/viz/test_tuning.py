@@ -52,3 +52,11 @@ def test_track_curves_are_nan_where_the_track_is_absent(sequence):
     assert np.isfinite(curves["yaw_raw_deg"][:16]).all() and np.isnan(curves["yaw_raw_deg"][16:]).all()
     assert np.isfinite(curves["yaw_truth_deg"][:16]).all()
     assert np.nanmax(curves["joint_error_raw_px"]) < 30
+
+
+def test_tuning_starts_from_the_runs_configuration():
+    tuning = Tuning.of_run({"filter": {"kind": "kalman", "head_g": 0.3}, "schedule": {"head_stride": 3, "stagger": False}})
+    assert (tuning.filter.kind, tuning.filter.head_g, tuning.head_stride, tuning.skeleton_stride, tuning.stagger) == (
+        "kalman", 0.3, 3, 1, False)
+    assert Tuning.of_run({"filter": {"kind": "no such filter"}}) == Tuning()
+    assert Tuning.of_run({"test": "noisy ground truth"}) == Tuning()
