@@ -378,18 +378,18 @@ class ViserApp:
         self._show_labels(tracks.ids, positions)
 
     def _show_arrows(self, kind: str, heads: HeadOrientation | None, owners: np.ndarray, xy: np.ndarray, color) -> None:
-        rows = index_of(owners, heads.track_ids) if heads is not None else np.zeros(0, np.int64)
-        keep = rows >= 0
-        if heads is not None:
-            keep &= np.isfinite(xy[np.maximum(rows, 0)]).all(axis=1) if len(rows) else keep
-        if heads is None or not keep.any():
+        """Head arrows of one kind over the ground markers of their tracks (``owners`` (N,) ids at ``xy`` (N, 2) m)."""
+        origin = np.zeros((0, 2))
+        if heads is not None and len(owners):
+            rows = index_of(owners, heads.track_ids)
+            keep = rows >= 0
+            keep[keep] = np.isfinite(xy[rows[keep]]).all(axis=1)
+            origin, yaw = xy[rows[keep]], heads.yaw_rad[keep]
+        if len(origin) == 0:
             self.server.scene.add_arrows(f"/heads/{kind}", np.zeros((1, 2, 3)), _rgb255(color), visible=False)
             return
-        origin = xy[rows[keep]]
-        direction = facing_directions(origin, heads.yaw_rad[keep])
-        height = HEAD_HEIGHT_M[kind]
-        start = np.column_stack([origin, np.full(len(origin), height)])
-        end = start + np.column_stack([ARROW_LENGTH_M * direction, np.zeros(len(origin))])
+        start = np.column_stack([origin, np.full(len(origin), HEAD_HEIGHT_M[kind])])
+        end = start + np.column_stack([ARROW_LENGTH_M * facing_directions(origin, yaw), np.zeros(len(origin))])
         self.server.scene.add_arrows(f"/heads/{kind}", np.stack([start, end], axis=1), _rgb255(color),
                                      shaft_radius=0.02, head_radius=0.05, head_length=0.12)
 
