@@ -24,7 +24,7 @@ from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccu
 from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
 from detta_studio.recording.annotations import index_of
 from detta_studio.recording.results import StoredResults
-from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skeleton, Tracks
+from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
 
 MIN_IOU = 0.5
 
@@ -178,14 +178,15 @@ def refilter(sequence: CachedSequence, tuning: Tuning) -> Refiltered:
     skeletons: list[Skeleton | None] = []
     for t, tracks, head_raw, skeleton_raw in zip(sequence.timestamps_ns, sequence.tracks, sequence.head_raw, sequence.skeleton_raw):
         ids = tracks.ids
+        eligible = tracks.state == TrackState.CONFIRMED  # as in the pipeline: tentative tracks are not analysed
         if with_head:
-            due = ids[head_schedule.select(ids)]
+            due = ids[head_schedule.select(ids, None, eligible)]
             heads.append(head_filter.step(ids, int(t), _head_subset(head_raw, due)))
         else:
             heads.append(None)
         if with_skeleton:
-            due = ids[skeleton_schedule.select(ids)]
-            skeletons.append(skeleton_filter.step(ids, int(t), _skeleton_subset(skeleton_raw, due)))
+            due = ids[skeleton_schedule.select(ids, None, eligible)]
+            skeletons.append(skeleton_filter.step(ids, int(t), _skeleton_subset(skeleton_raw, due), tracks.boxes))
         else:
             skeletons.append(None)
     scores = {"raw": sequence.raw_scores, "filtered": score(sequence, heads, skeletons)}
