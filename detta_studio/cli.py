@@ -22,6 +22,8 @@ COMMANDS: dict[str, str] = {
     "rerun": "detta_studio.commands.rerun_view",
     "view": "detta_studio.commands.view",
     "bench": "detta_studio.commands.bench",
+    "track": "detta_studio.commands.track",
+    "eval": "detta_studio.commands.eval",
 }
 """Subcommand name → module implementing it."""
 

@@ -16,6 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="detta-demo", help="folder for the outputs (default ./detta-demo)")
     parser.add_argument("--no-serve", action="store_true", help="do not serve the viewer at the end")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--detector", default="depth", help="detector(s) for the tracking stage (default depth; depth,hog is slower)")
+    parser.add_argument("--tracker", default="online", help="tracker for the tracking stage (default online; mdl is the paper's)")
     parser.add_argument("--serve-port", type=int, default=9090, help="port of the Rerun web viewer (default 9090; 0 = any)")
     parser.add_argument("--grpc-port", type=int, default=9876, help="port of the viewer's data server (default 9876; 0 = any)")
 
@@ -25,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
     from detta_studio.files import atomic_output
     from detta_studio.recording.reader import Recording
+    from detta_studio.recording.results import McapResultsSink
     from detta_studio.recording.sample import sample_recording
 
     out = Path(args.out)
@@ -38,14 +41,49 @@ def run(args: argparse.Namespace) -> int:
     print(f"recording: {recording_path} ({info.frame_count} frames {info.width}x{info.height}, "
           f"{info.duration_s:.1f} s, depth {'yes' if info.depth_topic else 'no'}, ground truth "
           f"{'yes' if any(c.topic.startswith('/detta/gt/') for c in info.channels) else 'no'})")
+    results_path = out / "results.mcap"
+    with Recording(recording_path) as recording, McapResultsSink(results_path, recording, {
+            "demo": "tracking", "detector": args.detector, "tracker": args.tracker}) as results:
+        track_demo(recording_path, out, args.detector, args.tracker, not args.no_progress, results)
+    print(f"results: {results_path} (frames, detections, tracks, ground truth, annotations)")
     print(f"outputs are in {out.resolve()}")
     if not args.no_serve:
         from detta_studio.viz.options import RerunOutput
         from detta_studio.viz.replay import show_in_rerun
 
-        results = out / "results.mcap"
-        shown = results if results.is_file() else recording_path
         output = RerunOutput(out / "demo.rrd", serve=True, serve_port=args.serve_port, grpc_port=args.grpc_port,
-                             recording_name=f"detta demo: {shown.name}")
-        show_in_rerun(shown, output, not args.no_progress)
+                             recording_name="detta demo")
+        show_in_rerun(results_path, output, not args.no_progress)
     return 0
+
+
+def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, progress: bool, sink=None) -> dict:
+    """Detects and tracks the people of the recording, scores the tracks against its ground truth, writes
+    ``tracks.txt`` (MOTChallenge format), ``tracking.json`` (scores) and ``tracking.png``; prints the scores.
+    ``sink``: also gets every frame's result (e.g. the results MCAP)."""
+    import json
+    from dataclasses import asdict
+
+    from detta_studio.detect import DetectionConfig
+    from detta_studio.evaluate import mot
+    from detta_studio.files import atomic_output
+    from detta_studio.recording import motchallenge
+    from detta_studio.recording.reader import Recording
+    from detta_studio.track import TrackingConfig
+    from detta_studio.track.figure import tracking_figure
+    from detta_studio.track.run import track_recording
+
+    with Recording(recording_path) as recording:
+        run = track_recording(recording, detector, tracker, sink=sink, progress=progress)
+        truth = recording.ground_truth()
+        scores = mot.evaluate({"synthetic": (truth, run.tracks, len(recording))})
+        tracking_figure(recording, run, truth, scores, out / "tracking.png", f"{detector} + {tracker} on the synthetic scene")
+    motchallenge.write_tracks(out / "tracks.txt", run.tracks)
+    with atomic_output(out / "tracking.json") as temporary:
+        config = {"detector": detector, "tracker": tracker, "detection": asdict(DetectionConfig()), "tracking": asdict(TrackingConfig())}
+        temporary.write_text(json.dumps({"config": config, **scores}, indent=2) + "\n")
+    combined = scores["combined"]
+    print(f"tracking ({detector} + {tracker}): MOTA {combined['MOTA']:.1f} %, IDF1 {combined['IDF1']:.1f} %, "
+          f"HOTA {combined['HOTA']:.1f} %, IDS {combined['IDS']}, FP {combined['FP']}, FN {combined['FN']} "
+          f"against the synthetic ground truth; {run.track_ids} track ids -> tracking.png, tracks.txt, tracking.json")
+    return scores
