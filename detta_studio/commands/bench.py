@@ -3,12 +3,9 @@
 Benchmarks compare side by side in one run (ratios), because this machine is shared and noisy.
 Examples:
   detta bench io --json /tmp/io.json
-<<<<<<< HEAD
-  detta bench viz --json /tmp/viz.json
-=======
   detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
   detta bench tracking-scale --json /tmp/tracking-scale.json
->>>>>>> main
+  detta bench viz --json /tmp/viz.json
 """
 
 from __future__ import annotations
@@ -20,12 +17,9 @@ import json
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
     "synthetic": "detta_studio.bench.synthetic",
-<<<<<<< HEAD
-    "viz": "detta_studio.bench.viz",
-=======
     "tracking": "detta_studio.bench.tracking",
     "tracking-scale": "detta_studio.bench.tracking_scale",
->>>>>>> main
+    "viz": "detta_studio.bench.viz",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 
