@@ -7,7 +7,8 @@ Three figures, each with a side-by-side reference from the same run:
   of the same images (the part no logger avoids), and against logging the same curve points row by row with
   ``rr.log`` instead of the sink's ``send_columns``.
 * **scrubber**: frames per second :meth:`ViserApp.show_frame` renders while stepping through a recording with
-  depth (decode, overlays, point cloud, markers, arrows; measured in the server, no browser connected).
+  depth (decode, overlays, point cloud, markers, arrows), measured in the server without a browser and again with
+  headless Chromium connected and drawing (on the same two cores), when ``/usr/bin/chromium`` is there.
 * **refilter**: seconds to re-filter and re-score the whole ``--frames`` × ``--people`` sequence, what one move
   of a slider in the viser panel costs (target: under a second).
 
@@ -52,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=1000, help="frames logged to the .rrd and re-filtered (default 1000)")
     parser.add_argument("--people", type=int, default=20, help="people per frame (default 20)")
     parser.add_argument("--scrub-frames", type=int, default=150, help="frames the scrubber steps through (default 150)")
+    parser.add_argument("--no-browser", action="store_true", help="do not measure the scrubber with Chromium connected")
 
 
 def _textures(count: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -168,7 +170,22 @@ def _write_recording_and_results(results: list[FrameResult], folder: Path) -> tu
     return recording_path, results_path
 
 
-def _time_scrubber(recording_path: Path, results_path: Path) -> tuple[float, int]:
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def _step_through(app, count: int) -> float:
+    """Frames per second of :meth:`ViserApp.show_frame` over the first ``count`` frames."""
+    start = time.perf_counter()
+    for index in range(count):
+        app.show_frame(index)
+    app.server.flush()
+    return count / (time.perf_counter() - start)
+
+
+def _time_scrubber(recording_path: Path, results_path: Path, browser: bool) -> tuple[float, float | None, int]:
+    """(frames/s without a client, frames/s with headless Chromium connected or None, frames)."""
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import read_results
     from detta_studio.viz.ports import free_port
@@ -176,17 +193,35 @@ def _time_scrubber(recording_path: Path, results_path: Path) -> tuple[float, int
 
     with Recording(results_path) as results:
         stored = read_results(results)
-    with Recording(recording_path) as recording, contextlib.redirect_stdout(io.StringIO()):  # viser's banner
-        app = ViserApp(recording, stored, free_port())
+    with Recording(recording_path) as recording:
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner
+            app = ViserApp(recording, stored, free_port())
         try:
             app.wait_idle(60)
             count = len(recording)
-            start = time.perf_counter()
-            for index in range(count):
-                app.show_frame(index)
-            return count / (time.perf_counter() - start), count
+            alone = _step_through(app, count)
+            connected = _with_browser(app, count) if browser and CHROMIUM.is_file() else None
+            return alone, connected, count
         finally:
-            app.stop()
+            with contextlib.redirect_stdout(io.StringIO()):
+                app.stop()
+
+
+def _with_browser(app, count: int) -> float:
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory(prefix="detta-bench-chromium-") as profile, sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(profile, executable_path=str(CHROMIUM), headless=True,
+                                                                args=CHROMIUM_FLAGS)
+        context.route("**/*", lambda route: route.continue_() if route.request.url.startswith(("http://127.0.0.1", "ws://127.0.0.1"))
+                      else route.abort())
+        page = context.new_page()
+        page.goto(app.url)
+        page.get_by_text("re-filtered 1×").wait_for(timeout=120_000)
+        try:
+            return _step_through(app, count)
+        finally:
+            context.close()
 
 
 def _time_refilter(results: list[FrameResult]) -> tuple[float, float]:
@@ -223,7 +258,7 @@ def run(args: argparse.Namespace) -> dict:
         first_refilter_s, refilter_s = _time_refilter(results)
         scrub = generated_results(args.scrub_frames, args.people, seed=1, depth=True)
         recording_path, results_path = _write_recording_and_results(scrub, folder)
-        scrub_fps, scrubbed = _time_scrubber(recording_path, results_path)
+        scrub_fps, scrub_browser_fps, scrubbed = _time_scrubber(recording_path, results_path, not args.no_browser)
     return {
         "frames": args.frames,
         "people": args.people,
@@ -238,6 +273,7 @@ def run(args: argparse.Namespace) -> dict:
         "refilter_seconds": refilter_s,
         "scrubber_frames": scrubbed,
         "scrubber_frames_per_s": scrub_fps,
+        "scrubber_with_browser_frames_per_s": scrub_browser_fps,
         "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, Python {platform.python_version()}",
     }
 
@@ -254,6 +290,7 @@ def format_table(result: dict) -> str:
         f"   ({result['row_by_row_curve_calls']} calls)",
         f"{'re-filter + score the whole sequence (a slider move)':<58} {result['refilter_seconds']:>9.2f}"
         f"   (first: {result['refilter_first_seconds']:.2f})",
-        f"viser scrubber: {result['scrubber_frames_per_s']:.1f} frames/s over {result['scrubber_frames']} frames with depth "
-        f"(server side, no browser connected)",
+        f"viser scrubber over {result['scrubber_frames']} frames with depth: {result['scrubber_frames_per_s']:.1f} frames/s "
+        "without a browser" + ("" if result["scrubber_with_browser_frames_per_s"] is None else
+                               f", {result['scrubber_with_browser_frames_per_s']:.1f} frames/s with headless Chromium connected"),
     ])
