@@ -147,6 +147,9 @@ class _FrameRows:
 
     def __init__(self, archetype: type) -> None:
         self.archetype = archetype
+        self._clear()
+
+    def _clear(self) -> None:
         self.frames: list[int] = []
         self.times: list[int] = []
         self.lengths: list[int] = []
@@ -170,7 +173,7 @@ class _FrameRows:
                 joined[name] = np.concatenate(parts)
         columns = self.archetype.columns(**joined).partition(self.lengths)
         stream.send_columns(entity, indexes=_time_indexes(self.frames, self.times), columns=columns)
-        self.__init__(self.archetype)
+        self._clear()
 
 
 class _TrackRows:
@@ -305,7 +308,7 @@ class RerunSink:
     """Logs :class:`FrameResult` s to a ``rerun.RecordingStream``; call :meth:`write` once per frame in order,
     then :meth:`close` (or use as a context manager). Open one with :meth:`open` (file and/or live viewer)."""
 
-    def __init__(self, stream: rr.RecordingStream, config: RerunConfig = RerunConfig(), send_blueprint: bool = True) -> None:
+    def __init__(self, stream: rr.RecordingStream, config: RerunConfig = RerunConfig()) -> None:
         self.config = config
         self._stream = stream
         self._file: Path | None = None
@@ -316,8 +319,7 @@ class RerunSink:
         stream.log("/", annotation_context(), static=True)
         for entity, archetype, style in STATIC_STYLES:
             stream.log(entity, archetype.from_fields(**style), static=True)
-        if send_blueprint:
-            stream.send_blueprint(blueprint(config.depth))
+        stream.send_blueprint(blueprint(config.depth))
         self._frame_rows: dict[str, _FrameRows] = {
             CAMERA: _FrameRows(rr.EncodedImage),
             f"{CAMERA}/detections": _FrameRows(rr.Boxes2D),
