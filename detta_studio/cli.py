@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
     "bench": "detta_studio.commands.bench",
+    "train": "detta_studio.commands.train",
+    "eval": "detta_studio.commands.eval",
 }
 """Subcommand name → module implementing it."""
 

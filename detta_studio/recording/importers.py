@@ -2,7 +2,9 @@
 
 Images go to ``/camera/color`` as ``foxglove.CompressedImage`` (JPEG files are copied byte for byte, anything else
 is encoded once); a MOTChallenge ``det/det.txt`` becomes ``/detta/public_detections`` and ``gt/gt.txt`` the
-``/detta/gt/tracks`` channel, one message per frame. Frame i is logged at ``round(i * 1e9 / fps)`` ns.
+``/detta/gt/tracks`` channel, one message per frame; a Tsai calibration file in ``calibration/*.xml`` (PETS 2009)
+goes whole into the recording metadata (``detta.recording`` key ``tsai_calibration``). Frame i is logged at
+``round(i * 1e9 / fps)`` ns.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from detta_studio.recording.writer import McapWriter
 from detta_studio.types import Detections, GroundTruth, Tracks
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff"}
+TSAI_CALIBRATION_KEY = "tsai_calibration"
+"""Key in the ``detta.recording`` metadata holding a Tsai calibration's XML text (see :mod:`recording.tsai`)."""
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mkv", ".mov", ".webm", ".mpg", ".mpeg"}
 
 
@@ -141,6 +145,9 @@ def import_motchallenge(
             raise DettaError(f"{video_path}: no such file")
         images = ((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress))
     metadata = {"source": "motchallenge", "sequence": info.name, "path": str(source), "fps": info.fps}
+    calibrations = sorted((source / "calibration").glob("*.xml")) if (source / "calibration").is_dir() else []
+    if calibrations:  # a Tsai camera calibration (PETS 2009): kept whole, for ground-plane geometry later
+        metadata[TSAI_CALIBRATION_KEY] = calibrations[0].read_text()
     count = 0
     with McapWriter(out) as writer:
         writer.write_metadata(channels.METADATA_RECORDING, metadata)

@@ -1,0 +1,156 @@
+"""The BiternionNet head-orientation module: crops of all tracks → one batched forward pass → head yaw + κ.
+
+Weights files (``.pt``, written by ``detta train head``) hold the architecture name, the net's state dict and what
+the net was trained on (recordings, persons, split, accuracy). The shipped ones are in ``analyze/weights/`` with a
+model card (``analyze/weights/MODEL_CARD.md``). Two backends run the same weights:
+
+* ``torch``: eager PyTorch on the CPU;
+* ``onnx``: ONNX Runtime, from the ``.onnx`` file beside the weights (``detta train head`` writes it) or, when there
+  is none, from an export made in memory when the module is built (a single-file graph, no external data).
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from detta_studio.analyze import AnalysisCost, Timer
+from detta_studio.analyze.biternion import ARCHITECTURES, biternion_to_angle
+from detta_studio.analyze.crops import extract_crops, head_and_shoulders, head_square
+from detta_studio.errors import DettaError
+from detta_studio.types import Frame, HeadOrientation, Tracks
+
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+SHIPPED_WEIGHTS = {"gcpr15": WEIGHTS_DIR / "biternion-gcpr15.pt", "fcn": WEIGHTS_DIR / "biternion-fcn.pt"}
+"""The weights shipped in the package, by architecture (how they were made: MODEL_CARD.md beside them)."""
+WEIGHTS_FORMAT = "detta-biternion-1"
+CROP_REGIONS = {"gcpr15": head_square, "fcn": head_and_shoulders}
+"""Architecture → the crop region it takes from full-body person boxes (see :mod:`analyze.crops`)."""
+BACKENDS = ("torch", "onnx")
+
+
+@dataclass(frozen=True)
+class BiternionConfig:
+    """Options of the ``biternion`` head module.
+
+    ``weights``: a ``.pt`` file from ``detta train head``; None = the shipped weights of ``architecture``
+    (``gcpr15`` or ``fcn``). ``backend``: ``torch`` or ``onnx``. ``threads``: intra-op threads for ONNX Runtime,
+    and for torch when set (torch's setting is process-wide); None = the library default.
+    ``min_crop_px``: crops whose part inside the image is smaller on a side are skipped.
+    """
+
+    weights: str | None = None
+    architecture: str = "fcn"
+    backend: str = "torch"
+    threads: int | None = None
+    min_crop_px: float = 6.0
+
+
+def crops_to_input(crops: np.ndarray) -> np.ndarray:
+    """(N, H, W, 3) uint8 RGB → (N, 3, H, W) float32 in [0, 1], the nets' input."""
+    return np.ascontiguousarray(np.asarray(crops).transpose(0, 3, 1, 2), dtype=np.float32) / np.float32(255.0)
+
+
+def load_weights(path: str | Path) -> dict:
+    """Reads a weights file; raises DettaError naming it when it is missing or not BiternionNet weights."""
+    path = Path(path)
+    if not path.is_file():
+        raise DettaError(f"{path}: no such weights file")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many types for foreign files
+        raise DettaError(f"{path}: not a torch weights file ({type(error).__name__})") from None
+    if not isinstance(checkpoint, dict) or checkpoint.get("format") != WEIGHTS_FORMAT:
+        raise DettaError(f"{path}: not BiternionNet weights from detta train head (format {WEIGHTS_FORMAT!r})")
+    if checkpoint.get("architecture") not in ARCHITECTURES:
+        raise DettaError(f"{path}: unknown architecture {checkpoint.get('architecture')!r}")
+    return checkpoint
+
+
+def build_net(checkpoint: dict) -> torch.nn.Module:
+    """The net of a weights file, in eval mode."""
+    net = ARCHITECTURES[checkpoint["architecture"]]()
+    net.load_state_dict(checkpoint["state_dict"])
+    return net.eval()
+
+
+def export_onnx(net: torch.nn.Module, out: str | Path | io.BytesIO) -> None:
+    """Exports a BiternionNet to a single ONNX graph (input ``crops`` (N, 3, H, W) float32 in [0, 1], output
+    ``output`` (N, 3) = cos, sin, κ; N dynamic)."""
+    height, width = net.input_hw
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(net.eval(), (torch.zeros(1, 3, height, width),), out, dynamo=False, input_names=["crops"],
+                          output_names=["output"], dynamic_axes={"crops": {0: "n"}, "output": {0: "n"}},
+                          external_data=False)
+
+
+class BiternionHead:
+    """Head yaw (project convention) and von Mises κ for the given tracks; see :mod:`detta_studio.analyze`."""
+
+    attribute = "head"
+
+    def __init__(self, config: BiternionConfig = BiternionConfig()) -> None:
+        if config.backend not in BACKENDS:
+            raise DettaError(f"biternion: unknown backend {config.backend!r} (known: {', '.join(BACKENDS)})")
+        if config.weights is None and config.architecture not in SHIPPED_WEIGHTS:
+            raise DettaError(f"biternion: no shipped weights for architecture {config.architecture!r} "
+                             f"(known: {', '.join(SHIPPED_WEIGHTS)})")
+        self.config = config
+        self.weights_path = Path(config.weights) if config.weights else SHIPPED_WEIGHTS[config.architecture]
+        checkpoint = load_weights(self.weights_path)
+        self.architecture = checkpoint["architecture"]
+        self.training = checkpoint.get("training", {})
+        self.input_hw = ARCHITECTURES[self.architecture].input_hw
+        self.region = CROP_REGIONS[self.architecture]
+        self.name = f"head.{config.backend}"
+        self.cost = AnalysisCost()
+        self.last_skipped: dict[int, str] = {}
+        net = build_net(checkpoint)
+        if config.backend == "torch":
+            if config.threads:
+                torch.set_num_threads(config.threads)
+            self._net = net
+            self._session = None
+        else:
+            import onnxruntime
+
+            onnx_file = self.weights_path.with_suffix(".onnx")
+            if onnx_file.is_file():
+                model: bytes | str = str(onnx_file)
+            else:
+                buffer = io.BytesIO()
+                export_onnx(net, buffer)
+                model = buffer.getvalue()
+            options = onnxruntime.SessionOptions()
+            if config.threads:
+                options.intra_op_num_threads = config.threads
+            self._session = onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+            self._net = None
+
+    def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, H, W, 3) uint8 crops of ``input_hw`` → (yaw (N,) rad, κ (N,)), one forward pass."""
+        if len(crops) == 0:
+            return np.zeros(0), np.zeros(0)
+        batch = crops_to_input(crops)
+        if self._session is not None:
+            output = self._session.run(None, {"crops": batch})[0]
+        else:
+            with torch.inference_mode():
+                output = self._net(torch.from_numpy(batch)).numpy()
+        return biternion_to_angle(output[:, :2]), output[:, 2].astype(np.float64)
+
+    def analyze(self, frame: Frame, tracks: Tracks) -> HeadOrientation:
+        """Head yaw of the given tracks; rows = tracks with a usable crop (reasons for the rest in last_skipped)."""
+        with Timer() as timer:
+            batch = extract_crops(frame.rgb, self.region(tracks.boxes), self.input_hw, self.config.min_crop_px)
+            yaw, kappa = self.predict_crops(batch.crops)
+            self.last_skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
+            result = HeadOrientation(tracks.ids[batch.rows], yaw, kappa) if len(batch) else HeadOrientation.empty()
+        self.cost.add(timer.seconds, len(batch))
+        return result

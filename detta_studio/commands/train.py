@@ -1,0 +1,120 @@
+"""Train an analysis model: `head` (BiternionNet head orientation) or `skeleton` (the GoogLeNet-17 heatmap net).
+
+`detta train head` without --data trains on the recipe of the shipped weights (PETS09-S2L1 walking-direction labels
+plus synthetic scenes, see analyze/weights/MODEL_CARD.md), importing/rendering those recordings into recordings/
+when missing. Output: the weights (.pt), an ONNX file beside them (.onnx) and, with --json, the report.
+
+Examples:
+  detta train head --out /tmp/head.pt --json /tmp/head.json
+  detta train head --data recordings/pets09-s2l1.mcap --arch gcpr15 --loss cosine --epochs 8 --out /tmp/gcpr.pt
+  detta train skeleton --coco ../shared/data/posetrack18_sample/annotations/test_posetrack18_val.json --epochs 2 --input-px 128 --out /tmp/skeleton.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    models = parser.add_subparsers(dest="model", metavar="MODEL", required=True)
+    head = models.add_parser("head", help="BiternionNet head orientation from head-yaw labels in recordings",
+                             description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    head.add_argument("--data", action="append", metavar="REC",
+                      help="MCAP recording with head labels (gt head channel, or gt tracks of walking people); "
+                           "repeatable; default: the shipped weights' recipe")
+    head.add_argument("--video", help="for the default recipe: PETS09-S2L1's video (default ~/.cache/detta/pets09/vtest.avi)")
+    head.add_argument("--arch", default="fcn", choices=["fcn", "gcpr15"], help="architecture (default fcn)")
+    head.add_argument("--loss", default="vonmises", choices=["vonmises", "cosine"], help="biternion loss (default vonmises)")
+    head.add_argument("--kappa", type=float, default=1.0, help="κ of the von Mises loss (default 1)")
+    head.add_argument("--epochs", type=int, default=12, help="default 12")
+    head.add_argument("--batch-size", type=int, default=64, help="default 64")
+    head.add_argument("--lr", type=float, default=2e-3, help="peak learning rate (one-cycle schedule; default 2e-3)")
+    head.add_argument("--val-fraction", type=float, default=0.2, help="share of each recording's persons held out (default 0.2)")
+    head.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and augmentation (default 0)")
+    head.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    head.add_argument("--out", default="biternion.pt", help="weights file to write (default ./biternion.pt); .onnx beside")
+    head.add_argument("--json", metavar="FILE", help="write the training report as JSON")
+    head.add_argument("--no-progress", action="store_true", help="no progress bars")
+    head.set_defaults(train=_train_head)
+
+    skeleton = models.add_parser("skeleton", help="GoogLeNet-17 joint heatmaps from COCO-style keypoint files",
+                                 description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    skeleton.add_argument("--coco", action="append", required=True, metavar="FILE",
+                          help="COCO-style keypoint JSON (COCO, PoseTrack, the annotator's export); repeatable")
+    skeleton.add_argument("--images", help="folder the files' image names are relative to (default: found beside the file)")
+    skeleton.add_argument("--val", action="append", default=[], metavar="FILE", help="keypoint file scored after training (PCKh)")
+    skeleton.add_argument("--input-px", type=int, default=256, help="crop size, a multiple of 16 (default 256)")
+    skeleton.add_argument("--epochs", type=int, default=20, help="default 20")
+    skeleton.add_argument("--batch-size", type=int, default=8, help="default 8")
+    skeleton.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    skeleton.add_argument("--seed", type=int, default=0, help="default 0")
+    skeleton.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    skeleton.add_argument("--out", default="skeleton.pt", help="weights file to write (default ./skeleton.pt)")
+    skeleton.add_argument("--json", metavar="FILE", help="write the training report as JSON")
+    skeleton.add_argument("--no-progress", action="store_true", help="no progress bars")
+    skeleton.set_defaults(train=_train_skeleton)
+
+
+def run(args: argparse.Namespace) -> int:
+    return args.train(args)
+
+
+def _save(checkpoint: dict, report: dict, args: argparse.Namespace) -> None:
+    import torch
+
+    from detta_studio.files import atomic_output
+
+    with atomic_output(args.out) as temporary:
+        with open(temporary, "wb") as stream:
+            torch.save(checkpoint, stream)
+    print(f"wrote {args.out}")
+    if args.json:
+        with atomic_output(args.json) as temporary:
+            temporary.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
+
+
+def _train_head(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from detta_studio.analyze.head import build_net, export_onnx
+    from detta_studio.analyze.train_head import HeadTrainConfig, default_head_recordings, format_report, train_head
+    from detta_studio.errors import DettaError
+    from detta_studio.files import atomic_output
+
+    if args.epochs < 1 or args.batch_size < 1 or not 0 <= args.val_fraction < 1:
+        raise DettaError("--epochs and --batch-size must be >= 1, --val-fraction in [0, 1)")
+    recordings = args.data or [str(p) for p in default_head_recordings(video=args.video, progress=not args.no_progress)]
+    config = HeadTrainConfig(recordings=tuple(recordings), architecture=args.arch, loss=args.loss, kappa=args.kappa,
+                             epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
+                             val_fraction=args.val_fraction, seed=args.seed, threads=args.threads)
+    checkpoint, report = train_head(config, progress=not args.no_progress)
+    print(format_report(report))
+    _save(checkpoint, report, args)
+    onnx_path = Path(args.out).with_suffix(".onnx")
+    with atomic_output(onnx_path) as temporary:
+        export_onnx(build_net(checkpoint), temporary)
+    print(f"wrote {onnx_path}")
+    return 0
+
+
+def _train_skeleton(args: argparse.Namespace) -> int:
+    from detta_studio.analyze.train_skeleton import SkeletonTrainConfig, train_skeleton
+    from detta_studio.errors import DettaError
+
+    if args.epochs < 1 or args.batch_size < 1:
+        raise DettaError("--epochs and --batch-size must be >= 1")
+    config = SkeletonTrainConfig(files=tuple(args.coco), images=args.images, val_files=tuple(args.val),
+                                 input_px=args.input_px, epochs=args.epochs, batch_size=args.batch_size,
+                                 learning_rate=args.lr, seed=args.seed, threads=args.threads)
+    checkpoint, report = train_skeleton(config, progress=not args.no_progress)
+    print(f"{report['people']} people, {len(report['loss_per_epoch'])} epochs, final loss {report['loss_per_epoch'][-1]:.4f}, "
+          f"{report['seconds']:.0f} s")
+    for name in ("train_pckh", "val_pckh"):
+        if name in report:
+            groups = report[name]["pckh"]
+            shown = "  ".join(f"{g} {v:.1f}" if v is not None else f"{g} -" for g, v in groups.items())
+            print(f"{name.replace('_pckh', '')} PCKh@0.5 (%): {shown}")
+    _save(checkpoint, report, args)
+    return 0
