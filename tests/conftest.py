@@ -33,3 +33,36 @@ def gradient_image(value: int, height: int = 48, width: int = 64) -> np.ndarray:
     """A deterministic RGB test image whose pixels differ per frame."""
     y, x = np.mgrid[0:height, 0:width]
     return np.stack([(x * 4 + value) % 256, (y * 5) % 256, np.full_like(x, value % 256)], axis=2).astype(np.uint8)
+
+
+@pytest.fixture(scope="session")
+def tud_recording(tud_campus: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """TUD-Campus (images, gt) imported into an MCAP, once per session."""
+    from detta_studio.recording.importers import import_motchallenge
+
+    path = tmp_path_factory.mktemp("tud") / "tud-campus.mcap"
+    import_motchallenge(tud_campus, path, progress=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def pets_recording(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """PETS09-S2L1 (video, gt, Tsai calibration) imported into an MCAP, once per session; skipped without its video
+    (``bash ../shared/data/get_pets_video.sh`` fetches it; ``DETTA_PETS_VIDEO`` points elsewhere)."""
+    from detta_studio.recording.importers import import_motchallenge
+
+    video = Path(os.environ.get("DETTA_PETS_VIDEO", Path.home() / ".cache" / "detta" / "pets09" / "vtest.avi"))
+    if not video.is_file():
+        pytest.skip(f"{video} is absent (bash ../shared/data/get_pets_video.sh fetches it)")
+    path = tmp_path_factory.mktemp("pets") / "pets09-s2l1.mcap"
+    import_motchallenge(shared_data / "mot15" / "PETS09-S2L1", path, video=video, progress=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def posetrack_file(shared_data: Path) -> Path:
+    """The PoseTrack 2018 sample's COCO-style keypoint file (its images beside it)."""
+    path = shared_data / "posetrack18_sample" / "annotations" / "test_posetrack18_val.json"
+    if not path.is_file():
+        pytest.skip(f"{path} is absent")
+    return path

@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+from detta_studio.analyze.crops import CropBatch
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, HeadOrientation, Skeleton, Tracks
 
@@ -83,6 +84,10 @@ class AnalysisModule(Protocol):
     def analyze(self, frame: Frame, tracks: Tracks) -> HeadOrientation | Skeleton:
         """Observations for the analysable rows of ``tracks`` (in their order); reasons for the rest in
         ``last_skipped``."""
+        ...
+
+    def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
+        """The crops analyze() would cut for ``tracks`` (for inspection and benchmarks)."""
         ...
 
 

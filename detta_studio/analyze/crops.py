@@ -151,3 +151,19 @@ def extract_crops(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, in
             members = levels == level
             crops[members] = _sample(pyramid[level], used[members], size_hw, 2.0**level)
     return CropBatch(crops, keep.astype(np.int64), used[:, :2].copy(), scale, skipped)
+
+
+def black_outside(batch: CropBatch, boxes: np.ndarray, margin: float) -> np.ndarray:
+    """The crops of ``batch`` with everything outside each person's box (grown by ``margin`` of its size on every
+    side) set to black, so a pose backend sees only that person, not a neighbour the padded crop also holds.
+    ``boxes``: (N, 4) px, the boxes of all input rows (``batch.rows`` indexes them). Returns (K, H, W, 3) uint8."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)[batch.rows]
+    grown = np.column_stack([boxes[:, :2] - margin * boxes[:, 2:], boxes[:, 2:] * (1 + 2 * margin)])
+    low = (grown[:, :2] - batch.origin_px) / batch.scale  # (K, 2) crop px
+    high = (grown[:, :2] + grown[:, 2:] - batch.origin_px) / batch.scale
+    height, width = batch.crops.shape[1:3]
+    columns = (np.arange(width) + 0.5)[None, :]
+    rows = (np.arange(height) + 0.5)[None, :]
+    keep_x = (columns >= low[:, :1]) & (columns <= high[:, :1])  # (K, W)
+    keep_y = (rows >= low[:, 1:]) & (rows <= high[:, 1:])  # (K, H)
+    return np.where((keep_y[:, :, None] & keep_x[:, None, :])[..., None], batch.crops, 0).astype(np.uint8)

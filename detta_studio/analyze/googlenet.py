@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from detta_studio.analyze import AnalysisCost, Timer
-from detta_studio.analyze.crops import clip_boxes, extract_crops, padded_square
+from detta_studio.analyze.crops import CropBatch, clip_boxes, extract_crops, padded_square
 from detta_studio.analyze.head import crops_to_input
 from detta_studio.errors import DettaError
 from detta_studio.types import JOINT_NAMES, Frame, Skeleton, Tracks
@@ -153,12 +153,16 @@ class GoogLeNetSkeleton:
             heatmaps = self.net(torch.from_numpy(crops_to_input(crops))).numpy()
         return heatmap_peaks(heatmaps)
 
+    def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
+        """The crops this module cuts for ``tracks`` (one batched call)."""
+        inside = clip_boxes(tracks.boxes, frame.width, frame.height)
+        return extract_crops(frame.rgb, padded_square(inside, self.padding), (self.input_px, self.input_px),
+                             self.config.min_crop_px, clip=False, boxes=tracks.boxes)
+
     def analyze(self, frame: Frame, tracks: Tracks) -> Skeleton:
         """Joints of the given tracks in image pixels; tracks without a usable crop are in last_skipped."""
         with Timer() as timer:
-            inside = clip_boxes(tracks.boxes, frame.width, frame.height)
-            batch = extract_crops(frame.rgb, padded_square(inside, self.padding), (self.input_px, self.input_px),
-                                  self.config.min_crop_px, clip=False, boxes=tracks.boxes)
+            batch = self.crops(frame, tracks)
             joints_crop, confidence = self.predict_crops(batch.crops)
             self.last_skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
             result = Skeleton(tracks.ids[batch.rows], batch.to_image(joints_crop), confidence,

@@ -21,7 +21,7 @@ import torch
 
 from detta_studio.analyze import AnalysisCost, Timer
 from detta_studio.analyze.biternion import ARCHITECTURES, biternion_to_angle
-from detta_studio.analyze.crops import extract_crops, head_and_shoulders, head_square
+from detta_studio.analyze.crops import CropBatch, extract_crops, head_and_shoulders, head_square
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, HeadOrientation, Tracks
 
@@ -128,6 +128,8 @@ class BiternionHead:
                 export_onnx(net, buffer)
                 model = buffer.getvalue()
             options = onnxruntime.SessionOptions()
+            # No busy-waiting between runs: on a few shared cores it would starve torch and the rest of the pipeline.
+            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
             if config.threads:
                 options.intra_op_num_threads = config.threads
             self._session = onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
@@ -145,10 +147,14 @@ class BiternionHead:
                 output = self._net(torch.from_numpy(batch)).numpy()
         return biternion_to_angle(output[:, :2]), output[:, 2].astype(np.float64)
 
+    def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
+        """The crops this module cuts for ``tracks`` (one batched call)."""
+        return extract_crops(frame.rgb, self.region(tracks.boxes), self.input_hw, self.config.min_crop_px)
+
     def analyze(self, frame: Frame, tracks: Tracks) -> HeadOrientation:
         """Head yaw of the given tracks; rows = tracks with a usable crop (reasons for the rest in last_skipped)."""
         with Timer() as timer:
-            batch = extract_crops(frame.rgb, self.region(tracks.boxes), self.input_hw, self.config.min_crop_px)
+            batch = self.crops(frame, tracks)
             yaw, kappa = self.predict_crops(batch.crops)
             self.last_skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
             result = HeadOrientation(tracks.ids[batch.rows], yaw, kappa) if len(batch) else HeadOrientation.empty()

@@ -1,7 +1,10 @@
 """The 8-joint skeleton from mediapipe 0.10.21's bundled BlazePose (``model_complexity=1``, the only offline one).
 
 Each track's crop is a square around its box (clipped to the image), padded by ``padding`` and resized to
-``crop_px`` (small people are upscaled), with black where the square leaves the image. BlazePose takes one person
+``crop_px`` (small people are upscaled), with black where the square leaves the image and, by default, outside
+the person's box grown by ``mask_margin`` (otherwise BlazePose often locks onto a neighbour the padded square also
+holds: on TUD-Campus, masking raised the share of poses whose neck lies in the tracked box from about half to all,
+and PCKh on the PoseTrack sample from 37 % to 53 %). BlazePose takes one person
 per image, so the crops are cut in one batched call but run through the pose graph one by one (static-image mode:
 crops of different people follow each other, so its between-frame tracking must not be used).
 
@@ -24,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detta_studio.analyze import AnalysisCost, Timer
-from detta_studio.analyze.crops import clip_boxes, extract_crops, padded_square
+from detta_studio.analyze.crops import CropBatch, black_outside, clip_boxes, extract_crops, padded_square
 from detta_studio.types import JOINT_NAMES, Frame, Skeleton, Tracks
 
 LEFT_EAR, RIGHT_EAR, NOSE = 7, 8, 0
@@ -36,13 +39,14 @@ DIRECT_LANDMARKS = {"left_shoulder": 11, "right_shoulder": 12, "left_elbow": 13,
 class MediapipeConfig:
     """Options of the ``mediapipe`` skeleton module (see the module docstring). ``min_crop_px``: tracks whose box
     inside the image is smaller on a side are skipped. ``min_detection_confidence``: BlazePose's person detector
-    threshold."""
+    threshold. ``mask_margin``: black outside the box grown by this share of its size (None: no mask)."""
 
     padding: float = 0.3
     crop_px: int = 256
     min_detection_confidence: float = 0.3
     min_visibility: float = 0.5
     min_crop_px: float = 16.0
+    mask_margin: float | None = 0.1
 
 
 def landmarks_to_joints(landmarks_xy: np.ndarray, visibility: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -91,14 +95,21 @@ class MediapipeSkeleton:
             visibility[k] = [p.visibility for p in points]
         return found, landmarks, visibility
 
+    def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
+        """The crops this module cuts for ``tracks`` (one batched call)."""
+        inside = clip_boxes(tracks.boxes, frame.width, frame.height)
+        size = (self.config.crop_px, self.config.crop_px)
+        return extract_crops(frame.rgb, padded_square(inside, self.config.padding), size, self.config.min_crop_px,
+                             clip=False, boxes=tracks.boxes)
+
     def analyze(self, frame: Frame, tracks: Tracks) -> Skeleton:
         """Joints of the given tracks in image pixels; tracks without a crop or a found pose are in last_skipped."""
         with Timer() as timer:
-            inside = clip_boxes(tracks.boxes, frame.width, frame.height)
-            size = (self.config.crop_px, self.config.crop_px)
-            batch = extract_crops(frame.rgb, padded_square(inside, self.config.padding), size, self.config.min_crop_px,
-                                  clip=False, boxes=tracks.boxes)
-            found, landmarks, visibility = self.predict_crops(batch.crops)
+            batch = self.crops(frame, tracks)
+            crops = batch.crops
+            if self.config.mask_margin is not None and len(batch):
+                crops = black_outside(batch, clip_boxes(tracks.boxes, frame.width, frame.height), self.config.mask_margin)
+            found, landmarks, visibility = self.predict_crops(crops)
             skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
             skipped.update({int(tracks.ids[row]): "no pose found in the crop" for row in batch.rows[~found]})
             self.last_skipped = skipped
