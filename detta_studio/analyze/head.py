@@ -45,7 +45,7 @@ class BiternionConfig:
     """
 
     weights: str | None = None
-    architecture: str = "fcn"
+    architecture: str = "gcpr15"
     backend: str = "torch"
     threads: int | None = None
     min_crop_px: float = 6.0

@@ -39,18 +39,20 @@ class HeadTrainConfig:
     ``recordings``: MCAP files with head labels (see :mod:`analyze.head_data`). ``architecture``: ``gcpr15`` | ``fcn``.
     ``loss``: ``vonmises`` (fixed ``kappa``) or ``cosine``; the ``fcn`` net's κ output also gets the von Mises
     likelihood. ``val_fraction``: share of each recording's persons held out for validation.
-    ``threads``: torch intra-op threads.
+    ``frame_step``: use every n-th frame of each recording (neighbouring frames hold nearly the same crops; more
+    recordings at a larger step give more people for the same training time). ``threads``: torch intra-op threads.
     """
 
     recordings: tuple[str, ...]
-    architecture: str = "fcn"
+    architecture: str = "gcpr15"
     loss: str = "vonmises"
     kappa: float = 1.0
-    epochs: int = 12
+    epochs: int = 30
     batch_size: int = 64
     learning_rate: float = 2e-3
     weight_decay: float = 1e-4
     val_fraction: float = 0.2
+    frame_step: int = 2
     seed: int = 0
     threads: int = 2
     labels: LabelConfig = field(default_factory=LabelConfig)
@@ -78,15 +80,17 @@ def enlarge(regions: np.ndarray, factor_hw: tuple[float, float]) -> np.ndarray:
     return np.column_stack([centre - size / 2, size])
 
 
-def collect_samples(recording: Recording, labels: HeadLabels, architecture: str, progress: bool = True) -> HeadSamples:
-    """Cuts the training crops of every label of a recording (one crop batch per frame)."""
+def collect_samples(recording: Recording, labels: HeadLabels, architecture: str, frame_step: int = 1,
+                    progress: bool = True) -> HeadSamples:
+    """Cuts the training crops of the labels in every ``frame_step``-th frame of a recording (one crop batch per
+    frame)."""
     input_hw = ARCHITECTURES[architecture].input_hw
     size = margin_size(input_hw)
     factor = (size[0] / input_hw[0], size[1] / input_hw[1])
     crops, yaws, persons = [], [], []
     for frame in progress_bar(recording.frames(), desc=f"crops {labels.name}", total=len(recording), enabled=progress):
         frame_labels = labels.by_frame.get(frame.index)
-        if frame_labels is None:
+        if frame_labels is None or frame.index % frame_step:
             continue
         batch = extract_crops(frame.rgb, enlarge(CROP_REGIONS[architecture](frame_labels.boxes), factor), size, min_side_px=4)
         crops.append(batch.crops)
@@ -182,7 +186,7 @@ def train_head(config: HeadTrainConfig, progress: bool = True) -> tuple[dict, di
                 raise DettaError(f"{path}: no head labels (no /detta/gt/head channel and no walking people in the gt)")
             if labels.name in persons_by_recording:
                 raise DettaError(f"{path}: recording {labels.name!r} is given twice")
-            parts.append(collect_samples(recording, labels, config.architecture, progress))
+            parts.append(collect_samples(recording, labels, config.architecture, config.frame_step, progress))
         persons_by_recording[labels.name] = labels.persons
         data.append({"recording": labels.name, "path": str(path), "method": labels.method, "labels": int(len(parts[-1].yaw_rad)),
                      "persons": len(labels.persons)})
@@ -256,7 +260,7 @@ def _config_json(config: HeadTrainConfig) -> dict:
 
 PETS_SEQUENCE = "PETS09-S2L1"
 PETS_VIDEO = Path.home() / ".cache" / "detta" / "pets09" / "vtest.avi"
-TRAINING_SYNTHETIC_SEEDS = (1, 2)
+TRAINING_SYNTHETIC_SEEDS = (1, 2, 3, 4)
 """The shipped weights' recipe: PETS09-S2L1 (walking-direction labels) and the synthetic scenes of these seeds.
 Held out for evaluation: every other seed (e.g. seed 0, the demo's) and every other sequence."""
 

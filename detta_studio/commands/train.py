@@ -6,7 +6,7 @@ when missing. Output: the weights (.pt), an ONNX file beside them (.onnx) and, w
 
 Examples:
   detta train head --out /tmp/head.pt --json /tmp/head.json
-  detta train head --data recordings/pets09-s2l1.mcap --arch gcpr15 --loss cosine --epochs 8 --out /tmp/gcpr.pt
+  detta train head --data recordings/pets09-s2l1.mcap --arch fcn --loss cosine --epochs 8 --out /tmp/fcn.pt
   detta train skeleton --coco ../shared/data/posetrack18_sample/annotations/test_posetrack18_val.json --epochs 2 --input-px 128 --out /tmp/skeleton.pt
 """
 
@@ -24,13 +24,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="MCAP recording with head labels (gt head channel, or gt tracks of walking people); "
                            "repeatable; default: the shipped weights' recipe")
     head.add_argument("--video", help="for the default recipe: PETS09-S2L1's video (default ~/.cache/detta/pets09/vtest.avi)")
-    head.add_argument("--arch", default="fcn", choices=["fcn", "gcpr15"], help="architecture (default fcn)")
+    head.add_argument("--arch", default="gcpr15", choices=["gcpr15", "fcn"],
+                      help="gcpr15: the GCPR'15 net DetTA used (46x46 head crops); fcn: the DetTA ROS v2 fully "
+                           "convolutional net with κ (50x80 head-and-shoulders crops), ~3x the compute (default gcpr15)")
     head.add_argument("--loss", default="vonmises", choices=["vonmises", "cosine"], help="biternion loss (default vonmises)")
     head.add_argument("--kappa", type=float, default=1.0, help="κ of the von Mises loss (default 1)")
-    head.add_argument("--epochs", type=int, default=12, help="default 12")
+    head.add_argument("--epochs", type=int, default=30, help="default 30")
     head.add_argument("--batch-size", type=int, default=64, help="default 64")
     head.add_argument("--lr", type=float, default=2e-3, help="peak learning rate (one-cycle schedule; default 2e-3)")
     head.add_argument("--val-fraction", type=float, default=0.2, help="share of each recording's persons held out (default 0.2)")
+    head.add_argument("--frame-step", type=int, default=2, help="use every n-th frame of each recording (default 2)")
     head.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and augmentation (default 0)")
     head.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     head.add_argument("--out", default="biternion.pt", help="weights file to write (default ./biternion.pt); .onnx beside")
@@ -83,12 +86,13 @@ def _train_head(args: argparse.Namespace) -> int:
     from detta_studio.errors import DettaError
     from detta_studio.files import atomic_output
 
-    if args.epochs < 1 or args.batch_size < 1 or not 0 <= args.val_fraction < 1:
-        raise DettaError("--epochs and --batch-size must be >= 1, --val-fraction in [0, 1)")
+    if args.epochs < 1 or args.batch_size < 1 or args.frame_step < 1 or not 0 <= args.val_fraction < 1:
+        raise DettaError("--epochs, --batch-size and --frame-step must be >= 1, --val-fraction in [0, 1)")
     recordings = args.data or [str(p) for p in default_head_recordings(video=args.video, progress=not args.no_progress)]
     config = HeadTrainConfig(recordings=tuple(recordings), architecture=args.arch, loss=args.loss, kappa=args.kappa,
                              epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
-                             val_fraction=args.val_fraction, seed=args.seed, threads=args.threads)
+                             val_fraction=args.val_fraction, frame_step=args.frame_step, seed=args.seed,
+                             threads=args.threads)
     checkpoint, report = train_head(config, progress=not args.no_progress)
     print(format_report(report))
     _save(checkpoint, report, args)

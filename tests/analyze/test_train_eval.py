@@ -23,7 +23,7 @@ def test_split_is_person_disjoint_per_recording_and_seeded():
 
 
 def test_training_is_reproducible_and_never_scored_on_its_own_persons(tud_recording, tmp_path):
-    config = HeadTrainConfig(recordings=(str(tud_recording),), architecture="gcpr15", epochs=1, batch_size=16,
+    config = HeadTrainConfig(recordings=(str(tud_recording),), architecture="gcpr15", epochs=1, batch_size=16, frame_step=1,
                              val_fraction=0.3, threads=1)
     checkpoint, report = train_head(config, progress=False)
     _, again = train_head(config, progress=False)
