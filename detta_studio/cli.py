@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "synth": "detta_studio.commands.synth",
     "bench": "detta_studio.commands.bench",
     "train": "detta_studio.commands.train",
+    "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
 }
 """Subcommand name → module implementing it."""

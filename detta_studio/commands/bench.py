@@ -3,6 +3,8 @@
 Benchmarks compare side by side in one run (ratios), because this machine is shared and noisy.
 Examples:
   detta bench io --json /tmp/io.json
+  detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
+  detta bench tracking-scale --json /tmp/tracking-scale.json
   detta bench analysis --json /tmp/analysis.json
 """
 
@@ -14,6 +16,9 @@ import json
 
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
+    "synthetic": "detta_studio.bench.synthetic",
+    "tracking": "detta_studio.bench.tracking",
+    "tracking-scale": "detta_studio.bench.tracking_scale",
     "analysis": "detta_studio.bench.analysis",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
