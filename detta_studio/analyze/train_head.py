@@ -293,16 +293,17 @@ def format_report(report: dict) -> str:
     split = report["split"]
     lines.append(f"split: {len(split['train_persons'])} train persons ({split['train_samples']} crops), "
                  f"{len(split['val_persons'])} val persons ({split['val_samples']} crops): {', '.join(split['val_persons'])}")
-    lines.append(f"{'':<18} {'MAE (deg)':>10} {'PCO@45 (%)':>11} {'n':>7}")
+    width = max([len(name) for name in report["val"]["by_recording"]] + [5]) + 6
+    lines.append(f"{'':<{width}} {'MAE (deg)':>10} {'PCO@45 (%)':>11} {'n':>7}")
 
     def row(name: str, metrics: dict) -> str:
         if not metrics["n"]:
-            return f"{name:<18} {'-':>10} {'-':>11} {0:>7}"
-        return f"{name:<18} {metrics['mae_deg']:>10.1f} {metrics['pco']:>11.1f} {metrics['n']:>7}"
+            return f"{name:<{width}} {'-':>10} {'-':>11} {0:>7}"
+        return f"{name:<{width}} {metrics['mae_deg']:>10.1f} {metrics['pco']:>11.1f} {metrics['n']:>7}"
 
     lines.append(row("train", report["train"]))
     lines.append(row("val", report["val"]))
     for name, metrics in report["val"]["by_recording"].items():
-        lines.append(row(f"  val {name}"[:18], metrics))
+        lines.append(row(f"  val {name}", metrics))
     lines.append(f"{report['architecture']}, {len(report['loss_per_epoch'])} epochs, {report['seconds']:.0f} s ({report['machine']})")
     return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""The demo's sample recording: the default synthetic scene, generated into ``recordings/`` on first use."""
+"""The demo's sample recording: the default synthetic scene, generated into ``recordings/`` on first use (other
+seeds likewise, e.g. for training and evaluating the analysis models)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ from pathlib import Path
 from detta_studio.paths import RECORDINGS_DIR
 
 
-def sample_recording(directory: Path = RECORDINGS_DIR, progress: bool = True) -> Path:
-    """Path of the default synthetic recording (seed 0), rendered first if it is missing or from an older renderer."""
+def sample_recording(directory: Path = RECORDINGS_DIR, progress: bool = True, seed: int = 0) -> Path:
+    """Path of the synthetic recording ``synthetic-seed<seed>.mcap`` of the default scene (seed 0: the demo's),
+    rendered first if it is missing or from an older renderer."""
     from detta_studio.errors import DettaError
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
 
-    path = Path(directory) / "synthetic-seed0.mcap"
+    path = Path(directory) / f"synthetic-seed{seed}.mcap"
     if path.is_file():
         try:
             with Recording(path) as recording:
@@ -21,5 +23,5 @@ def sample_recording(directory: Path = RECORDINGS_DIR, progress: bool = True) ->
                     return path
         except DettaError:
             pass  # unreadable: render it again
-    write_synthetic_recording(path, SceneConfig(), progress=progress)
+    write_synthetic_recording(path, SceneConfig(seed=seed), progress=progress)
     return path
