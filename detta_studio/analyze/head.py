@@ -45,7 +45,7 @@ class BiternionConfig:
     """
 
     weights: str | None = None
-    architecture: str = "gcpr15"
+    architecture: str = "fcn"
     backend: str = "torch"
     threads: int | None = None
     min_crop_px: float = 6.0

@@ -44,7 +44,7 @@ class HeadTrainConfig:
     """
 
     recordings: tuple[str, ...]
-    architecture: str = "gcpr15"
+    architecture: str = "fcn"
     loss: str = "vonmises"
     kappa: float = 1.0
     epochs: int = 30

@@ -5,8 +5,8 @@ The people are real: ground-truth person boxes (mostly unoccluded, at least 60 p
 out and laid side by side on one canvas frame, so every module sees the same people. "crops/s" times the model on
 already cut crops (batch = one forward pass; mediapipe runs its crops one by one); "frame" times a whole
 ``analyze(frame, tracks)`` call (cutting included). Each figure is the best of ``--repeats`` rounds, the modules
-alternating within a round. ``head.*`` is the default BiternionNet (``gcpr15``), ``head.fcn.*`` the fully
-convolutional one; ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
+alternating within a round. ``head.*`` is the default BiternionNet (``fcn``), ``head.gcpr15.*`` the GCPR'15
+one; ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ CELL_HW = (192, 96)  # canvas cell per person, px (height, width)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", nargs="?", help="MCAP with gt tracks (default: the synthetic sample, generated if missing)")
     parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
-    parser.add_argument("--threads", type=int, default=2, help="intra-op threads for torch and ONNX Runtime (default 2)")
-    parser.add_argument("--modules", default="head.torch,head.onnx,head.fcn.torch,head.fcn.onnx,skeleton.mediapipe,skeleton.googlenet",
+    parser.add_argument("--threads", type=int, default=1,
+                        help="intra-op threads for torch and ONNX Runtime (default 1: on this shared 2-core machine, 2 threads made torch erratic)")
+    parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,skeleton.googlenet",
                         help="comma-separated subset of the modules (default all)")
 
 
@@ -75,10 +76,10 @@ def _make_modules(names: list[str], threads: int) -> dict:
     from detta_studio.errors import DettaError
 
     factories = {
-        "head.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "gcpr15", "threads": threads}),
-        "head.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "gcpr15", "threads": threads}),
-        "head.fcn.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "fcn", "threads": threads}),
-        "head.fcn.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "fcn", "threads": threads}),
+        "head.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "fcn", "threads": threads}),
+        "head.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "fcn", "threads": threads}),
+        "head.gcpr15.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "gcpr15", "threads": threads}),
+        "head.gcpr15.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "gcpr15", "threads": threads}),
         "skeleton.mediapipe": lambda: make_skeleton_module("mediapipe", {}),
         "skeleton.googlenet": lambda: make_skeleton_module("googlenet", {"untrained": True, "threads": threads}),
     }

@@ -6,7 +6,7 @@ when missing. Output: the weights (.pt), an ONNX file beside them (.onnx) and, w
 
 Examples:
   detta train head --out /tmp/head.pt --json /tmp/head.json
-  detta train head --data recordings/pets09-s2l1.mcap --arch fcn --loss cosine --epochs 8 --out /tmp/fcn.pt
+  detta train head --data recordings/pets09-s2l1.mcap --arch gcpr15 --loss cosine --epochs 8 --out /tmp/gcpr15.pt
   detta train skeleton --coco ../shared/data/posetrack18_sample/annotations/test_posetrack18_val.json --epochs 2 --input-px 128 --out /tmp/skeleton.pt
 """
 
@@ -24,9 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="MCAP recording with head labels (gt head channel, or gt tracks of walking people); "
                            "repeatable; default: the shipped weights' recipe")
     head.add_argument("--video", help="for the default recipe: PETS09-S2L1's video (default ~/.cache/detta/pets09/vtest.avi)")
-    head.add_argument("--arch", default="gcpr15", choices=["gcpr15", "fcn"],
-                      help="gcpr15: the GCPR'15 net DetTA used (46x46 head crops); fcn: the DetTA ROS v2 fully "
-                           "convolutional net with κ (50x80 head-and-shoulders crops), ~3x the compute (default gcpr15)")
+    head.add_argument("--arch", default="fcn", choices=["fcn", "gcpr15"],
+                      help="fcn: the DetTA ROS v2 fully convolutional net with κ (50x80 head-and-shoulders crops); "
+                           "gcpr15: the GCPR'15 net of the DetTA paper (46x46 head crops), half the training time "
+                           "(default fcn)")
     head.add_argument("--loss", default="vonmises", choices=["vonmises", "cosine"], help="biternion loss (default vonmises)")
     head.add_argument("--kappa", type=float, default=1.0, help="κ of the von Mises loss (default 1)")
     head.add_argument("--epochs", type=int, default=30, help="default 30")

@@ -18,10 +18,10 @@ def test_people_canvas_holds_the_requested_people(tud_recording):
 
 def test_bench_json_has_crops_per_second_per_module_and_batch(tud_recording, tmp_path):
     out = tmp_path / "bench.json"
-    assert main(["bench", "analysis", str(tud_recording), "--repeats", "1", "--modules", "head.onnx,head.fcn.torch",
+    assert main(["bench", "analysis", str(tud_recording), "--repeats", "1", "--modules", "head.onnx,head.gcpr15.torch",
                  "--json", str(out)]) == 0
     result = json.loads(out.read_text())
-    assert set(result["modules"]) == {"head.onnx", "head.fcn.torch"}
+    assert set(result["modules"]) == {"head.onnx", "head.gcpr15.torch"}
     for figures in result["modules"].values():
         assert set(figures["crops_per_s"]) == {"1", "8", "32"} and all(v > 0 for v in figures["crops_per_s"].values())
         assert set(figures["frame_s"]) == {"1", "5", "20"}
