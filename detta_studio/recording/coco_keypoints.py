@@ -90,29 +90,34 @@ def read_keypoint_file(path: str | os.PathLike, images: str | os.PathLike | None
     roots = [Path(images)] if images else [path.parent, path.parent.parent]
     first = image_entries[0]["file_name"] if image_entries else ""
     root = next((r for r in roots if (r / first).is_file()), roots[0])
+    keypoint_count = len(person[0]["keypoints"])
     by_image: dict = {}
-    for number, annotation in enumerate(annotations):
+    for annotation in annotations:
         if annotation.get("category_id", category_id) == category_id:
-            by_image.setdefault(annotation.get("image_id"), []).append((number, annotation))
+            by_image.setdefault(annotation.get("image_id"), []).append(annotation)
     result = []
     for entry in image_entries:
         try:
-            result.append(KeypointImage(root / entry["file_name"], _image_truth(by_image.get(entry["id"], []), mapping, len(person[0]["keypoints"]))))
+            truth = _image_truth(by_image.get(entry["id"], []), mapping, keypoint_count)
+            result.append(KeypointImage(root / entry["file_name"], truth))
         except (KeyError, TypeError, ValueError) as error:
             raise DettaError(f"{path}: image {entry.get('id')}: bad annotation ({error})") from None
     return result
 
 
-def _image_truth(annotations: list[tuple[int, dict]], mapping: list[tuple[int, ...]], keypoint_count: int) -> GroundTruth:
+def _image_truth(annotations: list[dict], mapping: list[tuple[int, ...]], keypoint_count: int) -> GroundTruth:
+    """One image's people: boxes and ids as tracks, the 8 joints, head sizes, crowd annotations ignored."""
     n = len(annotations)
-    keypoints = np.array([np.asarray(a["keypoints"], dtype=np.float64).reshape(keypoint_count, 3) for _, a in annotations]).reshape(n, keypoint_count, 3)
+    keypoints = np.array([np.asarray(a["keypoints"], dtype=np.float64).reshape(keypoint_count, 3) for a in annotations])
+    keypoints = keypoints.reshape(n, keypoint_count, 3)
     joints, labelled = _joints(keypoints, mapping)
-    ids = np.array([a.get("track_id", k) for k, (_, a) in enumerate(annotations)], np.int64)
-    boxes = np.array([a["bbox"] if a.get("bbox") else _keypoint_box(keypoints[k]) for k, (_, a) in enumerate(annotations)], np.float64).reshape(n, 4)
-    head_size = np.array([_head_size(a) for _, a in annotations], np.float64).reshape(n)
+    ids = np.array([a.get("track_id", k) for k, a in enumerate(annotations)], np.int64)
+    boxes = np.array([a["bbox"] if a.get("bbox") else _keypoint_box(keypoints[k]) for k, a in enumerate(annotations)],
+                     np.float64).reshape(n, 4)
+    head_size = np.array([_head_size(a) for a in annotations], np.float64).reshape(n)
     tracks = Tracks(ids, boxes, np.zeros(n, np.int64), np.full(n, TrackState.CONFIRMED, np.int8))
     skeleton = Skeleton(ids, np.nan_to_num(joints), labelled.astype(np.float64), labelled)
-    ignore = np.array([bool(a.get("iscrowd", False)) for _, a in annotations], bool).reshape(n)
+    ignore = np.array([bool(a.get("iscrowd", False)) for a in annotations], bool).reshape(n)
     return GroundTruth(tracks, np.ones(n), ignore, skeleton=skeleton, head_size_px=head_size)
 
 
