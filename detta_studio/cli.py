@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "annotate": "detta_studio.commands.annotate",
     "export": "detta_studio.commands.export",
     "import-gt": "detta_studio.commands.import_gt",
+    "train": "detta_studio.commands.train",
     "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
 }
