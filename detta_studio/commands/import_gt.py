@@ -1,5 +1,7 @@
-"""Bring ground truth in: from an annotation file (or database) into a recording's /detta/gt/... channels, or
-into the annotation database to start annotating from it.
+"""Bring ground truth in: into a recording's /detta/gt/... channels (what `detta eval` reads) or an annotation db.
+
+From an annotation file (or database) into a copy of the recording, or into the annotation database to start
+annotating from it.
 
 GT is a MOTChallenge gt.txt, COCO keypoints or PoseTrack-style JSON with our 8 joints, our annotation JSON, or an
 annotation database (.sqlite). With --out, writes a copy of the recording whose ground-truth channels hold GT (what
