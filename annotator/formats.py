@@ -50,7 +50,8 @@ _POSETRACK_HEAD_RULE = 0.6  # PoseTrack / MPII: head size = 0.6 × the head box'
 
 @dataclass(frozen=True)
 class RecordingFacts:
-    """What the files say about their recording: name, frames, image size (px), frame rate, frame times (ns)."""
+    """What the files say about their recording: name, frames, image size (px), frame rate, frame times (ns), and
+    the frames' image files (relative paths) where they were written out, else None."""
 
     name: str
     frames: int
@@ -58,6 +59,7 @@ class RecordingFacts:
     height: int
     fps: float
     timestamps_ns: np.ndarray
+    image_names: tuple[str, ...] | None = None
 
     @classmethod
     def of(cls, recording: Recording) -> RecordingFacts:
@@ -67,6 +69,26 @@ class RecordingFacts:
     @property
     def stem(self) -> str:
         return Path(self.name).stem
+
+    def image_name(self, frame: int) -> str:
+        """The ``file_name`` of a frame in COCO-style files: where it was written, else ``<stem>/<frame>.jpg``."""
+        return self.image_names[frame] if self.image_names else f"{self.stem}/{frame:06d}.jpg"
+
+
+def write_frame_images(recording: Recording, folder: str | os.PathLike) -> tuple[str, ...]:
+    """Writes every frame as an image file under ``folder/<stem>/`` (JPEG/PNG bytes as the recording holds them, raw
+    frames encoded to JPEG) so COCO-style files can point at them; returns each frame's path relative to ``folder``."""
+    from annotator.images import FrameImages
+
+    images = FrameImages(recording, cache_bytes=64 << 20)
+    names = []
+    for frame in range(len(images)):
+        data, media = images.get(frame)
+        name = f"{recording.path.stem}/{frame:06d}.{'png' if media == 'image/png' else 'jpg'}"
+        with atomic_output(Path(folder) / name) as temporary:
+            temporary.write_bytes(data)
+        names.append(name)
+    return tuple(names)
 
 
 def _number(value: float) -> str:
@@ -117,7 +139,7 @@ def coco_document(rows: list[Annotation], facts: RecordingFacts, posetrack: bool
     images = []
     for frame in range(facts.frames):
         image = {"id": frame + 1, "frame_index": frame, "timestamp_ns": int(facts.timestamps_ns[frame]),
-                 "file_name": f"{facts.stem}/{frame:06d}.jpg", "width": facts.width, "height": facts.height}
+                 "file_name": facts.image_name(frame), "width": facts.width, "height": facts.height}
         if posetrack:
             image.update({"vid_id": facts.stem, "frame_id": frame, "nframes": facts.frames, "is_labeled": frame in labelled})
         images.append(image)

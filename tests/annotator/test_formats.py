@@ -153,6 +153,21 @@ def test_commands_export_and_import_gt_round_trip(tmp_path, recording_path):
         assert len(store.all()) == len(sample_rows())
 
 
+def test_coco_export_with_the_frames_beside_it(tmp_path, recording_path):
+    with Recording(recording_path) as recording:
+        identity = RecordingIdentity.of(recording)
+        frames = [recording.encoded_image(m, s, c)[0] for _, s, c, m in recording.raw_images()]
+    db = tmp_path / "walkers.sqlite"
+    with AnnotationStore(db, identity) as store:
+        store.add(sample_rows(), "test", "sample")
+    out = tmp_path / "coco" / "annotations.json"
+    assert main(["export", str(recording_path), "--db", str(db), "--format", "coco", "--with-images", "--out", str(out)]) == 0
+    document = json.loads(out.read_text())
+    for image in document["images"]:  # every file_name opens, relative to the file's folder, with the frame's bytes
+        assert (out.parent / image["file_name"]).read_bytes() == frames[image["frame_index"]]
+    assert main(["export", str(recording_path), "--db", str(db), "--format", "mot", "--with-images", "--out", str(out)]) == 2
+
+
 def test_bad_files_name_the_field(tmp_path, facts, capsys):
     coco = tmp_path / "bad.json"
     document = json.loads(EXPORTERS["coco"](sample_rows(), facts))
