@@ -1,0 +1,191 @@
+"""Temporal filtering of the person attributes: head orientation and the 8-joint skeleton, per track.
+
+:class:`HeadFilter` and :class:`SkeletonFilter` turn the analysis modules' observations (records of
+:mod:`detta_studio.types`, for the subset of tracks analysed in a frame) into filtered estimates for every live
+track, with ``predicted`` set where no observation arrived (free-flight). The filter family is chosen by name
+from :data:`FILTERS`; its parameters come from :class:`FilterConfig` (the paper's values by default).
+
+How each attribute is filtered:
+
+* skeleton: 16 linear columns (x, y of the 8 joints, image pixels), parameters per joint group;
+* head yaw (radians): one circular column (residuals wrapped to (-pi, pi]), or, for ``gh``, the biternion
+  (cos, sin) as two linear columns, read back with atan2 — what the original DetTA code did.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from detta_studio.filters.bank import BankOutput, FilterBank
+from detta_studio.filters.base import TemporalFilter
+from detta_studio.filters.gh import GHFilter
+from detta_studio.filters.kalman import KalmanCVFilter
+from detta_studio.filters.one_euro import OneEuroFilter
+from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
+
+WRISTS = (JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist"))
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Which temporal filter runs on every track's attributes, and its parameters.
+
+    ``kind``: a name of :data:`FILTERS`. g-h gains (dimensionless; the paper's values): ``head_g``/``head_h`` for
+    head yaw; ``body_g``/``body_h`` for the head, neck, shoulder and elbow joints; ``wrist_g``/``wrist_h`` for the
+    wrists. Kalman: acceleration noise density ``*_kalman_q`` (rad²/s³ or px²/s³) and observation variance
+    ``*_kalman_r`` (rad² or px²). One Euro: ``*_one_euro_min_cutoff`` (Hz) and ``*_one_euro_beta`` (s/rad or
+    s/px). ``confidence_weighted``: scale each update's gain by the observation's confidence (joint confidence
+    in [0, 1]; for heads the weight is kappa / (kappa + ``kappa_half``)). ``max_prediction_s``: an attribute not
+    observed for longer is reported as unknown instead of predicted further.
+    """
+
+    kind: str = "circular-gh"
+    head_g: float = 0.5
+    head_h: float = 0.02
+    body_g: float = 0.9
+    body_h: float = 0.2
+    wrist_g: float = 0.5
+    wrist_h: float = 0.02
+    head_kalman_q: float = 4.0
+    head_kalman_r: float = 0.1
+    joint_kalman_q: float = 2.0e4
+    joint_kalman_r: float = 30.0
+    head_one_euro_min_cutoff: float = 1.0
+    head_one_euro_beta: float = 0.5
+    joint_one_euro_min_cutoff: float = 1.0
+    joint_one_euro_beta: float = 0.01
+    confidence_weighted: bool = False
+    kappa_half: float = 1.0
+    max_prediction_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in FILTERS:
+            raise ValueError(f"filter kind {self.kind!r}: choose one of {', '.join(FILTERS)}")
+
+
+def _joint_columns(body: float, wrist: float) -> np.ndarray:
+    """(16,) per-column parameter for the x, y columns of the 8 joints: ``wrist`` for wrists, else ``body``."""
+    per_joint = np.full(len(JOINT_NAMES), body, dtype=np.float64)
+    per_joint[list(WRISTS)] = wrist
+    return np.repeat(per_joint, 2)
+
+
+def _gh(config: FilterConfig, attribute: str, columns: int, angular: bool) -> TemporalFilter:
+    if attribute == "head":
+        return GHFilter(columns, config.head_g, config.head_h, angular)
+    return GHFilter(columns, _joint_columns(config.body_g, config.wrist_g), _joint_columns(config.body_h, config.wrist_h))
+
+
+def _keep(config: FilterConfig, attribute: str, columns: int, angular: bool) -> TemporalFilter:
+    return GHFilter(columns, 1.0, 0.0, angular)
+
+
+def _kalman(config: FilterConfig, attribute: str, columns: int, angular: bool) -> TemporalFilter:
+    if attribute == "head":
+        q, r = config.head_kalman_q, config.head_kalman_r
+    else:
+        q, r = config.joint_kalman_q, config.joint_kalman_r
+    return KalmanCVFilter(columns, q, r, initial_velocity_var=q, angular=angular)
+
+
+def _one_euro(config: FilterConfig, attribute: str, columns: int, angular: bool) -> TemporalFilter:
+    if attribute == "head":
+        cutoff, beta = config.head_one_euro_min_cutoff, config.head_one_euro_beta
+    else:
+        cutoff, beta = config.joint_one_euro_min_cutoff, config.joint_one_euro_beta
+    return OneEuroFilter(columns, cutoff, beta, angular=angular)
+
+
+@dataclass(frozen=True)
+class FilterKind:
+    """A filter family: ``make(config, attribute, columns, angular)`` builds the batch for ``attribute``
+    ("head" or "skeleton"); ``head_as_biternion``: filter head yaw as the (cos, sin) vector instead of the angle."""
+
+    make: Callable[[FilterConfig, str, int, bool], TemporalFilter]
+    head_as_biternion: bool
+    description: str
+
+
+FILTERS: dict[str, FilterKind] = {
+    "circular-gh": FilterKind(_gh, False, "the paper's g-h filter; head yaw filtered on the circle (wrapped residual)"),
+    "gh": FilterKind(_gh, True, "the paper's g-h filter; head yaw filtered as the biternion (cos, sin) vector"),
+    "kalman": FilterKind(_kalman, False, "constant-velocity Kalman filter; head yaw on the circle"),
+    "one-euro": FilterKind(_one_euro, False, "One Euro low-pass (no motion model: holds between observations)"),
+    "keep": FilterKind(_keep, False, "hold the last observation (g = 1, h = 0)"),
+}
+"""Filter family name → how to build it; what ``--filter`` chooses from."""
+
+
+class HeadFilter:
+    """Filtered head yaw for every live track (radians, the project's convention)."""
+
+    def __init__(self, config: FilterConfig) -> None:
+        self.config = config
+        kind = FILTERS[config.kind]
+        self.biternion = kind.head_as_biternion
+        columns = 2 if self.biternion else 1
+        self.bank = FilterBank(kind.make(config, "head", columns, not self.biternion), config.max_prediction_s)
+        self.uses_weights = config.confidence_weighted and config.kind != "keep"
+
+    def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: HeadOrientation | None) -> HeadOrientation:
+        """Advances every track in ``track_ids`` (N,) to ``timestamp_ns`` and folds in ``observation`` (the
+        analysed subset, or None). Returns estimates for the tracks that have one, ``predicted`` where no
+        observation arrived in this frame."""
+        if observation is not None and len(observation):
+            yaw = observation.yaw_rad
+            z = np.stack([np.cos(yaw), np.sin(yaw)], axis=1) if self.biternion else yaw[:, None]
+            kappa = np.repeat(observation.confidence[:, None], z.shape[1], axis=1)
+            weight = kappa / (kappa + self.config.kappa_half) if self.uses_weights else None
+            out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, None, weight, kappa)
+        else:
+            out = self.bank.step(track_ids, timestamp_ns)
+        return self._estimates(out)
+
+    def _estimates(self, out: BankOutput) -> HeadOrientation:
+        keep = out.valid.all(axis=1)
+        values = out.values[keep]
+        yaw = np.arctan2(values[:, 1], values[:, 0]) if self.biternion else values[:, 0]
+        confidence = self.bank.last_confidence[keep, 0]
+        return HeadOrientation(self.bank.ids[keep], yaw, confidence, ~out.updated[keep])
+
+    def motion_rate(self, track_ids: np.ndarray) -> np.ndarray:
+        """(N,) observed rate of change of each track's head yaw, rad/s (0 for tracks without two observations)."""
+        rate = self.bank.rate_of(track_ids)
+        return np.linalg.norm(rate, axis=1) if self.biternion else rate[:, 0]
+
+
+class SkeletonFilter:
+    """Filtered 8-joint skeletons (image pixels) for every live track."""
+
+    def __init__(self, config: FilterConfig) -> None:
+        self.config = config
+        columns = 2 * len(JOINT_NAMES)
+        self.bank = FilterBank(FILTERS[config.kind].make(config, "skeleton", columns, False), config.max_prediction_s)
+        self.uses_weights = config.confidence_weighted and config.kind != "keep"
+
+    def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: Skeleton | None) -> Skeleton:
+        """As :meth:`HeadFilter.step`, for skeletons; joints the module marks not visible are not folded in."""
+        if observation is not None and len(observation):
+            z = observation.joints_px.reshape(len(observation), -1)
+            observed = np.repeat(observation.visible, 2, axis=1)
+            confidence = np.repeat(observation.confidence, 2, axis=1)
+            weight = confidence if self.uses_weights else None
+            out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, observed, weight, confidence)
+        else:
+            out = self.bank.step(track_ids, timestamp_ns)
+        return self._estimates(out)
+
+    def _estimates(self, out: BankOutput) -> Skeleton:
+        visible = out.valid[:, 0::2] & out.valid[:, 1::2]
+        keep = visible.any(axis=1)
+        joints = np.where(np.repeat(visible[keep], 2, axis=1), out.values[keep], np.nan)
+        return Skeleton(self.bank.ids[keep], joints.reshape(-1, len(JOINT_NAMES), 2),
+                        self.bank.last_confidence[keep, 0::2], visible[keep], ~out.updated[keep])
+
+    def motion_rate(self, track_ids: np.ndarray) -> np.ndarray:
+        """(N,) mean observed speed of each track's joints, px/s (0 without two observations)."""
+        rate = self.bank.rate_of(track_ids)
+        return np.hypot(rate[:, 0::2], rate[:, 1::2]).mean(axis=1)

@@ -1,0 +1,85 @@
+"""The free-flight scheduler: which tracks an analysis module runs on in each frame.
+
+With stride ``s`` a module analyses each track every s-th frame; in between, the track's filter predicts. One
+scheduler per module (per-module strides). Rules:
+
+* a new track is analysed on its first frame;
+* **staggered** (default): each track gets a phase in 0..s-1, the least used one among the live tracks when it is
+  born, and is analysed on the frames whose count ≡ phase (mod s). Each frame then analyses about 1/s of the
+  tracks — a flat cost per frame instead of every track at once every s frames. The first gap (birth to the
+  phase frame) is between 1 and s frames; every later gap is exactly s;
+* **not staggered**: every track is analysed exactly every s frames counted from its birth;
+* **adaptive**: a track is analysed when ``frames since its last analysis × clip(rate / reference_rate, 0.5, 2)
+  >= s``, where ``rate`` is its observed attribute motion: a fast-moving (or fast-turning) track is re-analysed
+  after as few as s/2 frames, a still one after up to 2·s.
+
+Frames are counted by the scheduler (one :meth:`FreeFlightScheduler.select` call per frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from detta_studio.filters.rows import TrackRows, reindex_rows
+
+ADAPTIVE_RANGE = (0.5, 2.0)
+"""Bounds of the adaptive speed factor: intervals range from stride / 2 to 2 · stride frames."""
+
+
+class FreeFlightScheduler:
+    """``stride`` >= 1 frames between analyses of a track; ``stagger``: spread the tracks over the s phases;
+    ``adaptive``: intervals follow each track's motion (``reference_rate`` = the rate, in the units of the
+    ``motion_rate`` passed to :meth:`select`, that keeps the nominal stride)."""
+
+    def __init__(self, stride: int = 1, stagger: bool = True, adaptive: bool = False, reference_rate: float = 1.0) -> None:
+        if int(stride) < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
+        if reference_rate <= 0:
+            raise ValueError(f"reference_rate must be > 0, got {reference_rate}")
+        self.stride = int(stride)
+        self.stagger = bool(stagger)
+        self.adaptive = bool(adaptive)
+        self.reference_rate = float(reference_rate)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets every track and restarts the frame count (a new recording)."""
+        self.frame = -1  # count of the current frame
+        self.rows = TrackRows()
+        self.phase = np.zeros(0, np.int64)  # (N,) phase in 0..stride-1
+        self.last_analysed = np.zeros(0, np.int64)  # (N,) frame count of the last analysis, -1 = never
+
+    def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None) -> np.ndarray:
+        """Advances one frame. ``track_ids`` (N,) live tracks; ``motion_rate`` (N,) each track's observed motion
+        (adaptive mode only; None = the reference rate). Returns (N,) bool: analyse this track now."""
+        self.frame += 1
+        source = self.rows.sync(track_ids)
+        if source is not None:
+            self.phase = reindex_rows(self.phase, source, fill=-1)
+            self.last_analysed = reindex_rows(self.last_analysed, source, fill=-1)
+            self._assign_phases(np.flatnonzero(source < 0))
+        new = self.last_analysed < 0
+        since = self.frame - self.last_analysed
+        if self.adaptive:
+            rate = np.full(len(since), self.reference_rate) if motion_rate is None else np.asarray(motion_rate, np.float64)
+            factor = np.clip(np.nan_to_num(rate / self.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
+            due = new | (since * factor >= self.stride - 1e-9)
+        else:
+            due = new | ((self.frame - self.phase) % self.stride == 0)
+        self.last_analysed = np.where(due, self.frame, self.last_analysed)
+        return due
+
+    def _assign_phases(self, rows: np.ndarray) -> None:
+        """Phases for new tracks born in this frame. Staggered: the least used phase, ties going to the one that
+        keeps the first gap longest (the birth frame's own phase first). Else: the birth frame's phase."""
+        birth_phase = self.frame % self.stride
+        if not self.stagger or self.stride == 1:
+            self.phase[rows] = birth_phase
+            return
+        live = self.phase[self.phase >= 0]
+        load = np.bincount(live, minlength=self.stride)
+        first_gap = (birth_phase - np.arange(self.stride)) % self.stride  # 0 = the birth phase: a gap of s
+        for row in rows:
+            phase = int(np.lexsort((first_gap, load))[0])
+            self.phase[row] = phase
+            load[phase] += 1
