@@ -3,6 +3,7 @@
 Benchmarks compare side by side in one run (ratios), because this machine is shared and noisy.
 Examples:
   detta bench io --json /tmp/io.json
+  detta bench filters --json /tmp/filters.json
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import json
 
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
+    "filters": "detta_studio.bench.filters",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

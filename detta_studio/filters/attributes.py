@@ -24,6 +24,7 @@ from detta_studio.filters.base import TemporalFilter
 from detta_studio.filters.gh import GHFilter
 from detta_studio.filters.kalman import KalmanCVFilter
 from detta_studio.filters.one_euro import OneEuroFilter
+from detta_studio.filters.slots import TrackSlots
 from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
 
 WRISTS = (JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist"))
@@ -120,36 +121,43 @@ FILTERS: dict[str, FilterKind] = {
 
 
 class HeadFilter:
-    """Filtered head yaw for every live track (radians, the project's convention)."""
+    """Filtered head yaw for every live track (radians, the project's convention). ``track_motion``: keep the
+    observed turning rate for :meth:`motion_rate` (the adaptive scheduler). ``slots``: a slot table shared with
+    the other per-track state of the pipeline (default: its own)."""
 
-    def __init__(self, config: FilterConfig) -> None:
+    def __init__(self, config: FilterConfig, track_motion: bool = False, slots: TrackSlots | None = None) -> None:
         self.config = config
         kind = FILTERS[config.kind]
         self.biternion = kind.head_as_biternion
         columns = 2 if self.biternion else 1
-        self.bank = FilterBank(kind.make(config, "head", columns, not self.biternion), config.max_prediction_s)
+        self.bank = FilterBank(kind.make(config, "head", columns, not self.biternion), config.max_prediction_s,
+                               track_motion, extra_columns={"kappa": 1}, slots=slots)
         self.uses_weights = config.confidence_weighted and config.kind != "keep"
 
     def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: HeadOrientation | None) -> HeadOrientation:
         """Advances every track in ``track_ids`` (N,) to ``timestamp_ns`` and folds in ``observation`` (the
-        analysed subset, or None). Returns estimates for the tracks that have one, ``predicted`` where no
-        observation arrived in this frame."""
-        if observation is not None and len(observation):
-            yaw = observation.yaw_rad
-            z = np.stack([np.cos(yaw), np.sin(yaw)], axis=1) if self.biternion else yaw[:, None]
-            kappa = np.repeat(observation.confidence[:, None], z.shape[1], axis=1)
-            weight = kappa / (kappa + self.config.kappa_half) if self.uses_weights else None
-            out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, None, weight, kappa)
-        else:
-            out = self.bank.step(track_ids, timestamp_ns)
+        analysed subset, or None). Returns estimates for the tracks that have one (in no particular order),
+        ``predicted`` where no observation arrived in this frame; ``confidence`` is the last observation's."""
+        if observation is None or not len(observation):
+            return self._estimates(self.bank.step(track_ids, timestamp_ns))
+        yaw = observation.yaw_rad
+        z = np.stack([np.cos(yaw), np.sin(yaw)], axis=1) if self.biternion else yaw[:, None]
+        kappa = observation.confidence[:, None]
+        weight = np.broadcast_to(kappa / (kappa + self.config.kappa_half), z.shape) if self.uses_weights else None
+        out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, None, weight)
+        slots = out.observed_slots
+        live = slots >= 0
+        self.bank.extras["kappa"][slots[live]] = kappa[live]
         return self._estimates(out)
 
     def _estimates(self, out: BankOutput) -> HeadOrientation:
-        keep = out.valid.all(axis=1)
-        values = out.values[keep]
+        kappa = self.bank.extras["kappa"][:, 0]
+        values, ids, updated = out.values, out.ids, out.updated
+        if not out.all_valid:
+            keep = out.valid.all(axis=1) & (ids >= 0)
+            values, ids, updated, kappa = values[keep], ids[keep], updated[keep], kappa[keep]
         yaw = np.arctan2(values[:, 1], values[:, 0]) if self.biternion else values[:, 0]
-        confidence = self.bank.last_confidence[keep, 0]
-        return HeadOrientation(self.bank.ids[keep], yaw, confidence, ~out.updated[keep])
+        return HeadOrientation(ids, yaw, kappa, ~updated)
 
     def motion_rate(self, track_ids: np.ndarray) -> np.ndarray:
         """(N,) observed rate of change of each track's head yaw, rad/s (0 for tracks without two observations)."""
@@ -158,32 +166,44 @@ class HeadFilter:
 
 
 class SkeletonFilter:
-    """Filtered 8-joint skeletons (image pixels) for every live track."""
+    """Filtered 8-joint skeletons (image pixels) for every live track; ``track_motion`` and ``slots`` as for
+    :class:`HeadFilter`."""
 
-    def __init__(self, config: FilterConfig) -> None:
+    def __init__(self, config: FilterConfig, track_motion: bool = False, slots: TrackSlots | None = None) -> None:
         self.config = config
         columns = 2 * len(JOINT_NAMES)
-        self.bank = FilterBank(FILTERS[config.kind].make(config, "skeleton", columns, False), config.max_prediction_s)
+        self.bank = FilterBank(FILTERS[config.kind].make(config, "skeleton", columns, False), config.max_prediction_s,
+                               track_motion, extra_columns={"confidence": len(JOINT_NAMES)}, slots=slots)
         self.uses_weights = config.confidence_weighted and config.kind != "keep"
 
     def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: Skeleton | None) -> Skeleton:
-        """As :meth:`HeadFilter.step`, for skeletons; joints the module marks not visible are not folded in."""
-        if observation is not None and len(observation):
-            z = observation.joints_px.reshape(len(observation), -1)
-            observed = np.repeat(observation.visible, 2, axis=1)
-            confidence = np.repeat(observation.confidence, 2, axis=1)
-            weight = confidence if self.uses_weights else None
-            out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, observed, weight, confidence)
+        """As :meth:`HeadFilter.step`, for skeletons; joints the module marks not visible are not folded in, and
+        keep the confidence of their last observation."""
+        if observation is None or not len(observation):
+            return self._estimates(self.bank.step(track_ids, timestamp_ns))
+        z = observation.joints_px.reshape(len(observation), -1)
+        observed = np.repeat(observation.visible, 2, axis=1)
+        weight = np.repeat(observation.confidence, 2, axis=1) if self.uses_weights else None
+        out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, observed, weight)
+        slots = out.observed_slots
+        live = slots >= 0
+        confidence = self.bank.extras["confidence"]
+        if live.all():
+            confidence[slots] = np.where(observation.visible, observation.confidence, confidence[slots])
         else:
-            out = self.bank.step(track_ids, timestamp_ns)
+            confidence[slots[live]] = np.where(observation.visible[live], observation.confidence[live], confidence[slots[live]])
         return self._estimates(out)
 
     def _estimates(self, out: BankOutput) -> Skeleton:
+        n_joints = len(JOINT_NAMES)
+        confidence = self.bank.extras["confidence"]
+        if out.all_valid:
+            visible = np.ones((len(out.ids), n_joints), bool)
+            return Skeleton(out.ids, out.values.reshape(-1, n_joints, 2), confidence, visible, ~out.updated)
         visible = out.valid[:, 0::2] & out.valid[:, 1::2]
-        keep = visible.any(axis=1)
+        keep = visible.any(axis=1) & (out.ids >= 0)
         joints = np.where(np.repeat(visible[keep], 2, axis=1), out.values[keep], np.nan)
-        return Skeleton(self.bank.ids[keep], joints.reshape(-1, len(JOINT_NAMES), 2),
-                        self.bank.last_confidence[keep, 0::2], visible[keep], ~out.updated[keep])
+        return Skeleton(out.ids[keep], joints.reshape(-1, n_joints, 2), confidence[keep], visible[keep], ~out.updated[keep])
 
     def motion_rate(self, track_ids: np.ndarray) -> np.ndarray:
         """(N,) mean observed speed of each track's joints, px/s (0 without two observations)."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detta_studio.filters.rows import reindex_rows
+from detta_studio.filters.slots import reindex_rows
 from detta_studio.geometry import wrap_angle
 
 
@@ -43,6 +43,7 @@ class TemporalFilter:
     def __init__(self, columns: int, angular: bool | np.ndarray = False) -> None:
         self.columns = int(columns)
         self.angular = np.broadcast_to(np.asarray(angular, bool), (self.columns,)).copy()
+        self._has_angles = bool(self.angular.any())
         self.initialised = np.zeros((0, self.columns), bool)
         self.since_update_s = np.zeros((0, self.columns))
         for name in self.state_names:
@@ -77,6 +78,10 @@ class TemporalFilter:
         """(N, D) current estimate; NaN where a cell has never been observed."""
         return np.where(self.initialised, self._value(), np.nan)
 
+    def estimate(self) -> np.ndarray:
+        """(N, D) current estimate, also where uninitialised (meaningless there): :attr:`value` without the mask."""
+        return self._value()
+
     def predict(self, dt_s: float | np.ndarray) -> None:
         """Advances every initialised cell by ``dt_s`` seconds (scalar or (N,) per row) with the motion model."""
         dt = np.asarray(dt_s, dtype=np.float64)
@@ -88,25 +93,55 @@ class TemporalFilter:
         """Folds observations into ``rows`` (M,) int: ``z`` (M, D) values, ``observed`` (M, D) bool (False cells are
         left as predicted), ``weight`` (M, D) in [0, 1] or None for 1 (scales the gain: a confidence-weighted
         update; 0 = ignore). Cells observed for the first time are initialised to ``z``."""
-        rows = np.asarray(rows, dtype=np.int64)
-        z = np.asarray(z, dtype=np.float64)
-        observed = np.asarray(observed, bool) & np.isfinite(z)
-        w = np.ones_like(z) if weight is None else np.clip(np.asarray(weight, dtype=np.float64), 0.0, 1.0)
+        rows, z, observed, weight = self._index(rows, z, observed, weight)
+        observed = observed & np.isfinite(z)
+        w: float | np.ndarray = 1.0
         if weight is not None:
+            w = np.clip(weight, 0.0, 1.0)
             observed &= w > 0
-        z = wrap_columns(np.where(observed, z, 0.0), self.angular)
-        fresh = observed & ~self.initialised[rows]
-        folded = observed & ~fresh
-        if folded.any():
+        z = self.wrap(z)
+        initialised = self.initialised[rows]
+        fresh = observed & ~initialised
+        folded = observed & initialised
+        if folded.all():
+            self._update(rows, z, None, w)
+        elif folded.any():
             self._update(rows, z, folded, w)
         if fresh.any():
             self._initialise(rows, z, fresh)
-        self.initialised[rows] |= observed
-        self.since_update_s[rows] = np.where(observed, 0.0, self.since_update_s[rows])
+        self.initialised[rows] = initialised | observed
+        self.since_update_s[rows] *= ~observed
 
-    def residual(self, z: np.ndarray, predicted: np.ndarray) -> np.ndarray:
-        """z − predicted, wrapped to (-pi, pi] in angular columns."""
-        return wrap_columns(z - predicted, self.angular)
+    def _index(self, rows, z, observed, weight) -> tuple:
+        """The update's rows as an index, with its arrays. When the rows cover most of the filter, the observations
+        are spread over all rows instead (a plain slice: no gather/scatter of every state array)."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        z = np.asarray(z, dtype=np.float64)
+        observed = np.asarray(observed, bool)
+        weight = None if weight is None else np.asarray(weight, dtype=np.float64)
+        n = len(self)
+        if len(rows) == n and n and np.array_equal(rows, np.arange(n)):
+            return slice(None), z, observed, weight
+        if 2 * len(rows) < n:
+            return rows, z, observed, weight
+        full_z = np.zeros((n, self.columns))
+        full_z[rows] = z
+        full_observed = np.zeros((n, self.columns), bool)
+        full_observed[rows] = observed
+        full_weight = None
+        if weight is not None:
+            full_weight = np.zeros((n, self.columns))
+            full_weight[rows] = weight
+        return slice(None), full_z, full_observed, full_weight
+
+    def wrap(self, values: np.ndarray) -> np.ndarray:
+        """Wraps the angular columns of (M, D) ``values`` to (-pi, pi]."""
+        return wrap_columns(values, self.angular) if self._has_angles else values
+
+    def residual(self, z: np.ndarray, predicted: np.ndarray, observed: np.ndarray | None = None) -> np.ndarray:
+        """z − predicted, wrapped to (-pi, pi] in angular columns; 0 where not ``observed`` (None = all)."""
+        r = self.wrap(z - predicted)
+        return r if observed is None else np.where(observed, r, 0.0)
 
     # -- what subclasses define ---------------------------------------------------------------------------------
     def _value(self) -> np.ndarray:
@@ -115,11 +150,12 @@ class TemporalFilter:
     def _predict(self, dt: np.ndarray) -> None:
         raise NotImplementedError
 
-    def _update(self, rows: np.ndarray, z: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> None:
-        """Folds (M, D) ``z`` into ``rows`` where ``observed``; ``self.since_update_s[rows]`` is still the time since
+    def _update(self, rows: np.ndarray | slice, z: np.ndarray, observed: np.ndarray | None, weight: float | np.ndarray) -> None:
+        """Folds (M, D) ``z`` into ``rows`` (an index array or a slice) where ``observed`` (None = every cell;
+        ``weight``: 1.0 or (M, D)); ``self.since_update_s[rows]`` is still the time since
         each cell's previous observation (the interval the residual built up over)."""
         raise NotImplementedError
 
-    def _initialise(self, rows: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> None:
+    def _initialise(self, rows: np.ndarray | slice, z: np.ndarray, fresh: np.ndarray) -> None:
         """Sets the state of the cells ``fresh`` (M, D) of ``rows`` from their first observation ``z``."""
         raise NotImplementedError

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detta_studio.filters.base import TemporalFilter, wrap_columns
+from detta_studio.filters.base import TemporalFilter
 
 
 class GHFilter(TemporalFilter):
@@ -50,16 +50,16 @@ class GHFilter(TemporalFilter):
         return self.x
 
     def _predict(self, dt: np.ndarray) -> None:
-        self.x = wrap_columns(self.x + self.v * dt, self.angular)
+        self.x = self.wrap(self.x + self.v * dt)
 
-    def _update(self, rows: np.ndarray, z: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> None:
-        x, v = self.x[rows], self.v[rows]
+    def _update(self, rows, z, observed, weight) -> None:
+        r = self.residual(z, self.x[rows], observed)
         interval = self.since_update_s[rows]
-        r = np.where(observed, self.residual(z, x), 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rate = np.where(interval > 0, r / interval, 0.0)
-        self.x[rows] = wrap_columns(x + self.g * weight * r, self.angular)
-        self.v[rows] = v + self.h * weight * rate
+        rate = np.divide(r, interval, out=np.zeros_like(r), where=interval > 0)
+        self.x[rows] += (self.g * weight) * r
+        self.v[rows] += (self.h * weight) * rate
+        if self._has_angles:
+            self.x[rows] = self.wrap(self.x[rows])
 
     def _initialise(self, rows: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> None:
         self.x[rows] = np.where(fresh, z, self.x[rows])

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detta_studio.filters.base import TemporalFilter, wrap_columns
+from detta_studio.filters.base import TemporalFilter
 
 
 class KalmanCVFilter(TemporalFilter):
@@ -52,25 +52,22 @@ class KalmanCVFilter(TemporalFilter):
 
     def _predict(self, dt: np.ndarray) -> None:
         q = self.q
-        self.x = wrap_columns(self.x + self.v * dt, self.angular)
+        self.x = self.wrap(self.x + self.v * dt)
         self.p00 = self.p00 + dt * (2.0 * self.p01 + dt * self.p11) + q * dt**3 / 3.0
         self.p01 = self.p01 + dt * self.p11 + q * dt**2 / 2.0
         self.p11 = self.p11 + q * dt
 
-    def _update(self, rows: np.ndarray, z: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> None:
-        x, v = self.x[rows], self.v[rows]
-        p00, p01, p11 = self.p00[rows], self.p01[rows], self.p11[rows]
+    def _update(self, rows, z, observed, weight) -> None:
+        p00, p01, p11 = self.p00[rows], self.p01[rows], self.p11[rows]  # views when rows is a slice: read all first
         with np.errstate(divide="ignore"):
-            noise = np.where(observed, self.r / weight, np.inf)
+            noise = self.r / weight if observed is None else np.where(observed, self.r / weight, np.inf)
         s = p00 + noise
-        k0 = np.where(observed, p00 / s, 0.0)
-        k1 = np.where(observed, p01 / s, 0.0)
-        y = np.where(observed, self.residual(z, x), 0.0)
-        self.x[rows] = wrap_columns(x + k0 * y, self.angular)
-        self.v[rows] = v + k1 * y
-        self.p00[rows] = (1.0 - k0) * p00
-        self.p01[rows] = (1.0 - k0) * p01
-        self.p11[rows] = p11 - k1 * p01
+        k0, k1 = p00 / s, p01 / s  # 0 where not observed (infinite noise)
+        y = self.residual(z, self.x[rows], observed)
+        new_p = ((1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01)
+        self.x[rows] = self.wrap(self.x[rows] + k0 * y)
+        self.v[rows] += k1 * y
+        self.p00[rows], self.p01[rows], self.p11[rows] = new_p
 
     def _initialise(self, rows: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> None:
         for name, start in (("x", z), ("v", 0.0), ("p00", self.r), ("p01", 0.0), ("p11", self.initial_velocity_var)):

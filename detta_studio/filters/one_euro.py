@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detta_studio.filters.base import TemporalFilter, wrap_columns
+from detta_studio.filters.base import TemporalFilter
 
 
 def smoothing_factor(cutoff_hz: np.ndarray, interval_s: np.ndarray) -> np.ndarray:
@@ -51,12 +51,12 @@ class OneEuroFilter(TemporalFilter):
     def _update(self, rows: np.ndarray, z: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> None:
         x, dx = self.x[rows], self.dx[rows]
         interval = np.maximum(self.since_update_s[rows], 1e-9)
-        r = np.where(observed, self.residual(z, x), 0.0)
+        r = self.residual(z, x, observed)
         dx = dx + smoothing_factor(self.d_cutoff, interval) * (r / interval - dx)
         cutoff = self.min_cutoff + self.beta * np.abs(dx)
         gain = smoothing_factor(cutoff, interval) * weight
-        self.x[rows] = wrap_columns(x + gain * r, self.angular)
-        self.dx[rows] = np.where(observed, dx, self.dx[rows])
+        self.x[rows] = self.wrap(x + gain * r)
+        self.dx[rows] = dx if observed is None else np.where(observed, dx, self.dx[rows])
 
     def _initialise(self, rows: np.ndarray, z: np.ndarray, fresh: np.ndarray) -> None:
         self.x[rows] = np.where(fresh, z, self.x[rows])

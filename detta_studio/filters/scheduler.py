@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detta_studio.filters.rows import TrackRows, reindex_rows
+from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
 
 ADAPTIVE_RANGE = (0.5, 2.0)
 """Bounds of the adaptive speed factor: intervals range from stride / 2 to 2 · stride frames."""
@@ -29,9 +29,11 @@ ADAPTIVE_RANGE = (0.5, 2.0)
 class FreeFlightScheduler:
     """``stride`` >= 1 frames between analyses of a track; ``stagger``: spread the tracks over the s phases;
     ``adaptive``: intervals follow each track's motion (``reference_rate`` = the rate, in the units of the
-    ``motion_rate`` passed to :meth:`select`, that keeps the nominal stride)."""
+    ``motion_rate`` passed to :meth:`select`, that keeps the nominal stride). ``slots``: a slot table shared with
+    other per-track state (default: its own)."""
 
-    def __init__(self, stride: int = 1, stagger: bool = True, adaptive: bool = False, reference_rate: float = 1.0) -> None:
+    def __init__(self, stride: int = 1, stagger: bool = True, adaptive: bool = False, reference_rate: float = 1.0,
+                 slots: TrackSlots | None = None) -> None:
         if int(stride) < 1:
             raise ValueError(f"stride must be >= 1, got {stride}")
         if reference_rate <= 0:
@@ -40,46 +42,58 @@ class FreeFlightScheduler:
         self.stagger = bool(stagger)
         self.adaptive = bool(adaptive)
         self.reference_rate = float(reference_rate)
-        self.reset()
+        self.frame = -1  # count of the current frame
+        self.phase = np.zeros(0, np.int64)  # (S,) phase in 0..stride-1 per slot, -1 = free slot
+        self.last_analysed = np.zeros(0, np.int64)  # (S,) frame count of the last analysis, -1 = never
+        self.slots = TrackSlots() if slots is None else slots
+        self.slots.subscribe(self._apply)
 
     def reset(self) -> None:
         """Forgets every track and restarts the frame count (a new recording)."""
-        self.frame = -1  # count of the current frame
-        self.rows = TrackRows()
-        self.phase = np.zeros(0, np.int64)  # (N,) phase in 0..stride-1
-        self.last_analysed = np.zeros(0, np.int64)  # (N,) frame count of the last analysis, -1 = never
+        self.slots.sync(np.zeros(0, np.int64))
+        self.frame = -1
 
     def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None) -> np.ndarray:
         """Advances one frame. ``track_ids`` (N,) live tracks; ``motion_rate`` (N,) each track's observed motion
         (adaptive mode only; None = the reference rate). Returns (N,) bool: analyse this track now."""
         self.frame += 1
-        source = self.rows.sync(track_ids)
-        if source is not None:
-            self.phase = reindex_rows(self.phase, source, fill=-1)
-            self.last_analysed = reindex_rows(self.last_analysed, source, fill=-1)
-            self._assign_phases(np.flatnonzero(source < 0))
-        new = self.last_analysed < 0
-        since = self.frame - self.last_analysed
+        self.slots.sync(track_ids)
+        started = np.flatnonzero(self.phase == -2)  # tracks new since the last frame
+        if len(started):
+            self._assign_phases(started)
+        slots = self.slots.slots
+        last = self.last_analysed[slots]
+        new = last < 0
         if self.adaptive:
-            rate = np.full(len(since), self.reference_rate) if motion_rate is None else np.asarray(motion_rate, np.float64)
+            rate = np.full(len(slots), self.reference_rate) if motion_rate is None else np.asarray(motion_rate, np.float64)
             factor = np.clip(np.nan_to_num(rate / self.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
-            due = new | (since * factor >= self.stride - 1e-9)
+            due = new | ((self.frame - last) * factor >= self.stride - 1e-9)
         else:
-            due = new | ((self.frame - self.phase) % self.stride == 0)
-        self.last_analysed = np.where(due, self.frame, self.last_analysed)
+            due = new | ((self.frame - self.phase[slots]) % self.stride == 0)
+        self.last_analysed[slots[due]] = self.frame
         return due
 
-    def _assign_phases(self, rows: np.ndarray) -> None:
+    def _apply(self, change: SlotChange) -> None:
+        if change.source is not None:
+            self.phase = reindex_rows(self.phase, change.source, fill=-1)
+            self.last_analysed = reindex_rows(self.last_analysed, change.source, fill=-1)
+        self.phase[change.ended] = -1
+        self.phase[change.started] = -2  # a phase is chosen at the track's first select()
+        self.last_analysed[change.started] = -1
+
+    def _assign_phases(self, slots: np.ndarray) -> None:
         """Phases for new tracks born in this frame. Staggered: the least used phase, ties going to the one that
         keeps the first gap longest (the birth frame's own phase first). Else: the birth frame's phase."""
         birth_phase = self.frame % self.stride
         if not self.stagger or self.stride == 1:
-            self.phase[rows] = birth_phase
+            self.phase[slots] = birth_phase
             return
-        live = self.phase[self.phase >= 0]
-        load = np.bincount(live, minlength=self.stride)
+        load = np.bincount(self.phase[self.phase >= 0], minlength=self.stride)
         first_gap = (birth_phase - np.arange(self.stride)) % self.stride  # 0 = the birth phase: a gap of s
-        for row in rows:
-            phase = int(np.lexsort((first_gap, load))[0])
-            self.phase[row] = phase
-            load[phase] += 1
+        # Greedy, one track at a time, onto the least loaded phase = the k smallest (load level, first gap) pairs
+        # among each phase's next k levels.
+        count = len(slots)
+        levels = load[:, None] + np.arange(count)[None, :]  # (stride, count)
+        phases = np.broadcast_to(np.arange(self.stride)[:, None], levels.shape).ravel()
+        order = np.lexsort((np.broadcast_to(first_gap[:, None], levels.shape).ravel(), levels.ravel()))[:count]
+        self.phase[slots] = phases[order]

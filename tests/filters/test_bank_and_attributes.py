@@ -14,18 +14,47 @@ def head(ids, yaw, kappa=None):
     return HeadOrientation(ids, yaw, np.ones(len(ids)) if kappa is None else kappa)
 
 
-def test_rows_follow_the_tracker_ids_in_any_order():
+def by_id(out):
+    """{track id: (value of column 0, valid)} of a BankOutput's live slots."""
+    live = out.ids >= 0
+    return {int(i): (float(v), bool(ok)) for i, v, ok in zip(out.ids[live], out.values[live, 0], out.valid[live, 0])}
+
+
+def test_slots_follow_the_tracker_ids_in_any_order():
     bank = FilterBank(GHFilter(1, g=1.0, h=0.0))
     bank.step([1, 2, 3], 0, [1, 2, 3], np.array([[10.0], [20.0], [30.0]]))
     out = bank.step([3, 1, 4], SECOND // 10)  # 2 ended, 4 is new, order changed
-    assert bank.ids.tolist() == [3, 1, 4]
-    assert out.values[:2, 0].tolist() == [30.0, 10.0] and np.isnan(out.values[2, 0])
-    assert out.valid[:, 0].tolist() == [True, True, False]
+    values = by_id(out)
+    assert sorted(values) == [1, 3, 4]
+    assert values[3] == (30.0, True) and values[1] == (10.0, True) and not values[4][1]
     assert not out.updated.any()
+    out = bank.step([3, 1, 4], 2 * SECOND // 10, [4, 1], np.array([[40.0], [11.0]]))
+    assert by_id(out) == {1: (11.0, True), 3: (30.0, True), 4: (40.0, True)}
+    assert sorted(out.ids[out.updated].tolist()) == [1, 4]
     with pytest.raises(ValueError):
         bank.step([5, 5], SECOND)
     with pytest.raises(ValueError):
         bank.step([3], 0)  # time runs backwards
+
+
+def test_many_tracks_starting_and_ending_keep_their_own_state():
+    rng = np.random.default_rng(3)
+    bank = FilterBank(GHFilter(1, g=1.0, h=0.0))
+    live, next_id = np.arange(40), 40
+    for frame in range(60):
+        if frame % 20 == 10:
+            live = live[:3]  # most tracks end: the slot table shrinks
+        ended = rng.random(len(live)) < 0.2
+        live = np.concatenate([live[~ended], np.arange(next_id, next_id + int(rng.integers(0, 12)))])
+        next_id = int(live.max()) + 1 if len(live) else next_id
+        rng.shuffle(live)
+        observed = live[rng.random(len(live)) < 0.7]
+        out = bank.step(live, frame * SECOND // 10, observed, observed[:, None] * 1.0)
+        values = by_id(out)
+        assert sorted(values) == sorted(live.tolist())
+        for track, (value, valid) in values.items():
+            assert not valid or value == track  # every track only ever saw its own id as value
+        assert all(values[int(t)] == (float(t), True) for t in observed)
 
 
 def test_a_new_id_starts_a_fresh_filter_and_an_ended_track_is_dropped():
@@ -37,7 +66,7 @@ def test_a_new_id_starts_a_fresh_filter_and_an_ended_track_is_dropped():
     out = filtered.step([8], 5 * SECOND // 10, head([8], [1.0]))
     assert out.track_ids.tolist() == [8]
     assert out.yaw_rad[0] == pytest.approx(1.0)  # fresh: its first observation, nothing of track 7's history
-    assert filtered.bank.ids.tolist() == [8]
+    assert filtered.bank.ids[filtered.bank.ids >= 0].tolist() == [8]
     continued = HeadFilter(config)
     for frame in range(5):
         continued.step([7], frame * SECOND // 10, head([7], [0.0]))
@@ -96,3 +125,19 @@ def test_every_filter_kind_runs_on_both_attributes(kind):
     assert observed_skeletons.joints_px.shape == (2, n, 2) and np.isfinite(observed_skeletons.joints_px).all()
     with pytest.raises(ValueError):
         FilterConfig(kind="median")
+
+
+def test_one_slot_table_serves_several_banks_and_a_late_subscriber():
+    from detta_studio.filters import FreeFlightScheduler
+    from detta_studio.filters.slots import TrackSlots
+
+    slots = TrackSlots()
+    first = FilterBank(GHFilter(1, g=1.0, h=0.0), slots=slots)
+    first.step([1, 2], 0, [1, 2], np.array([[1.0], [2.0]]))
+    second = FilterBank(GHFilter(1, g=1.0, h=0.0), slots=slots)  # joins with tracks already alive
+    scheduler = FreeFlightScheduler(2, slots=slots)
+    assert scheduler.select(np.array([1, 2, 3])).tolist() == [True, True, True]  # all new to the scheduler
+    out_first = first.step([1, 2, 3], SECOND // 10, [3], np.array([[3.0]]))
+    out_second = second.step([1, 2, 3], SECOND // 10, [1], np.array([[10.0]]))
+    assert by_id(out_first) == {1: (1.0, True), 2: (2.0, True), 3: (3.0, True)}
+    assert by_id(out_second)[1] == (10.0, True) and not by_id(out_second)[2][1]  # its own state, shared slots

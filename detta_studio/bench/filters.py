@@ -1,0 +1,99 @@
+"""Temporal filtering cost per track-attribute update, and the free-flight speed-up of the analysis stage.
+
+1. ``us_per_update``: one frame of filtering for N tracks × 9 attributes (head yaw + 8 joints), everything the
+   pipeline does per frame included: the scheduler's choice, following the tracker's ids (``--churn`` of the
+   tracks end each frame and as many new ids are appended, as a tracker lists them), predict, update with every track observed, and the
+   output records. Microseconds per frame / (N · 9). Target <= 0.1 µs at 1000 tracks.
+2. ``freeflight_speedup``: the analysis stage (scheduler + analysis modules + filters) on a recording with ground
+   truth tracks, at stride s against stride 1 in the same run: throughput ratio (target >= 0.9 · s), and the
+   coefficient of variation of the per-frame analysis cost with staggered phases (flat cost: low cv).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+ATTRIBUTES = 9  # head yaw + 8 joints
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tracks", type=int, nargs="+", default=[10, 100, 1000], help="track counts (default 10 100 1000)")
+    parser.add_argument("--frames", type=int, default=300, help="frames per filtering measurement (default 300)")
+    parser.add_argument("--churn", type=float, default=0.01, help="share of tracks replaced by new ids each frame (default 0.01)")
+    parser.add_argument("--filter", default="circular-gh", help="filter kind (default circular-gh)")
+    parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
+
+
+def _filtering_round(tracks: int, frames: int, churn: float, kind: str, seed: int = 0) -> tuple[float, float]:
+    """(CPU seconds, wall seconds) per frame of scheduling + head and skeleton filtering for ``tracks`` live
+    tracks. CPU time is this thread's: on a shared machine it leaves out the time other processes hold the core."""
+    from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+    from detta_studio.filters.slots import TrackSlots
+    from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
+
+    rng = np.random.default_rng(seed)
+    config = FilterConfig(kind=kind)
+    slots = TrackSlots()  # one slot table for all per-track state, as the pipeline has
+    heads, skeletons = HeadFilter(config, slots=slots), SkeletonFilter(config, slots=slots)
+    head_schedule, skeleton_schedule = FreeFlightScheduler(1, slots=slots), FreeFlightScheduler(1, slots=slots)
+    n_joints = len(JOINT_NAMES)
+    ids = np.arange(tracks, dtype=np.int64)
+    next_id = tracks
+    yaw = rng.uniform(-np.pi, np.pi, (8, tracks))
+    joints = rng.uniform(0, 640, (8, tracks, n_joints, 2))
+    ones, visible = np.ones((tracks, n_joints)), np.ones((tracks, n_joints), bool)
+    replaced_per_frame = churn * tracks
+    owed = 0.0
+    start, start_cpu = time.perf_counter(), time.thread_time()
+    for frame in range(frames):
+        owed += replaced_per_frame
+        if owed >= 1:
+            count = int(owed)
+            owed -= count
+            ended = rng.choice(tracks, count, replace=False)  # a tracker drops them and appends the new ones
+            ids = np.concatenate([np.delete(ids, ended), np.arange(next_id, next_id + count)])
+            next_id += count
+        t = frame * 66_666_667
+        head_rows = head_schedule.select(ids)
+        skeleton_rows = skeleton_schedule.select(ids)
+        k = frame % 8
+        heads.step(ids, t, HeadOrientation(ids[head_rows], yaw[k][head_rows], ones[head_rows, 0]))
+        skeletons.step(ids, t, Skeleton(ids[skeleton_rows], joints[k][skeleton_rows], ones[skeleton_rows], visible[skeleton_rows]))
+    return (time.thread_time() - start_cpu) / frames, (time.perf_counter() - start) / frames
+
+
+def run(args: argparse.Namespace) -> dict:
+    from detta_studio.errors import DettaError
+    from detta_studio.filters import FILTERS
+
+    if args.filter not in FILTERS:
+        raise DettaError(f"--filter {args.filter}: choose one of {', '.join(FILTERS)}")
+    if args.frames < 10 or not all(n > 0 for n in args.tracks) or not 0 <= args.churn < 1:
+        raise DettaError("--frames must be >= 10, --tracks positive, --churn in [0, 1)")
+    rounds = {n: [_filtering_round(n, args.frames, args.churn, args.filter, r) for r in range(max(1, args.repeats))]
+              for n in args.tracks}
+    cpu = {n: min(c for c, _ in r) for n, r in rounds.items()}
+    wall = {n: min(w for _, w in r) for n, r in rounds.items()}
+    return {
+        "us_per_update": {str(n): s * 1e6 / (n * ATTRIBUTES) for n, s in cpu.items()},
+        "us_per_update_wall": {str(n): s * 1e6 / (n * ATTRIBUTES) for n, s in wall.items()},
+        "us_per_frame": {str(n): s * 1e6 for n, s in cpu.items()},
+        "filter": args.filter,
+        "churn": args.churn,
+        "frames": args.frames,
+        "machine": f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}",
+    }
+
+
+def format_table(result: dict) -> str:
+    lines = [f"filtering ({result['filter']}, {result['churn']:.0%} of the tracks replaced per frame, {ATTRIBUTES} attributes; "
+             "CPU time of the filtering thread, wall time beside)",
+             f"{'tracks':>7} {'µs/frame':>10} {'µs/track-attribute':>20} {'(wall)':>8}"]
+    for n, per_update in result["us_per_update"].items():
+        lines.append(f"{n:>7} {result['us_per_frame'][n]:>10.1f} {per_update:>20.3f} {result['us_per_update_wall'][n]:>8.3f}")
+    lines.append("target <= 0.1 µs per track-attribute at 1000 tracks")
+    return "\n".join(lines)
