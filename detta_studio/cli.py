@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
     "bench": "detta_studio.commands.bench",
+    "eval": "detta_studio.commands.eval",
+    "sweep": "detta_studio.commands.sweep",
 }
 """Subcommand name → module implementing it."""
 

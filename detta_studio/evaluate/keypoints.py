@@ -5,7 +5,7 @@ angular error ("angular offset") for head orientation. The paper's definitions:
   person's head segment length (``head_size_px``) of it; alpha = 0.5. A missing prediction counts as wrong.
   Reported per joint group (:data:`JOINT_GROUPS`) and as the mean over the 8 joints, in percent.
 * **offset_px**: mean Euclidean distance (px) between predicted and visible ground-truth joints, over joints
-  that have a prediction.
+  that have a prediction (overall and per joint group).
 * **PCO@45°**: share of heads whose absolute angular error (wrapped to [0, 180°]) is at most 45°, in percent.
 * **mae_deg**: mean absolute angular error in degrees (the paper's "offset" for heads).
 
@@ -37,6 +37,22 @@ def angular_error_rad(predicted_rad: np.ndarray, truth_rad: np.ndarray) -> np.nd
     return np.abs(wrap_angle(np.asarray(predicted_rad) - np.asarray(truth_rad)))
 
 
+def pckh_hits(predicted_px: np.ndarray, predicted_valid: np.ndarray, truth_px: np.ndarray, truth_visible: np.ndarray,
+              head_size_px: np.ndarray, alpha: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Elementwise PCKh on any leading shape (..., J): ``predicted_px``/``truth_px`` (..., J, 2) px,
+    ``predicted_valid``/``truth_visible`` (..., J) bool, ``head_size_px`` (...,) px.
+
+    Returns ``(hit, counted, distance_px, measured)``, each (..., J): ``counted`` = a visible truth joint of a person
+    with a finite head size; ``hit`` = counted and predicted within ``alpha`` · head size; ``distance_px`` (0 where
+    no prediction); ``measured`` = counted and predicted (what offsets average over)."""
+    head = np.asarray(head_size_px, dtype=np.float64)[..., None]
+    counted = np.asarray(truth_visible, bool) & np.isfinite(head) & (head > 0)
+    valid = np.asarray(predicted_valid, bool) & np.isfinite(predicted_px).all(axis=-1)
+    distance = np.linalg.norm(np.where(valid[..., None], predicted_px, 0.0) - truth_px, axis=-1)
+    hit = valid & (distance <= alpha * head) & counted
+    return hit, counted, distance, counted & valid
+
+
 class SkeletonAccumulator:
     """Sums PCKh hits and pixel offsets over frames. Joint order :data:`JOINT_NAMES`."""
 
@@ -45,8 +61,8 @@ class SkeletonAccumulator:
         n = len(JOINT_NAMES)
         self.correct = np.zeros(n, np.int64)
         self.total = np.zeros(n, np.int64)
-        self.offset_sum = 0.0
-        self.offset_count = 0
+        self.offset_sum = np.zeros(n)  # per joint, px
+        self.offset_count = np.zeros(n, np.int64)
 
     def add(self, predicted_px: np.ndarray, predicted_valid: np.ndarray, truth_px: np.ndarray, truth_visible: np.ndarray,
             head_size_px: np.ndarray) -> None:
@@ -55,28 +71,29 @@ class SkeletonAccumulator:
         are left out."""
         predicted_px = np.asarray(predicted_px, dtype=np.float64).reshape(-1, len(JOINT_NAMES), 2)
         truth_px = np.asarray(truth_px, dtype=np.float64).reshape(-1, len(JOINT_NAMES), 2)
-        head = np.asarray(head_size_px, dtype=np.float64).reshape(-1)
-        counted = np.asarray(truth_visible, bool) & np.isfinite(head)[:, None] & (head > 0)[:, None]
-        valid = np.asarray(predicted_valid, bool) & np.isfinite(predicted_px).all(axis=2)
-        distance = np.linalg.norm(np.where(valid[..., None], predicted_px, 0.0) - truth_px, axis=2)
-        hit = valid & (distance <= self.alpha * head[:, None]) & counted
+        hit, counted, distance, measured = pckh_hits(predicted_px, predicted_valid, truth_px, truth_visible, head_size_px, self.alpha)
         self.correct += hit.sum(axis=0)
         self.total += counted.sum(axis=0)
-        measured = counted & valid
-        self.offset_sum += float(distance[measured].sum())
-        self.offset_count += int(measured.sum())
+        self.offset_sum += np.where(measured, distance, 0.0).sum(axis=0)
+        self.offset_count += measured.sum(axis=0)
 
     def result(self) -> dict:
-        """``{"pckh": {group: %, ..., "mean": %}, "pckh_per_joint": {joint: %}, "offset_px": px, "n": joints}``."""
+        """``{"pckh": {group: %, ..., "mean": %}, "pckh_per_joint": {joint: %}, "offset_px": px,
+        "offset_px_per_group": {group: px}, "n": joints}``."""
         def percent(correct: np.ndarray, total: np.ndarray) -> float | None:
             return float(100.0 * correct.sum() / total.sum()) if total.sum() else None
+
+        def offset(rows: list[int]) -> float | None:
+            count = self.offset_count[rows].sum()
+            return float(self.offset_sum[rows].sum() / count) if count else None
 
         groups = {name: percent(self.correct[list(rows)], self.total[list(rows)]) for name, rows in JOINT_GROUPS.items()}
         groups["mean"] = percent(self.correct, self.total)
         return {
             "pckh": groups,
             "pckh_per_joint": {name: percent(self.correct[[i]], self.total[[i]]) for i, name in enumerate(JOINT_NAMES)},
-            "offset_px": self.offset_sum / self.offset_count if self.offset_count else None,
+            "offset_px": offset(list(range(len(JOINT_NAMES)))),
+            "offset_px_per_group": {name: offset(list(rows)) for name, rows in JOINT_GROUPS.items()},
             "n": int(self.total.sum()),
         }
 

@@ -15,7 +15,7 @@ How each attribute is filtered:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,43 +28,6 @@ from detta_studio.filters.slots import TrackSlots
 from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
 
 WRISTS = (JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist"))
-
-
-@dataclass(frozen=True)
-class FilterConfig:
-    """Which temporal filter runs on every track's attributes, and its parameters.
-
-    ``kind``: a name of :data:`FILTERS`. g-h gains (dimensionless; the paper's values): ``head_g``/``head_h`` for
-    head yaw; ``body_g``/``body_h`` for the head, neck, shoulder and elbow joints; ``wrist_g``/``wrist_h`` for the
-    wrists. Kalman: acceleration noise density ``*_kalman_q`` (rad²/s³ or px²/s³) and observation variance
-    ``*_kalman_r`` (rad² or px²). One Euro: ``*_one_euro_min_cutoff`` (Hz) and ``*_one_euro_beta`` (s/rad or
-    s/px). ``confidence_weighted``: scale each update's gain by the observation's confidence (joint confidence
-    in [0, 1]; for heads the weight is kappa / (kappa + ``kappa_half``)). ``max_prediction_s``: an attribute not
-    observed for longer is reported as unknown instead of predicted further.
-    """
-
-    kind: str = "circular-gh"
-    head_g: float = 0.5
-    head_h: float = 0.02
-    body_g: float = 0.9
-    body_h: float = 0.2
-    wrist_g: float = 0.5
-    wrist_h: float = 0.02
-    head_kalman_q: float = 4.0
-    head_kalman_r: float = 0.1
-    joint_kalman_q: float = 2.0e4
-    joint_kalman_r: float = 30.0
-    head_one_euro_min_cutoff: float = 1.0
-    head_one_euro_beta: float = 0.5
-    joint_one_euro_min_cutoff: float = 1.0
-    joint_one_euro_beta: float = 0.01
-    confidence_weighted: bool = False
-    kappa_half: float = 1.0
-    max_prediction_s: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in FILTERS:
-            raise ValueError(f"filter kind {self.kind!r}: choose one of {', '.join(FILTERS)}")
 
 
 def _joint_columns(body: float, wrist: float) -> np.ndarray:
@@ -118,6 +81,44 @@ FILTERS: dict[str, FilterKind] = {
     "keep": FilterKind(_keep, False, "hold the last observation (g = 1, h = 0)"),
 }
 """Filter family name → how to build it; what ``--filter`` chooses from."""
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Which temporal filter runs on every track's attributes, and its parameters.
+
+    ``kind``: a name of :data:`FILTERS`. g-h gains (dimensionless; the paper's values): ``head_g``/``head_h`` for
+    head yaw; ``body_g``/``body_h`` for the head, neck, shoulder and elbow joints; ``wrist_g``/``wrist_h`` for the
+    wrists. Kalman: acceleration noise density ``*_kalman_q`` (rad²/s³ or px²/s³) and observation variance
+    ``*_kalman_r`` (rad² or px²). One Euro: ``*_one_euro_min_cutoff`` (Hz) and ``*_one_euro_beta`` (s/rad or
+    s/px). ``confidence_weighted``: scale each update's gain by the observation's confidence (joint confidence
+    in [0, 1]; for heads the weight is kappa / (kappa + ``kappa_half``)). ``max_prediction_s``: an attribute not
+    observed for longer is reported as unknown instead of predicted further.
+    """
+
+    kind: str = field(default="circular-gh", metadata={"flag": "--filter", "help": "temporal filter",
+                                                       "choices": tuple(FILTERS)})
+    head_g: float = field(default=0.5, metadata={"help": "g-h gain g for head yaw"})
+    head_h: float = field(default=0.02, metadata={"help": "g-h gain h for head yaw"})
+    body_g: float = field(default=0.9, metadata={"help": "g for the head, neck, shoulder and elbow joints"})
+    body_h: float = field(default=0.2, metadata={"help": "h for the head, neck, shoulder and elbow joints"})
+    wrist_g: float = field(default=0.5, metadata={"help": "g for the wrists"})
+    wrist_h: float = field(default=0.02, metadata={"help": "h for the wrists"})
+    head_kalman_q: float = field(default=4.0, metadata={"help": "Kalman acceleration noise for head yaw, rad²/s³"})
+    head_kalman_r: float = field(default=0.1, metadata={"help": "Kalman observation variance for head yaw, rad²"})
+    joint_kalman_q: float = field(default=2.0e4, metadata={"help": "Kalman acceleration noise for joints, px²/s³"})
+    joint_kalman_r: float = field(default=30.0, metadata={"help": "Kalman observation variance for joints, px²"})
+    head_one_euro_min_cutoff: float = field(default=1.0, metadata={"help": "One Euro minimum cutoff for head yaw, Hz"})
+    head_one_euro_beta: float = field(default=0.5, metadata={"help": "One Euro speed coefficient for head yaw, s/rad"})
+    joint_one_euro_min_cutoff: float = field(default=1.0, metadata={"help": "One Euro minimum cutoff for joints, Hz"})
+    joint_one_euro_beta: float = field(default=0.01, metadata={"help": "One Euro speed coefficient for joints, s/px"})
+    confidence_weighted: bool = field(default=False, metadata={"help": "scale each update by the observation's confidence"})
+    kappa_half: float = field(default=1.0, metadata={"help": "head kappa that gets weight 0.5 in confidence-weighted updates"})
+    max_prediction_s: float = field(default=1.0, metadata={"help": "longest prediction without an observation, s"})
+
+    def __post_init__(self) -> None:
+        if self.kind not in FILTERS:
+            raise ValueError(f"filter kind {self.kind!r}: choose one of {', '.join(FILTERS)}")
 
 
 class HeadFilter:

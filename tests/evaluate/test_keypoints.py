@@ -23,6 +23,8 @@ def test_pckh_counts_hits_within_half_the_head_size():
     assert result["pckh"]["mean"] == pytest.approx(100 * 5 / 7)
     assert result["n"] == 7
     assert result["offset_px"] == pytest.approx((0 + 4 + 5 + 6 + 0 + 0) / 6)
+    assert result["offset_px_per_group"]["shoulders"] == pytest.approx(5.5)
+    assert result["offset_px_per_group"]["wrists"] is None  # the only counted wrist has no prediction
 
 
 def test_people_without_head_size_are_left_out():

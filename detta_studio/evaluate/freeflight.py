@@ -1,0 +1,394 @@
+"""Free-flight and filtering studies, replayed from cached observations.
+
+An :class:`ObservationSet` holds, for P tracks over F frames, the ground truth and the raw analysis-module
+observations of every frame (what a module returns when it runs at stride 1). :func:`replay` then runs the
+free-flight scheduler and a filter over it exactly as the pipeline does — at stride s only the scheduled
+observations reach the filter, the other frames are predictions — and scores every frame against the truth.
+Modules are stateless per call, so an observation a module would make in a frame is the cached one; the speed
+side (the analysis stage's Hz) is measured by running the pipeline, not here.
+
+Sources of observation sets: :func:`penn_action_observations` (real joint trajectories of Penn Action, with the
+stated :class:`JointNoise` model as the raw module) and ``results_observations`` in
+:mod:`detta_studio.evaluate.results_cache` (a results MCAP of ``detta run`` at stride 1: real module outputs).
+
+Tables (percent): :func:`freeflight_table` — the paper's Tables III and IV for strides 1, 2, 3, 5, ``keep``
+(hold the last observation, g = 1, h = 0) against ``predict`` (the g-h filter with the paper's gains);
+:func:`filtered_vs_raw` — the paper's Fig. 3b / 4b, raw observations against each filter at stride 1.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from detta_studio.errors import DettaError
+from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator
+from detta_studio.filters import FILTERS, FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+from detta_studio.filters.slots import TrackSlots
+from detta_studio.types import JOINT_GROUPS, JOINT_NAMES, HeadOrientation, Skeleton
+
+STRIDES = (1, 2, 3, 5)
+PENN_FPS = 30.0
+"""Penn Action's frame rate (its clips come from 30 fps video; the label files do not store it)."""
+
+PENN_TO_JOINTS = {"head": 0, "left_shoulder": 1, "right_shoulder": 2, "left_elbow": 3, "right_elbow": 4,
+                  "left_wrist": 5, "right_wrist": 6}
+"""Penn Action joint index of each of our joints; the neck is the midpoint of the shoulders."""
+
+
+@dataclass
+class ObservationSet:
+    """Ground truth and raw observations of P tracks over F frames (rows = frames, columns = tracks).
+
+    ``timestamps_s``: (F,). ``alive``: (F, P) bool, the track exists in the frame. Skeleton (or None):
+    ``truth_joints`` (F, P, 8, 2) px, ``truth_visible`` (F, P, 8), ``head_size_px`` (F, P) px,
+    ``raw_joints`` (F, P, 8, 2) px, ``raw_visible`` (F, P, 8) (False = the module gave no joint),
+    ``raw_confidence`` (F, P, 8). Head (or None): ``truth_yaw`` (F, P) rad (NaN = no truth),
+    ``raw_yaw`` (F, P) rad (NaN = no observation), ``raw_kappa`` (F, P). ``description``: where it came from.
+    """
+
+    timestamps_s: np.ndarray
+    alive: np.ndarray
+    description: dict
+    truth_joints: np.ndarray | None = None
+    truth_visible: np.ndarray | None = None
+    head_size_px: np.ndarray | None = None
+    raw_joints: np.ndarray | None = None
+    raw_visible: np.ndarray | None = None
+    raw_confidence: np.ndarray | None = None
+    truth_yaw: np.ndarray | None = None
+    raw_yaw: np.ndarray | None = None
+    raw_kappa: np.ndarray | None = None
+
+    @property
+    def has_skeleton(self) -> bool:
+        return self.truth_joints is not None
+
+    @property
+    def has_head(self) -> bool:
+        return self.truth_yaw is not None
+
+    @property
+    def frames(self) -> int:
+        return len(self.timestamps_s)
+
+    @property
+    def tracks(self) -> int:
+        return self.alive.shape[1]
+
+
+# -- Penn Action ----------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointNoise:
+    """The stand-in "raw skeleton module" for a source without one: per joint and frame, in head sizes
+    (the PCKh unit, so the model is scale-free).
+
+    observation = truth + white Gaussian (sd ``white_sd``, per axis) + a temporally correlated Gaussian (AR(1),
+    stationary sd ``correlated_sd``, correlation ``correlation`` from one frame to the next) — a module's
+    errors persist over frames; with probability ``outlier_rate`` the joint instead lands uniformly within
+    ``outlier_radius`` head sizes of the truth (a confusion with another body part); with probability
+    ``dropout_rate`` the module returns no joint (``dropout_rate_invisible`` where the truth is occluded).
+    Confidence is 1 everywhere (the model has no honest confidence to give).
+    """
+
+    white_sd: float = 0.15
+    correlated_sd: float = 0.10
+    correlation: float = 0.8
+    outlier_rate: float = 0.03
+    outlier_radius: float = 2.0
+    dropout_rate: float = 0.05
+    dropout_rate_invisible: float = 0.5
+    seed: int = 0
+
+    def observe(self, truth: np.ndarray, visible: np.ndarray, head_size: np.ndarray, alive: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """(F, P, J, 2) truth px, (F, P, J) visible, (F, P) head size px, (F, P) alive →
+        (observed joints px, observed (bool)), both for every frame."""
+        rng = np.random.default_rng(self.seed)
+        frames = truth.shape[0]
+        scale = head_size[..., None, None]
+        white = rng.normal(0.0, self.white_sd, truth.shape)
+        innovation = rng.normal(0.0, self.correlated_sd * np.sqrt(1 - self.correlation**2), truth.shape)
+        correlated = np.empty_like(truth)
+        correlated[0] = rng.normal(0.0, self.correlated_sd, truth.shape[1:])
+        for frame in range(1, frames):
+            correlated[frame] = self.correlation * correlated[frame - 1] + innovation[frame]
+        observed = truth + (white + correlated) * scale
+        outlier = rng.random(truth.shape[:-1]) < self.outlier_rate
+        angle = rng.uniform(0, 2 * np.pi, truth.shape[:-1])
+        radius = self.outlier_radius * np.sqrt(rng.random(truth.shape[:-1]))
+        jump = np.stack([np.cos(angle), np.sin(angle)], axis=-1) * (radius[..., None] * scale)
+        observed = np.where(outlier[..., None], truth + jump, observed)
+        dropout = np.where(visible, self.dropout_rate, self.dropout_rate_invisible)
+        present = (rng.random(visible.shape) >= dropout) & alive[..., None] & np.isfinite(truth).all(axis=-1)
+        return observed, present
+
+
+def _penn_clip(path: str) -> dict:
+    from scipy.io import loadmat
+
+    try:
+        label = loadmat(path)
+        x, y = np.asarray(label["x"], np.float64), np.asarray(label["y"], np.float64)
+        visibility = np.asarray(label["visibility"]).astype(bool)
+        split = int(np.asarray(label["train"]).ravel()[0])
+        bbox = np.asarray(label["bbox"], np.float64)
+    except (KeyError, ValueError, OSError) as error:
+        raise DettaError(f"{path}: not a Penn Action label file ({error})") from None
+    if x.ndim != 2 or x.shape[1] != 13 or x.shape != y.shape or visibility.shape != x.shape:
+        raise DettaError(f"{path}: x, y, visibility: expected (frames, 13), got {x.shape}, {y.shape}, {visibility.shape}")
+    frames = x.shape[0]
+    joints = np.full((frames, len(JOINT_NAMES), 2), np.nan)
+    visible = np.zeros((frames, len(JOINT_NAMES)), bool)
+    for name, column in PENN_TO_JOINTS.items():
+        index = JOINT_NAMES.index(name)
+        joints[:, index] = np.stack([x[:, column], y[:, column]], axis=1)
+        visible[:, index] = visibility[:, column]
+    neck = JOINT_NAMES.index("neck")
+    joints[:, neck] = 0.5 * (joints[:, JOINT_NAMES.index("left_shoulder")] + joints[:, JOINT_NAMES.index("right_shoulder")])
+    visible[:, neck] = visibility[:, 1] & visibility[:, 2]
+    head_neck = np.linalg.norm(joints[:, 0] - joints[:, neck], axis=1)
+    usable = visible[:, 0] & visible[:, neck]
+    if usable.any():
+        head_size = float(np.median(head_neck[usable]))
+    else:
+        head_size = float(np.median(bbox[:, 3] - bbox[:, 1])) / 8.0 if len(bbox) else np.nan
+    return {"joints": joints, "visible": visible, "head_size": head_size, "train": split == 1}
+
+
+def penn_action_observations(folder: str | os.PathLike, split: str = "test", noise: JointNoise = JointNoise(),
+                             limit: int | None = None) -> ObservationSet:
+    """Penn Action clips (``folder``/labels/*.mat) as tracks, all starting at frame 0, at :data:`PENN_FPS`.
+
+    ``split``: "train", "test" or "all" (the dataset's own split). 8 joints: Penn's head, shoulders, elbows,
+    wrists; neck = shoulder midpoint (visible when both shoulders are). Head size (the PCKh unit) per clip: the
+    median head–neck distance over frames where both are visible (bounding-box height / 8 if never). Raw
+    observations come from ``noise``. ``limit``: at most this many clips (in file order).
+    """
+    if split not in ("train", "test", "all"):
+        raise DettaError(f"split {split!r}: choose train, test or all")
+    paths = sorted(glob.glob(os.path.join(os.fspath(folder), "labels", "*.mat")))
+    if not paths:
+        raise DettaError(f"{folder}: no Penn Action label files (labels/*.mat)")
+    clips = [clip for clip in map(_penn_clip, paths) if split == "all" or clip["train"] == (split == "train")]
+    clips = clips[:limit] if limit else clips
+    if not clips:
+        raise DettaError(f"{folder}: no clips in split {split}")
+    frames, tracks, n_joints = max(len(c["joints"]) for c in clips), len(clips), len(JOINT_NAMES)
+    alive = np.zeros((frames, tracks), bool)
+    truth = np.full((frames, tracks, n_joints, 2), np.nan)
+    visible = np.zeros((frames, tracks, n_joints), bool)
+    head_size = np.full((frames, tracks), np.nan)
+    for track, clip in enumerate(clips):
+        length = len(clip["joints"])
+        alive[:length, track] = True
+        truth[:length, track] = clip["joints"]
+        visible[:length, track] = clip["visible"]
+        head_size[:length, track] = clip["head_size"]
+    raw, present = noise.observe(truth, visible, head_size, alive)
+    return ObservationSet(
+        timestamps_s=np.arange(frames) / PENN_FPS, alive=alive,
+        description={"source": "penn", "folder": os.fspath(folder), "split": split, "clips": tracks,
+                     "track_frames": int(alive.sum()), "fps": PENN_FPS, "noise": asdict(noise)},
+        truth_joints=truth, truth_visible=visible, head_size_px=head_size,
+        raw_joints=raw, raw_visible=present, raw_confidence=np.ones(visible.shape))
+
+
+# -- replay ---------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReplayConfig:
+    """One replay: ``filter`` (its ``kind`` may be "raw": no filter, the observations of the frames a module ran,
+    missing elsewhere), ``stride`` (both modules), ``stagger``, ``adaptive`` and the adaptive reference rates
+    (``skeleton_reference_rate`` in head sizes/s, ``head_reference_rate`` in rad/s)."""
+
+    filter: FilterConfig = FilterConfig()
+    raw: bool = False
+    stride: int = 1
+    stagger: bool = True
+    adaptive: bool = False
+    skeleton_reference_rate: float = 1.0
+    head_reference_rate: float = 0.5
+
+
+def replay(observations: ObservationSet, config: ReplayConfig) -> dict:
+    """Runs scheduler + filters over the observation set frame by frame, scoring every live track in every frame.
+
+    Returns ``{"skeleton": SkeletonAccumulator result or None, "head": OrientationAccumulator result or None,
+    "analysed_share": {"skeleton": x, "head": y}}`` (share of track-frames the module ran on).
+    """
+    slots = TrackSlots()
+    motion = config.adaptive
+    skeleton_filter = SkeletonFilter(config.filter, motion, slots) if observations.has_skeleton else None
+    head_filter = HeadFilter(config.filter, motion, slots) if observations.has_head else None
+    skeleton_schedule = FreeFlightScheduler(config.stride, config.stagger, config.adaptive, config.skeleton_reference_rate, slots)
+    head_schedule = FreeFlightScheduler(config.stride, config.stagger, config.adaptive, config.head_reference_rate, slots)
+    skeleton_score, head_score = SkeletonAccumulator(), OrientationAccumulator()
+    analysed = {"skeleton": 0, "head": 0}
+    n_joints = len(JOINT_NAMES)
+    for frame in range(observations.frames):
+        ids = np.flatnonzero(observations.alive[frame])
+        t_ns = int(round(observations.timestamps_s[frame] * 1e9))
+        if skeleton_filter is not None:
+            rate = None
+            if motion:
+                rate = skeleton_filter.motion_rate(ids) / observations.head_size_px[frame, ids]
+            due = ids[skeleton_schedule.select(ids, rate)]
+            analysed["skeleton"] += len(due)
+            observed = Skeleton(due, observations.raw_joints[frame, due], observations.raw_confidence[frame, due],
+                                observations.raw_visible[frame, due])
+            if config.raw:
+                joints, valid = _rows_by_id(observed, len(observations.alive[frame]), n_joints)
+            else:
+                joints, valid = _rows_by_id(skeleton_filter.step(ids, t_ns, observed), len(observations.alive[frame]), n_joints)
+            skeleton_score.add(joints[ids], valid[ids], observations.truth_joints[frame, ids],
+                               observations.truth_visible[frame, ids], observations.head_size_px[frame, ids])
+        if head_filter is not None:
+            rate = head_filter.motion_rate(ids) if motion else None
+            due = ids[head_schedule.select(ids, rate)]
+            due = due[np.isfinite(observations.raw_yaw[frame, due])]
+            analysed["head"] += len(due)
+            observed_head = HeadOrientation(due, observations.raw_yaw[frame, due], observations.raw_kappa[frame, due])
+            estimate = observed_head if config.raw else head_filter.step(ids, t_ns, observed_head)
+            yaw = np.full(observations.tracks, np.nan)
+            yaw[estimate.track_ids] = estimate.yaw_rad
+            scored = ids[np.isfinite(observations.truth_yaw[frame, ids])]
+            head_score.add(yaw[scored], observations.truth_yaw[frame, scored])
+    track_frames = max(int(observations.alive.sum()), 1)
+    return {
+        "skeleton": skeleton_score.result() if observations.has_skeleton else None,
+        "head": head_score.result() if observations.has_head else None,
+        "analysed_share": {name: count / track_frames for name, count in analysed.items()},
+    }
+
+
+def _rows_by_id(skeleton: Skeleton, tracks: int, n_joints: int) -> tuple[np.ndarray, np.ndarray]:
+    """Scatters a Skeleton record into (tracks, 8, 2) joints and (tracks, 8) valid arrays indexed by track id."""
+    joints = np.full((tracks, n_joints, 2), np.nan)
+    valid = np.zeros((tracks, n_joints), bool)
+    joints[skeleton.track_ids] = skeleton.joints_px
+    valid[skeleton.track_ids] = skeleton.visible
+    return joints, valid
+
+
+# -- tables ---------------------------------------------------------------------------------------------------------
+def _quality(result: dict) -> dict:
+    """The table cells of one replay: PCKh per joint group and PCO (percent), offsets."""
+    cells: dict = {}
+    if result["skeleton"] is not None:
+        cells.update({group: result["skeleton"]["pckh"][group] for group in JOINT_GROUPS})
+        cells["pckh_mean"] = result["skeleton"]["pckh"]["mean"]
+        cells["offset_px"] = result["skeleton"]["offset_px"]
+    if result["head"] is not None:
+        cells["pco"] = result["head"]["pco"]
+        cells["mae_deg"] = result["head"]["mae_deg"]
+    return cells
+
+
+def freeflight_table(observations: ObservationSet, predict: FilterConfig = FilterConfig(), strides: tuple[int, ...] = STRIDES,
+                     stagger: bool = True, adaptive: bool = False) -> dict:
+    """``{"1": {"keep": cells, "predict": cells, "analysed_share": {...}}, "2": ...}`` — the paper's Tables III
+    (PCKh per joint group) and IV (PCO). ``keep``: hold the last observation; ``predict``: ``predict`` filter."""
+    keep = replace(predict, kind="keep")
+    table = {}
+    for stride in strides:
+        row = {}
+        for name, filter_config in (("keep", keep), ("predict", predict)):
+            result = replay(observations, ReplayConfig(filter=filter_config, stride=stride, stagger=stagger, adaptive=adaptive))
+            row[name] = _quality(result)
+            row["analysed_share"] = result["analysed_share"]
+        table[str(stride)] = row
+    return table
+
+
+def filtered_vs_raw(observations: ObservationSet, base: FilterConfig = FilterConfig(), kinds: tuple[str, ...] = tuple(FILTERS)) -> dict:
+    """The paper's Fig. 3b / 4b at stride 1: ``{"raw": cells, kind: cells, ...}`` for every filter kind."""
+    table = {"raw": _quality(replay(observations, ReplayConfig(filter=base, raw=True)))}
+    for kind in kinds:
+        table[kind] = _quality(replay(observations, ReplayConfig(filter=replace(base, kind=kind))))
+    return table
+
+
+def biternion_vs_circular(observations: ObservationSet, base: FilterConfig = FilterConfig(),
+                          strides: tuple[int, ...] = STRIDES) -> dict:
+    """Head yaw filtered on the circle (``circular-gh``) against the biternion vector (``gh``, the original
+    code's way), same gains, per stride: ``{"1": {"circular-gh": {"pco", "mae_deg"}, "gh": {...}}, ...}``."""
+    table = {}
+    for stride in strides:
+        row = {}
+        for kind in ("circular-gh", "gh"):
+            head = replay(observations, ReplayConfig(filter=replace(base, kind=kind), stride=stride))["head"]
+            row[kind] = {"pco": head["pco"], "mae_deg": head["mae_deg"]}
+        table[str(stride)] = row
+    return table
+
+
+def freeflight_report(observations: ObservationSet, predict: FilterConfig = FilterConfig(), strides: tuple[int, ...] = STRIDES,
+                      stagger: bool = True, hz: dict[str, dict] | None = None) -> dict:
+    """Everything ``detta eval freeflight`` reports, as JSON-ready dicts (percent, px, degrees).
+
+    ``hz``: stride → {"hz": analysis-stage Hz, ...} measured by running the pipeline, or None where the source has
+    no analysis modules to run (Penn Action: only the share of track-frames analysed is given).
+    """
+    table = freeflight_table(observations, predict, strides, stagger)
+    for stride, row in table.items():
+        row.update((hz or {}).get(stride, {"hz": None}))
+    report = {
+        "source": observations.description.get("source"),
+        "description": observations.description,
+        "config": {"predict": asdict(predict), "keep": "hold the last observation (g = 1, h = 0)",
+                   "strides": list(strides), "stagger": stagger},
+        "strides": table,
+        "filtered_vs_raw": filtered_vs_raw(observations, predict),
+    }
+    if observations.has_head:
+        report["biternion_vs_circular"] = biternion_vs_circular(observations, predict, strides)
+    return report
+
+
+def _cell(value: float | None, digits: int = 1) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def freeflight_markdown(report: dict) -> str:
+    """The report as Markdown tables: Table III (PCKh per joint group), Table IV (PCO), filtered vs raw."""
+    lines = [f"Source: {report['source']} — {', '.join(f'{k} {v}' for k, v in report['description'].items() if not isinstance(v, dict))}", ""]
+    strides = report["strides"]
+    first = next(iter(strides.values()))
+    hz_header = "analysis Hz" if any(row.get("hz") is not None for row in strides.values()) else "share analysed"
+
+    def performance(row: dict, attribute: str) -> str:
+        if row.get("hz") is not None:
+            return _cell(row["hz"])
+        return _cell(100.0 * row["analysed_share"][attribute]) + " %"
+
+    if "wrists" in first["keep"]:
+        lines += ["Free-flight, skeleton (PCKh %, the paper's Table III)", "",
+                  "| stride | head/neck keep | predict | shoulders keep | predict | elbows keep | predict | wrists keep | predict "
+                  f"| {hz_header} |", "|---" * 10 + "|"]
+        for stride, row in strides.items():
+            cells = [f"{_cell(row['keep'][g])} | {_cell(row['predict'][g])}" for g in JOINT_GROUPS]
+            lines.append(f"| {stride} | " + " | ".join(cells) + f" | {performance(row, 'skeleton')} |")
+        lines.append("")
+    if "pco" in first["keep"]:
+        lines += ["Free-flight, head orientation (PCO %, the paper's Table IV)", "",
+                  f"| stride | keep | predict | {hz_header} |", "|---|---|---|---|"]
+        for stride, row in strides.items():
+            lines.append(f"| {stride} | {_cell(row['keep']['pco'])} | {_cell(row['predict']['pco'])} | {performance(row, 'head')} |")
+        lines.append("")
+    comparison = report["filtered_vs_raw"]
+    sample = comparison["raw"]
+    columns = [c for c in ("offset_px", *JOINT_GROUPS, "pckh_mean", "mae_deg", "pco") if c in sample]
+    lines += ["Filtered vs raw at stride 1 (the paper's Fig. 3b / 4b; offsets px / degrees, the rest %)", "",
+              "| | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    for name, cells in comparison.items():
+        lines.append(f"| {name} | " + " | ".join(_cell(cells.get(c), 2 if "offset" in c or "mae" in c else 1) for c in columns) + " |")
+    if "biternion_vs_circular" in report:
+        lines += ["", "Head yaw: circular g-h against the biternion vector (PCO % / mean error °)", "",
+                  "| stride | circular-gh PCO | gh (biternion) PCO | circular-gh error | gh error |", "|---|---|---|---|---|"]
+        for stride, row in report["biternion_vs_circular"].items():
+            lines.append(f"| {stride} | {_cell(row['circular-gh']['pco'])} | {_cell(row['gh']['pco'])} | "
+                         f"{_cell(row['circular-gh']['mae_deg'], 2)} | {_cell(row['gh']['mae_deg'], 2)} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,192 @@
+"""The paper's g-h heatmaps (Fig. 3a / 4a): quality of the g-h filter over a grid of (g, h), relative to raw.
+
+Every (g, h) pair runs at once: the filter gets one column per pair and coordinate, so one frame of the sweep is
+one vectorised predict/update over tracks × pairs, and a whole sweep over cached observations
+(:class:`~detta_studio.evaluate.freeflight.ObservationSet`) takes seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from detta_studio.errors import DettaError
+from detta_studio.evaluate.freeflight import ObservationSet
+from detta_studio.evaluate.keypoints import angular_error_rad, pckh_hits
+from detta_studio.filters import FreeFlightScheduler, GHFilter
+from detta_studio.types import JOINT_GROUPS
+
+ATTRIBUTES = {"head": None, "head-neck": "head_neck", "shoulder": "shoulders", "elbow": "elbows", "wrist": "wrists"}
+"""Sweepable attribute → joint group (None: head orientation)."""
+
+G_VALUES = tuple(np.round(np.linspace(0.0, 1.0, 11), 2))
+H_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
+PCO_THRESHOLD_RAD = np.deg2rad(45.0)
+
+
+def gh_sweep(observations: ObservationSet, attribute: str, g_values=G_VALUES, h_values=H_VALUES, stride: int = 1,
+             max_prediction_s: float = 1.0) -> dict:
+    """Scores the g-h filter for every (g, h) of the grid on one attribute, and the raw observations.
+
+    Joints: PCKh (%) and offset (px) of the attribute's joint group; head: PCO (%) and mean angular error (deg),
+    filtered on the circle. At ``stride`` > 1 the module runs every s-th frame (staggered) and the filter predicts
+    between; raw then counts the frames without an observation as misses. Returns
+    ``{"attribute", "g", "h", "metrics": {name: (G, H) list}, "raw": {name: value}, "stride"}``.
+    """
+    if attribute not in ATTRIBUTES:
+        raise DettaError(f"attribute {attribute!r}: choose one of {', '.join(ATTRIBUTES)}")
+    group = ATTRIBUTES[attribute]
+    if group is None and not observations.has_head:
+        raise DettaError("this source has no head orientation to sweep")
+    if group is not None and not observations.has_skeleton:
+        raise DettaError("this source has no skeletons to sweep")
+    g_grid, h_grid = np.meshgrid(np.asarray(g_values, float), np.asarray(h_values, float), indexing="ij")
+    pairs = g_grid.size
+    joints = list(JOINT_GROUPS[group]) if group else []
+    coordinates = 2 * len(joints) if group else 1
+    columns = pairs * coordinates
+    gains_g = np.repeat(g_grid.ravel(), coordinates)
+    gains_h = np.repeat(h_grid.ravel(), coordinates)
+    tracks = observations.tracks
+    gh = GHFilter(columns, gains_g, gains_h, angular=group is None)
+    gh.add_rows(tracks)
+    scheduler = FreeFlightScheduler(stride)
+    sums = {"hit": np.zeros(pairs), "count": 0.0, "error": np.zeros(pairs), "measured": np.zeros(pairs),
+            "raw_hit": 0.0, "raw_error": 0.0, "raw_measured": 0.0}
+    previous_t = observations.timestamps_s[0]
+    all_rows = np.arange(tracks)
+    for frame in range(observations.frames):
+        alive = observations.alive[frame]
+        ids = np.flatnonzero(alive)
+        due = np.zeros(tracks, bool)
+        due[ids[scheduler.select(ids)]] = True
+        t = observations.timestamps_s[frame]
+        gh.predict(t - previous_t)
+        previous_t = t
+        if group:
+            z = observations.raw_joints[frame][:, joints].reshape(tracks, -1)
+            present = observations.raw_visible[frame][:, joints] & due[:, None]
+            observed = np.repeat(present, 2, axis=1)
+        else:
+            z = observations.raw_yaw[frame][:, None]
+            present = (np.isfinite(z[:, 0]) & due)[:, None]
+            observed = present
+        gh.update(all_rows, np.tile(z, pairs), np.tile(observed, pairs))
+        valid = gh.initialised & (gh.since_update_s <= max_prediction_s)
+        estimate = np.where(valid, gh.x, np.nan)[ids]
+        if group:
+            _score_joints(sums, observations, frame, ids, joints, estimate, present[ids], pairs)
+        else:
+            _score_head(sums, observations, frame, ids, estimate, present[ids, 0])
+    return _result(sums, attribute, g_values, h_values, stride, group is None)
+
+
+def _score_joints(sums: dict, obs: ObservationSet, frame: int, ids: np.ndarray, joints: list[int], estimate: np.ndarray,
+                  present: np.ndarray, pairs: int) -> None:
+    truth = obs.truth_joints[frame][ids][:, joints]  # (M, J, 2)
+    visible = obs.truth_visible[frame][ids][:, joints]
+    head = obs.head_size_px[frame][ids]
+    predicted = estimate.reshape(len(ids), pairs, len(joints), 2)
+    hit, counted, distance, measured = pckh_hits(predicted, np.isfinite(predicted).all(axis=-1), truth[:, None],
+                                                 visible[:, None], head[:, None])
+    sums["hit"] += hit.sum(axis=(0, 2))
+    sums["count"] += float(counted[:, 0].sum())
+    sums["error"] += np.where(measured, distance, 0.0).sum(axis=(0, 2))
+    sums["measured"] += measured.sum(axis=(0, 2))
+    raw = obs.raw_joints[frame][ids][:, joints]
+    hit, _, distance, measured = pckh_hits(raw, present, truth, visible, head)
+    sums["raw_hit"] += float(hit.sum())
+    sums["raw_error"] += float(np.where(measured, distance, 0.0).sum())
+    sums["raw_measured"] += float(measured.sum())
+
+
+def _score_head(sums: dict, obs: ObservationSet, frame: int, ids: np.ndarray, estimate: np.ndarray, present: np.ndarray) -> None:
+    truth = obs.truth_yaw[frame][ids]
+    scored = np.isfinite(truth)
+    truth, estimate, present = truth[scored], estimate[scored], present[scored]
+    error = angular_error_rad(np.where(np.isfinite(estimate), estimate, truth[:, None] + np.pi), truth[:, None])
+    sums["hit"] += (error <= PCO_THRESHOLD_RAD + 1e-12).sum(axis=0)
+    sums["error"] += error.sum(axis=0)
+    sums["measured"] += len(truth)
+    sums["count"] += float(len(truth))
+    raw = obs.raw_yaw[frame][ids][scored]
+    raw_error = angular_error_rad(np.where(present, raw, truth + np.pi), truth)
+    sums["raw_hit"] += float((raw_error <= PCO_THRESHOLD_RAD + 1e-12).sum())
+    sums["raw_error"] += float(raw_error.sum())
+    sums["raw_measured"] += float(len(truth))
+
+
+def _result(sums: dict, attribute: str, g_values, h_values, stride: int, head: bool) -> dict:
+    if sums["count"] == 0:
+        raise DettaError(f"no ground truth to score {attribute} against")
+    shape = (len(g_values), len(h_values))
+    quality = 100.0 * sums["hit"] / sums["count"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        offset = sums["error"] / sums["measured"]
+    raw_quality = 100.0 * sums["raw_hit"] / sums["count"]
+    raw_offset = sums["raw_error"] / sums["raw_measured"] if sums["raw_measured"] else None
+    if head:
+        offset, raw_offset = np.rad2deg(offset), None if raw_offset is None else float(np.rad2deg(raw_offset))
+    quality_name, offset_name = ("pco", "mae_deg") if head else ("pckh", "offset_px")
+    return {
+        "attribute": attribute,
+        "stride": stride,
+        "g": [float(g) for g in g_values],
+        "h": [float(h) for h in h_values],
+        "metrics": {quality_name: quality.reshape(shape).tolist(), offset_name: offset.reshape(shape).tolist()},
+        "raw": {quality_name: float(raw_quality), offset_name: raw_offset},
+        "count": int(sums["count"]),
+    }
+
+
+def plot_heatmap(result: dict, path, metric: str | None = None, mark: tuple[float, float] | None = None) -> None:
+    """Writes the improvement over raw of ``metric`` (default: PCKh or PCO) as a PNG heatmap: blue = better,
+    red = worse, white = as raw (offsets: lower is better, so the sign is flipped). ``mark``: a (g, h) to ring."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+
+    from detta_studio.files import atomic_output
+
+    metric = metric or next(iter(result["metrics"]))
+    if metric not in result["metrics"]:
+        raise DettaError(f"metric {metric!r}: choose one of {', '.join(result['metrics'])}")
+    values = np.asarray(result["metrics"][metric], dtype=float)
+    raw = result["raw"][metric]
+    lower_is_better = metric in ("offset_px", "mae_deg")
+    improvement = (raw - values) if lower_is_better else (values - raw)
+    limit = max(float(np.nanpercentile(np.abs(improvement), 75)), 1e-6)  # the extremes saturate, small gains show
+    figure, axes = plt.subplots(figsize=(1.0 + 0.55 * len(result["h"]), 1.2 + 0.42 * len(result["g"])))
+    image = axes.imshow(improvement, cmap="RdBu", norm=TwoSlopeNorm(0.0, -limit, limit), origin="lower", aspect="auto")
+    axes.set_xticks(range(len(result["h"])), [f"{h:g}" for h in result["h"]])
+    axes.set_yticks(range(len(result["g"])), [f"{g:g}" for g in result["g"]])
+    axes.set_xlabel("h")
+    axes.set_ylabel("g")
+    for (row, column), value in np.ndenumerate(improvement):
+        axes.text(column, row, f"{value:+.1f}", ha="center", va="center", fontsize=6)
+    if mark is not None and mark[0] in result["g"] and mark[1] in result["h"]:
+        axes.add_patch(plt.Rectangle((result["h"].index(mark[1]) - 0.5, result["g"].index(mark[0]) - 0.5), 1, 1,
+                                     fill=False, edgecolor="black", linewidth=2))
+    unit = {"pckh": "PCKh pp", "pco": "PCO pp", "offset_px": "px", "mae_deg": "deg"}[metric]
+    raw_text = "–" if raw is None else f"{raw:.2f}"
+    axes.set_title(f"{result['attribute']}: g-h {metric} vs raw ({raw_text}), stride {result['stride']}", fontsize=9)
+    figure.colorbar(image, ax=axes, label=f"improvement over raw ({unit})")
+    figure.tight_layout()
+    with atomic_output(path) as temporary:
+        figure.savefig(temporary, dpi=120, format="png")
+    plt.close(figure)
+
+
+def format_sweep(result: dict, metric: str | None = None, mark: tuple[float, float] | None = None) -> str:
+    """A few lines: raw, the best (g, h), and the marked (g, h) (the paper's default)."""
+    metric = metric or next(iter(result["metrics"]))
+    values = np.asarray(result["metrics"][metric], dtype=float)
+    lower_is_better = metric in ("offset_px", "mae_deg")
+    best = np.unravel_index(np.nanargmin(values) if lower_is_better else np.nanargmax(values), values.shape)
+    lines = [f"{result['attribute']} {metric}, stride {result['stride']}, {result['count']} scored values",
+             f"raw                      {result['raw'][metric]:.2f}" if result["raw"][metric] is not None else "raw  –",
+             f"best g={result['g'][best[0]]:g} h={result['h'][best[1]]:g}      {values[best]:.2f}"]
+    if mark is not None and mark[0] in result["g"] and mark[1] in result["h"]:
+        lines.append(f"paper g={mark[0]:g} h={mark[1]:g}     {values[result['g'].index(mark[0]), result['h'].index(mark[1])]:.2f}")
+    return "\n".join(lines)
