@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
     "bench": "detta_studio.commands.bench",
+    "run": "detta_studio.commands.run",
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
 }

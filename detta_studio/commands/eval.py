@@ -21,20 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     freeflight = evaluations.add_parser("freeflight", help="free-flight and filtering tables",
                                         description=_FREEFLIGHT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     _freeflight_arguments(freeflight)
-    freeflight.set_defaults(evaluate=_freeflight)
+    freeflight.set_defaults(evaluate=run_freeflight)
 
 
 def run(args: argparse.Namespace) -> int:
-    from detta_studio.files import atomic_output
-
-    report, markdown = args.evaluate(args)
-    print(markdown)
-    for path, text in ((args.json, json.dumps(report, indent=2) + "\n"), (args.md, markdown)):
-        if path:
-            with atomic_output(path) as temporary:
-                temporary.write_text(text)
-            print(f"wrote {path}")
-    return 0
+    return args.evaluate(args)
 
 
 _FREEFLIGHT_HELP = """Free-flight tables: strides 1, 2, 3, 5; keep (hold the last observation) vs predict (the filter).
@@ -68,10 +59,11 @@ def _freeflight_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(noise, JointNoise, prefix="noise_")
 
 
-def _freeflight(args: argparse.Namespace) -> tuple[dict, str]:
+def run_freeflight(args: argparse.Namespace) -> int:
     from detta_studio.config_cli import config_from_arguments
     from detta_studio.errors import DettaError
     from detta_studio.evaluate import freeflight
+    from detta_studio.files import atomic_output
     from detta_studio.filters import FilterConfig
     from detta_studio.paths import SHARED_DATA
 
@@ -86,4 +78,11 @@ def _freeflight(args: argparse.Namespace) -> tuple[dict, str]:
         report = freeflight.freeflight_report(observations, predict, tuple(args.strides), args.stagger)
     else:
         raise DettaError(f"--source {args.source}: not available yet (penn only)")
-    return report, freeflight.freeflight_markdown(report)
+    markdown = freeflight.freeflight_markdown(report)
+    print(markdown)
+    for path, text in ((args.json, json.dumps(report, indent=2) + "\n"), (args.md, markdown)):
+        if path:
+            with atomic_output(path) as temporary:
+                temporary.write_text(text)
+            print(f"wrote {path}")
+    return 0

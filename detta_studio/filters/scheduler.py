@@ -9,6 +9,8 @@ scheduler per module (per-module strides). Rules:
   tracks — a flat cost per frame instead of every track at once every s frames. The first gap (birth to the
   phase frame) is between 1 and s frames; every later gap is exactly s;
 * **not staggered**: every track is analysed exactly every s frames counted from its birth;
+* a track that is not ``eligible`` when due (e.g. the tracker lost it this frame) is analysed at its next eligible
+  frame, then returns to its phase;
 * **adaptive**: a track is analysed when ``frames since its last analysis × clip(rate / reference_rate, 0.5, 2)
   >= s``, where ``rate`` is its observed attribute motion: a fast-moving (or fast-turning) track is re-analysed
   after as few as s/2 frames, a still one after up to 2·s.
@@ -53,9 +55,10 @@ class FreeFlightScheduler:
         self.slots.sync(np.zeros(0, np.int64))
         self.frame = -1
 
-    def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None) -> np.ndarray:
+    def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None, eligible: np.ndarray | None = None) -> np.ndarray:
         """Advances one frame. ``track_ids`` (N,) live tracks; ``motion_rate`` (N,) each track's observed motion
-        (adaptive mode only; None = the reference rate). Returns (N,) bool: analyse this track now."""
+        (adaptive mode only; None = the reference rate); ``eligible`` (N,) bool, tracks that may be analysed now
+        (None = all). Returns (N,) bool: analyse this track now."""
         self.frame += 1
         self.slots.sync(track_ids)
         started = np.flatnonzero(self.phase == -2)  # tracks new since the last frame
@@ -69,7 +72,9 @@ class FreeFlightScheduler:
             factor = np.clip(np.nan_to_num(rate / self.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
             due = new | ((self.frame - last) * factor >= self.stride - 1e-9)
         else:
-            due = new | ((self.frame - self.phase[slots]) % self.stride == 0)
+            due = new | ((self.frame - self.phase[slots]) % self.stride == 0) | (self.frame - last >= self.stride)
+        if eligible is not None:
+            due &= np.asarray(eligible, bool)
         self.last_analysed[slots[due]] = self.frame
         return due
 

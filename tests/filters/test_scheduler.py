@@ -82,3 +82,14 @@ def test_predictions_between_analyses_follow_the_constant_velocity_model():
 def test_bad_strides_are_refused():
     with pytest.raises(ValueError):
         FreeFlightScheduler(0)
+
+
+def test_a_track_not_eligible_when_due_is_analysed_at_its_next_eligible_frame_then_back_on_phase():
+    scheduler = FreeFlightScheduler(3, stagger=False)
+    ids = np.array([1])
+    frames = []
+    for frame in range(16):
+        eligible = np.array([frame not in (0, 1, 6)])  # not yet confirmed at birth; lost on frame 6
+        if scheduler.select(ids, eligible=eligible)[0]:
+            frames.append(frame)
+    assert frames == [2, 3, 7, 9, 12, 15]  # first eligible frame; phase frames 3, (6 → 7), 9, 12, 15

@@ -1,0 +1,83 @@
+"""Run the DetTA pipeline on a recording: detect, track, analyse (free-flight), filter; write a results MCAP.
+
+Prints the time per stage (ms/frame, Hz) and end to end; --json writes those figures with the configuration.
+The results MCAP holds the input's frames and ground truth, detections, tracks, raw and filtered head yaw and
+skeletons (with the predicted-only flag) and image annotations for Foxglove / Rerun.
+
+Examples:
+  detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --stride 2 --json /tmp/stats.json
+  detta run /tmp/tud.mcap --out /tmp/tud-results.mcap --detector replay --tracker online --skeleton none
+  detta run recordings/synthetic-seed0.mcap --out /tmp/gt.mcap --tracker gt --filter kalman --head-stride 3 --skeleton-stride 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from detta_studio.config_cli import add_config_arguments
+    from detta_studio.filters import FilterConfig
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
+
+    parser.add_argument("recording", help="MCAP recording")
+    parser.add_argument("--out", required=True, help="results MCAP to write")
+    parser.add_argument("--json", metavar="FILE", help="write the run's timing and analysis figures (and config) as JSON")
+    parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
+    parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
+    parser.add_argument("--frames", type=int, nargs=2, metavar=("START", "STOP"), help="only frames START..STOP-1")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_arguments(parser.add_argument_group("stages"), PipelineConfig,
+                         skip=("head_options", "skeleton_options", "filter", "schedule", "detection", "tracking"))
+    schedule = parser.add_argument_group("free-flight schedule")
+    schedule.add_argument("--stride", type=int, help="the same stride for every module (shorthand for --head-stride N --skeleton-stride N)")
+    add_config_arguments(schedule, ScheduleConfig)
+    add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
+
+
+def pipeline_config_from_arguments(args: argparse.Namespace):
+    """The :class:`PipelineConfig` the flags describe (``--stride`` sets both module strides)."""
+    from detta_studio.config_cli import config_from_arguments
+    from detta_studio.errors import DettaError
+    from detta_studio.filters import FilterConfig
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
+
+    strides = {}
+    if args.stride is not None:
+        strides = {"head_stride": args.stride, "skeleton_stride": args.stride}
+    options = {}
+    for name in ("head_options", "skeleton_options"):
+        try:
+            options[name] = json.loads(getattr(args, name))
+        except json.JSONDecodeError as error:
+            raise DettaError(f"--{name.replace('_', '-')}: not JSON ({error})") from None
+        if not isinstance(options[name], dict):
+            raise DettaError(f"--{name.replace('_', '-')}: expected a JSON object")
+    try:
+        schedule = config_from_arguments(ScheduleConfig, args, **strides)
+        filter_config = config_from_arguments(FilterConfig, args)
+    except ValueError as error:
+        raise DettaError(str(error)) from None
+    return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, **options)
+
+
+def run(args: argparse.Namespace) -> int:
+    from detta_studio.files import atomic_output
+    from detta_studio.pipeline import format_stats, run_pipeline
+    from detta_studio.recording.reader import Recording
+    from detta_studio.recording.results import McapResultsSink
+
+    config = pipeline_config_from_arguments(args)
+    frames = tuple(args.frames) if args.frames else (0, None)
+    with Recording(args.recording) as recording:
+        with McapResultsSink(args.out, recording, config.to_json()) as sink:
+            stats = run_pipeline(recording, config, [sink], progress=not args.no_progress, frames=frames)
+    report = stats.to_json(config, args.recording)
+    print(format_stats(report))
+    print(f"wrote {args.out}")
+    if args.json:
+        with atomic_output(args.json) as temporary:
+            temporary.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0

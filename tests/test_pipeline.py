@@ -1,0 +1,82 @@
+"""The pipeline wiring: config → stages → FrameResults → sinks, timing, the results MCAP, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from detta_studio.cli import main
+from detta_studio.pipeline import PipelineConfig, ScheduleConfig, ground_truth_tracks, run_pipeline, tracks_subset
+from detta_studio.recording import channels
+from detta_studio.recording.reader import Recording
+from detta_studio.types import TrackState
+
+
+@pytest.fixture(scope="module")
+def tud_recording(tud_campus, tmp_path_factory):
+    from detta_studio.recording.importers import import_any
+
+    path = tmp_path_factory.mktemp("tud") / "tud.mcap"
+    import_any(tud_campus, path, progress=False)
+    return path
+
+
+class Collect:
+    """A sink that keeps every FrameResult."""
+
+    def __init__(self):
+        self.results = []
+
+    def write(self, result):
+        self.results.append(result)
+
+
+def test_ground_truth_tracks_feed_the_sinks_frame_by_frame(tud_recording):
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    sink = Collect()
+    with Recording(tud_recording) as recording:
+        truth = recording.ground_truth()
+        stats = run_pipeline(recording, config, [sink], progress=False, frames=(5, 25))
+    assert [r.frame.index for r in sink.results] == list(range(5, 25))
+    for result in sink.results:
+        scored = ~truth[result.frame.index].ignore
+        assert result.tracks.ids.tolist() == truth[result.frame.index].tracks.ids[scored].tolist()
+        assert (result.tracks.state == TrackState.CONFIRMED).all()
+        assert result.head is None and result.skeleton is None
+        assert set(result.timings_s) == {"read", "detect", "track", "head", "skeleton", "filter", "sinks"}
+    report = stats.to_json(config, str(tud_recording))
+    assert report["frames"] == 20 and report["hz"] > 0
+    assert report["config"]["tracker"] == "gt" and report["config"]["filter"]["kind"] == "circular-gh"
+    assert report["tracks"]["ids"] == len({int(i) for r in sink.results for i in r.tracks.ids})
+
+
+def test_detta_run_writes_results_and_stats(tud_recording, tmp_path):
+    out, stats = tmp_path / "results.mcap", tmp_path / "stats.json"
+    assert main(["run", str(tud_recording), "--out", str(out), "--tracker", "gt", "--head", "none", "--skeleton", "none",
+                 "--stride", "2", "--filter", "kalman", "--json", str(stats), "--no-progress"]) == 0
+    report = json.loads(stats.read_text())
+    assert report["frames"] == 71
+    assert report["config"]["schedule"]["head_stride"] == 2 and report["config"]["schedule"]["skeleton_stride"] == 2
+    assert report["config"]["filter"]["kind"] == "kalman"
+    assert set(report["stages"]) == {"read", "detect", "track", "head", "skeleton", "filter", "sinks"}
+    with Recording(out) as results:
+        assert len(results) == 71 and results.has_topic(channels.TRACKS)
+        assert json.loads(results.metadata[channels.METADATA_CONFIG]["json"])["filter"]["kind"] == "kalman"
+    assert main(["run", str(tud_recording), "--out", str(out), "--stride", "0", "--tracker", "gt"]) == 2
+    assert main(["run", str(tud_recording), "--out", str(out), "--head-options", "[1]", "--tracker", "gt"]) == 2
+
+
+def test_tracks_subset_and_ground_truth_tracks_keep_rows_aligned(tud_recording):
+    with Recording(tud_recording) as recording:
+        truth = recording.ground_truth()[0]
+    tracks = ground_truth_tracks(truth)
+    rows = np.arange(len(tracks)) % 2 == 0
+    subset = tracks_subset(tracks, rows)
+    assert subset.ids.tolist() == tracks.ids[rows].tolist() and np.array_equal(subset.boxes, tracks.boxes[rows])
+
+
+def test_schedule_config_refuses_bad_strides():
+    with pytest.raises(ValueError):
+        ScheduleConfig(head_stride=0)
+    with pytest.raises(ValueError):
+        ScheduleConfig(skeleton_reference_rate=0.0)
