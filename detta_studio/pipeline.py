@@ -212,6 +212,8 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
     from detta_studio.progress import progress as progress_bar
 
     stages = stages or build_stages(config, recording)
+    if stages.tracker is not None:
+        stages.tracker.reset()  # prebuilt stages may have run before: start from no tracks
     sinks = list(sinks)
     schedule = config.schedule
     slots = TrackSlots()  # one slot table for all per-track state of this run

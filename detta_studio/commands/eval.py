@@ -57,6 +57,61 @@ def _freeflight_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(filters, FilterConfig)
     noise = parser.add_argument_group("observation noise for --source penn (in head sizes)")
     add_config_arguments(noise, JointNoise, prefix="noise_")
+    add_source_arguments(parser)
+
+
+def add_source_arguments(parser: argparse.ArgumentParser) -> None:
+    """The stages that make the observations of a recording source (also used by ``detta sweep gh``)."""
+    stages = parser.add_argument_group("stages for synthetic / recording sources (observations are cached)")
+    stages.add_argument("--tracker", default="gt", help="tracker, or gt for the ground-truth tracks (default gt: analysis "
+                        "quality without tracking errors)")
+    stages.add_argument("--detector", default="hog", help="detector when --tracker is not gt (default hog)")
+    stages.add_argument("--head", default="biternion", help="head module, or none (default biternion)")
+    stages.add_argument("--skeleton", default="mediapipe", help="skeleton module, or none (default mediapipe)")
+    stages.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module")
+    stages.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
+    stages.add_argument("--speed-frames", type=int, default=150, help="frames the Hz of each stride is measured on (default 150)")
+    stages.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def source_pipeline_config(args: argparse.Namespace, filter_config=None):
+    """The :class:`PipelineConfig` of a recording source's stages, from :func:`add_source_arguments`' flags."""
+    from detta_studio.errors import DettaError
+    from detta_studio.filters import FilterConfig
+    from detta_studio.pipeline import PipelineConfig
+
+    options = {}
+    for name in ("head_options", "skeleton_options"):
+        try:
+            options[name] = json.loads(getattr(args, name))
+        except json.JSONDecodeError as error:
+            raise DettaError(f"--{name.replace('_', '-')}: not JSON ({error})") from None
+    return PipelineConfig(detector=args.detector, tracker=args.tracker, head=args.head, skeleton=args.skeleton,
+                          filter=filter_config or FilterConfig(), **options)
+
+
+def _recording_report(args: argparse.Namespace, predict) -> dict:
+    """The free-flight report of a synthetic / recording source: quality replayed from the modules' cached
+    stride-1 observations, Hz measured by running the analysis stage at each stride."""
+    from detta_studio.evaluate import freeflight
+    from detta_studio.evaluate.observations import source_observations
+    from detta_studio.evaluate.speed import freeflight_speed
+    from detta_studio.pipeline import build_stages
+    from detta_studio.recording.reader import Recording
+
+    config = source_pipeline_config(args, predict)
+    observations, recording_path = source_observations(args.source, config, not args.no_progress)
+    speed = None
+    if recording_path is not None:
+        with Recording(recording_path) as recording:
+            stages = build_stages(config, recording)
+            speed = freeflight_speed(recording, config, tuple(args.strides), (0, args.speed_frames), stages)
+    hz = {stride: {"hz": cells["hz"], "analysis_ms_per_frame": cells["ms_per_frame"],
+                   "per_frame_cost_cv": cells["per_frame_cost_cv"]} for stride, cells in (speed or {"strides": {}})["strides"].items()}
+    report = freeflight.freeflight_report(observations, predict, tuple(args.strides), args.stagger, hz)
+    report["speed"] = speed
+    report["pipeline"] = config.to_json()
+    return report
 
 
 def run_freeflight(args: argparse.Namespace) -> int:
@@ -77,7 +132,7 @@ def run_freeflight(args: argparse.Namespace) -> int:
         observations = freeflight.penn_action_observations(SHARED_DATA / "penn_action", args.split, noise, args.clips)
         report = freeflight.freeflight_report(observations, predict, tuple(args.strides), args.stagger)
     else:
-        raise DettaError(f"--source {args.source}: not available yet (penn only)")
+        report = _recording_report(args, predict)
     markdown = freeflight.freeflight_markdown(report)
     print(markdown)
     for path, text in ((args.json, json.dumps(report, indent=2) + "\n"), (args.md, markdown)):

@@ -12,6 +12,7 @@ import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from detta_studio.commands.eval import add_source_arguments
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.evaluate.freeflight import JointNoise
     from detta_studio.evaluate.sweep import ATTRIBUTES, G_VALUES, H_VALUES
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     gh.add_argument("--out", required=True, help="PNG to write")
     gh.add_argument("--json", metavar="FILE", help="also write the grid as JSON")
     add_config_arguments(gh.add_argument_group("observation noise for --source penn (in head sizes)"), JointNoise, prefix="noise_")
+    add_source_arguments(gh)
     gh.set_defaults(sweep_run=_gh)
 
 
@@ -53,7 +55,10 @@ def _gh(args: argparse.Namespace) -> int:
         noise = config_from_arguments(freeflight.JointNoise, args, prefix="noise_")
         observations = freeflight.penn_action_observations(SHARED_DATA / "penn_action", args.split, noise, args.clips)
     else:
-        observations = freeflight.observations_from_source(args.source)
+        from detta_studio.commands.eval import source_pipeline_config
+        from detta_studio.evaluate.observations import source_observations
+
+        observations, _ = source_observations(args.source, source_pipeline_config(args), not args.no_progress)
     result = sweep.gh_sweep(observations, args.attribute, args.g, args.h, args.stride)
     result["source"] = observations.description
     defaults = FilterConfig()

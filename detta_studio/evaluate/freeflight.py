@@ -8,8 +8,8 @@ Modules are stateless per call, so an observation a module would make in a frame
 side (the analysis stage's Hz) is measured by running the pipeline, not here.
 
 Sources of observation sets: :func:`penn_action_observations` (real joint trajectories of Penn Action, with the
-stated :class:`JointNoise` model as the raw module) and ``results_observations`` in
-:mod:`detta_studio.evaluate.results_cache` (a results MCAP of ``detta run`` at stride 1: real module outputs).
+stated :class:`JointNoise` model as the raw module) and :mod:`detta_studio.evaluate.observations` (a results MCAP
+of ``detta run`` at stride 1: the real modules' outputs, matched to ground truth).
 
 Tables (percent): :func:`freeflight_table` — the paper's Tables III and IV for strides 1, 2, 3, 5, ``keep``
 (hold the last observation, g = 1, h = 0) against ``predict`` (the g-h filter with the paper's gains);
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import glob
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -47,7 +47,8 @@ class ObservationSet:
     ``truth_joints`` (F, P, 8, 2) px, ``truth_visible`` (F, P, 8), ``head_size_px`` (F, P) px,
     ``raw_joints`` (F, P, 8, 2) px, ``raw_visible`` (F, P, 8) (False = the module gave no joint),
     ``raw_confidence`` (F, P, 8). Head (or None): ``truth_yaw`` (F, P) rad (NaN = no truth),
-    ``raw_yaw`` (F, P) rad (NaN = no observation), ``raw_kappa`` (F, P). ``description``: where it came from.
+    ``raw_yaw`` (F, P) rad (NaN = no observation), ``raw_kappa`` (F, P). ``box_height_px`` (F, P) or None: the
+    person's box height, which the adaptive scheduler scales joint speeds by. ``description``: where it came from.
     """
 
     timestamps_s: np.ndarray
@@ -62,6 +63,7 @@ class ObservationSet:
     truth_yaw: np.ndarray | None = None
     raw_yaw: np.ndarray | None = None
     raw_kappa: np.ndarray | None = None
+    box_height_px: np.ndarray | None = None
 
     @property
     def has_skeleton(self) -> bool:
@@ -94,14 +96,14 @@ class JointNoise:
     Confidence is 1 everywhere (the model has no honest confidence to give).
     """
 
-    white_sd: float = 0.15
-    correlated_sd: float = 0.10
-    correlation: float = 0.8
-    outlier_rate: float = 0.03
-    outlier_radius: float = 2.0
-    dropout_rate: float = 0.05
-    dropout_rate_invisible: float = 0.5
-    seed: int = 0
+    white_sd: float = field(default=0.15, metadata={"help": "white Gaussian sd per axis, head sizes"})
+    correlated_sd: float = field(default=0.10, metadata={"help": "temporally correlated Gaussian sd per axis, head sizes"})
+    correlation: float = field(default=0.8, metadata={"help": "frame-to-frame correlation of the correlated part"})
+    outlier_rate: float = field(default=0.03, metadata={"help": "share of joints that land anywhere near the person"})
+    outlier_radius: float = field(default=2.0, metadata={"help": "outliers land within this many head sizes"})
+    dropout_rate: float = field(default=0.05, metadata={"help": "share of visible joints the module misses"})
+    dropout_rate_invisible: float = field(default=0.5, metadata={"help": "share of occluded joints the module misses"})
+    seed: int = field(default=0, metadata={"help": "random seed of the noise"})
 
     def observe(self, truth: np.ndarray, visible: np.ndarray, head_size: np.ndarray, alive: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -156,7 +158,8 @@ def _penn_clip(path: str) -> dict:
         head_size = float(np.median(head_neck[usable]))
     else:
         head_size = float(np.median(bbox[:, 3] - bbox[:, 1])) / 8.0 if len(bbox) else np.nan
-    return {"joints": joints, "visible": visible, "head_size": head_size, "train": split == 1}
+    box_height = bbox[:, 3] - bbox[:, 1] if bbox.shape == (frames, 4) else np.full(frames, np.nan)
+    return {"joints": joints, "visible": visible, "head_size": head_size, "train": split == 1, "box_height": box_height}
 
 
 def penn_action_observations(folder: str | os.PathLike, split: str = "test", noise: JointNoise = JointNoise(),
@@ -182,9 +185,11 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
     truth = np.full((frames, tracks, n_joints, 2), np.nan)
     visible = np.zeros((frames, tracks, n_joints), bool)
     head_size = np.full((frames, tracks), np.nan)
+    box_height = np.full((frames, tracks), np.nan)
     for track, clip in enumerate(clips):
         length = len(clip["joints"])
         alive[:length, track] = True
+        box_height[:length, track] = clip["box_height"]
         truth[:length, track] = clip["joints"]
         visible[:length, track] = clip["visible"]
         head_size[:length, track] = clip["head_size"]
@@ -194,7 +199,7 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
         description={"source": "penn", "folder": os.fspath(folder), "split": split, "clips": tracks,
                      "track_frames": int(alive.sum()), "fps": PENN_FPS, "noise": asdict(noise)},
         truth_joints=truth, truth_visible=visible, head_size_px=head_size,
-        raw_joints=raw, raw_visible=present, raw_confidence=np.ones(visible.shape))
+        raw_joints=raw, raw_visible=present, raw_confidence=np.ones(visible.shape), box_height_px=box_height)
 
 
 # -- replay ---------------------------------------------------------------------------------------------------------
@@ -202,14 +207,15 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
 class ReplayConfig:
     """One replay: ``filter`` (its ``kind`` may be "raw": no filter, the observations of the frames a module ran,
     missing elsewhere), ``stride`` (both modules), ``stagger``, ``adaptive`` and the adaptive reference rates
-    (``skeleton_reference_rate`` in head sizes/s, ``head_reference_rate`` in rad/s)."""
+    (``skeleton_reference_rate`` in box heights/s, ``head_reference_rate`` in rad/s), as in the pipeline's
+    :class:`~detta_studio.pipeline.ScheduleConfig`."""
 
     filter: FilterConfig = FilterConfig()
     raw: bool = False
     stride: int = 1
     stagger: bool = True
     adaptive: bool = False
-    skeleton_reference_rate: float = 1.0
+    skeleton_reference_rate: float = 0.5
     head_reference_rate: float = 0.5
 
 
@@ -234,7 +240,8 @@ def replay(observations: ObservationSet, config: ReplayConfig) -> dict:
         if skeleton_filter is not None:
             rate = None
             if motion:
-                rate = skeleton_filter.motion_rate(ids) / observations.head_size_px[frame, ids]
+                scale = observations.box_height_px[frame, ids] if observations.box_height_px is not None else 1.0
+                rate = skeleton_filter.motion_rate(ids) / np.maximum(np.nan_to_num(scale, nan=1.0), 1.0)
             due = ids[skeleton_schedule.select(ids, rate)]
             analysed["skeleton"] += len(due)
             observed = Skeleton(due, observations.raw_joints[frame, due], observations.raw_confidence[frame, due],

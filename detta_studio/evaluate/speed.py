@@ -1,0 +1,47 @@
+"""The speed side of free-flight: the analysis stage's throughput at each stride, measured by running it.
+
+The analysis stage is everything per frame between tracking and the sinks: the schedulers, the analysis modules
+on the scheduled crops, and the filters. Strides are measured in the same process, interleaved round by round
+(1, 2, 3, 5, 1, 2, …; the best round per stride counts), on the same frames with the same stage instances, so
+that the ratios hold on a shared, noisy machine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+
+def freeflight_speed(recording, config, strides: tuple[int, ...] = (1, 2, 3, 5), frames: tuple[int, int | None] = (0, None),
+                     stages=None, rounds: int = 1) -> dict:
+    """``{"strides": {"1": {"hz", "ms_per_frame", "analyses_per_frame", "per_frame_cost_cv"}, ...},
+    "speedup": {"2": hz(2) / hz(1), ...}}`` for the pipeline ``config`` (its strides replaced) over ``frames``.
+
+    ``hz``: frames per second of analysis-stage time; ``per_frame_cost_cv``: coefficient of variation of the
+    modules' time per frame (low = flat cost, what staggering is for).
+    """
+    from detta_studio.pipeline import build_stages, run_pipeline
+
+    stages = stages or build_stages(config, recording)
+    best: dict[int, dict] = {}
+    for _ in range(max(1, rounds)):
+        for stride in strides:
+            schedule = replace(config.schedule, head_stride=stride, skeleton_stride=stride)
+            stats = run_pipeline(recording, replace(config, schedule=schedule), [], progress=False, stages=stages, frames=frames)
+            seconds = stats.seconds["head"] + stats.seconds["skeleton"] + stats.seconds["filter"]
+            per_frame = np.add(*[np.asarray(stats.per_frame_s[name] or [0.0] * stats.frames) for name in ("head", "skeleton")])
+            measured = {
+                "hz": stats.frames / seconds if seconds > 0 else None,
+                "ms_per_frame": 1e3 * seconds / max(stats.frames, 1),
+                "analyses_per_frame": sum(stats.analysed.values()) / max(stats.frames, 1),
+                "per_frame_cost_cv": float(per_frame.std() / per_frame.mean()) if per_frame.mean() > 0 else None,
+                "frames": stats.frames,
+            }
+            if stride not in best or (measured["hz"] or 0) > (best[stride]["hz"] or 0):
+                best[stride] = measured
+    base = best[strides[0]]["hz"] if strides and strides[0] == 1 else None
+    return {
+        "strides": {str(s): m for s, m in best.items()},
+        "speedup": {str(s): (m["hz"] / base if base and m["hz"] else None) for s, m in best.items() if s != 1},
+    }

@@ -1,0 +1,82 @@
+"""Observation sets from results MCAPs: tracks matched to ground truth, raw observations, the stride-1 guard."""
+
+import numpy as np
+import pytest
+
+from detta_studio.errors import DettaError
+from detta_studio.evaluate.freeflight import ReplayConfig, replay
+from detta_studio.evaluate.observations import cache_path, results_observations
+from detta_studio.recording import channels
+from detta_studio.recording.reader import Recording
+from detta_studio.recording.results import McapResultsSink
+from detta_studio.recording.writer import McapWriter
+from detta_studio.types import GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
+from detta_studio.types import Detections, FrameResult
+from tests.conftest import gradient_image
+
+FRAMES = 12
+
+
+def truth_at(i: int) -> GroundTruth:
+    boxes = np.array([[5.0 + i, 5.0, 20.0, 40.0], [40.0, 4.0, 20.0, 40.0]])
+    tracks = Tracks([1, 2], boxes, [i, i], [TrackState.CONFIRMED] * 2)
+    joints = np.repeat(boxes[:, None, :2] + 5.0, 8, axis=1)
+    head = HeadOrientation([1, 2], [0.1 * i, -1.0], [1.0, 1.0])
+    skeleton = Skeleton([1, 2], joints, np.ones((2, 8)), np.ones((2, 8), bool))
+    return GroundTruth(tracks, np.ones(2), np.zeros(2, bool), head, skeleton, np.array([10.0, 10.0]))
+
+
+@pytest.fixture()
+def recording(tmp_path):
+    path = tmp_path / "scene.mcap"
+    with McapWriter(path) as writer:
+        for i in range(FRAMES):
+            t = i * 100_000_000
+            writer.write_rgb(channels.COLOR, t, gradient_image(i))
+            for topic, message in channels.encode_ground_truth(i, t, truth_at(i)).items():
+                writer.write_json(topic, t, message)
+    return path
+
+
+def write_results(recording_path, out, config):
+    """A tracker whose ids (10, 11) differ from the truth's and whose boxes are 1 px off; raw observations:
+    head yaw 0.3 rad off for track 10, skeletons exact; track 11 has no head observation."""
+    with Recording(recording_path) as recording, McapResultsSink(out, recording, config) as sink:
+        for frame in recording.frames():
+            truth = truth_at(frame.index)
+            tracks = Tracks([11, 10], truth.tracks.boxes[::-1] + 1.0, [0, 0], [TrackState.CONFIRMED] * 2)
+            head_raw = HeadOrientation([10], [0.1 * frame.index + 0.3], [2.0])
+            skeleton_raw = Skeleton([11, 10], truth.skeleton.joints_px[::-1], np.ones((2, 8)), np.ones((2, 8), bool))
+            sink.write(FrameResult(frame, Detections.empty(), tracks, head_raw, None, skeleton_raw, None, truth))
+
+
+def test_tracks_are_matched_to_the_truth_and_observations_land_in_their_column(recording, tmp_path):
+    out = tmp_path / "results.mcap"
+    write_results(recording, out, {"schedule": {"head_stride": 1, "skeleton_stride": 1}})
+    observations = results_observations(out)
+    assert observations.tracks == 2 and observations.frames == FRAMES and observations.alive.all()
+    assert observations.description["matched_track_frames"] == 2 * FRAMES
+    column_10 = 0  # ids sorted: 10, 11
+    np.testing.assert_allclose(observations.truth_yaw[:, column_10], 0.1 * np.arange(FRAMES))  # track 10 is person 1
+    np.testing.assert_allclose(observations.raw_yaw[:, column_10] - observations.truth_yaw[:, column_10], 0.3)
+    assert np.isnan(observations.raw_yaw[:, 1]).all()
+    np.testing.assert_allclose(observations.raw_joints, observations.truth_joints)
+    result = replay(observations, ReplayConfig(raw=True))
+    assert result["skeleton"]["pckh"]["mean"] == 100.0
+    assert result["head"]["pco"] == 50.0  # track 10 within 45°, track 11 never observed
+    assert result["head"]["mae_deg"] == pytest.approx((np.rad2deg(0.3) + 180.0) / 2)
+
+
+def test_results_made_in_free_flight_are_refused(recording, tmp_path):
+    out = tmp_path / "stride2.mcap"
+    write_results(recording, out, {"schedule": {"head_stride": 2, "skeleton_stride": 1}})
+    with pytest.raises(DettaError, match="stride-1"):
+        results_observations(out)
+    with pytest.raises(DettaError, match="not a results MCAP"):
+        results_observations(recording)
+
+
+def test_cache_names_change_with_the_configuration(recording, tmp_path):
+    first = cache_path(recording, {"head": "biternion"}, tmp_path)
+    assert first == cache_path(recording, {"head": "biternion"}, tmp_path)
+    assert first != cache_path(recording, {"head": "none"}, tmp_path)
