@@ -1,8 +1,12 @@
-"""Parameter sweeps from cached observations; `gh` draws the paper's g-h heatmaps (blue = better than raw).
+"""Filter parameter sweeps from cached observations, drawn as heatmaps (blue = better than raw, red = worse).
+
+Sweeps: gh (g, h: the paper's Fig. 3a / 4a), kalman (q, r), one-euro (min_cutoff, beta). Choose parameters on
+Penn Action's train split (the default here) and report on its test split (detta eval freeflight's default).
 
 Examples:
   detta sweep gh --attribute wrist --out /tmp/gh-wrist.png
   detta sweep gh --attribute head --source synthetic --out /tmp/gh-head.png --json /tmp/gh-head.json
+  detta sweep kalman --attribute elbow --out /tmp/kalman-elbow.png
 """
 
 from __future__ import annotations
@@ -15,37 +19,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from detta_studio.commands.eval import add_source_arguments
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.evaluate.freeflight import JointNoise
-    from detta_studio.evaluate.sweep import ATTRIBUTES, G_VALUES, H_VALUES
+    from detta_studio.evaluate.sweep import ATTRIBUTES, SWEEPS
 
     sweeps = parser.add_subparsers(dest="sweep", metavar="SWEEP", required=True)
-    gh = sweeps.add_parser("gh", help="g-h filter gains heatmap", description=__doc__,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
-    gh.add_argument("--attribute", default="wrist", choices=list(ATTRIBUTES), help="what to filter (default wrist)")
-    gh.add_argument("--source", default="penn", help="penn (default), synthetic, or a recording with ground truth")
-    gh.add_argument("--split", default="train", choices=["train", "test", "all"],
-                    help="Penn Action split (default train: choose gains on train, report on test)")
-    gh.add_argument("--clips", type=int, help="Penn Action: at most this many clips")
-    gh.add_argument("--stride", type=int, default=1, help="free-flight stride during the sweep (default 1)")
-    gh.add_argument("--g", type=float, nargs="+", default=list(G_VALUES), help="g values")
-    gh.add_argument("--h", type=float, nargs="+", default=list(H_VALUES), help="h values")
-    gh.add_argument("--metric", help="pckh or offset_px (joints), pco or mae_deg (head); default pckh / pco")
-    gh.add_argument("--out", required=True, help="PNG to write")
-    gh.add_argument("--json", metavar="FILE", help="also write the grid as JSON")
-    add_config_arguments(gh.add_argument_group("observation noise for --source penn (in head sizes)"), JointNoise, prefix="noise_")
-    add_source_arguments(gh)
-    gh.set_defaults(sweep_run=_gh)
+    for kind, sweep in SWEEPS.items():
+        first, second = sweep.names
+        sub = sweeps.add_parser(kind, help=f"{kind} filter: {first} × {second} heatmap", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+        sub.add_argument("--attribute", default="wrist", choices=list(ATTRIBUTES), help="what to filter (default wrist)")
+        sub.add_argument("--source", default="penn", help="penn (default), synthetic, or a recording with ground truth")
+        sub.add_argument("--split", default="train", choices=["train", "test", "all"],
+                         help="Penn Action split (default train: choose parameters on train, report on test)")
+        sub.add_argument("--clips", type=int, help="Penn Action: at most this many clips")
+        sub.add_argument("--stride", type=int, default=1, help="free-flight stride during the sweep (default 1)")
+        sub.add_argument(f"--{first.replace('_', '-')}", dest="first", type=float, nargs="+", help=f"{first} values (default: a grid)")
+        sub.add_argument(f"--{second.replace('_', '-')}", dest="second", type=float, nargs="+", help=f"{second} values (default: a grid)")
+        sub.add_argument("--metric", help="pckh or offset_px (joints), pco or mae_deg (head); default pckh / pco")
+        sub.add_argument("--out", required=True, help="PNG to write")
+        sub.add_argument("--json", metavar="FILE", help="also write the grid as JSON")
+        add_config_arguments(sub.add_argument_group("observation noise for --source penn (in head sizes)"), JointNoise, prefix="noise_")
+        add_source_arguments(sub)
+        sub.set_defaults(sweep_kind=kind)
+
+
+def _default_mark(kind: str, attribute: str) -> tuple[float, float]:
+    """The parameters :class:`FilterConfig` uses by default for this attribute (the paper's for g-h)."""
+    from detta_studio.filters import FilterConfig
+
+    d = FilterConfig()
+    head = attribute == "head"
+    if kind == "gh":
+        return (d.head_g, d.head_h) if head else (d.wrist_g, d.wrist_h) if attribute == "wrist" else (d.body_g, d.body_h)
+    if kind == "kalman":
+        return (d.head_kalman_q, d.head_kalman_r) if head else (d.joint_kalman_q, d.joint_kalman_r)
+    return (d.head_one_euro_min_cutoff, d.head_one_euro_beta) if head else (d.joint_one_euro_min_cutoff, d.joint_one_euro_beta)
 
 
 def run(args: argparse.Namespace) -> int:
-    return args.sweep_run(args)
-
-
-def _gh(args: argparse.Namespace) -> int:
     from detta_studio.config_cli import config_from_arguments
     from detta_studio.errors import DettaError
     from detta_studio.evaluate import freeflight, sweep
     from detta_studio.files import atomic_output
-    from detta_studio.filters import FilterConfig
 
     if args.stride < 1:
         raise DettaError("--stride must be >= 1")
@@ -59,11 +73,9 @@ def _gh(args: argparse.Namespace) -> int:
         from detta_studio.evaluate.observations import source_observations
 
         observations, _ = source_observations(args.source, source_pipeline_config(args), not args.no_progress)
-    result = sweep.gh_sweep(observations, args.attribute, args.g, args.h, args.stride)
+    result = sweep.filter_sweep(observations, args.attribute, args.sweep_kind, args.first, args.second, args.stride)
     result["source"] = observations.description
-    defaults = FilterConfig()
-    paper = {"head": (defaults.head_g, defaults.head_h), "wrist": (defaults.wrist_g, defaults.wrist_h)}
-    mark = paper.get(args.attribute, (defaults.body_g, defaults.body_h))
+    mark = _default_mark(args.sweep_kind, args.attribute)
     sweep.plot_heatmap(result, args.out, args.metric, mark)
     print(sweep.format_sweep(result, args.metric, mark))
     print(f"wrote {args.out}")

@@ -1,7 +1,9 @@
-"""The paper's g-h heatmaps (Fig. 3a / 4a): quality of the g-h filter over a grid of (g, h), relative to raw.
+"""The paper's g-h heatmaps (Fig. 3a / 4a): quality of a filter over a grid of its two parameters, against raw.
 
-Every (g, h) pair runs at once: the filter gets one column per pair and coordinate, so one frame of the sweep is
-one vectorised predict/update over tracks × pairs, and a whole sweep over cached observations
+:data:`SWEEPS` names the grids: ``gh`` (g, h: the paper's figure), ``kalman`` (q, r) and ``one-euro``
+(min_cutoff, beta), used to choose those filters' parameters on training data. Every parameter pair runs at once:
+the filter gets one column per pair and coordinate, so one frame of the sweep is one vectorised predict/update
+over tracks × pairs, and a whole sweep over cached observations
 (:class:`~detta_studio.evaluate.freeflight.ObservationSet`) takes seconds.
 """
 
@@ -12,26 +14,56 @@ import numpy as np
 from detta_studio.errors import DettaError
 from detta_studio.evaluate.freeflight import ObservationSet
 from detta_studio.evaluate.keypoints import angular_error_rad, pckh_hits
-from detta_studio.filters import FreeFlightScheduler, GHFilter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from detta_studio.filters import FreeFlightScheduler, GHFilter, KalmanCVFilter, OneEuroFilter, TemporalFilter
 from detta_studio.types import JOINT_GROUPS
 
 ATTRIBUTES = {"head": None, "head-neck": "head_neck", "shoulder": "shoulders", "elbow": "elbows", "wrist": "wrists"}
 """Sweepable attribute → joint group (None: head orientation)."""
 
-G_VALUES = tuple(np.round(np.linspace(0.0, 1.0, 11), 2))
-H_VALUES = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
 PCO_THRESHOLD_RAD = np.deg2rad(45.0)
 
 
-def gh_sweep(observations: ObservationSet, attribute: str, g_values=G_VALUES, h_values=H_VALUES, stride: int = 1,
-             max_prediction_s: float = 1.0) -> dict:
-    """Scores the g-h filter for every (g, h) of the grid on one attribute, and the raw observations.
+@dataclass(frozen=True)
+class SweepKind:
+    """A filter with two parameters to sweep: ``names``; ``make(columns, first, second, angular)`` builds the batch
+    with per-column parameters; default grids for joints (px) and for head yaw (rad)."""
+
+    names: tuple[str, str]
+    make: Callable[[int, np.ndarray, np.ndarray, bool], TemporalFilter]
+    joint_grid: tuple[tuple[float, ...], tuple[float, ...]]
+    head_grid: tuple[tuple[float, ...], tuple[float, ...]]
+
+
+def _log_grid(low: float, high: float, count: int) -> tuple[float, ...]:
+    return tuple(float(f"{v:.3g}") for v in np.logspace(np.log10(low), np.log10(high), count))
+
+
+GH_GRID = (tuple(np.round(np.linspace(0.0, 1.0, 11), 2)), (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0))
+SWEEPS: dict[str, SweepKind] = {
+    "gh": SweepKind(("g", "h"), lambda n, g, h, angular: GHFilter(n, g, h, angular), GH_GRID, GH_GRID),
+    "kalman": SweepKind(("q", "r"), lambda n, q, r, angular: KalmanCVFilter(n, q, r, q, angular),
+                        (_log_grid(1e2, 1e6, 9), _log_grid(1.0, 1e3, 7)), (_log_grid(0.1, 300.0, 8), _log_grid(1e-3, 1.0, 7))),
+    "one-euro": SweepKind(("min_cutoff", "beta"), lambda n, c, b, angular: OneEuroFilter(n, c, b, angular=angular),
+                          (_log_grid(0.1, 10.0, 7), (0.0,) + _log_grid(1e-4, 0.1, 7)), (_log_grid(0.1, 10.0, 7), (0.0,) + _log_grid(0.01, 10.0, 7))),
+}
+"""Sweep name → its two parameters and grids; what ``detta sweep NAME`` chooses from."""
+
+
+def filter_sweep(observations: ObservationSet, attribute: str, kind: str = "gh", first=None, second=None, stride: int = 1,
+                 max_prediction_s: float = 1.0) -> dict:
+    """Scores the filter ``kind`` for every parameter pair of the grid (``first`` × ``second``, default: the
+    kind's grid) on one attribute, and the raw observations.
 
     Joints: PCKh (%) and offset (px) of the attribute's joint group; head: PCO (%) and mean angular error (deg),
     filtered on the circle. At ``stride`` > 1 the module runs every s-th frame (staggered) and the filter predicts
-    between; raw then counts the frames without an observation as misses. Returns
-    ``{"attribute", "g", "h", "metrics": {name: (G, H) list}, "raw": {name: value}, "stride"}``.
+    between; raw then counts the frames without an observation as misses. Returns ``{"attribute", "filter",
+    "parameters": [name, name], "first", "second", "metrics": {name: (F, S) list}, "raw": {name: value}, "stride"}``.
     """
+    if kind not in SWEEPS:
+        raise DettaError(f"sweep {kind!r}: choose one of {', '.join(SWEEPS)}")
     if attribute not in ATTRIBUTES:
         raise DettaError(f"attribute {attribute!r}: choose one of {', '.join(ATTRIBUTES)}")
     group = ATTRIBUTES[attribute]
@@ -39,16 +71,18 @@ def gh_sweep(observations: ObservationSet, attribute: str, g_values=G_VALUES, h_
         raise DettaError("this source has no head orientation to sweep")
     if group is not None and not observations.has_skeleton:
         raise DettaError("this source has no skeletons to sweep")
-    g_grid, h_grid = np.meshgrid(np.asarray(g_values, float), np.asarray(h_values, float), indexing="ij")
-    pairs = g_grid.size
+    sweep = SWEEPS[kind]
+    default_first, default_second = sweep.head_grid if group is None else sweep.joint_grid
+    first = list(default_first if first is None else first)
+    second = list(default_second if second is None else second)
+    first_grid, second_grid = np.meshgrid(np.asarray(first, float), np.asarray(second, float), indexing="ij")
+    pairs = first_grid.size
     joints = list(JOINT_GROUPS[group]) if group else []
     coordinates = 2 * len(joints) if group else 1
     columns = pairs * coordinates
-    gains_g = np.repeat(g_grid.ravel(), coordinates)
-    gains_h = np.repeat(h_grid.ravel(), coordinates)
     tracks = observations.tracks
-    gh = GHFilter(columns, gains_g, gains_h, angular=group is None)
-    gh.add_rows(tracks)
+    batch = sweep.make(columns, np.repeat(first_grid.ravel(), coordinates), np.repeat(second_grid.ravel(), coordinates), group is None)
+    batch.add_rows(tracks)
     scheduler = FreeFlightScheduler(stride)
     sums = {"hit": np.zeros(pairs), "count": 0.0, "error": np.zeros(pairs), "measured": np.zeros(pairs),
             "raw_hit": 0.0, "raw_error": 0.0, "raw_measured": 0.0}
@@ -60,7 +94,7 @@ def gh_sweep(observations: ObservationSet, attribute: str, g_values=G_VALUES, h_
         due = np.zeros(tracks, bool)
         due[ids[scheduler.select(ids)]] = True
         t = observations.timestamps_s[frame]
-        gh.predict(t - previous_t)
+        batch.predict(t - previous_t)
         previous_t = t
         if group:
             z = observations.raw_joints[frame][:, joints].reshape(tracks, -1)
@@ -70,14 +104,14 @@ def gh_sweep(observations: ObservationSet, attribute: str, g_values=G_VALUES, h_
             z = observations.raw_yaw[frame][:, None]
             present = (np.isfinite(z[:, 0]) & due)[:, None]
             observed = present
-        gh.update(all_rows, np.tile(z, pairs), np.tile(observed, pairs))
-        valid = gh.initialised & (gh.since_update_s <= max_prediction_s)
-        estimate = np.where(valid, gh.x, np.nan)[ids]
+        batch.update(all_rows, np.tile(z, pairs), np.tile(observed, pairs))
+        valid = batch.initialised & (batch.since_update_s <= max_prediction_s)
+        estimate = np.where(valid, batch.estimate(), np.nan)[ids]
         if group:
             _score_joints(sums, observations, frame, ids, joints, estimate, present[ids], pairs)
         else:
             _score_head(sums, observations, frame, ids, estimate, present[ids, 0])
-    return _result(sums, attribute, g_values, h_values, stride, group is None)
+    return _result(sums, attribute, kind, sweep.names, first, second, stride, group is None)
 
 
 def _score_joints(sums: dict, obs: ObservationSet, frame: int, ids: np.ndarray, joints: list[int], estimate: np.ndarray,
@@ -115,10 +149,10 @@ def _score_head(sums: dict, obs: ObservationSet, frame: int, ids: np.ndarray, es
     sums["raw_measured"] += float(len(truth))
 
 
-def _result(sums: dict, attribute: str, g_values, h_values, stride: int, head: bool) -> dict:
+def _result(sums: dict, attribute: str, kind: str, names: tuple[str, str], first: list, second: list, stride: int, head: bool) -> dict:
     if sums["count"] == 0:
         raise DettaError(f"no ground truth to score {attribute} against")
-    shape = (len(g_values), len(h_values))
+    shape = (len(first), len(second))
     quality = 100.0 * sums["hit"] / sums["count"]
     with np.errstate(invalid="ignore", divide="ignore"):
         offset = sums["error"] / sums["measured"]
@@ -129,9 +163,11 @@ def _result(sums: dict, attribute: str, g_values, h_values, stride: int, head: b
     quality_name, offset_name = ("pco", "mae_deg") if head else ("pckh", "offset_px")
     return {
         "attribute": attribute,
+        "filter": kind,
         "stride": stride,
-        "g": [float(g) for g in g_values],
-        "h": [float(h) for h in h_values],
+        "parameters": list(names),
+        "first": [float(v) for v in first],
+        "second": [float(v) for v in second],
         "metrics": {quality_name: quality.reshape(shape).tolist(), offset_name: offset.reshape(shape).tolist()},
         "raw": {quality_name: float(raw_quality), offset_name: raw_offset},
         "count": int(sums["count"]),
@@ -140,7 +176,8 @@ def _result(sums: dict, attribute: str, g_values, h_values, stride: int, head: b
 
 def plot_heatmap(result: dict, path, metric: str | None = None, mark: tuple[float, float] | None = None) -> None:
     """Writes the improvement over raw of ``metric`` (default: PCKh or PCO) as a PNG heatmap: blue = better,
-    red = worse, white = as raw (offsets: lower is better, so the sign is flipped). ``mark``: a (g, h) to ring."""
+    red = worse, white = as raw (offsets: lower is better, so the sign is flipped). ``mark``: a parameter pair to
+    ring (e.g. the paper's g, h)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -157,20 +194,21 @@ def plot_heatmap(result: dict, path, metric: str | None = None, mark: tuple[floa
     lower_is_better = metric in ("offset_px", "mae_deg")
     improvement = (raw - values) if lower_is_better else (values - raw)
     limit = max(float(np.nanpercentile(np.abs(improvement), 75)), 1e-6)  # the extremes saturate, small gains show
-    figure, axes = plt.subplots(figsize=(1.0 + 0.55 * len(result["h"]), 1.2 + 0.42 * len(result["g"])))
+    first, second = result["first"], result["second"]
+    figure, axes = plt.subplots(figsize=(1.0 + 0.55 * len(second), 1.2 + 0.42 * len(first)))
     image = axes.imshow(improvement, cmap="RdBu", norm=TwoSlopeNorm(0.0, -limit, limit), origin="lower", aspect="auto")
-    axes.set_xticks(range(len(result["h"])), [f"{h:g}" for h in result["h"]])
-    axes.set_yticks(range(len(result["g"])), [f"{g:g}" for g in result["g"]])
-    axes.set_xlabel("h")
-    axes.set_ylabel("g")
+    axes.set_xticks(range(len(second)), [f"{v:g}" for v in second])
+    axes.set_yticks(range(len(first)), [f"{v:g}" for v in first])
+    axes.set_xlabel(result["parameters"][1])
+    axes.set_ylabel(result["parameters"][0])
     for (row, column), value in np.ndenumerate(improvement):
         axes.text(column, row, f"{value:+.1f}", ha="center", va="center", fontsize=6)
-    if mark is not None and mark[0] in result["g"] and mark[1] in result["h"]:
-        axes.add_patch(plt.Rectangle((result["h"].index(mark[1]) - 0.5, result["g"].index(mark[0]) - 0.5), 1, 1,
+    if mark is not None and mark[0] in first and mark[1] in second:
+        axes.add_patch(plt.Rectangle((second.index(mark[1]) - 0.5, first.index(mark[0]) - 0.5), 1, 1,
                                      fill=False, edgecolor="black", linewidth=2))
     unit = {"pckh": "PCKh pp", "pco": "PCO pp", "offset_px": "px", "mae_deg": "deg"}[metric]
     raw_text = "–" if raw is None else f"{raw:.2f}"
-    axes.set_title(f"{result['attribute']}: g-h {metric} vs raw ({raw_text}), stride {result['stride']}", fontsize=9)
+    axes.set_title(f"{result['attribute']}: {result['filter']} {metric} vs raw ({raw_text}), stride {result['stride']}", fontsize=9)
     figure.colorbar(image, ax=axes, label=f"improvement over raw ({unit})")
     figure.tight_layout()
     with atomic_output(path) as temporary:
@@ -179,14 +217,17 @@ def plot_heatmap(result: dict, path, metric: str | None = None, mark: tuple[floa
 
 
 def format_sweep(result: dict, metric: str | None = None, mark: tuple[float, float] | None = None) -> str:
-    """A few lines: raw, the best (g, h), and the marked (g, h) (the paper's default)."""
+    """A few lines: raw, the best parameter pair, and the marked one (the current default)."""
     metric = metric or next(iter(result["metrics"]))
     values = np.asarray(result["metrics"][metric], dtype=float)
     lower_is_better = metric in ("offset_px", "mae_deg")
     best = np.unravel_index(np.nanargmin(values) if lower_is_better else np.nanargmax(values), values.shape)
-    lines = [f"{result['attribute']} {metric}, stride {result['stride']}, {result['count']} scored values",
-             f"raw                      {result['raw'][metric]:.2f}" if result["raw"][metric] is not None else "raw  –",
-             f"best g={result['g'][best[0]]:g} h={result['h'][best[1]]:g}      {values[best]:.2f}"]
-    if mark is not None and mark[0] in result["g"] and mark[1] in result["h"]:
-        lines.append(f"paper g={mark[0]:g} h={mark[1]:g}     {values[result['g'].index(mark[0]), result['h'].index(mark[1])]:.2f}")
+    first_name, second_name = result["parameters"]
+    first, second = result["first"], result["second"]
+    raw = result["raw"][metric]
+    lines = [f"{result['attribute']} {result['filter']} {metric}, stride {result['stride']}, {result['count']} scored values",
+             f"raw: {'–' if raw is None else f'{raw:.2f}'}",
+             f"best {first_name}={first[best[0]]:g} {second_name}={second[best[1]]:g}: {values[best]:.2f}"]
+    if mark is not None and mark[0] in first and mark[1] in second:
+        lines.append(f"default {first_name}={mark[0]:g} {second_name}={mark[1]:g}: {values[first.index(mark[0]), second.index(mark[1])]:.2f}")
     return "\n".join(lines)

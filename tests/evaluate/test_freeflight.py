@@ -14,7 +14,7 @@ from detta_studio.evaluate.freeflight import (
     penn_action_observations,
     replay,
 )
-from detta_studio.evaluate.sweep import gh_sweep
+from detta_studio.evaluate.sweep import filter_sweep
 from detta_studio.filters import FilterConfig
 from detta_studio.types import JOINT_NAMES
 
@@ -78,11 +78,14 @@ def test_noise_model_has_the_stated_spread_correlation_outliers_and_dropouts():
 
 def test_sweep_g1_h0_equals_raw_and_smoothing_helps_noisy_slow_joints():
     observations = moving_people(frames=120, speed_px_s=5.0, noise_px=4.0)
-    result = gh_sweep(observations, "wrist", g_values=[0.3, 1.0], h_values=[0.0, 0.05])
+    result = filter_sweep(observations, "wrist", "gh", [0.3, 1.0], [0.0, 0.05])
     assert result["metrics"]["pckh"][1][0] == pytest.approx(result["raw"]["pckh"])  # g = 1, h = 0 is the observation
     assert result["metrics"]["offset_px"][0][1] < 0.8 * result["raw"]["offset_px"]  # smoothing a slow, noisy joint
-    head = gh_sweep(moving_people(frames=40), "head", g_values=[1.0], h_values=[0.0])
+    head = filter_sweep(moving_people(frames=40), "head", "gh", [1.0], [0.0])
     assert head["metrics"]["pco"][0][0] == head["raw"]["pco"] == 100.0
+    kalman = filter_sweep(observations, "wrist", "kalman", [1.0, 1e6], [1.0])
+    assert kalman["parameters"] == ["q", "r"] and np.asarray(kalman["metrics"]["offset_px"]).shape == (2, 1)
+    assert kalman["metrics"]["offset_px"][0][0] < kalman["metrics"]["offset_px"][1][0]  # low q smooths a slow joint
 
 
 def test_penn_action_clips_become_tracks_with_neck_and_head_size(shared_data):
