@@ -26,6 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--churn", type=float, default=0.01, help="share of tracks replaced by new ids each frame (default 0.01)")
     parser.add_argument("--filter", default="circular-gh", help="filter kind (default circular-gh)")
     parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
+    parser.add_argument("--recording", help="recording with ground-truth tracks for the free-flight part (default: the synthetic sample)")
+    parser.add_argument("--speed-frames", type=int, default=120, help="frames per stride in the free-flight part (default 120)")
+    parser.add_argument("--head", default="biternion", help="head module of the free-flight part (default biternion; none = off)")
+    parser.add_argument("--skeleton", default="mediapipe", help="skeleton module of the free-flight part (default mediapipe; none = off)")
+    parser.add_argument("--no-freeflight", action="store_true", help="only the filtering part")
 
 
 def _filtering_round(tracks: int, frames: int, churn: float, kind: str, seed: int = 0) -> tuple[float, float]:
@@ -76,6 +81,7 @@ def run(args: argparse.Namespace) -> dict:
         raise DettaError("--frames must be >= 10, --tracks positive, --churn in [0, 1)")
     rounds = {n: [_filtering_round(n, args.frames, args.churn, args.filter, r) for r in range(max(1, args.repeats))]
               for n in args.tracks}
+    freeflight = None if args.no_freeflight else _freeflight(args)
     cpu = {n: min(c for c, _ in r) for n, r in rounds.items()}
     wall = {n: min(w for _, w in r) for n, r in rounds.items()}
     return {
@@ -86,7 +92,28 @@ def run(args: argparse.Namespace) -> dict:
         "churn": args.churn,
         "frames": args.frames,
         "machine": f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}",
-    }
+    } | ({} if freeflight is None else {
+        "freeflight_speedup": freeflight["speedup"],
+        "per_frame_cost_cv": {s: m["per_frame_cost_cv"] for s, m in freeflight["strides"].items() if s != "1"},
+        "freeflight": freeflight,
+    })
+
+
+def _freeflight(args: argparse.Namespace) -> dict:
+    """Analysis-stage speed at strides 1, 2, 3, 5 (ground-truth tracks, the real modules), interleaved rounds."""
+    from detta_studio.evaluate.observations import source_recording
+    from detta_studio.evaluate.speed import freeflight_speed
+    from detta_studio.pipeline import PipelineConfig, build_stages
+    from detta_studio.recording.reader import Recording
+
+    path = source_recording(args.recording or "synthetic", progress=False)
+    config = PipelineConfig(tracker="gt", head=args.head, skeleton=args.skeleton)
+    with Recording(path) as recording:
+        stages = build_stages(config, recording)
+        result = freeflight_speed(recording, config, (1, 2, 3, 5), (0, args.speed_frames), stages, rounds=max(1, args.repeats - 1))
+    result["recording"] = str(path)
+    result["modules"] = {"head": args.head, "skeleton": args.skeleton}
+    return result
 
 
 def format_table(result: dict) -> str:
@@ -96,4 +123,15 @@ def format_table(result: dict) -> str:
     for n, per_update in result["us_per_update"].items():
         lines.append(f"{n:>7} {result['us_per_frame'][n]:>10.1f} {per_update:>20.3f} {result['us_per_update_wall'][n]:>8.3f}")
     lines.append("target <= 0.1 µs per track-attribute at 1000 tracks")
+    if "freeflight" in result:
+        free = result["freeflight"]
+        lines += ["", f"analysis stage (head {free['modules']['head']}, skeleton {free['modules']['skeleton']}, ground-truth "
+                  f"tracks) on {free['recording']}", f"{'stride':>6} {'Hz':>8} {'ms/frame':>9} {'analyses/frame':>15} "
+                  f"{'speed-up':>9} {'target':>7} {'cost cv':>8}"]
+        for stride, cells in free["strides"].items():
+            speedup = free["speedup"].get(stride)
+            cv = cells["per_frame_cost_cv"]
+            target = "" if stride == "1" else f"{0.9 * int(stride):.1f}"
+            lines.append(f"{stride:>6} {cells['hz'] or 0:>8.1f} {cells['ms_per_frame']:>9.2f} {cells['analyses_per_frame']:>15.2f} "
+                         f"{'–' if speedup is None else f'{speedup:.2f}':>9} {target:>7} {'–' if cv is None else f'{cv:.2f}':>8}")
     return "\n".join(lines)

@@ -203,8 +203,10 @@ class SkeletonFilter:
             return Skeleton(out.ids, out.values.reshape(-1, n_joints, 2), confidence, visible, ~out.updated)
         visible = out.valid[:, 0::2] & out.valid[:, 1::2]
         keep = visible.any(axis=1) & (out.ids >= 0)
-        joints = np.where(np.repeat(visible[keep], 2, axis=1), out.values[keep], np.nan)
-        return Skeleton(out.ids[keep], joints.reshape(-1, n_joints, 2), confidence[keep], visible[keep], ~out.updated[keep])
+        visible, joints = visible[keep], out.values[keep]
+        if not visible.all():
+            joints = np.where(np.repeat(visible, 2, axis=1), joints, np.nan)
+        return Skeleton(out.ids[keep], joints.reshape(-1, n_joints, 2), confidence[keep], visible, ~out.updated[keep])
 
     def motion_rate(self, track_ids: np.ndarray) -> np.ndarray:
         """(N,) mean observed speed of each track's joints, px/s (0 without two observations)."""
