@@ -80,3 +80,26 @@ def test_cache_names_change_with_the_configuration(recording, tmp_path):
     first = cache_path(recording, {"head": "biternion"}, tmp_path)
     assert first == cache_path(recording, {"head": "biternion"}, tmp_path)
     assert first != cache_path(recording, {"head": "none"}, tmp_path)
+
+
+def test_quality_sink_scores_filtered_every_frame_and_raw_only_where_observed(recording, tmp_path):
+    from detta_studio.evaluate.quality import AttributeQualitySink, format_quality
+
+    sink = AttributeQualitySink()
+    with Recording(recording) as source:
+        for frame in source.frames():
+            truth = truth_at(frame.index)
+            tracks = Tracks([11, 10], truth.tracks.boxes[::-1] + 1.0, [0, 0], [TrackState.CONFIRMED] * 2)
+            raw = HeadOrientation([10], [0.1 * frame.index + 1.0], [1.0]) if frame.index % 2 else HeadOrientation.empty()
+            filtered = HeadOrientation([10, 11], [0.1 * frame.index + 0.2, -1.0], [1.0, 1.0])
+            joints = Skeleton([11], truth.skeleton.joints_px[1:] + 3.0, np.ones((1, 8)), np.ones((1, 8), bool))
+            sink.write(FrameResult(frame, Detections.empty(), tracks, raw, filtered, joints, joints, truth))
+    quality = sink.result()
+    assert quality["frames"] == FRAMES and quality["matched_track_frames"] == 2 * FRAMES
+    assert quality["head"]["raw"]["n"] == FRAMES // 2 and quality["head"]["raw"]["pco"] == 0.0  # 57° off: outside 45°
+    assert quality["head"]["filtered"]["n"] == 2 * FRAMES and quality["head"]["filtered"]["pco"] == 100.0
+    assert quality["skeleton"]["raw"]["n"] == 8 * FRAMES  # raw: only the observed person
+    assert quality["skeleton"]["filtered"]["n"] == 16 * FRAMES  # filtered: person 1 has no estimate, a miss
+    assert quality["skeleton"]["filtered"]["pckh"]["mean"] == 50.0
+    assert quality["skeleton"]["raw"]["offset_px"] == pytest.approx(np.hypot(3.0, 3.0))
+    assert "filtered" in format_quality(quality)
