@@ -85,48 +85,115 @@ class ObservationSet:
 # -- Penn Action ----------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class JointNoise:
-    """The stand-in "raw skeleton module" for a source without one: per joint and frame, in head sizes
-    (the PCKh unit, so the model is scale-free).
+    """The stand-in "raw skeleton module" for a source without one: per joint and frame, in head sizes (the PCKh
+    unit, so the model is scale-free), with time constants in seconds (so it holds at any frame rate).
 
-    observation = truth + white Gaussian (sd ``white_sd``, per axis) + a temporally correlated Gaussian (AR(1),
-    stationary sd ``correlated_sd``, correlation ``correlation`` from one frame to the next) — a module's
-    errors persist over frames; with probability ``outlier_rate`` the joint instead lands uniformly within
-    ``outlier_radius`` head sizes of the truth (a confusion with another body part); with probability
-    ``dropout_rate`` the module returns no joint (``dropout_rate_invisible`` where the truth is occluded).
-    Confidence is 1 everywhere (the model has no honest confidence to give).
+    observation = truth + white Gaussian (sd ``white_sd`` per axis) + a temporally correlated Gaussian (AR(1),
+    stationary sd ``correlated_sd``, correlation time ``correlation_time_s``) + during an *outlier episode* a
+    displacement drawn when the episode starts (direction uniform, length uniform in [``outlier_radius_min``,
+    ``outlier_radius_max``] head sizes) and held until it ends: a module that latches onto the wrong body part
+    stays wrong for a while. Episodes cover ``outlier_rate`` of the frames and last ``outlier_duration_s`` on
+    average (a two-state Markov chain per joint). With probability ``dropout_rate`` the module returns no joint
+    (``dropout_rate_invisible`` where the truth is occluded). Confidence is 1 everywhere (the model has no honest
+    confidence to give).
+
+    The defaults are :func:`fit_joint_noise` of the mediapipe skeleton module on the synthetic scene (seed 0,
+    300 frames at 15 fps, ground-truth boxes): ``detta eval freeflight --source synthetic`` reports the fit as
+    ``fitted_noise``.
     """
 
-    white_sd: float = field(default=0.15, metadata={"help": "white Gaussian sd per axis, head sizes"})
-    correlated_sd: float = field(default=0.10, metadata={"help": "temporally correlated Gaussian sd per axis, head sizes"})
-    correlation: float = field(default=0.8, metadata={"help": "frame-to-frame correlation of the correlated part"})
-    outlier_rate: float = field(default=0.03, metadata={"help": "share of joints that land anywhere near the person"})
-    outlier_radius: float = field(default=2.0, metadata={"help": "outliers land within this many head sizes"})
-    dropout_rate: float = field(default=0.05, metadata={"help": "share of visible joints the module misses"})
-    dropout_rate_invisible: float = field(default=0.5, metadata={"help": "share of occluded joints the module misses"})
+    white_sd: float = field(default=0.091, metadata={"help": "white Gaussian sd per axis, head sizes"})
+    correlated_sd: float = field(default=0.152, metadata={"help": "temporally correlated Gaussian sd per axis, head sizes"})
+    correlation_time_s: float = field(default=0.152, metadata={"help": "correlation time of the correlated part, s"})
+    outlier_rate: float = field(default=0.284, metadata={"help": "share of joint-frames in an outlier episode"})
+    outlier_duration_s: float = field(default=0.269, metadata={"help": "mean length of an outlier episode, s"})
+    outlier_radius_min: float = field(default=1.0, metadata={"help": "shortest outlier displacement, head sizes"})
+    outlier_radius_max: float = field(default=3.5, metadata={"help": "longest outlier displacement, head sizes"})
+    dropout_rate: float = field(default=0.091, metadata={"help": "share of visible joints the module misses"})
+    dropout_rate_invisible: float = field(default=0.395, metadata={"help": "share of occluded joints the module misses"})
     seed: int = field(default=0, metadata={"help": "random seed of the noise"})
 
-    def observe(self, truth: np.ndarray, visible: np.ndarray, head_size: np.ndarray, alive: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """(F, P, J, 2) truth px, (F, P, J) visible, (F, P) head size px, (F, P) alive →
+    def observe(self, truth: np.ndarray, visible: np.ndarray, head_size: np.ndarray, alive: np.ndarray,
+                frame_interval_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(F, P, J, 2) truth px, (F, P, J) visible, (F, P) head size px, (F, P) alive, seconds between frames →
         (observed joints px, observed (bool)), both for every frame."""
         rng = np.random.default_rng(self.seed)
-        frames = truth.shape[0]
-        scale = head_size[..., None, None]
-        white = rng.normal(0.0, self.white_sd, truth.shape)
-        innovation = rng.normal(0.0, self.correlated_sd * np.sqrt(1 - self.correlation**2), truth.shape)
-        correlated = np.empty_like(truth)
-        correlated[0] = rng.normal(0.0, self.correlated_sd, truth.shape[1:])
-        for frame in range(1, frames):
-            correlated[frame] = self.correlation * correlated[frame - 1] + innovation[frame]
-        observed = truth + (white + correlated) * scale
-        outlier = rng.random(truth.shape[:-1]) < self.outlier_rate
-        angle = rng.uniform(0, 2 * np.pi, truth.shape[:-1])
-        radius = self.outlier_radius * np.sqrt(rng.random(truth.shape[:-1]))
-        jump = np.stack([np.cos(angle), np.sin(angle)], axis=-1) * (radius[..., None] * scale)
-        observed = np.where(outlier[..., None], truth + jump, observed)
+        frames, cells = truth.shape[0], truth.shape[1:-1]
+        rho = float(np.exp(-frame_interval_s / self.correlation_time_s)) if self.correlation_time_s > 0 else 0.0
+        episode_frames = max(self.outlier_duration_s / frame_interval_s, 1.0)
+        stay = 1.0 - 1.0 / episode_frames
+        rate = min(max(self.outlier_rate, 0.0), 0.999)
+        enter = min(rate / (1.0 - rate) * (1.0 - stay), 1.0)
+        error = np.empty(truth.shape)
+        correlated = rng.normal(0.0, self.correlated_sd, (*cells, 2))
+        in_episode = rng.random(cells) < rate
+        displacement = self._displacements(rng, cells)
+        for frame in range(frames):
+            if frame:
+                correlated = rho * correlated + rng.normal(0.0, self.correlated_sd * np.sqrt(1 - rho**2), correlated.shape)
+                starting = ~in_episode & (rng.random(cells) < enter)
+                in_episode = np.where(in_episode, rng.random(cells) < stay, starting)
+                displacement = np.where(starting[..., None], self._displacements(rng, cells), displacement)
+            error[frame] = correlated + rng.normal(0.0, self.white_sd, correlated.shape) + np.where(in_episode[..., None], displacement, 0.0)
+        observed = truth + error * head_size[..., None, None]
         dropout = np.where(visible, self.dropout_rate, self.dropout_rate_invisible)
         present = (rng.random(visible.shape) >= dropout) & alive[..., None] & np.isfinite(truth).all(axis=-1)
         return observed, present
+
+    def _displacements(self, rng: np.random.Generator, cells: tuple[int, ...]) -> np.ndarray:
+        """(*cells, 2) outlier displacements, head sizes."""
+        angle = rng.uniform(0.0, 2 * np.pi, cells)
+        radius = rng.uniform(self.outlier_radius_min, self.outlier_radius_max, cells)
+        return np.stack([np.cos(angle), np.sin(angle)], axis=-1) * radius[..., None]
+
+
+def fit_joint_noise(observations: ObservationSet, outlier_threshold: float = 1.0) -> JointNoise:
+    """The :class:`JointNoise` whose statistics match a real module's errors in ``observations`` (raw joints
+    against the truth, in head sizes): errors beyond ``outlier_threshold`` head sizes are outliers (their share,
+    the persistence of consecutive outlier frames, the median length: radius range [threshold, 2·median −
+    threshold]); the rest give the white and correlated parts (variance and the lag-1 and lag-2
+    autocovariances); dropouts are the share of truth joints without an observation."""
+    if not observations.has_skeleton:
+        raise DettaError("fitting the joint noise needs skeleton observations")
+    alive = observations.alive[..., None]
+    scored = observations.truth_visible & alive & np.isfinite(observations.head_size_px)[..., None]
+    detected = observations.raw_visible
+    error = (observations.raw_joints - observations.truth_joints) / observations.head_size_px[..., None, None]
+    measured = scored & detected
+    magnitude = np.linalg.norm(error, axis=-1)
+    outlier = measured & (magnitude > outlier_threshold)
+    if not measured.any():
+        raise DettaError("no observed joints with ground truth to fit the noise to")
+    interval = float(np.median(np.diff(observations.timestamps_s))) if observations.frames > 1 else 1.0
+    both = measured[1:] & measured[:-1]
+    previous = both & outlier[:-1]
+    stay = float((outlier[1:] & previous).sum() / max(previous.sum(), 1))
+    duration = interval / max(1.0 - stay, 1e-3)
+    median_radius = float(np.median(magnitude[outlier])) if outlier.any() else outlier_threshold
+    inlier = np.where((measured & ~outlier)[..., None], error, np.nan)
+    mean = np.nanmean(inlier)
+    variance = float(np.nanvar(inlier))
+
+    def autocovariance(lag: int) -> float:
+        a, b = inlier[lag:] - mean, inlier[:-lag] - mean
+        ok = np.isfinite(a) & np.isfinite(b)
+        return float(np.mean(a[ok] * b[ok])) if ok.any() else 0.0
+
+    lag1, lag2 = autocovariance(1), autocovariance(2)
+    rho = float(np.clip(lag2 / lag1, 0.01, 0.99)) if lag1 > 0 else 0.01
+    correlated_variance = min(lag1 / rho, variance) if lag1 > 0 else 0.0
+    return JointNoise(
+        white_sd=round(float(np.sqrt(variance - correlated_variance)), 3),
+        correlated_sd=round(float(np.sqrt(correlated_variance)), 3),
+        correlation_time_s=round(float(-interval / np.log(rho)), 3),
+        outlier_rate=round(float(outlier.sum() / measured.sum()), 3),
+        outlier_duration_s=round(duration, 3),
+        outlier_radius_min=outlier_threshold,
+        outlier_radius_max=round(max(2 * median_radius - outlier_threshold, outlier_threshold), 3),
+        dropout_rate=round(float(1 - detected[scored].mean()), 3),
+        dropout_rate_invisible=round(float(1 - detected[~observations.truth_visible & alive].mean()), 3)
+        if (~observations.truth_visible & alive).any() else 0.0,
+    )
 
 
 def _penn_clip(path: str) -> dict:
@@ -193,7 +260,7 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
         truth[:length, track] = clip["joints"]
         visible[:length, track] = clip["visible"]
         head_size[:length, track] = clip["head_size"]
-    raw, present = noise.observe(truth, visible, head_size, alive)
+    raw, present = noise.observe(truth, visible, head_size, alive, 1.0 / PENN_FPS)
     return ObservationSet(
         timestamps_s=np.arange(frames) / PENN_FPS, alive=alive,
         description={"source": "penn", "folder": os.fspath(folder), "split": split, "clips": tracks,
@@ -344,6 +411,7 @@ def freeflight_report(observations: ObservationSet, predict: FilterConfig = Filt
         row.update((hz or {}).get(stride, {"hz": None}))
     report = {
         "source": observations.description.get("source"),
+        **({"fitted_noise": asdict(fit_joint_noise(observations))} if observations.has_skeleton and "noise" not in observations.description else {}),
         "description": observations.description,
         "config": {"predict": asdict(predict), "keep": "hold the last observation (g = 1, h = 0)",
                    "strides": list(strides), "stagger": stagger},

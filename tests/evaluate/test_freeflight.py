@@ -9,6 +9,7 @@ from detta_studio.cli import main
 from detta_studio.evaluate.freeflight import (
     JointNoise,
     ObservationSet,
+    fit_joint_noise,
     ReplayConfig,
     freeflight_table,
     penn_action_observations,
@@ -59,21 +60,44 @@ def test_the_table_has_every_stride_with_keep_and_predict():
 
 
 def test_noise_model_has_the_stated_spread_correlation_outliers_and_dropouts():
-    truth = np.zeros((400, 50, N_JOINTS, 2))
-    visible = np.ones((400, 50, N_JOINTS), bool)
-    head = np.full((400, 50), 20.0)
-    alive = np.ones((400, 50), bool)
-    clean = JointNoise(white_sd=0.1, correlated_sd=0.2, correlation=0.9, outlier_rate=0.0, dropout_rate=0.0)
-    observed, present = clean.observe(truth, visible, head, alive)
+    shape = (600, 40, N_JOINTS, 2)
+    truth, visible = np.zeros(shape), np.ones(shape[:-1], bool)
+    head, alive, dt = np.full(shape[:2], 20.0), np.ones(shape[:2], bool), 1 / 15
+    clean = JointNoise(white_sd=0.1, correlated_sd=0.2, correlation_time_s=0.5, outlier_rate=0.0, dropout_rate=0.0)
+    observed, present = clean.observe(truth, visible, head, alive, dt)
     assert present.all()
     assert observed.std() == pytest.approx(20.0 * np.hypot(0.1, 0.2), rel=0.05)
     lag1 = np.mean(observed[1:] * observed[:-1]) / np.mean(observed**2)
-    assert lag1 == pytest.approx(0.9 * 0.2**2 / (0.1**2 + 0.2**2), abs=0.03)
-    rough = JointNoise(white_sd=0.0, correlated_sd=0.0, outlier_rate=0.1, outlier_radius=2.0, dropout_rate=0.2)
-    observed, present = rough.observe(truth, visible, head, alive)
-    assert np.mean(np.linalg.norm(observed, axis=-1) > 0) == pytest.approx(0.1, abs=0.01)
-    assert np.linalg.norm(observed, axis=-1).max() <= 40.0 + 1e-9
-    assert 1 - present.mean() == pytest.approx(0.2, abs=0.01)
+    assert lag1 == pytest.approx(np.exp(-dt / 0.5) * 0.2**2 / (0.1**2 + 0.2**2), abs=0.03)
+    rough = JointNoise(white_sd=0.0, correlated_sd=0.0, outlier_rate=0.2, outlier_duration_s=0.4, outlier_radius_min=1.0,
+                       outlier_radius_max=3.0, dropout_rate=0.1)
+    observed, present = rough.observe(truth, visible, head, alive, dt)
+    length = np.linalg.norm(observed, axis=-1) / 20.0
+    outlier = length > 0
+    assert outlier.mean() == pytest.approx(0.2, abs=0.02)
+    assert length[outlier].min() >= 1.0 - 1e-9 and length[outlier].max() <= 3.0 + 1e-9
+    stays = (outlier[1:] & outlier[:-1]).sum() / outlier[:-1].sum()
+    assert stays == pytest.approx(1 - dt / 0.4, abs=0.03)  # episodes last 0.4 s on average
+    held = outlier[1:] & outlier[:-1]
+    assert np.allclose(observed[1:][held], observed[:-1][held])  # an episode keeps its displacement
+    assert 1 - present.mean() == pytest.approx(0.1, abs=0.01)
+
+
+def test_fitting_the_noise_model_recovers_its_parameters():
+    frames, tracks = 400, 30
+    truth_noise = JointNoise(white_sd=0.08, correlated_sd=0.15, correlation_time_s=0.2, outlier_rate=0.25, outlier_duration_s=0.3,
+                             outlier_radius_min=1.0, outlier_radius_max=3.5, dropout_rate=0.1, dropout_rate_invisible=0.4)
+    observations = moving_people(frames=frames, tracks=tracks, fps=15.0)
+    observations.truth_visible[:, :, 7] = False  # one occluded joint
+    observations.raw_joints, observations.raw_visible = truth_noise.observe(
+        observations.truth_joints, observations.truth_visible, observations.head_size_px, observations.alive, 1 / 15)
+    fitted = fit_joint_noise(observations)
+    assert fitted.outlier_rate == pytest.approx(0.25 * 0.97, abs=0.03)  # a few episodes fall within the threshold
+    assert fitted.outlier_duration_s == pytest.approx(0.3, rel=0.2)
+    assert fitted.outlier_radius_max == pytest.approx(3.5, abs=0.3)
+    assert fitted.correlated_sd == pytest.approx(0.15, rel=0.2) and fitted.white_sd == pytest.approx(0.08, rel=0.3)
+    assert fitted.correlation_time_s == pytest.approx(0.2, rel=0.3)
+    assert fitted.dropout_rate == pytest.approx(0.1, abs=0.01) and fitted.dropout_rate_invisible == pytest.approx(0.4, abs=0.02)
 
 
 def test_sweep_g1_h0_equals_raw_and_smoothing_helps_noisy_slow_joints():
