@@ -142,7 +142,8 @@ def recording_observations(recording_path: str | os.PathLike, config, progress: 
                            directory: Path = CACHE_DIR) -> tuple[ObservationSet, Path, dict | None]:
     """(observation set, results path, stats of the stride-1 run or None when it came from the cache) for a
     recording with ground truth; ``recording_path`` may itself be a stride-1 results MCAP. ``config``: the
-    :class:`~detta_studio.pipeline.PipelineConfig` whose modules make the observations (its strides are set to 1)."""
+    :class:`~detta_studio.pipeline.PipelineConfig` whose modules make the observations (run at stride 1; its
+    filter and schedule do not change the raw observations, so they are not part of the cache key)."""
     from detta_studio.pipeline import run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
@@ -152,7 +153,10 @@ def recording_observations(recording_path: str | os.PathLike, config, progress: 
             return results_observations(recording_path), Path(recording_path), None
         if not recording.ground_truth():
             raise DettaError(f"{recording_path}: no ground truth (/detta/gt/...) to evaluate against")
-    stride_one = replace(config, schedule=replace(config.schedule, head_stride=1, skeleton_stride=1, adaptive=False))
+    from detta_studio.filters import FilterConfig
+    from detta_studio.pipeline import ScheduleConfig
+
+    stride_one = replace(config, schedule=ScheduleConfig(), filter=FilterConfig())  # raw observations depend on neither
     path = cache_path(recording_path, stride_one.to_json(), directory)
     stats = None
     if not path.is_file():
