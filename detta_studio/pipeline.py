@@ -101,7 +101,8 @@ class Stages:
 @dataclass
 class PipelineStats:
     """What a run measured. ``seconds``: wall time per stage summed over frames; ``analysed``: (track, frame)
-    analyses per module; ``module_cost``: the modules' own cost records."""
+    analyses per module; ``per_frame_s`` / ``per_frame_analyses``: each module's time and number of analyses per
+    frame; ``module_cost``: the modules' own cost records."""
 
     frames: int = 0
     wall_s: float = 0.0
@@ -110,6 +111,7 @@ class PipelineStats:
     track_frames: int = 0
     track_ids: set = field(default_factory=set)
     per_frame_s: dict[str, list[float]] = field(default_factory=lambda: {"head": [], "skeleton": []})
+    per_frame_analyses: dict[str, list[int]] = field(default_factory=lambda: {"head": [], "skeleton": []})
     module_cost: dict[str, dict] = field(default_factory=dict)
 
     def to_json(self, config: PipelineConfig | None = None, recording: str | None = None) -> dict:
@@ -132,6 +134,7 @@ class PipelineStats:
             "tracks": {"ids": len(self.track_ids), "track_frames": self.track_frames},
             "module_cost": self.module_cost,
             "per_frame_cost_cv": {name: _coefficient_of_variation(times) for name, times in self.per_frame_s.items() if times},
+            "per_frame_analyses_cv": {name: _coefficient_of_variation(counts) for name, counts in self.per_frame_analyses.items() if counts},
         }
         if config is not None:
             report["config"] = config.to_json()
@@ -261,6 +264,7 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
             timings[name] = clock() - tick
             stats.analysed[name] += count
             stats.per_frame_s[name].append(timings[name])
+            stats.per_frame_analyses[name].append(count)
             tick = clock()
             results[name] = (raw, stage.filtered.step(tracks.ids, frame.timestamp_ns, raw))
             filter_s += clock() - tick

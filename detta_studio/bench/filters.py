@@ -6,7 +6,9 @@
    output records. Microseconds per frame / (N · 9). Target <= 0.1 µs at 1000 tracks.
 2. ``freeflight_speedup``: the analysis stage (scheduler + analysis modules + filters) on a recording with ground
    truth tracks, at stride s against stride 1 in the same run: throughput ratio (target >= 0.9 · s), and the
-   coefficient of variation of the per-frame analysis cost with staggered phases (flat cost: low cv).
+   coefficient of variation of the per-frame analysis cost with staggered phases (flat cost: low cv); beside it,
+   free of timing noise, the cv of the number of tracks analysed per frame, staggered and not, over the whole
+   recording.
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ def run(args: argparse.Namespace) -> dict:
     } | ({} if freeflight is None else {
         "freeflight_speedup": freeflight["speedup"],
         "per_frame_cost_cv": {s: m["per_frame_cost_cv"] for s, m in freeflight["strides"].items() if s != "1"},
+        "per_frame_analyses_cv": freeflight["schedule_balance"],
         "freeflight": freeflight,
     })
 
@@ -102,8 +105,8 @@ def run(args: argparse.Namespace) -> dict:
 def _freeflight(args: argparse.Namespace) -> dict:
     """Analysis-stage speed at strides 1, 2, 3, 5 (ground-truth tracks, the real modules), interleaved rounds."""
     from detta_studio.evaluate.observations import source_recording
-    from detta_studio.evaluate.speed import freeflight_speed
-    from detta_studio.pipeline import PipelineConfig, build_stages
+    from detta_studio.evaluate.speed import freeflight_speed, schedule_balance
+    from detta_studio.pipeline import PipelineConfig, build_stages, ground_truth_tracks
     from detta_studio.recording.reader import Recording
 
     path = source_recording(args.recording or "synthetic", progress=False)
@@ -111,6 +114,8 @@ def _freeflight(args: argparse.Namespace) -> dict:
     with Recording(path) as recording:
         stages = build_stages(config, recording)
         result = freeflight_speed(recording, config, (1, 2, 3, 5), (0, args.speed_frames), stages, rounds=max(1, args.repeats - 1))
+        truth = recording.ground_truth()
+        result["schedule_balance"] = schedule_balance([ground_truth_tracks(truth.get(i)).ids for i in range(len(recording))])
     result["recording"] = str(path)
     result["modules"] = {"head": args.head, "skeleton": args.skeleton}
     return result
@@ -127,11 +132,15 @@ def format_table(result: dict) -> str:
         free = result["freeflight"]
         lines += ["", f"analysis stage (head {free['modules']['head']}, skeleton {free['modules']['skeleton']}, ground-truth "
                   f"tracks) on {free['recording']}", f"{'stride':>6} {'Hz':>8} {'ms/frame':>9} {'analyses/frame':>15} "
-                  f"{'speed-up':>9} {'target':>7} {'cost cv':>8}"]
+                  f"{'speed-up':>9} {'target':>7} {'cost cv':>8} {'count cv s/u':>13}"]
+        balance = free.get("schedule_balance", {})
         for stride, cells in free["strides"].items():
             speedup = free["speedup"].get(stride)
             cv = cells["per_frame_cost_cv"]
             target = "" if stride == "1" else f"{0.9 * int(stride):.1f}"
+            counts = [balance.get(kind, {}).get(stride) for kind in ("staggered", "unstaggered")]
+            counts_text = " / ".join("–" if c is None else f"{c:.2f}" for c in counts)
             lines.append(f"{stride:>6} {cells['hz'] or 0:>8.1f} {cells['ms_per_frame']:>9.2f} {cells['analyses_per_frame']:>15.2f} "
-                         f"{'–' if speedup is None else f'{speedup:.2f}':>9} {target:>7} {'–' if cv is None else f'{cv:.2f}':>8}")
+                         f"{'–' if speedup is None else f'{speedup:.2f}':>9} {target:>7} {'–' if cv is None else f'{cv:.2f}':>8} "
+                         f"{counts_text:>13}")
     return "\n".join(lines)
