@@ -385,6 +385,24 @@ def filtered_vs_raw(observations: ObservationSet, base: FilterConfig = FilterCon
     return table
 
 
+def adaptive_table(observations: ObservationSet, predict: FilterConfig = FilterConfig(), strides: tuple[int, ...] = STRIDES) -> dict:
+    """The adaptive scheduler at each nominal stride > 1 against the fixed one: ``{"3": {"fixed": cells,
+    "adaptive": cells, "analysed_share": {"fixed": x, "adaptive": y}}, ...}`` — compare quality at the cost each
+    actually spent (its share of track-frames analysed)."""
+    table = {}
+    for stride in strides:
+        if stride == 1:
+            continue
+        row: dict = {"analysed_share": {}}
+        for name, adaptive in (("fixed", False), ("adaptive", True)):
+            result = replay(observations, ReplayConfig(filter=predict, stride=stride, adaptive=adaptive))
+            row[name] = _quality(result)
+            share = result["analysed_share"]
+            row["analysed_share"][name] = share["skeleton"] if observations.has_skeleton else share["head"]
+        table[str(stride)] = row
+    return table
+
+
 def biternion_vs_circular(observations: ObservationSet, base: FilterConfig = FilterConfig(),
                           strides: tuple[int, ...] = STRIDES) -> dict:
     """Head yaw filtered on the circle (``circular-gh``) against the biternion vector (``gh``, the original
@@ -417,6 +435,7 @@ def freeflight_report(observations: ObservationSet, predict: FilterConfig = Filt
                    "strides": list(strides), "stagger": stagger},
         "strides": table,
         "filtered_vs_raw": filtered_vs_raw(observations, predict),
+        "adaptive": adaptive_table(observations, predict, strides),
     }
     if observations.has_head:
         report["biternion_vs_circular"] = biternion_vs_circular(observations, predict, strides)
@@ -460,6 +479,13 @@ def freeflight_markdown(report: dict) -> str:
               "| | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for name, cells in comparison.items():
         lines.append(f"| {name} | " + " | ".join(_cell(cells.get(c), 2 if "offset" in c or "mae" in c else 1) for c in columns) + " |")
+    if report.get("adaptive"):
+        quality = "pckh_mean" if "pckh_mean" in sample else "pco"
+        lines += ["", f"Adaptive vs fixed schedule, predict filter ({quality} %, share of track-frames analysed)", "",
+                  "| nominal stride | fixed | share | adaptive | share |", "|---|---|---|---|---|"]
+        for stride, row in report["adaptive"].items():
+            lines.append(f"| {stride} | {_cell(row['fixed'].get(quality))} | {_cell(100 * row['analysed_share']['fixed'])} % | "
+                         f"{_cell(row['adaptive'].get(quality))} | {_cell(100 * row['analysed_share']['adaptive'])} % |")
     if "biternion_vs_circular" in report:
         lines += ["", "Head yaw: circular g-h against the biternion vector (PCO % / mean error °)", "",
                   "| stride | circular-gh PCO | gh (biternion) PCO | circular-gh error | gh error |", "|---|---|---|---|---|"]
