@@ -193,6 +193,12 @@ class _AnalysisStage:
         self.filtered = filtered
         self.empty = empty
 
+    def filter(self, tracks: Tracks, timestamp_ns: int, raw):
+        """Filtered estimates for every track after this frame's observations."""
+        if isinstance(self.filtered, SkeletonFilter):
+            return self.filtered.step(tracks.ids, timestamp_ns, raw, tracks.boxes)
+        return self.filtered.step(tracks.ids, timestamp_ns, raw)
+
     def observe(self, frame: Frame, tracks: Tracks, motion_scale: np.ndarray | None) -> tuple[Any, int]:
         """(observations of the tracks due now, how many were due)."""
         rate = None
@@ -266,7 +272,7 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
             stats.per_frame_s[name].append(timings[name])
             stats.per_frame_analyses[name].append(count)
             tick = clock()
-            results[name] = (raw, stage.filtered.step(tracks.ids, frame.timestamp_ns, raw))
+            results[name] = (raw, stage.filter(tracks, frame.timestamp_ns, raw))
             filter_s += clock() - tick
         timings["filter"] = filter_s
         head_raw, head_filtered = results.get("head", (None, None))

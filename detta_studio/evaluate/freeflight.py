@@ -47,8 +47,8 @@ class ObservationSet:
     ``truth_joints`` (F, P, 8, 2) px, ``truth_visible`` (F, P, 8), ``head_size_px`` (F, P) px,
     ``raw_joints`` (F, P, 8, 2) px, ``raw_visible`` (F, P, 8) (False = the module gave no joint),
     ``raw_confidence`` (F, P, 8). Head (or None): ``truth_yaw`` (F, P) rad (NaN = no truth),
-    ``raw_yaw`` (F, P) rad (NaN = no observation), ``raw_kappa`` (F, P). ``box_height_px`` (F, P) or None: the
-    person's box height, which the adaptive scheduler scales joint speeds by. ``description``: where it came from.
+    ``raw_yaw`` (F, P) rad (NaN = no observation), ``raw_kappa`` (F, P). ``boxes_px`` (F, P, 4) ``x, y, w, h`` or None:
+    the person's (track's) box, which box-relative joint filtering and the adaptive scheduler use. ``description``: where it came from.
     """
 
     timestamps_s: np.ndarray
@@ -63,7 +63,7 @@ class ObservationSet:
     truth_yaw: np.ndarray | None = None
     raw_yaw: np.ndarray | None = None
     raw_kappa: np.ndarray | None = None
-    box_height_px: np.ndarray | None = None
+    boxes_px: np.ndarray | None = None
 
     @property
     def has_skeleton(self) -> bool:
@@ -225,8 +225,10 @@ def _penn_clip(path: str) -> dict:
         head_size = float(np.median(head_neck[usable]))
     else:
         head_size = float(np.median(bbox[:, 3] - bbox[:, 1])) / 8.0 if len(bbox) else np.nan
-    box_height = bbox[:, 3] - bbox[:, 1] if bbox.shape == (frames, 4) else np.full(frames, np.nan)
-    return {"joints": joints, "visible": visible, "head_size": head_size, "train": split == 1, "box_height": box_height}
+    boxes = np.full((frames, 4), np.nan)
+    if bbox.shape == (frames, 4):  # Penn's bbox is x1, y1, x2, y2
+        boxes = np.concatenate([bbox[:, :2], bbox[:, 2:] - bbox[:, :2]], axis=1)
+    return {"joints": joints, "visible": visible, "head_size": head_size, "train": split == 1, "boxes": boxes}
 
 
 def penn_action_observations(folder: str | os.PathLike, split: str = "test", noise: JointNoise = JointNoise(),
@@ -252,11 +254,11 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
     truth = np.full((frames, tracks, n_joints, 2), np.nan)
     visible = np.zeros((frames, tracks, n_joints), bool)
     head_size = np.full((frames, tracks), np.nan)
-    box_height = np.full((frames, tracks), np.nan)
+    boxes = np.full((frames, tracks, 4), np.nan)
     for track, clip in enumerate(clips):
         length = len(clip["joints"])
         alive[:length, track] = True
-        box_height[:length, track] = clip["box_height"]
+        boxes[:length, track] = clip["boxes"]
         truth[:length, track] = clip["joints"]
         visible[:length, track] = clip["visible"]
         head_size[:length, track] = clip["head_size"]
@@ -266,7 +268,7 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
         description={"source": "penn", "folder": os.fspath(folder), "split": split, "clips": tracks,
                      "track_frames": int(alive.sum()), "fps": PENN_FPS, "noise": asdict(noise)},
         truth_joints=truth, truth_visible=visible, head_size_px=head_size,
-        raw_joints=raw, raw_visible=present, raw_confidence=np.ones(visible.shape), box_height_px=box_height)
+        raw_joints=raw, raw_visible=present, raw_confidence=np.ones(visible.shape), boxes_px=boxes)
 
 
 # -- replay ---------------------------------------------------------------------------------------------------------
@@ -306,8 +308,9 @@ def replay(observations: ObservationSet, config: ReplayConfig) -> dict:
         t_ns = int(round(observations.timestamps_s[frame] * 1e9))
         if skeleton_filter is not None:
             rate = None
+            boxes = None if observations.boxes_px is None else observations.boxes_px[frame, ids]
             if motion:
-                scale = observations.box_height_px[frame, ids] if observations.box_height_px is not None else 1.0
+                scale = boxes[:, 3] if boxes is not None else 1.0
                 rate = skeleton_filter.motion_rate(ids) / np.maximum(np.nan_to_num(scale, nan=1.0), 1.0)
             due = ids[skeleton_schedule.select(ids, rate)]
             analysed["skeleton"] += len(due)
@@ -316,7 +319,8 @@ def replay(observations: ObservationSet, config: ReplayConfig) -> dict:
             if config.raw:
                 joints, valid = _rows_by_id(observed, len(observations.alive[frame]), n_joints)
             else:
-                joints, valid = _rows_by_id(skeleton_filter.step(ids, t_ns, observed), len(observations.alive[frame]), n_joints)
+                estimate = skeleton_filter.step(ids, t_ns, observed, boxes)
+                joints, valid = _rows_by_id(estimate, len(observations.alive[frame]), n_joints)
             skeleton_score.add(joints[ids], valid[ids], observations.truth_joints[frame, ids],
                                observations.truth_visible[frame, ids], observations.head_size_px[frame, ids])
         if head_filter is not None:
@@ -427,7 +431,7 @@ def freeflight_report(observations: ObservationSet, predict: FilterConfig = Filt
     table = freeflight_table(observations, predict, strides, stagger)
     for stride, row in table.items():
         row.update((hz or {}).get(stride, {"hz": None}))
-    report = {
+    report: dict = {
         "source": observations.description.get("source"),
         **({"fitted_noise": asdict(fit_joint_noise(observations))} if observations.has_skeleton and "noise" not in observations.description else {}),
         "description": observations.description,
@@ -439,6 +443,9 @@ def freeflight_report(observations: ObservationSet, predict: FilterConfig = Filt
     }
     if observations.has_head:
         report["biternion_vs_circular"] = biternion_vs_circular(observations, predict, strides)
+    if observations.has_skeleton and observations.boxes_px is not None:
+        other = "box" if predict.joint_frame == "image" else "image"
+        report["joint_frame"] = {predict.joint_frame: table, other: freeflight_table(observations, replace(predict, joint_frame=other), strides, stagger)}
     return report
 
 
@@ -486,6 +493,13 @@ def freeflight_markdown(report: dict) -> str:
         for stride, row in report["adaptive"].items():
             lines.append(f"| {stride} | {_cell(row['fixed'].get(quality))} | {_cell(100 * row['analysed_share']['fixed'])} % | "
                          f"{_cell(row['adaptive'].get(quality))} | {_cell(100 * row['analysed_share']['adaptive'])} % |")
+    if "joint_frame" in report:
+        frames = report["joint_frame"]
+        lines += ["", "Joints filtered in the image (the paper) vs relative to the track's box (mean PCKh %)", "",
+                  "| stride | image keep | image predict | box keep | box predict |", "|---|---|---|---|---|"]
+        for stride in frames["image"]:
+            cells = [_cell(frames[f][stride][column].get("pckh_mean")) for f in ("image", "box") for column in ("keep", "predict")]
+            lines.append(f"| {stride} | " + " | ".join(cells) + " |")
     if "biternion_vs_circular" in report:
         lines += ["", "Head yaw: circular g-h against the biternion vector (PCO % / mean error °)", "",
                   "| stride | circular-gh PCO | gh (biternion) PCO | circular-gh error | gh error |", "|---|---|---|---|---|"]

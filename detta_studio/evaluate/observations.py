@@ -62,7 +62,7 @@ def results_observations(path: str | os.PathLike, min_iou: float = 0.5) -> Obser
     if not has_skeleton and not has_head:
         raise DettaError(f"{name}: no attribute with both raw observations and ground truth")
     alive = np.zeros((frames, count), bool)
-    box_height = np.full((frames, count), np.nan)
+    boxes = np.full((frames, count, 4), np.nan)
     arrays = {}
     if has_skeleton:
         arrays.update(truth_joints=np.full((frames, count, n_joints, 2), np.nan), truth_visible=np.zeros((frames, count, n_joints), bool),
@@ -77,7 +77,7 @@ def results_observations(path: str | os.PathLike, min_iou: float = 0.5) -> Obser
             continue
         columns = np.searchsorted(ids, frame_tracks.ids)
         alive[frame, columns] = True
-        box_height[frame, columns] = frame_tracks.boxes[:, 3]
+        boxes[frame, columns] = frame_tracks.boxes
         frame_truth = truth.get(frame)
         if frame_truth is not None:
             scored = ~frame_truth.ignore
@@ -100,7 +100,7 @@ def results_observations(path: str | os.PathLike, min_iou: float = 0.5) -> Obser
                    "detector": config.get("detector"), "tracker": config.get("tracker"), "head": config.get("head"),
                    "skeleton": config.get("skeleton")}
     return ObservationSet(timestamps_s=timestamps - (timestamps[0] if frames else 0.0), alive=alive, description=description,
-                          box_height_px=box_height, **arrays)
+                          boxes_px=boxes, **arrays)
 
 
 def _fill_truth(arrays: dict, frame: int, columns: np.ndarray, truth_ids: np.ndarray, truth, has_skeleton: bool, has_head: bool) -> None:

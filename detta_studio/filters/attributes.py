@@ -30,6 +30,12 @@ from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
 WRISTS = (JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist"))
 
 
+def _positions(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Index in ``ids`` of each of ``wanted`` (all must be present)."""
+    order = np.argsort(ids, kind="stable")
+    return order[np.searchsorted(ids[order], wanted)]
+
+
 def _joint_columns(body: float, wrist: float) -> np.ndarray:
     """(16,) per-column parameter for the x, y columns of the 8 joints: ``wrist`` for wrists, else ``body``."""
     per_joint = np.full(len(JOINT_NAMES), body, dtype=np.float64)
@@ -93,7 +99,9 @@ class FilterConfig:
     ``*_kalman_r`` (rad² or px²). One Euro: ``*_one_euro_min_cutoff`` (Hz) and ``*_one_euro_beta`` (s/rad or
     s/px). ``confidence_weighted``: scale each update's gain by the observation's confidence (joint confidence
     in [0, 1]; for heads the weight is kappa / (kappa + ``kappa_half``)). ``max_prediction_s``: an attribute not
-    observed for longer is reported as unknown instead of predicted further.
+    observed for longer is reported as unknown instead of predicted further. ``joint_frame``: ``image`` filters
+    joint positions in the image (the paper); ``box`` filters their offsets from the track's box centre, so that
+    between observations the joints move with the tracked box.
     """
 
     kind: str = field(default="circular-gh", metadata={"flag": "--filter", "help": "temporal filter",
@@ -115,10 +123,14 @@ class FilterConfig:
     confidence_weighted: bool = field(default=False, metadata={"help": "scale each update by the observation's confidence"})
     kappa_half: float = field(default=1.0, metadata={"help": "head kappa that gets weight 0.5 in confidence-weighted updates"})
     max_prediction_s: float = field(default=1.0, metadata={"help": "longest prediction without an observation, s"})
+    joint_frame: str = field(default="image", metadata={"help": "filter joints in image pixels (the paper) or as offsets "
+                                                                 "from the track's box centre", "choices": ("image", "box")})
 
     def __post_init__(self) -> None:
         if self.kind not in FILTERS:
             raise ValueError(f"filter kind {self.kind!r}: choose one of {', '.join(FILTERS)}")
+        if self.joint_frame not in ("image", "box"):
+            raise ValueError(f"joint_frame {self.joint_frame!r}: choose image or box")
 
 
 class HeadFilter:
@@ -168,42 +180,64 @@ class HeadFilter:
 
 class SkeletonFilter:
     """Filtered 8-joint skeletons (image pixels) for every live track; ``track_motion`` and ``slots`` as for
-    :class:`HeadFilter`."""
+    :class:`HeadFilter`. With ``config.joint_frame == "box"`` the filter runs on each joint's offset from its
+    track's box centre (px), and estimates are placed at the track's current box: in free-flight the tracker, which
+    sees every frame, carries the skeleton along with the person."""
 
     def __init__(self, config: FilterConfig, track_motion: bool = False, slots: TrackSlots | None = None) -> None:
         self.config = config
+        self.relative = config.joint_frame == "box"
         columns = 2 * len(JOINT_NAMES)
+        extras = {"confidence": len(JOINT_NAMES), "centre": 2}
         self.bank = FilterBank(FILTERS[config.kind].make(config, "skeleton", columns, False), config.max_prediction_s,
-                               track_motion, extra_columns={"confidence": len(JOINT_NAMES)}, slots=slots)
+                               track_motion, extra_columns=extras, slots=slots)
         self.uses_weights = config.confidence_weighted and config.kind != "keep"
 
-    def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: Skeleton | None) -> Skeleton:
+    def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: Skeleton | None, boxes: np.ndarray | None = None) -> Skeleton:
         """As :meth:`HeadFilter.step`, for skeletons; joints the module marks not visible are not folded in, and
-        keep the confidence of their last observation."""
+        keep the confidence of their last observation. ``boxes``: (N, 4) ``x, y, w, h`` px of ``track_ids``,
+        needed when filtering relative to the box."""
+        centres = None
+        if self.relative:
+            if boxes is None:
+                raise ValueError("joint_frame 'box' needs the tracks' boxes")
+            boxes = np.asarray(boxes, dtype=np.float64)
+            centres = boxes[:, :2] + boxes[:, 2:] / 2
         if observation is None or not len(observation):
-            return self._estimates(self.bank.step(track_ids, timestamp_ns))
-        z = observation.joints_px.reshape(len(observation), -1)
-        observed = np.repeat(observation.visible, 2, axis=1)
-        weight = np.repeat(observation.confidence, 2, axis=1) if self.uses_weights else None
-        out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, observed, weight)
-        slots = out.observed_slots
-        live = slots >= 0
+            out = self.bank.step(track_ids, timestamp_ns)
+        else:
+            joints = observation.joints_px
+            if centres is not None:
+                joints = joints - centres[_positions(track_ids, observation.track_ids)][:, None, :]
+            z = joints.reshape(len(observation), -1)
+            observed = np.repeat(observation.visible, 2, axis=1)
+            weight = np.repeat(observation.confidence, 2, axis=1) if self.uses_weights else None
+            out = self.bank.step(track_ids, timestamp_ns, observation.track_ids, z, observed, weight)
+            self._keep_confidence(out.observed_slots, observation)
+        if centres is not None:
+            self.bank.extras["centre"][self.bank.slots.slots] = centres
+        return self._estimates(out)
+
+    def _keep_confidence(self, slots: np.ndarray, observation: Skeleton) -> None:
         confidence = self.bank.extras["confidence"]
+        live = slots >= 0
         if live.all():
             confidence[slots] = np.where(observation.visible, observation.confidence, confidence[slots])
         else:
             confidence[slots[live]] = np.where(observation.visible[live], observation.confidence[live], confidence[slots[live]])
-        return self._estimates(out)
 
     def _estimates(self, out: BankOutput) -> Skeleton:
         n_joints = len(JOINT_NAMES)
         confidence = self.bank.extras["confidence"]
+        values = out.values
+        if self.relative:
+            values = values + np.tile(self.bank.extras["centre"], n_joints)
         if out.all_valid:
             visible = np.ones((len(out.ids), n_joints), bool)
-            return Skeleton(out.ids, out.values.reshape(-1, n_joints, 2), confidence, visible, ~out.updated)
+            return Skeleton(out.ids, values.reshape(-1, n_joints, 2), confidence, visible, ~out.updated)
         visible = out.valid[:, 0::2] & out.valid[:, 1::2]
         keep = visible.any(axis=1) & (out.ids >= 0)
-        visible, joints = visible[keep], out.values[keep]
+        visible, joints = visible[keep], values[keep]
         if not visible.all():
             joints = np.where(np.repeat(visible, 2, axis=1), joints, np.nan)
         return Skeleton(out.ids[keep], joints.reshape(-1, n_joints, 2), confidence[keep], visible, ~out.updated[keep])

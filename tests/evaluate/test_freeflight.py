@@ -135,6 +135,7 @@ def test_eval_freeflight_penn_writes_the_issue_json_shape(shared_data, tmp_path,
         assert set(row["keep"]) >= {"head_neck", "shoulders", "elbows", "wrists"}
     assert {"raw", "circular-gh", "kalman", "one-euro", "keep"} <= set(report["filtered_vs_raw"])
     assert set(report["adaptive"]) == {"2", "3", "5"}
+    assert set(report["joint_frame"]) == {"image", "box"} and set(report["joint_frame"]["box"]) == {"1", "2", "3", "5"}
     assert all(0 < row["analysed_share"]["adaptive"] < 1 for row in report["adaptive"].values())
     assert "Table III" in (tmp_path / "ff.md").read_text()
     assert main(["eval", "freeflight", "--source", "penn", "--strides", "0"]) == 2

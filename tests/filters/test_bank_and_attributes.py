@@ -141,3 +141,20 @@ def test_one_slot_table_serves_several_banks_and_a_late_subscriber():
     out_second = second.step([1, 2, 3], SECOND // 10, [1], np.array([[10.0]]))
     assert by_id(out_first) == {1: (1.0, True), 2: (2.0, True), 3: (3.0, True)}
     assert by_id(out_second)[1] == (10.0, True) and not by_id(out_second)[2][1]  # its own state, shared slots
+
+
+def test_box_relative_joints_move_with_the_tracked_box_between_observations():
+    n = len(JOINT_NAMES)
+    filtered = SkeletonFilter(FilterConfig(kind="keep", joint_frame="box"))
+    box = np.array([[100.0, 50.0, 40.0, 120.0]])
+    joints = np.full((1, n, 2), 0.0) + [120.0, 60.0]  # 10 px below the box top, at its centre line
+    filtered.step([3], 0, Skeleton([3], joints, np.ones((1, n)), np.ones((1, n), bool)), box)
+    moved = box + [25.0, -5.0, 0.0, 0.0]
+    out = filtered.step([3], SECOND // 10, None, moved)  # free-flight: no observation, the tracker moved the box
+    assert out.predicted.tolist() == [True]
+    np.testing.assert_allclose(out.joints_px[0], joints[0] + [25.0, -5.0])
+    image = SkeletonFilter(FilterConfig(kind="keep"))
+    image.step([3], 0, Skeleton([3], joints, np.ones((1, n)), np.ones((1, n), bool)))
+    np.testing.assert_allclose(image.step([3], SECOND // 10, None).joints_px[0], joints[0])  # the paper's: stays put
+    with pytest.raises(ValueError):
+        filtered.step([3], SECOND // 5, None)  # box-relative needs the boxes
