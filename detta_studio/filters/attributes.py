@@ -32,6 +32,7 @@ WRISTS = (JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist"))
 
 def _positions(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     """Index in ``ids`` of each of ``wanted`` (all must be present)."""
+    ids = np.asarray(ids, dtype=np.int64)
     order = np.argsort(ids, kind="stable")
     return order[np.searchsorted(ids[order], wanted)]
 
