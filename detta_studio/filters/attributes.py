@@ -31,10 +31,13 @@ WRISTS = (JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist"))
 
 
 def _positions(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
-    """Index in ``ids`` of each of ``wanted`` (all must be present)."""
+    """Index in ``ids`` of each of ``wanted``; an id not in ``ids`` gets some index (its observation is not used:
+    the bank ignores observations of tracks that are not live)."""
     ids = np.asarray(ids, dtype=np.int64)
+    if len(ids) == 0:
+        return np.zeros(len(wanted), np.int64)
     order = np.argsort(ids, kind="stable")
-    return order[np.searchsorted(ids[order], wanted)]
+    return order[np.minimum(np.searchsorted(ids[order], wanted), len(ids) - 1)]
 
 
 def _joint_columns(body: float, wrist: float) -> np.ndarray:
