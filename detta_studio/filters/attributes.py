@@ -207,7 +207,7 @@ class SkeletonFilter:
                 raise ValueError("joint_frame 'box' needs the tracks' boxes")
             boxes = np.asarray(boxes, dtype=np.float64)
             centres = boxes[:, :2] + boxes[:, 2:] / 2
-        if observation is None or not len(observation):
+        if observation is None or not len(observation) or not len(track_ids):
             out = self.bank.step(track_ids, timestamp_ns)
         else:
             joints = observation.joints_px
