@@ -45,9 +45,9 @@ GH_GRID = (tuple(np.round(np.linspace(0.0, 1.0, 11), 2)), (0.0, 0.01, 0.02, 0.05
 SWEEPS: dict[str, SweepKind] = {
     "gh": SweepKind(("g", "h"), lambda n, g, h, angular: GHFilter(n, g, h, angular), GH_GRID, GH_GRID),
     "kalman": SweepKind(("q", "r"), lambda n, q, r, angular: KalmanCVFilter(n, q, r, q, angular),
-                        (_log_grid(1e2, 1e6, 9), _log_grid(1.0, 1e3, 7)), (_log_grid(0.1, 300.0, 8), _log_grid(1e-3, 1.0, 7))),
+                        (_log_grid(1e2, 1e8, 7), _log_grid(0.1, 1e3, 9)), (_log_grid(0.1, 1e4, 6), _log_grid(1e-3, 1.0, 7))),
     "one-euro": SweepKind(("min_cutoff", "beta"), lambda n, c, b, angular: OneEuroFilter(n, c, b, angular=angular),
-                          (_log_grid(0.1, 10.0, 7), (0.0,) + _log_grid(1e-4, 0.1, 7)), (_log_grid(0.1, 10.0, 7), (0.0,) + _log_grid(0.01, 10.0, 7))),
+                          (_log_grid(0.1, 30.0, 6), (0.0,) + _log_grid(1e-4, 1.0, 9)), (_log_grid(0.1, 30.0, 6), (0.0,) + _log_grid(0.01, 10.0, 7))),
 }
 """Sweep name → its two parameters and grids; what ``detta sweep NAME`` chooses from."""
 

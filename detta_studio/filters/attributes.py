@@ -106,6 +106,12 @@ class FilterConfig:
     observed for longer is reported as unknown instead of predicted further. ``joint_frame``: ``image`` filters
     joint positions in the image (the paper); ``box`` filters their offsets from the track's box centre, so that
     between observations the joints move with the tracked box.
+
+    The g-h gains are the paper's. The joints' Kalman and One Euro parameters were chosen on Penn Action's train
+    split with the mediapipe-fitted noise model, maximising the wrist and elbow PCKh averaged over strides 1, 2, 3,
+    5 (``detta sweep kalman|one-euro --attribute elbow|wrist --stride S --json F``): both come out near
+    pass-through — on those trajectories smoothing costs more in lag than it removes in noise. The head's were
+    chosen the same way on the synthetic scene's BiternionNet observations.
     """
 
     kind: str = field(default="circular-gh", metadata={"flag": "--filter", "help": "temporal filter",
@@ -118,12 +124,12 @@ class FilterConfig:
     wrist_h: float = field(default=0.02, metadata={"help": "h for the wrists"})
     head_kalman_q: float = field(default=4.0, metadata={"help": "Kalman acceleration noise for head yaw, rad²/s³"})
     head_kalman_r: float = field(default=0.1, metadata={"help": "Kalman observation variance for head yaw, rad²"})
-    joint_kalman_q: float = field(default=2.0e4, metadata={"help": "Kalman acceleration noise for joints, px²/s³"})
-    joint_kalman_r: float = field(default=30.0, metadata={"help": "Kalman observation variance for joints, px²"})
+    joint_kalman_q: float = field(default=1.0e3, metadata={"help": "Kalman acceleration noise for joints, px²/s³"})
+    joint_kalman_r: float = field(default=0.1, metadata={"help": "Kalman observation variance for joints, px²"})
     head_one_euro_min_cutoff: float = field(default=1.0, metadata={"help": "One Euro minimum cutoff for head yaw, Hz"})
     head_one_euro_beta: float = field(default=0.5, metadata={"help": "One Euro speed coefficient for head yaw, s/rad"})
-    joint_one_euro_min_cutoff: float = field(default=1.0, metadata={"help": "One Euro minimum cutoff for joints, Hz"})
-    joint_one_euro_beta: float = field(default=0.01, metadata={"help": "One Euro speed coefficient for joints, s/px"})
+    joint_one_euro_min_cutoff: float = field(default=30.0, metadata={"help": "One Euro minimum cutoff for joints, Hz"})
+    joint_one_euro_beta: float = field(default=1.0, metadata={"help": "One Euro speed coefficient for joints, s/px"})
     confidence_weighted: bool = field(default=False, metadata={"help": "scale each update by the observation's confidence"})
     kappa_half: float = field(default=1.0, metadata={"help": "head kappa that gets weight 0.5 in confidence-weighted updates"})
     max_prediction_s: float = field(default=1.0, metadata={"help": "longest prediction without an observation, s"})
