@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "run": "detta_studio.commands.run",
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
+    "track": "detta_studio.commands.track",
 }
 """Subcommand name → module implementing it."""
 
