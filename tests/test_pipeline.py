@@ -80,3 +80,20 @@ def test_schedule_config_refuses_bad_strides():
         ScheduleConfig(head_stride=0)
     with pytest.raises(ValueError):
         ScheduleConfig(skeleton_reference_rate=0.0)
+
+
+def test_detector_and_tracker_stages_give_the_same_tracks_as_tracking_alone(tud_recording):
+    from detta_studio.track.run import track_recording
+
+    sink = Collect()
+    with Recording(tud_recording) as recording:
+        run_pipeline(recording, PipelineConfig(detector="replay", tracker="online", head="none", skeleton="none"), [sink],
+                     progress=False)
+        alone = track_recording(recording, "replay", "online", progress=False)
+    assert len(sink.results) == len(alone.tracks) == 71
+    assert sum(len(r.tracks) for r in sink.results) > 200
+    for result in sink.results:
+        expected = alone.tracks[result.frame.index]
+        assert result.tracks.ids.tolist() == expected.ids.tolist()
+        np.testing.assert_allclose(result.tracks.boxes, expected.boxes)
+        assert len(result.detections) == len(alone.detections[result.frame.index])
