@@ -51,7 +51,7 @@ class ScheduleConfig:
     stagger: bool = field(default=True, metadata={"help": "spread tracks over the stride's phases (flat cost per frame)"})
     adaptive: bool = field(default=False, metadata={"help": "re-analyse moving tracks sooner, still ones later"})
     head_reference_rate: float = field(default=0.5, metadata={"help": "adaptive: head turning rate of the nominal stride, rad/s"})
-    skeleton_reference_rate: float = field(default=0.5, metadata={"help": "adaptive: joint speed of the nominal stride, box heights/s"})
+    skeleton_reference_rate: float = field(default=0.2, metadata={"help": "adaptive: joint speed of the nominal stride, box heights/s"})
 
     def __post_init__(self) -> None:
         if self.head_stride < 1 or self.skeleton_stride < 1:

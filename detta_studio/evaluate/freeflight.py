@@ -98,19 +98,19 @@ class JointNoise:
     confidence to give).
 
     The defaults are :func:`fit_joint_noise` of the mediapipe skeleton module on the synthetic scene (seed 0,
-    300 frames at 15 fps, ground-truth boxes): ``detta eval freeflight --source synthetic`` reports the fit as
-    ``fitted_noise``.
+    renderer version 2, 300 frames at 15 fps, ground-truth boxes): ``detta eval freeflight --source synthetic
+    --head none`` reports the fit as ``fitted_noise``.
     """
 
-    white_sd: float = field(default=0.091, metadata={"help": "white Gaussian sd per axis, head sizes"})
-    correlated_sd: float = field(default=0.152, metadata={"help": "temporally correlated Gaussian sd per axis, head sizes"})
-    correlation_time_s: float = field(default=0.152, metadata={"help": "correlation time of the correlated part, s"})
-    outlier_rate: float = field(default=0.284, metadata={"help": "share of joint-frames in an outlier episode"})
-    outlier_duration_s: float = field(default=0.269, metadata={"help": "mean length of an outlier episode, s"})
+    white_sd: float = field(default=0.08, metadata={"help": "white Gaussian sd per axis, head sizes"})
+    correlated_sd: float = field(default=0.11, metadata={"help": "temporally correlated Gaussian sd per axis, head sizes"})
+    correlation_time_s: float = field(default=0.197, metadata={"help": "correlation time of the correlated part, s"})
+    outlier_rate: float = field(default=0.05, metadata={"help": "share of joint-frames in an outlier episode"})
+    outlier_duration_s: float = field(default=0.184, metadata={"help": "mean length of an outlier episode, s"})
     outlier_radius_min: float = field(default=1.0, metadata={"help": "shortest outlier displacement, head sizes"})
-    outlier_radius_max: float = field(default=3.5, metadata={"help": "longest outlier displacement, head sizes"})
-    dropout_rate: float = field(default=0.091, metadata={"help": "share of visible joints the module misses"})
-    dropout_rate_invisible: float = field(default=0.395, metadata={"help": "share of occluded joints the module misses"})
+    outlier_radius_max: float = field(default=2.234, metadata={"help": "longest outlier displacement, head sizes"})
+    dropout_rate: float = field(default=0.079, metadata={"help": "share of visible joints the module misses"})
+    dropout_rate_invisible: float = field(default=0.589, metadata={"help": "share of occluded joints the module misses"})
     seed: int = field(default=0, metadata={"help": "random seed of the noise"})
 
     def observe(self, truth: np.ndarray, visible: np.ndarray, head_size: np.ndarray, alive: np.ndarray,
@@ -284,7 +284,7 @@ class ReplayConfig:
     stride: int = 1
     stagger: bool = True
     adaptive: bool = False
-    skeleton_reference_rate: float = 0.5
+    skeleton_reference_rate: float = 0.2
     head_reference_rate: float = 0.5
 
 
