@@ -19,6 +19,8 @@ COMMANDS: dict[str, str] = {
     "import": "detta_studio.commands.import_recording",
     "info": "detta_studio.commands.info",
     "synth": "detta_studio.commands.synth",
+    "rerun": "detta_studio.commands.rerun_view",
+    "view": "detta_studio.commands.view",
     "bench": "detta_studio.commands.bench",
     "run": "detta_studio.commands.run",
     "eval": "detta_studio.commands.eval",

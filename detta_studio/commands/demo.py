@@ -1,7 +1,9 @@
 """The main job, on the bundled synthetic scene: render it, run every pipeline stage, write the outputs.
 
-Needs no network and no other data. Example:
+Needs no network and no other data. Without --no-serve it ends by serving the Rerun web viewer on 127.0.0.1
+on the demo's results (until Ctrl-C). Examples:
   detta demo --out /tmp/detta-demo --no-serve
+  detta demo --out /tmp/detta-demo --serve-port 9090
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--detector", default="depth", help="detector(s) for the tracking stage (default depth; depth,hog is slower)")
     parser.add_argument("--tracker", default="online", help="tracker for the tracking stage (default online; mdl is the paper's)")
+    parser.add_argument("--serve-port", type=int, default=9090, help="port of the Rerun web viewer (default 9090; 0 = any)")
+    parser.add_argument("--grpc-port", type=int, default=9876, help="port of the viewer's data server (default 9876; 0 = any)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,14 +41,24 @@ def run(args: argparse.Namespace) -> int:
           f"{info.duration_s:.1f} s, depth {'yes' if info.depth_topic else 'no'}, ground truth "
           f"{'yes' if any(c.topic.startswith('/detta/gt/') for c in info.channels) else 'no'})")
     track_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
+    results_path = out / "results.mcap"
     pipeline_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
+    print(f"results: {results_path} (frames, detections, tracks, raw and filtered head and skeleton, ground truth, annotations)")
     print(f"outputs are in {out.resolve()}")
+    if not args.no_serve:
+        from detta_studio.viz.options import RerunOutput
+        from detta_studio.viz.replay import show_in_rerun
+
+        output = RerunOutput(out / "demo.rrd", serve=True, serve_port=args.serve_port, grpc_port=args.grpc_port,
+                             recording_name="detta demo")
+        show_in_rerun(results_path, output, not args.no_progress)
     return 0
 
 
-def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, progress: bool) -> dict:
+def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, progress: bool, sink=None) -> dict:
     """Detects and tracks the people of the recording, scores the tracks against its ground truth, writes
-    ``tracks.txt`` (MOTChallenge format), ``tracking.json`` (scores) and ``tracking.png``; prints the scores."""
+    ``tracks.txt`` (MOTChallenge format), ``tracking.json`` (scores) and ``tracking.png``; prints the scores.
+    ``sink``: also gets every frame's result (e.g. the results MCAP)."""
     import json
     from dataclasses import asdict
 
@@ -58,7 +72,7 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
     from detta_studio.track.run import track_recording
 
     with Recording(recording_path) as recording:
-        run = track_recording(recording, detector, tracker, progress=progress)
+        run = track_recording(recording, detector, tracker, sink=sink, progress=progress)
         truth = recording.ground_truth()
         scores = mot.evaluate({"synthetic": (truth, run.tracks, len(recording))})
         tracking_figure(recording, run, truth, scores, out / "tracking.png", f"{detector} + {tracker} on the synthetic scene")
