@@ -113,7 +113,7 @@ def _freeflight(args: argparse.Namespace) -> dict:
     config = PipelineConfig(tracker="gt", head=args.head, skeleton=args.skeleton)
     with Recording(path) as recording:
         stages = build_stages(config, recording)
-        result = freeflight_speed(recording, config, (1, 2, 3, 5), (0, args.speed_frames), stages, rounds=max(1, args.repeats - 1))
+        result = freeflight_speed(recording, config, (1, 2, 3, 5), (0, args.speed_frames), stages, rounds=max(1, args.repeats))
         truth = recording.ground_truth()
         result["schedule_balance"] = schedule_balance([ground_truth_tracks(truth.get(i)).ids for i in range(len(recording))])
     result["recording"] = str(path)
