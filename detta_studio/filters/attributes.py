@@ -111,7 +111,9 @@ class FilterConfig:
     split with the mediapipe-fitted noise model, maximising the wrist and elbow PCKh averaged over strides 1, 2, 3,
     5 (``detta sweep kalman|one-euro --attribute elbow|wrist --stride S --json F``): both come out near
     pass-through — on those trajectories smoothing costs more in lag than it removes in noise. The head's were
-    chosen the same way on the synthetic scene's BiternionNet observations.
+    chosen the same way on BiternionNet's observations of the synthetic scene of seed 5 (held out from its training
+    and from the seed-0 evaluation), maximising PCO averaged over the strides (``detta sweep kalman|one-euro
+    --attribute head --source recordings/synthetic-seed5.mcap --stride S``; the Kalman filter depends on q / r only).
     """
 
     kind: str = field(default="circular-gh", metadata={"flag": "--filter", "help": "temporal filter",
@@ -122,12 +124,12 @@ class FilterConfig:
     body_h: float = field(default=0.2, metadata={"help": "h for the head, neck, shoulder and elbow joints"})
     wrist_g: float = field(default=0.5, metadata={"help": "g for the wrists"})
     wrist_h: float = field(default=0.02, metadata={"help": "h for the wrists"})
-    head_kalman_q: float = field(default=4.0, metadata={"help": "Kalman acceleration noise for head yaw, rad²/s³"})
-    head_kalman_r: float = field(default=0.1, metadata={"help": "Kalman observation variance for head yaw, rad²"})
+    head_kalman_q: float = field(default=1.0, metadata={"help": "Kalman acceleration noise for head yaw, rad²/s³"})
+    head_kalman_r: float = field(default=0.0316, metadata={"help": "Kalman observation variance for head yaw, rad²"})
     joint_kalman_q: float = field(default=1.0e3, metadata={"help": "Kalman acceleration noise for joints, px²/s³"})
     joint_kalman_r: float = field(default=0.1, metadata={"help": "Kalman observation variance for joints, px²"})
     head_one_euro_min_cutoff: float = field(default=1.0, metadata={"help": "One Euro minimum cutoff for head yaw, Hz"})
-    head_one_euro_beta: float = field(default=0.5, metadata={"help": "One Euro speed coefficient for head yaw, s/rad"})
+    head_one_euro_beta: float = field(default=0.0, metadata={"help": "One Euro speed coefficient for head yaw, s/rad"})
     joint_one_euro_min_cutoff: float = field(default=30.0, metadata={"help": "One Euro minimum cutoff for joints, Hz"})
     joint_one_euro_beta: float = field(default=1.0, metadata={"help": "One Euro speed coefficient for joints, s/px"})
     confidence_weighted: bool = field(default=False, metadata={"help": "scale each update by the observation's confidence"})
