@@ -2,8 +2,8 @@
 
 The analysis stage is everything per frame between tracking and the sinks: the schedulers, the analysis modules
 on the scheduled crops, and the filters. Strides are measured in the same process, interleaved round by round
-(1, 2, 3, 5, 1, 2, …; the best round per stride counts), on the same frames with the same stage instances, so
-that the ratios hold on a shared, noisy machine.
+(1, 2, 3, 5, 1, 2, …; the best round per stride counts), on the same frames with the same stage instances, after a
+short warm-up, so that the ratios hold on a shared, noisy machine.
 """
 
 from __future__ import annotations
@@ -11,6 +11,10 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+
+
+WARMUP_FRAMES = 5
+"""Frames run once before measuring (a module's first calls load and compile: 5-10 times the steady cost)."""
 
 
 def freeflight_speed(recording, config, strides: tuple[int, ...] = (1, 2, 3, 5), frames: tuple[int, int | None] = (0, None),
@@ -26,6 +30,8 @@ def freeflight_speed(recording, config, strides: tuple[int, ...] = (1, 2, 3, 5),
     from detta_studio.pipeline import build_stages, run_pipeline
 
     stages = stages or build_stages(config, recording)
+    start = frames[0]
+    run_pipeline(recording, config, [], progress=False, stages=stages, frames=(start, start + WARMUP_FRAMES))  # first calls are slow
     best: dict[int, dict] = {}
     for _ in range(max(1, rounds)):
         for stride in strides:
