@@ -46,7 +46,7 @@ def test_ground_truth_tracks_feed_the_sinks_frame_by_frame(tud_recording):
         assert set(result.timings_s) == {"read", "detect", "track", "head", "skeleton", "filter", "sinks"}
     report = stats.to_json(config, str(tud_recording))
     assert report["frames"] == 20 and report["hz"] > 0
-    assert report["config"]["tracker"] == "gt" and report["config"]["filter"]["kind"] == "circular-gh"
+    assert report["config"]["tracker"] == "gt" and report["config"]["filter"]["kind"] == "gh"
     assert report["tracks"]["ids"] == len({int(i) for r in sink.results for i in r.tracks.ids})
 
 

@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tracks", type=int, nargs="+", default=[10, 100, 1000], help="track counts (default 10 100 1000)")
     parser.add_argument("--frames", type=int, default=300, help="frames per filtering measurement (default 300)")
     parser.add_argument("--churn", type=float, default=0.01, help="share of tracks replaced by new ids each frame (default 0.01)")
-    parser.add_argument("--filter", default="circular-gh", help="filter kind (default circular-gh)")
+    parser.add_argument("--filter", default="gh", help="filter kind (default gh)")
     parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
     parser.add_argument("--recording", help="recording with ground-truth tracks for the free-flight part (default: the synthetic sample)")
     parser.add_argument("--speed-frames", type=int, default=120, help="frames per stride in the free-flight part (default 120)")

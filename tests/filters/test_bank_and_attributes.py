@@ -158,3 +158,14 @@ def test_box_relative_joints_move_with_the_tracked_box_between_observations():
     np.testing.assert_allclose(image.step([3], SECOND // 10, None).joints_px[0], joints[0])  # the paper's: stays put
     with pytest.raises(ValueError):
         filtered.step([3], SECOND // 5, None)  # box-relative needs the boxes
+
+
+@pytest.mark.parametrize("kind", ["gh", "circular-gh", "kalman", "one-euro"])
+def test_the_head_filter_turning_through_180_degrees_never_jumps(kind):
+    filtered = HeadFilter(FilterConfig(kind=kind))
+    truth = np.deg2rad(150.0) + np.deg2rad(4.0) * np.arange(40)  # 60°/s at 15 fps, through ±180°
+    noisy = truth + np.random.default_rng(4).normal(0, np.deg2rad(4), len(truth))
+    estimates = [filtered.step([1], i * SECOND // 15, head([1], [np.angle(np.exp(1j * y))])).yaw_rad[0] for i, y in enumerate(noisy)]
+    steps = np.abs(np.angle(np.exp(1j * np.diff(estimates))))
+    assert steps.max() < np.deg2rad(15)
+    assert np.abs(np.diff(estimates)).max() > np.pi  # the estimate did cross ±180°
