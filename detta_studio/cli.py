@@ -23,9 +23,10 @@ COMMANDS: dict[str, str] = {
     "view": "detta_studio.commands.view",
     "bench": "detta_studio.commands.bench",
     "run": "detta_studio.commands.run",
+    "train": "detta_studio.commands.train",
+    "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
-    "track": "detta_studio.commands.track",
 }
 """Subcommand name → module implementing it."""
 
