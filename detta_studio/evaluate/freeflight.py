@@ -383,25 +383,28 @@ def freeflight_table(observations: ObservationSet, predict: FilterConfig = Filte
 
 def filtered_vs_raw(observations: ObservationSet, base: FilterConfig = FilterConfig(), kinds: tuple[str, ...] = tuple(FILTERS)) -> dict:
     """The paper's Fig. 3b / 4b at stride 1: ``{"raw": cells, kind: cells, ...}`` for every filter kind, and
-    ``base`` with confidence weighting switched when the observations carry real confidences."""
+    ``base`` with each attribute's confidence weighting switched where the observations carry real confidences."""
     table = {"raw": _quality(replay(observations, ReplayConfig(filter=base, raw=True)))}
     for kind in kinds:
         table[kind] = _quality(replay(observations, ReplayConfig(filter=replace(base, kind=kind))))
-    if _has_confidences(observations) and base.kind != "keep":
-        weighted = replace(base, confidence_weighted=not base.confidence_weighted)
-        table[f"{base.kind} {'confidence-weighted' if weighted.confidence_weighted else 'unweighted'}"] = _quality(
-            replay(observations, ReplayConfig(filter=weighted)))
+    if base.kind != "keep":
+        for attribute, present in (("head", observations.has_head), ("joint", observations.has_skeleton)):
+            flag = f"{attribute}_confidence_weighted"
+            if present and _has_confidences(observations, attribute):
+                weighted = replace(base, **{flag: not getattr(base, flag)})
+                name = f"{base.kind}, {attribute} {'confidence-weighted' if getattr(weighted, flag) else 'unweighted'}"
+                table[name] = _quality(replay(observations, ReplayConfig(filter=weighted)))
     return table
 
 
-def _has_confidences(observations: ObservationSet) -> bool:
-    """Whether the raw observations carry confidences other than 1 (a real module's, not the noise model's)."""
-    parts = []
-    if observations.has_skeleton:
-        parts.append(observations.raw_confidence[observations.raw_visible])
-    if observations.has_head:
-        parts.append(observations.raw_kappa[np.isfinite(observations.raw_yaw)])
-    return any(len(p) and not np.allclose(p, 1.0) for p in parts)
+def _has_confidences(observations: ObservationSet, attribute: str) -> bool:
+    """Whether the raw observations of ``attribute`` ("head" or "joint") carry confidences other than 1 (a real
+    module's, not the noise model's)."""
+    if attribute == "head":
+        values = observations.raw_kappa[np.isfinite(observations.raw_yaw)]
+    else:
+        values = observations.raw_confidence[observations.raw_visible]
+    return bool(len(values)) and not np.allclose(values, 1.0)
 
 
 def adaptive_table(observations: ObservationSet, predict: FilterConfig = FilterConfig(), strides: tuple[int, ...] = STRIDES) -> dict:

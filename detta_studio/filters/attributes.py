@@ -107,8 +107,11 @@ class FilterConfig:
     head yaw; ``body_g``/``body_h`` for the head, neck, shoulder and elbow joints; ``wrist_g``/``wrist_h`` for the
     wrists. Kalman: acceleration noise density ``*_kalman_q`` (rad²/s³ or px²/s³) and observation variance
     ``*_kalman_r`` (rad² or px²). One Euro: ``*_one_euro_min_cutoff`` (Hz) and ``*_one_euro_beta`` (s/rad or
-    s/px). ``confidence_weighted``: scale each update's gain by the observation's confidence (joint confidence
-    in [0, 1]; for heads the weight is kappa / (kappa + ``kappa_half``)). ``max_prediction_s``: an attribute not
+    s/px). ``head_confidence_weighted`` / ``joint_confidence_weighted``: scale each update's gain by the
+    observation's confidence (for heads the weight is kappa / (kappa + ``kappa_half``); joint confidences are in
+    [0, 1] already). Off by default, as in the paper; on BiternionNet's synthetic-scene observations weighting the
+    head raises PCO by 1.5–2.5 points (``detta eval freeflight --source synthetic``, ``filtered_vs_raw``), weighting
+    mediapipe's joints lowers wrist PCKh. ``max_prediction_s``: an attribute not
     observed for longer is reported as unknown instead of predicted further. ``joint_frame``: ``image`` filters
     joint positions in the image (the paper); ``box`` filters their offsets from the track's box centre, so that
     between observations the joints move with the tracked box.
@@ -138,8 +141,9 @@ class FilterConfig:
     head_one_euro_beta: float = field(default=0.316, metadata={"help": "One Euro speed coefficient for head yaw, s/rad"})
     joint_one_euro_min_cutoff: float = field(default=30.0, metadata={"help": "One Euro minimum cutoff for joints, Hz"})
     joint_one_euro_beta: float = field(default=1.0, metadata={"help": "One Euro speed coefficient for joints, s/px"})
-    confidence_weighted: bool = field(default=False, metadata={"help": "scale each update by the observation's confidence"})
-    kappa_half: float = field(default=1.0, metadata={"help": "head kappa that gets weight 0.5 in confidence-weighted updates"})
+    head_confidence_weighted: bool = field(default=False, metadata={"help": "scale each head update by its kappa"})
+    joint_confidence_weighted: bool = field(default=False, metadata={"help": "scale each joint update by its confidence"})
+    kappa_half: float = field(default=3.0, metadata={"help": "head kappa that gets weight 0.5 in confidence-weighted updates"})
     max_prediction_s: float = field(default=1.0, metadata={"help": "longest prediction without an observation, s"})
     joint_frame: str = field(default="image", metadata={"help": "filter joints in image pixels (the paper) or as offsets "
                                                                  "from the track's box centre", "choices": ("image", "box")})
@@ -163,7 +167,7 @@ class HeadFilter:
         columns = 2 if self.biternion else 1
         self.bank = FilterBank(kind.make(config, "head", columns, not self.biternion), config.max_prediction_s,
                                track_motion, extra_columns={"kappa": 1}, slots=slots)
-        self.uses_weights = config.confidence_weighted and config.kind != "keep"
+        self.uses_weights = config.head_confidence_weighted and config.kind != "keep"
 
     def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: HeadOrientation | None) -> HeadOrientation:
         """Advances every track in ``track_ids`` (N,) to ``timestamp_ns`` and folds in ``observation`` (the
@@ -209,7 +213,7 @@ class SkeletonFilter:
         extras = {"confidence": len(JOINT_NAMES), "centre": 2}
         self.bank = FilterBank(FILTERS[config.kind].make(config, "skeleton", columns, False), config.max_prediction_s,
                                track_motion, extra_columns=extras, slots=slots)
-        self.uses_weights = config.confidence_weighted and config.kind != "keep"
+        self.uses_weights = config.joint_confidence_weighted and config.kind != "keep"
 
     def step(self, track_ids: np.ndarray, timestamp_ns: int, observation: Skeleton | None, boxes: np.ndarray | None = None) -> Skeleton:
         """As :meth:`HeadFilter.step`, for skeletons; joints the module marks not visible are not folded in, and

@@ -1,5 +1,7 @@
 """Filters keyed by track id: creation at the first observation, reset on a new id, dropping with the track."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -98,7 +100,7 @@ def test_skeleton_filter_skips_invisible_joints_and_weights_by_confidence():
     n = len(JOINT_NAMES)
     joints = np.zeros((1, n, 2))
     visible = np.ones((1, n), bool)
-    filtered = SkeletonFilter(FilterConfig(kind="circular-gh", body_h=0.0, wrist_h=0.0, confidence_weighted=True))
+    filtered = SkeletonFilter(FilterConfig(kind="circular-gh", body_h=0.0, wrist_h=0.0, joint_confidence_weighted=True))
     filtered.step([4], 0, Skeleton([4], joints, np.ones((1, n)), visible))
     moved = joints + 10.0
     visible[0, 0] = False  # head joint missed by the module
@@ -169,3 +171,13 @@ def test_the_head_filter_turning_through_180_degrees_never_jumps(kind):
     steps = np.abs(np.angle(np.exp(1j * np.diff(estimates))))
     assert steps.max() < np.deg2rad(15)
     assert np.abs(np.diff(estimates)).max() > np.pi  # the estimate did cross ±180°
+
+
+def test_head_updates_weighted_by_kappa_only_when_asked():
+    config = FilterConfig(kind="circular-gh", head_g=1.0, head_h=0.0, kappa_half=3.0)
+    for weighted, expected in ((False, 1.0), (True, 1.0 * 1.0 / (1.0 + 3.0))):
+        filtered = HeadFilter(replace(config, head_confidence_weighted=weighted))
+        filtered.step([1], 0, head([1], [0.0], [5.0]))
+        out = filtered.step([1], SECOND // 10, head([1], [1.0], [1.0]))  # kappa 1: weight 1 / (1 + 3)
+        assert out.yaw_rad[0] == pytest.approx(expected)
+        assert out.confidence[0] == 1.0  # the last observation's kappa
