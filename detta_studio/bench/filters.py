@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed-frames", type=int, default=120, help="frames per stride in the free-flight part (default 120)")
     parser.add_argument("--head", default="biternion", help="head module of the free-flight part (default biternion; none = off)")
     parser.add_argument("--skeleton", default="mediapipe", help="skeleton module of the free-flight part (default mediapipe; none = off)")
+    parser.add_argument("--stagger", action=argparse.BooleanOptionalAction, default=True,
+                        help="free-flight part: staggered phases (default) or every track on the same frames")
     parser.add_argument("--no-freeflight", action="store_true", help="only the filtering part")
 
 
@@ -106,11 +108,11 @@ def _freeflight(args: argparse.Namespace) -> dict:
     """Analysis-stage speed at strides 1, 2, 3, 5 (ground-truth tracks, the real modules), interleaved rounds."""
     from detta_studio.evaluate.observations import source_recording
     from detta_studio.evaluate.speed import freeflight_speed, schedule_balance
-    from detta_studio.pipeline import PipelineConfig, build_stages, ground_truth_tracks
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig, build_stages, ground_truth_tracks
     from detta_studio.recording.reader import Recording
 
     path = source_recording(args.recording or "synthetic", progress=False)
-    config = PipelineConfig(tracker="gt", head=args.head, skeleton=args.skeleton)
+    config = PipelineConfig(tracker="gt", head=args.head, skeleton=args.skeleton, schedule=ScheduleConfig(stagger=args.stagger))
     with Recording(path) as recording:
         stages = build_stages(config, recording)
         result = freeflight_speed(recording, config, (1, 2, 3, 5), (0, args.speed_frames), stages, rounds=max(1, args.repeats))
@@ -118,6 +120,7 @@ def _freeflight(args: argparse.Namespace) -> dict:
         result["schedule_balance"] = schedule_balance([ground_truth_tracks(truth.get(i)).ids for i in range(len(recording))])
     result["recording"] = str(path)
     result["modules"] = {"head": args.head, "skeleton": args.skeleton}
+    result["stagger"] = args.stagger
     return result
 
 
@@ -131,7 +134,7 @@ def format_table(result: dict) -> str:
     if "freeflight" in result:
         free = result["freeflight"]
         lines += ["", f"analysis stage (head {free['modules']['head']}, skeleton {free['modules']['skeleton']}, ground-truth "
-                  f"tracks) on {free['recording']}", f"{'stride':>6} {'Hz':>8} {'ms/frame':>9} {'analyses/frame':>15} "
+                  f"tracks, {'staggered' if free['stagger'] else 'not staggered'}) on {free['recording']}", f"{'stride':>6} {'Hz':>8} {'ms/frame':>9} {'analyses/frame':>15} "
                   f"{'speed-up':>9} {'target':>7} {'cost cv':>8} {'count cv s/u':>13}"]
         balance = free.get("schedule_balance", {})
         for stride, cells in free["strides"].items():
