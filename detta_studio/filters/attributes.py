@@ -93,9 +93,9 @@ FILTERS: dict[str, FilterKind] = {
 """Filter family name → how to build it; what ``--filter`` chooses from.
 
 ``gh`` (the default) and ``circular-gh`` differ only for head yaw. The biternion form was kept as the default: on
-BiternionNet's observations of the synthetic scene it matched the circular form on the tuning seed (5; mean
-angular error over strides 1, 2, 3, 5: 34.7° against 34.9°, PCO 75.6 % against 75.7 %) and beat it at every stride
-on the evaluation seed (0; 33.6° against 34.6°, PCO 77.3 % against 76.6 %): ``detta eval freeflight --source
+the shipped BiternionNet's observations of the synthetic scene it beat the circular form on the tuning seed (5;
+averaged over strides 1, 2, 3, 5: PCO 78.2 % against 76.1 %, mean angular error 33.7° against 35.0°) and again on
+the evaluation seed (0; PCO 77.7 % against 75.8 %, 32.2° against 33.6°): ``detta eval freeflight --source
 synthetic`` reports the comparison as ``biternion_vs_circular``."""
 
 
