@@ -97,3 +97,59 @@ def test_detector_and_tracker_stages_give_the_same_tracks_as_tracking_alone(tud_
         assert result.tracks.ids.tolist() == expected.ids.tolist()
         np.testing.assert_allclose(result.tracks.boxes, expected.boxes)
         assert len(result.detections) == len(alone.detections[result.frame.index])
+
+
+@pytest.fixture(scope="module")
+def tiny_scene(tmp_path_factory):
+    """A small synthetic recording: 30 frames of 320x240, four people (three from the first frame)."""
+    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+
+    path = tmp_path_factory.mktemp("scene") / "tiny.mcap"
+    write_synthetic_recording(path, SceneConfig(seed=3, duration_s=2.0, people=4, width=320, height=240, fx=262.5, fy=262.5),
+                              progress=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def module_stages(tiny_scene):
+    from detta_studio.pipeline import build_stages
+
+    with Recording(tiny_scene) as recording:
+        return build_stages(PipelineConfig(tracker="gt"), recording)
+
+
+def test_free_flight_with_the_real_modules_observes_each_track_every_other_frame_and_predicts_between(tiny_scene, module_stages, tmp_path):
+    from detta_studio.recording.results import McapResultsSink
+
+    config = PipelineConfig(tracker="gt", schedule=ScheduleConfig(head_stride=2, skeleton_stride=2))
+    sink = Collect()
+    out = tmp_path / "results.mcap"
+    with Recording(tiny_scene) as recording, McapResultsSink(out, recording, config.to_json()) as results:
+        stats = run_pipeline(recording, config, [sink, results], progress=False, stages=module_stages)
+    seen: dict[int, list[int]] = {}
+    for result in sink.results:
+        observed = set(result.head_raw.track_ids.tolist())
+        for track in observed:
+            seen.setdefault(track, []).append(result.frame.index)
+        assert set(result.head.track_ids.tolist()) <= set(result.tracks.ids.tolist())
+        for track, predicted in zip(result.head.track_ids.tolist(), result.head.predicted.tolist()):
+            assert predicted == (track not in observed)  # predicted exactly where no observation arrived
+        assert len(result.head_raw) <= (len(result.tracks) + 1) // 2 + 1 or result.frame.index < 4
+    assert seen and all(np.diff(frames).max() <= 2 for frames in seen.values() if len(frames) > 1)
+    assert stats.analysed["head"] == pytest.approx(stats.track_frames / 2, abs=4)
+    report = stats.to_json(config)
+    assert report["stages"]["head"]["hz"] > 0 and report["stages"]["skeleton"]["hz"] > 0
+    with Recording(out) as written:
+        for topic in (channels.HEAD_RAW, channels.HEAD_FILTERED, channels.SKELETON_RAW, channels.SKELETON_FILTERED):
+            assert written.has_topic(topic)
+
+
+def test_freeflight_speed_runs_each_stride_on_the_same_frames(tiny_scene, module_stages):
+    from detta_studio.evaluate.speed import freeflight_speed
+
+    with Recording(tiny_scene) as recording:
+        speed = freeflight_speed(recording, PipelineConfig(tracker="gt"), (1, 2), (0, 20), module_stages)
+    one, two = speed["strides"]["1"], speed["strides"]["2"]
+    assert one["frames"] == two["frames"] == 20
+    assert two["analyses_per_frame"] == pytest.approx(one["analyses_per_frame"] / 2, abs=0.3)
+    assert one["hz"] > 0 and speed["speedup"]["2"] > 1.0
