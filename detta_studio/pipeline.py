@@ -278,7 +278,8 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
         head_raw, head_filtered = results.get("head", (None, None))
         skeleton_raw, skeleton_filtered = results.get("skeleton", (None, None))
         tick = clock()
-        result = FrameResult(frame, detections, tracks, head_raw, head_filtered, skeleton_raw, skeleton_filtered, frame_truth, timings)
+        result = FrameResult(frame, detections, tracks, head_raw, head_filtered, skeleton_raw, skeleton_filtered, frame_truth,
+                             dict(timings))  # the stages before the sinks
         for sink in sinks:
             sink.write(result)
         timings["sinks"] = clock() - tick

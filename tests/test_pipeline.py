@@ -43,7 +43,7 @@ def test_ground_truth_tracks_feed_the_sinks_frame_by_frame(tud_recording):
         assert result.tracks.ids.tolist() == truth[result.frame.index].tracks.ids[scored].tolist()
         assert (result.tracks.state == TrackState.CONFIRMED).all()
         assert result.head is None and result.skeleton is None
-        assert set(result.timings_s) == {"read", "detect", "track", "head", "skeleton", "filter", "sinks"}
+        assert set(result.timings_s) == {"read", "detect", "track", "head", "skeleton", "filter"}  # the sinks come after
     report = stats.to_json(config, str(tud_recording))
     assert report["frames"] == 20 and report["hz"] > 0
     assert report["config"]["tracker"] == "gt" and report["config"]["filter"]["kind"] == "gh"
