@@ -274,8 +274,8 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
 # -- replay ---------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ReplayConfig:
-    """One replay: ``filter`` (its ``kind`` may be "raw": no filter, the observations of the frames a module ran,
-    missing elsewhere), ``stride`` (both modules), ``stagger``, ``adaptive`` and the adaptive reference rates
+    """One replay: ``filter``; ``raw``: score the observations themselves instead (those of the frames a module ran,
+    missing elsewhere); ``stride`` (both modules), ``stagger``, ``adaptive`` and the adaptive reference rates
     (``skeleton_reference_rate`` in box heights/s, ``head_reference_rate`` in rad/s), as in the pipeline's
     :class:`~detta_studio.pipeline.ScheduleConfig`."""
 
