@@ -8,18 +8,23 @@ Examples:
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --stride 2 --json /tmp/stats.json
   detta run /tmp/tud.mcap --out /tmp/tud-results.mcap --detector replay --tracker online --skeleton none
   detta run recordings/synthetic-seed0.mcap --out /tmp/gt.mcap --tracker gt --filter kalman --head-stride 3 --skeleton-stride 2
+  detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --rrd /tmp/run.rrd      (also a Rerun recording)
+  detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --serve                 (and serve it in the browser)
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.filters import FilterConfig
     from detta_studio.pipeline import PipelineConfig, ScheduleConfig
+    from detta_studio.viz.options import add_rerun_options
 
     parser.add_argument("recording", help="MCAP recording")
     parser.add_argument("--out", required=True, help="results MCAP to write")
@@ -34,6 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     schedule.add_argument("--stride", type=int, help="the same stride for every module (shorthand for --head-stride N --skeleton-stride N)")
     add_config_arguments(schedule, ScheduleConfig)
     add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
+    add_rerun_options(parser)
 
 
 def pipeline_config_from_arguments(args: argparse.Namespace):
@@ -67,17 +73,20 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.pipeline import format_stats, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
+    from detta_studio.viz.options import RerunOutput
 
     config = pipeline_config_from_arguments(args)
     frames = tuple(args.frames) if args.frames else (0, None)
-    with Recording(args.recording) as recording:
+    rerun = RerunOutput.from_args(args, Path(args.recording).stem)
+    with Recording(args.recording) as recording, rerun or contextlib.nullcontext():
         with McapResultsSink(args.out, recording, config.to_json()) as sink:
-            stats = run_pipeline(recording, config, [sink], progress=not args.no_progress, frames=frames)
-    report = stats.to_json(config, args.recording)
-    print(format_stats(report))
-    print(f"wrote {args.out}")
-    if args.json:
-        with atomic_output(args.json) as temporary:
-            temporary.write_text(json.dumps(report, indent=2) + "\n")
-        print(f"wrote {args.json}")
+            sinks = [sink] if rerun is None else [sink, rerun]
+            stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames)
+        report = stats.to_json(config, args.recording)
+        print(format_stats(report))
+        print(f"wrote {args.out}")
+        if args.json:
+            with atomic_output(args.json) as temporary:
+                temporary.write_text(json.dumps(report, indent=2) + "\n")
+            print(f"wrote {args.json}")
     return 0

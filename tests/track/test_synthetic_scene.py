@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-synthetic = pytest.importorskip("detta_studio.recording.synthetic", reason="the synthetic scene is not in this checkout")
+from detta_studio.recording import synthetic
 
 
 @pytest.fixture(scope="module")

@@ -126,7 +126,6 @@ def test_rerun_web_viewer_shows_served_results(browser_page, viz_results):
 
 
 def test_demo_ends_by_serving_the_viewer_on_its_results(browser_page, tmp_path):
-    pytest.importorskip("detta_studio.recording.synthetic", reason="the synthetic scene is not in this checkout yet")
     with _detta("demo", "--out", str(tmp_path / "demo"), "--serve-port", "0", "--grpc-port", "0", "--no-progress") as process:
         url = _wait_for_line(process, r"serving the Rerun web viewer at (\S+)", 600).group(1)
         browser_page.goto(url)
@@ -135,7 +134,6 @@ def test_demo_ends_by_serving_the_viewer_on_its_results(browser_page, tmp_path):
 
 
 def test_viser_page_refilters_when_a_g_slider_moves(browser_page, viz_recording, viz_results):
-    pytest.importorskip("detta_studio.filters", reason="the filters package is not in this checkout yet")
     port = free_port()
     with _detta("view", str(viz_recording), "--results", str(viz_results), "--port", str(port)):
         page = browser_page

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("detta_studio.filters", reason="the filters package is not in this checkout yet")
 
 from detta_studio.filters import FilterConfig  # noqa: E402
 from detta_studio.recording.reader import Recording  # noqa: E402

@@ -38,7 +38,6 @@ def test_camera_pose_looks_forward_and_down_from_its_height():
 
 
 def test_state_projects_tracks_to_the_ground_and_depth_to_points(viz_recording, viz_results):
-    pytest.importorskip("detta_studio.filters", reason="the filters package is not in this checkout yet")
     state = ViewerState(Recording(viz_recording), read_results(Recording(viz_results)))
     positions = state.ground_positions(state.tracks(3))
     assert positions.shape == (2, 2) and (positions[:, 1] > 0).all()  # in front of the camera
@@ -49,7 +48,6 @@ def test_state_projects_tracks_to_the_ground_and_depth_to_points(viz_recording, 
 
 
 def test_app_renders_and_refilters_in_process(viz_recording, viz_results):
-    pytest.importorskip("detta_studio.filters", reason="the filters package is not in this checkout yet")
     from detta_studio.viz.viser_app import ViserApp
 
     app = ViserApp(Recording(viz_recording), read_results(Recording(viz_results)), free_port())
