@@ -25,9 +25,11 @@ COMMANDS: dict[str, str] = {
     "annotate": "detta_studio.commands.annotate",
     "export": "detta_studio.commands.export",
     "import-gt": "detta_studio.commands.import_gt",
+    "run": "detta_studio.commands.run",
     "train": "detta_studio.commands.train",
     "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
+    "sweep": "detta_studio.commands.sweep",
 }
 """Subcommand name → module implementing it."""
 

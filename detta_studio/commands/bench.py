@@ -4,6 +4,7 @@ Benchmarks compare side by side in one run (ratios), because this machine is sha
 Examples:
   detta bench io --json /tmp/io.json
   detta bench annotator --browser
+  detta bench filters --json /tmp/filters.json
   detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
   detta bench tracking-scale --json /tmp/tracking-scale.json
   detta bench analysis --json /tmp/analysis.json
@@ -20,6 +21,7 @@ BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
     "synthetic": "detta_studio.bench.synthetic",
     "annotator": "detta_studio.bench.annotator",
+    "filters": "detta_studio.bench.filters",
     "tracking": "detta_studio.bench.tracking",
     "tracking-scale": "detta_studio.bench.tracking_scale",
     "analysis": "detta_studio.bench.analysis",

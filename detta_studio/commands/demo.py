@@ -27,7 +27,6 @@ def run(args: argparse.Namespace) -> int:
 
     from detta_studio.files import atomic_output
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.results import McapResultsSink
     from detta_studio.recording.sample import sample_recording
 
     out = Path(args.out)
@@ -41,11 +40,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"recording: {recording_path} ({info.frame_count} frames {info.width}x{info.height}, "
           f"{info.duration_s:.1f} s, depth {'yes' if info.depth_topic else 'no'}, ground truth "
           f"{'yes' if any(c.topic.startswith('/detta/gt/') for c in info.channels) else 'no'})")
+    track_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
     results_path = out / "results.mcap"
-    with Recording(recording_path) as recording, McapResultsSink(results_path, recording, {
-            "demo": "tracking", "detector": args.detector, "tracker": args.tracker}) as results:
-        track_demo(recording_path, out, args.detector, args.tracker, not args.no_progress, results)
-    print(f"results: {results_path} (frames, detections, tracks, ground truth, annotations)")
+    pipeline_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
+    print(f"results: {results_path} (frames, detections, tracks, raw and filtered head and skeleton, ground truth, annotations)")
     print(f"outputs are in {out.resolve()}")
     if not args.no_serve:
         from detta_studio.viz.options import RerunOutput
@@ -87,3 +85,25 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
           f"HOTA {combined['HOTA']:.1f} %, IDS {combined['IDS']}, FP {combined['FP']}, FN {combined['FN']} "
           f"against the synthetic ground truth; {run.track_ids} track ids -> tracking.png, tracks.txt, tracking.json")
     return scores
+
+
+def pipeline_demo(recording_path: Path, out: Path, detector: str, tracker: str, progress: bool) -> dict:
+    """The full pipeline (detector, tracker, both analysis modules) with filtering at stride 2 → ``results.mcap``
+    and ``stats.json`` (Hz per stage, quality against the ground truth); prints both. Returns the stats."""
+    import json
+
+    from detta_studio.evaluate.quality import evaluate_run, format_quality
+    from detta_studio.files import atomic_output
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig, format_stats
+
+    config = PipelineConfig(detector=detector, tracker=tracker, schedule=ScheduleConfig(head_stride=2, skeleton_stride=2))
+    report, quality = evaluate_run(recording_path, out / "results.mcap", config, progress)
+    report["quality"] = quality
+    with atomic_output(out / "stats.json") as temporary:
+        temporary.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"pipeline: detector {config.detector}, tracker {config.tracker}, head {config.head}, skeleton {config.skeleton}, "
+          f"filter {config.filter.kind}, stride 2")
+    print(format_stats(report))
+    print("quality against the ground truth (raw: frames a module ran; filtered: every frame, predictions included)")
+    print(format_quality(quality))
+    return report
