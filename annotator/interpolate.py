@@ -1,4 +1,4 @@
-"""Filling the frames between a track's keyframes.
+"""Filling the frames between a track's keyframes: straight lines, or the project's g-h filter.
 
 A track's keyframes (rows a person set or imported) are turned into a (K, D) array of values over time: the box
 ``x, y, w, h`` (px), the head yaw (radians, an angular column) and the 8 joints' ``x, y`` (px), NaN where a
@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from annotator.model import NOT_LABELLED, OCCLUDED, VISIBLE, Annotation, wrap_degrees
+from detta_studio.filters import FilterConfig, GHFilter, filter_sequence
 from detta_studio.geometry import wrap_angle
 from detta_studio.types import JOINT_NAMES
 
@@ -43,8 +44,47 @@ def linear(key_times_s: np.ndarray, key_values: np.ndarray, angular: np.ndarray,
     return np.where(angular, wrap_angle(values), values)
 
 
+def _gains_h() -> np.ndarray:
+    """(D,) the g-h filter's h per column: the paper's values of :class:`~detta_studio.filters.FilterConfig`
+    (boxes and the body joints ``body_h``, wrists ``wrist_h``, head yaw ``head_h``)."""
+    config = FilterConfig()
+    per_joint = np.full(len(JOINT_NAMES), config.body_h)
+    per_joint[[JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist")]] = config.wrist_h
+    h = np.full(COLUMNS, config.body_h)
+    h[_YAW] = config.head_h
+    h[_JOINTS] = np.repeat(per_joint, 2)
+    return h
+
+
+def gh(key_times_s: np.ndarray, key_values: np.ndarray, angular: np.ndarray, times_s: np.ndarray,
+       h: np.ndarray | None = None) -> np.ndarray:
+    """The project's g-h filter (:mod:`detta_studio.filters`) run over the keyframes forward in time and, again,
+    backward; each frame in between blends the two predictions by its place in the gap (all forward next to the
+    earlier keyframe, all backward next to the later one), angles along the shorter arc.
+
+    ``g = 1``: keyframes are ground truth, so the filter's state passes through each of them; ``h`` (D,) defaults
+    to the paper's per attribute (:func:`_gains_h`), so each pass carries the velocity it learnt from the keyframes
+    before it into the gap. With ``h = 0`` this is :func:`linear`.
+    """
+    timeline = np.concatenate([key_times_s, times_s])
+    order = np.argsort(timeline, kind="stable")
+    observed = np.full((len(timeline), key_values.shape[1]), np.nan)
+    observed[: len(key_times_s)] = key_values
+    times, values = timeline[order], observed[order]
+    h = _gains_h() if h is None else h
+    forward = filter_sequence(GHFilter(COLUMNS, 1.0, h, angular), times, values)
+    backward = filter_sequence(GHFilter(COLUMNS, 1.0, h, angular), -times[::-1], values[::-1])[::-1]
+    wanted = np.argsort(order)[len(key_times_s):]  # where each of ``times_s`` landed in the timeline
+    _, fraction = _gaps(key_times_s, times_s)
+    start, end = forward[wanted], backward[wanted]
+    step = np.where(angular, wrap_angle(end - start), end - start)
+    blended = start + fraction[:, None] * step
+    return np.where(angular, wrap_angle(blended), blended)
+
+
 INTERPOLATORS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = {
     "linear": linear,
+    "gh": gh,
 }
 """Interpolation method name → function (see the module docstring)."""
 

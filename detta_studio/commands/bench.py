@@ -4,6 +4,7 @@ Benchmarks compare side by side in one run (ratios), because this machine is sha
 Examples:
   detta bench io --json /tmp/io.json
   detta bench annotator --browser
+  detta bench interpolation --json /tmp/interpolation.json
   detta bench filters --json /tmp/filters.json
   detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
   detta bench tracking-scale --json /tmp/tracking-scale.json
@@ -21,6 +22,7 @@ BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
     "synthetic": "detta_studio.bench.synthetic",
     "annotator": "detta_studio.bench.annotator",
+    "interpolation": "detta_studio.bench.interpolation",
     "filters": "detta_studio.bench.filters",
     "tracking": "detta_studio.bench.tracking",
     "tracking-scale": "detta_studio.bench.tracking_scale",

@@ -182,6 +182,15 @@ def test_linear_interpolation_between_keyframes(client):
     assert client.post("/api/tracks/1/interpolate", json={}).json()["action"] == 0
     assert client.get("/api/frames/0/annotations").json()["annotations"][0]["box"] == start
     assert client.post("/api/tracks/1/interpolate", json={"method": "cubic"}).status_code == 422
+    # The g-h filter: between just two keyframes neither pass has a velocity yet, so it is the linear fill (nothing
+    # changes); with a third keyframe the passes carry velocities into the gaps and replace the fill (not keyframes).
+    assert client.get("/api/recording").json()["interpolation_methods"] == ["linear", "gh"]
+    assert client.post("/api/tracks/1/interpolate", json={"method": "gh"}).json()["action"] == 0
+    put(client, 8, 1, {"box": [50.0, 80.0, 30.0, 60.0]})
+    assert client.post("/api/tracks/1/interpolate", json={"method": "gh"}).json()["frames"] == [1, 2, 3, 5, 6, 7]
+    filtered = client.get("/api/frames/2/annotations").json()["annotations"][0]
+    assert filtered["box"] != pytest.approx([30.0, 30.0, 30.0, 60.0]) and filtered["source"] == "interpolated"
+    assert client.get("/api/frames/4/annotations").json()["annotations"][0]["box"] == end
 
 
 def test_prefill_from_ground_truth_and_from_results(make_client, results_path, tmp_path):

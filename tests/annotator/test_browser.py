@@ -176,6 +176,7 @@ def test_mouse_and_keyboard_edits_undo_redo_and_interpolation(chromium, server):
     middle = tool.row(2, 0)
     assert middle["keyframe"] is False and middle["source"] == "interpolated"
     assert middle["box"][0] == pytest.approx((70 + 110) / 2, abs=1.0)
+    assert tool.page.is_visible("#interpolate-buttons button:has-text('g-h')")  # G: the g-h filter's fill
 
     # Split the track at frame 4 and find the new id in the progress view.
     tool.page.keyboard.press("s")

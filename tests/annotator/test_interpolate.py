@@ -44,3 +44,31 @@ def test_fill_within_a_range_only():
     assert [r.frame for r in fill(rows, "linear", TIMES, first=4, last=9)] == [5, 6, 7]
     with pytest.raises(ValueError, match="interpolation method"):
         fill(rows, "spline", TIMES)
+
+
+def test_gh_without_velocity_learning_is_linear_and_with_it_stays_on_the_keyframes():
+    from annotator.interpolate import ANGULAR, COLUMNS, gh, linear
+
+    key_times = np.array([0.0, 0.4, 0.8, 1.2])
+    generator = np.random.default_rng(0)
+    key_values = generator.uniform(0, 100, (4, COLUMNS))
+    key_values[:, 4] = [3.0, -3.0, 2.9, -2.9]  # yaw crossing ±pi back and forth
+    times = np.array([0.1, 0.2, 0.5, 1.0, 1.1])
+    np.testing.assert_allclose(gh(key_times, key_values, ANGULAR, times, h=np.zeros(COLUMNS)),
+                               linear(key_times, key_values, ANGULAR, times), atol=1e-9)
+    # Next to a keyframe the fill is next to the keyframe (g = 1: the filter passes through keyframes).
+    near = gh(key_times, key_values, ANGULAR, np.array([0.401, 0.799]))
+    np.testing.assert_allclose(near[0, :4], key_values[1, :4], atol=0.5)
+    np.testing.assert_allclose(near[1, :4], key_values[2, :4], atol=0.5)
+    assert np.all(np.abs(near[:, 4]) > 2.8)  # yaw stays near ±pi: no swing through 0
+
+
+def test_gh_learns_a_constant_velocity():
+    times = np.arange(30) * 0.1
+    rows = [Annotation(f, 1, (10.0 * f, 0.0, 10.0, 10.0)) for f in range(0, 30, 5)]
+    errors = {r.frame: r.box[0] - 10.0 * r.frame for r in fill(rows, "gh", times)}
+    assert sorted(errors) == [f for f in range(1, 25) if f % 5]
+    # Each pass starts with no velocity at the track's first (or last) keyframe and learns it keyframe by keyframe:
+    # the middle gap, where both passes know the speed from two gaps back, is on the line; the end gaps lag.
+    assert max(abs(errors[f]) for f in (11, 12, 13, 14)) < 1e-6
+    assert errors[2] < -1.0 < 1.0 < errors[22]
