@@ -1,4 +1,7 @@
-"""Schemathesis fuzzes every operation of the OpenAPI spec, with valid and invalid inputs: no 500, ever."""
+"""Schemathesis fuzzes every operation of the OpenAPI spec, with valid and invalid inputs: no 500, ever.
+
+The cases are derandomized (the same for the same code), so CI is reproducible; raise max_examples locally to dig deeper.
+"""
 
 from __future__ import annotations
 
@@ -28,7 +31,7 @@ def test_no_request_makes_the_server_fail(api_schema, mode):
     fuzzed = 0
     for operation in operations:
         @given(case=operation.as_strategy(generation_mode=mode))
-        @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+        @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), database=None, derandomize=True)
         def call(case):
             response = case.call()
             statuses[response.status_code] += 1
