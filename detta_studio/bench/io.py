@@ -1,8 +1,9 @@
 """Reading and decoding camera frames from an MCAP, against bare ``cv2.imdecode`` of the same JPEG bytes.
 
 All run in the same process, alternating, on the same bytes; the figure that matters is the ratio
-(recording frames/s ÷ bare-decode frames/s; target >= 0.9). ``Recording.frames()`` decodes in a worker thread
-ahead of the consumer (its default); ``prefetch=0`` decodes in the calling thread, like the bare loop. Opening the
+(recording frames/s ÷ bare-decode frames/s; target >= 0.9). ``Recording.frames()`` decodes in two worker
+threads ahead of the consumer (its default), so on an idle 2-core machine it can beat the single-threaded bare
+loop; ``prefetch=0`` decodes in the calling thread, like the bare loop, and is the like-for-like figure. Opening the
 recording is included in its time. Depth is not read.
 """
 
@@ -54,7 +55,7 @@ def run(args: argparse.Namespace) -> dict:
     bare, ours, serial = [], [], []
     for _ in range(max(1, args.repeats)):
         bare.append(_bare_decode(jpegs))
-        ours.append(_recording_decode(path, prefetch=2))
+        ours.append(_recording_decode(path, prefetch=4))
         serial.append(_recording_decode(path, prefetch=0))
     frames = len(jpegs)
     result = {

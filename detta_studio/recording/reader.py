@@ -394,11 +394,13 @@ class Recording:
         except (ValueError, AttributeError) as error:
             raise DettaError(f"{self.path}: topic {channel.topic}: message at {message.log_time} ns: {error}") from None
 
-    def frames(self, start: int = 0, stop: int | None = None, depth: bool = True, prefetch: int = 2) -> Iterator[Frame]:
+    def frames(self, start: int = 0, stop: int | None = None, depth: bool = True, prefetch: int = 4,
+               workers: int = 2) -> Iterator[Frame]:
         """Yields frames ``start``, ``start+1``, … up to (not including) ``stop``, with paired depth if any.
 
-        A worker thread decodes up to ``prefetch`` frames ahead of the consumer (image decoding releases the GIL,
-        so it overlaps with the consumer's work); ``prefetch=0`` decodes in the calling thread.
+        ``workers`` threads decode up to ``prefetch`` frames ahead of the consumer, in order (image decoding
+        releases the GIL, so they overlap with each other and with the consumer's work); ``prefetch=0`` decodes in
+        the calling thread.
         """
         count = len(self)
         stop = count if stop is None else min(stop, count)
@@ -415,7 +417,7 @@ class Recording:
         if prefetch <= 0:
             yield from (self._decode_frame(*job) for job in jobs)
             return
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="detta-decode") as pool:
+        with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="detta-decode") as pool:
             queue: deque = deque()
             for job in jobs:
                 queue.append(pool.submit(self._decode_frame, *job))
