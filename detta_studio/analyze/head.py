@@ -39,14 +39,15 @@ class BiternionConfig:
     """Options of the ``biternion`` head module.
 
     ``weights``: a ``.pt`` file from ``detta train head``; None = the shipped weights of ``architecture``
-    (``gcpr15`` or ``fcn``). ``backend``: ``torch`` or ``onnx``. ``threads``: intra-op threads for ONNX Runtime,
+    (``gcpr15`` or ``fcn``). ``backend``: ``onnx`` (default: the same weights, about twice as fast on this CPU,
+    see BENCHMARKS.md) or ``torch``. ``threads``: intra-op threads for ONNX Runtime,
     and for torch when set (torch's setting is process-wide); None = the library default.
     ``min_crop_px``: crops whose part inside the image is smaller on a side are skipped.
     """
 
     weights: str | None = None
     architecture: str = "fcn"
-    backend: str = "torch"
+    backend: str = "onnx"
     threads: int | None = None
     min_crop_px: float = 6.0
 

@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     head.add_argument("--module", default="biternion", help="head module (default biternion)")
     head.add_argument("--weights", help="weights from detta train head (default: the shipped ones of --arch)")
     head.add_argument("--arch", default="fcn", choices=["fcn", "gcpr15"], help="which shipped weights (default fcn)")
-    head.add_argument("--backend", default="torch", choices=["torch", "onnx"], help="inference backend (default torch)")
+    head.add_argument("--backend", default="onnx", choices=["onnx", "torch"], help="inference backend (default onnx)")
     head.add_argument("--json", metavar="FILE", help="write the result as JSON")
     head.add_argument("--no-progress", action="store_true", help="no progress bars")
     head.set_defaults(evaluate=_eval_head)
