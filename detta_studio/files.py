@@ -20,3 +20,23 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
         os.replace(temporary, target)
     finally:
         temporary.unlink(missing_ok=True)
+
+
+class CompleteOrDiscard:
+    """Mixin for writers of files that appear only when complete: as a context manager, ``close()`` (finish the
+    file) when the block ends normally, ``abort()`` (discard the partial file) when it raises."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def abort(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -14,13 +14,13 @@ No weights ship with the package: train them on annotations with ``detta train s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from detta_studio.analyze import AnalysisCost, Timer
+from detta_studio.analyze.checkpoint import load_checkpoint
 from detta_studio.analyze.crops import CropBatch, clip_boxes, extract_crops, padded_square
 from detta_studio.analyze.head import crops_to_input
 from detta_studio.errors import DettaError
@@ -105,17 +105,7 @@ class GoogLeNetConfig:
     threads: int | None = None
 
 
-def load_skeleton_weights(path: str | Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise DettaError(f"{path}: no such weights file")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises many types for foreign files
-        raise DettaError(f"{path}: not a torch weights file ({type(error).__name__})") from None
-    if not isinstance(checkpoint, dict) or checkpoint.get("format") != WEIGHTS_FORMAT:
-        raise DettaError(f"{path}: not skeleton weights from detta train skeleton (format {WEIGHTS_FORMAT!r})")
-    return checkpoint
+
 
 
 class GoogLeNetSkeleton:
@@ -129,7 +119,7 @@ class GoogLeNetSkeleton:
         input_px, padding = config.input_px, config.padding
         self.training: dict = {}
         if config.weights:
-            checkpoint = load_skeleton_weights(config.weights)
+            checkpoint = load_checkpoint(config.weights, WEIGHTS_FORMAT, "detta train skeleton")
             self.net.load_state_dict(checkpoint["state_dict"])
             input_px, padding = int(checkpoint["input_px"]), float(checkpoint["padding"])
             self.training = checkpoint.get("training", {})

@@ -21,6 +21,7 @@ import torch
 
 from detta_studio.analyze import AnalysisCost, Timer
 from detta_studio.analyze.biternion import ARCHITECTURES, biternion_to_angle
+from detta_studio.analyze.checkpoint import load_checkpoint
 from detta_studio.analyze.crops import CropBatch, extract_crops, head_and_shoulders, head_square
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, HeadOrientation, Tracks
@@ -59,15 +60,7 @@ def crops_to_input(crops: np.ndarray) -> np.ndarray:
 
 def load_weights(path: str | Path) -> dict:
     """Reads a weights file; raises DettaError naming it when it is missing or not BiternionNet weights."""
-    path = Path(path)
-    if not path.is_file():
-        raise DettaError(f"{path}: no such weights file")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises many types for foreign files
-        raise DettaError(f"{path}: not a torch weights file ({type(error).__name__})") from None
-    if not isinstance(checkpoint, dict) or checkpoint.get("format") != WEIGHTS_FORMAT:
-        raise DettaError(f"{path}: not BiternionNet weights from detta train head (format {WEIGHTS_FORMAT!r})")
+    checkpoint = load_checkpoint(path, WEIGHTS_FORMAT, "detta train head (BiternionNet)")
     if checkpoint.get("architecture") not in ARCHITECTURES:
         raise DettaError(f"{path}: unknown architecture {checkpoint.get('architecture')!r}")
     return checkpoint

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from detta_studio.errors import DettaError
+from detta_studio.files import CompleteOrDiscard
 from detta_studio.recording import channels
 from detta_studio.recording.annotations import draw_annotations, ground_truth_annotations, result_annotations
 from detta_studio.recording.reader import Recording
@@ -30,7 +31,7 @@ from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, Head
 METADATA_RESULTS = "detta.results"
 
 
-class McapResultsSink:
+class McapResultsSink(CompleteOrDiscard):
     """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order.
     ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size)."""
 
@@ -93,15 +94,6 @@ class McapResultsSink:
 
     def abort(self) -> None:
         self._writer.abort()
-
-    def __enter__(self) -> McapResultsSink:
-        return self
-
-    def __exit__(self, exc_type, exc, traceback) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
 
 
 @dataclass(frozen=True)

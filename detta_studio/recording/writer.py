@@ -23,6 +23,7 @@ from google.protobuf.message import Message as ProtobufMessage
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
+from detta_studio.files import CompleteOrDiscard
 from detta_studio.recording import channels
 from detta_studio.types import Intrinsics
 
@@ -48,7 +49,7 @@ def _timestamp(message: ProtobufMessage, timestamp_ns: int) -> None:
     message.timestamp.seconds, message.timestamp.nanos = divmod(int(timestamp_ns), 1_000_000_000)
 
 
-class McapWriter:
+class McapWriter(CompleteOrDiscard):
     """Writes one MCAP file atomically (to ``<name>.tmp-<pid>``, renamed on :meth:`close`), each chunk holding
     messages of one channel.
 
@@ -210,12 +211,3 @@ class McapWriter:
         self._closed = True
         self._stream.close()
         self._temporary.unlink(missing_ok=True)
-
-    def __enter__(self) -> McapWriter:
-        return self
-
-    def __exit__(self, exc_type, exc, traceback) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()

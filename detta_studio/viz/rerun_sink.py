@@ -39,6 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from detta_studio.evaluate.keypoints import angular_error_rad, match_by_iou
+from detta_studio.files import CompleteOrDiscard
 from detta_studio.geometry import head_arrow_vector
 from detta_studio.recording.annotations import (
     FILTERED_COLOR,
@@ -304,7 +305,7 @@ def _matched_truth(tracks: Tracks, truth: GroundTruth | None, min_iou: float) ->
     return tracks.ids[track_rows], truth.tracks.ids[counted][truth_rows]
 
 
-class RerunSink:
+class RerunSink(CompleteOrDiscard):
     """Logs :class:`FrameResult` s to a ``rerun.RecordingStream``; call :meth:`write` once per frame in order,
     then :meth:`close` (or use as a context manager). Open one with :meth:`open` (file and/or live viewer)."""
 
@@ -494,12 +495,3 @@ class RerunSink:
         self._stream.disconnect()
         if self._temporary is not None:
             self._temporary.unlink(missing_ok=True)
-
-    def __enter__(self) -> RerunSink:
-        return self
-
-    def __exit__(self, exc_type, exc, traceback) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
