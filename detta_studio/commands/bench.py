@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 
 BENCHMARKS: dict[str, str] = {
     "io": "detta_studio.bench.io",
@@ -44,12 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from detta_studio.files import atomic_output
+    from detta_studio.files import write_json
 
     result = args.benchmark_module.run(args)
     print(args.benchmark_module.format_table(result))
     if args.json:
-        with atomic_output(args.json) as temporary:
-            temporary.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
         print(f"wrote {args.json}")
     return 0

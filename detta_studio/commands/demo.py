@@ -59,12 +59,11 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
     """Detects and tracks the people of the recording, scores the tracks against its ground truth, writes
     ``tracks.txt`` (MOTChallenge format), ``tracking.json`` (scores) and ``tracking.png``; prints the scores.
     ``sink``: also gets every frame's result (e.g. the results MCAP)."""
-    import json
     from dataclasses import asdict
 
     from detta_studio.detect import DetectionConfig
     from detta_studio.evaluate import mot
-    from detta_studio.files import atomic_output
+    from detta_studio.files import write_json
     from detta_studio.recording import motchallenge
     from detta_studio.recording.reader import Recording
     from detta_studio.track import TrackingConfig
@@ -77,9 +76,8 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
         scores = mot.evaluate({"synthetic": (truth, run.tracks, len(recording))})
         tracking_figure(recording, run, truth, scores, out / "tracking.png", f"{detector} + {tracker} on the synthetic scene")
     motchallenge.write_tracks(out / "tracks.txt", run.tracks)
-    with atomic_output(out / "tracking.json") as temporary:
-        config = {"detector": detector, "tracker": tracker, "detection": asdict(DetectionConfig()), "tracking": asdict(TrackingConfig())}
-        temporary.write_text(json.dumps({"config": config, **scores}, indent=2) + "\n")
+    config = {"detector": detector, "tracker": tracker, "detection": asdict(DetectionConfig()), "tracking": asdict(TrackingConfig())}
+    write_json(out / "tracking.json", {"config": config, **scores})
     combined = scores["combined"]
     print(f"tracking ({detector} + {tracker}): MOTA {combined['MOTA']:.1f} %, IDF1 {combined['IDF1']:.1f} %, "
           f"HOTA {combined['HOTA']:.1f} %, IDS {combined['IDS']}, FP {combined['FP']}, FN {combined['FN']} "
@@ -90,17 +88,14 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
 def pipeline_demo(recording_path: Path, out: Path, detector: str, tracker: str, progress: bool) -> dict:
     """The full pipeline (detector, tracker, both analysis modules) with filtering at stride 2 → ``results.mcap``
     and ``stats.json`` (Hz per stage, quality against the ground truth); prints both. Returns the stats."""
-    import json
-
     from detta_studio.evaluate.quality import evaluate_run, format_quality
-    from detta_studio.files import atomic_output
+    from detta_studio.files import write_json
     from detta_studio.pipeline import PipelineConfig, ScheduleConfig, format_stats
 
     config = PipelineConfig(detector=detector, tracker=tracker, schedule=ScheduleConfig(head_stride=2, skeleton_stride=2))
     report, quality = evaluate_run(recording_path, out / "results.mcap", config, progress)
     report["quality"] = quality
-    with atomic_output(out / "stats.json") as temporary:
-        temporary.write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out / "stats.json", report)
     print(f"pipeline: detector {config.detector}, tracker {config.tracker}, head {config.head}, skeleton {config.skeleton}, "
           f"filter {config.filter.kind}, stride 2")
     print(format_stats(report))

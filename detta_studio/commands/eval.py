@@ -24,7 +24,6 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
@@ -137,10 +136,8 @@ def _track_file(path: Path, name: str) -> dict:
 
 
 def run_mot(args: argparse.Namespace) -> int:
-    import json
-
     from detta_studio.evaluate import mot
-    from detta_studio.files import atomic_output
+    from detta_studio.files import write_json
 
     sequences = _sequences(Path(args.gt), Path(args.tracks) if args.tracks else None)
     scores = mot.evaluate(sequences, drop_tracks_on_ignored=args.drop_tracks_on_ignored)
@@ -148,8 +145,7 @@ def run_mot(args: argparse.Namespace) -> int:
     if args.json:
         scores["settings"] = {"gt": args.gt, "tracks": args.tracks, "drop_tracks_on_ignored": args.drop_tracks_on_ignored,
                               "match": "IoU >= 0.5", "MOTP": "mean IoU of matched pairs, %"}
-        with atomic_output(args.json) as temporary:
-            temporary.write_text(json.dumps(scores, indent=2) + "\n")
+        write_json(args.json, scores)
         print(f"wrote {args.json}")
     return 0
 
@@ -202,16 +198,11 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
 
 def source_pipeline_config(args: argparse.Namespace, filter_config=None):
     """The :class:`PipelineConfig` of a recording source's stages, from :func:`add_source_arguments`' flags."""
-    from detta_studio.errors import DettaError
+    from detta_studio.commands.run import module_options
     from detta_studio.filters import FilterConfig
     from detta_studio.pipeline import PipelineConfig
 
-    options = {}
-    for name in ("head_options", "skeleton_options"):
-        try:
-            options[name] = json.loads(getattr(args, name))
-        except json.JSONDecodeError as error:
-            raise DettaError(f"--{name.replace('_', '-')}: not JSON ({error})") from None
+    options = module_options(args)
     return PipelineConfig(detector=args.detector, tracker=args.tracker, head=args.head, skeleton=args.skeleton,
                           filter=filter_config or FilterConfig(), **options)
 
@@ -261,20 +252,17 @@ def run_freeflight(args: argparse.Namespace) -> int:
         report = _recording_report(args, predict)
     markdown = freeflight.freeflight_markdown(report)
     print(markdown)
-    for path, text in ((args.json, json.dumps(report, indent=2) + "\n"), (args.md, markdown)):
-        if path:
-            with atomic_output(path) as temporary:
-                temporary.write_text(text)
-            print(f"wrote {path}")
-    return 0
+    if args.md:
+        with atomic_output(args.md) as temporary:
+            temporary.write_text(markdown)
+        print(f"wrote {args.md}")
+    return _write_json(report, args.json)
 def _write_json(result: dict, path: str | None) -> int:
-    import json
-
-    from detta_studio.files import atomic_output
+    """Writes ``result`` to ``path`` (if given) and says so; the command's exit status (0)."""
+    from detta_studio.files import write_json
 
     if path:
-        with atomic_output(path) as temporary:
-            temporary.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(path, result)
         print(f"wrote {path}")
     return 0
 

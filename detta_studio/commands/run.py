@@ -42,6 +42,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_rerun_options(parser)
 
 
+def module_options(args: argparse.Namespace) -> dict:
+    """``{"head_options": {...}, "skeleton_options": {...}}`` from the ``--head-options`` / ``--skeleton-options``
+    JSON flags; DettaError naming the flag when one is not a JSON object."""
+    from detta_studio.errors import DettaError
+
+    options = {}
+    for name in ("head_options", "skeleton_options"):
+        flag = "--" + name.replace("_", "-")
+        try:
+            options[name] = json.loads(getattr(args, name))
+        except json.JSONDecodeError as error:
+            raise DettaError(f"{flag}: not JSON ({error})") from None
+        if not isinstance(options[name], dict):
+            raise DettaError(f"{flag}: expected a JSON object")
+    return options
+
+
 def pipeline_config_from_arguments(args: argparse.Namespace):
     """The :class:`PipelineConfig` the flags describe (``--stride`` sets both module strides)."""
     from detta_studio.config_cli import config_from_arguments
@@ -52,14 +69,7 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
     strides = {}
     if args.stride is not None:
         strides = {"head_stride": args.stride, "skeleton_stride": args.stride}
-    options = {}
-    for name in ("head_options", "skeleton_options"):
-        try:
-            options[name] = json.loads(getattr(args, name))
-        except json.JSONDecodeError as error:
-            raise DettaError(f"--{name.replace('_', '-')}: not JSON ({error})") from None
-        if not isinstance(options[name], dict):
-            raise DettaError(f"--{name.replace('_', '-')}: expected a JSON object")
+    options = module_options(args)
     try:
         schedule = config_from_arguments(ScheduleConfig, args, **strides)
         filter_config = config_from_arguments(FilterConfig, args)
@@ -69,7 +79,7 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from detta_studio.files import atomic_output
+    from detta_studio.files import write_json
     from detta_studio.pipeline import format_stats, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
@@ -86,7 +96,6 @@ def run(args: argparse.Namespace) -> int:
         print(format_stats(report))
         print(f"wrote {args.out}")
         if args.json:
-            with atomic_output(args.json) as temporary:
-                temporary.write_text(json.dumps(report, indent=2) + "\n")
+            write_json(args.json, report)
             print(f"wrote {args.json}")
     return 0

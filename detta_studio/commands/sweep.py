@@ -12,7 +12,6 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.config_cli import config_from_arguments
     from detta_studio.errors import DettaError
     from detta_studio.evaluate import freeflight, sweep
-    from detta_studio.files import atomic_output
+    from detta_studio.files import write_json
 
     if args.stride < 1:
         raise DettaError("--stride must be >= 1")
@@ -80,7 +79,6 @@ def run(args: argparse.Namespace) -> int:
     print(sweep.format_sweep(result, args.metric, mark))
     print(f"wrote {args.out}")
     if args.json:
-        with atomic_output(args.json) as temporary:
-            temporary.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
         print(f"wrote {args.json}")
     return 0

@@ -13,7 +13,6 @@ Examples:
 from __future__ import annotations
 
 import argparse
-import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,15 +66,14 @@ def run(args: argparse.Namespace) -> int:
 def _save(checkpoint: dict, report: dict, args: argparse.Namespace) -> None:
     import torch
 
-    from detta_studio.files import atomic_output
+    from detta_studio.files import atomic_output, write_json
 
     with atomic_output(args.out) as temporary:
         with open(temporary, "wb") as stream:
             torch.save(checkpoint, stream)
     print(f"wrote {args.out}")
     if args.json:
-        with atomic_output(args.json) as temporary:
-            temporary.write_text(json.dumps(report, indent=2) + "\n")
+        write_json(args.json, report)
         print(f"wrote {args.json}")
 
 
