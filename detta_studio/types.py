@@ -57,6 +57,18 @@ class TrackState(enum.IntEnum):
     LOST = 2  # confirmed, not matched in this frame: the box is the motion model's prediction
 
 
+def index_of(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Row of each id of ``wanted`` (M,) in the unique ``ids`` (N,), -1 where absent: (M,) int64."""
+    ids = np.asarray(ids, dtype=np.int64)
+    wanted = np.asarray(wanted, dtype=np.int64)
+    if len(ids) == 0:
+        return np.full(len(wanted), -1, np.int64)
+    order = np.argsort(ids, kind="stable")
+    position = np.clip(np.searchsorted(ids[order], wanted), 0, len(ids) - 1)
+    rows = order[position]
+    return np.where(ids[rows] == wanted, rows, -1).astype(np.int64)
+
+
 def _array(value, dtype, shape_tail: tuple[int, ...], name: str) -> np.ndarray:
     """Converts ``value`` to a read-only array of ``dtype`` whose shape is (N, *shape_tail)."""
     array = np.array(value, dtype=dtype, copy=True)

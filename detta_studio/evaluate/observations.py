@@ -22,7 +22,7 @@ from detta_studio.evaluate.freeflight import ObservationSet
 from detta_studio.evaluate.keypoints import match_by_iou
 from detta_studio.paths import RECORDINGS_DIR
 from detta_studio.recording import channels
-from detta_studio.types import JOINT_NAMES
+from detta_studio.types import JOINT_NAMES, index_of
 
 CACHE_DIR = RECORDINGS_DIR / "cache"
 
@@ -106,7 +106,7 @@ def results_observations(path: str | os.PathLike, min_iou: float = 0.5) -> Obser
 def _fill_truth(arrays: dict, frame: int, columns: np.ndarray, truth_ids: np.ndarray, truth, has_skeleton: bool, has_head: bool) -> None:
     """Copies the ground truth of the people ``truth_ids`` into the track ``columns`` of one frame."""
     if has_skeleton and truth.skeleton is not None and len(truth.skeleton):
-        rows = _rows_of(truth.skeleton.track_ids, truth_ids)
+        rows = index_of(truth.skeleton.track_ids, truth_ids)
         found = rows >= 0
         at, rows = columns[found], rows[found]
         arrays["truth_joints"][frame, at] = truth.skeleton.joints_px[rows]
@@ -114,18 +114,9 @@ def _fill_truth(arrays: dict, frame: int, columns: np.ndarray, truth_ids: np.nda
         if truth.head_size_px is not None:
             arrays["head_size_px"][frame, at] = truth.head_size_px[rows]
     if has_head and truth.head is not None and len(truth.head):
-        rows = _rows_of(truth.head.track_ids, truth_ids)
+        rows = index_of(truth.head.track_ids, truth_ids)
         found = rows >= 0
         arrays["truth_yaw"][frame, columns[found]] = truth.head.yaw_rad[rows[found]]
-
-
-def _rows_of(record_ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
-    """Row of each ``wanted`` id in ``record_ids``, -1 where absent."""
-    if len(record_ids) == 0:
-        return np.full(len(wanted), -1, np.int64)
-    order = np.argsort(record_ids)
-    position = np.minimum(np.searchsorted(record_ids[order], wanted), len(record_ids) - 1)
-    return np.where(record_ids[order][position] == wanted, order[position], -1)
 
 
 def cache_path(recording_path: str | os.PathLike, config_json: dict, directory: Path = CACHE_DIR) -> Path:

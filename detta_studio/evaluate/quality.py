@@ -11,16 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, match_by_iou
-from detta_studio.types import FrameResult, GroundTruth, HeadOrientation, Skeleton
-
-
-def _rows(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
-    """Row of each ``wanted`` id in ``ids``, -1 where absent."""
-    if len(ids) == 0:
-        return np.full(len(wanted), -1, np.int64)
-    order = np.argsort(ids)
-    position = np.minimum(np.searchsorted(ids[order], wanted), len(ids) - 1)
-    return np.where(ids[order][position] == wanted, order[position], -1)
+from detta_studio.types import FrameResult, GroundTruth, HeadOrientation, Skeleton, index_of
 
 
 class AttributeQualitySink:
@@ -54,8 +45,8 @@ class AttributeQualitySink:
     @staticmethod
     def _add_skeleton(accumulator: SkeletonAccumulator, record: Skeleton, track_ids: np.ndarray, truth_ids: np.ndarray,
                       truth: GroundTruth, only_observed: bool) -> None:
-        truth_rows = _rows(truth.skeleton.track_ids, truth_ids)
-        rows = _rows(record.track_ids, track_ids)
+        truth_rows = index_of(truth.skeleton.track_ids, truth_ids)
+        rows = index_of(record.track_ids, track_ids)
         keep = truth_rows >= 0
         if only_observed:
             keep &= rows >= 0
@@ -74,8 +65,8 @@ class AttributeQualitySink:
     @staticmethod
     def _add_head(accumulator: OrientationAccumulator, record: HeadOrientation, track_ids: np.ndarray, truth_ids: np.ndarray,
                   truth: HeadOrientation, only_observed: bool) -> None:
-        truth_rows = _rows(truth.track_ids, truth_ids)
-        rows = _rows(record.track_ids, track_ids)
+        truth_rows = index_of(truth.track_ids, truth_ids)
+        rows = index_of(record.track_ids, track_ids)
         keep = truth_rows >= 0
         if only_observed:
             keep &= rows >= 0

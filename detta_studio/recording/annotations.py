@@ -19,7 +19,7 @@ from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 
 from detta_studio.geometry import head_arrow_vector
-from detta_studio.types import SKELETON_EDGES, GroundTruth, HeadOrientation, Skeleton, Tracks
+from detta_studio.types import SKELETON_EDGES, GroundTruth, HeadOrientation, Skeleton, Tracks, index_of
 
 GROUND_TRUTH_COLOR = (0.1, 0.85, 0.2)
 RAW_COLOR = (0.2, 0.5, 1.0)  # analysis module output (the paper's blue)
@@ -105,18 +105,6 @@ def head_anchor_arrays(tracks: Tracks, skeleton: Skeleton | None) -> tuple[np.nd
         use = (rows >= 0) & skeleton.visible[:, 0]
         origins[rows[use]] = skeleton.joints_px[use, 0]
     return origins, lengths
-
-
-def index_of(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
-    """Row of each of ``wanted`` (M,) in the unique ``ids`` (N,), -1 where absent: (M,) int64."""
-    ids = np.asarray(ids, dtype=np.int64)
-    wanted = np.asarray(wanted, dtype=np.int64)
-    if len(ids) == 0:
-        return np.full(len(wanted), -1, np.int64)
-    order = np.argsort(ids, kind="stable")
-    position = np.clip(np.searchsorted(ids[order], wanted), 0, len(ids) - 1)
-    rows = order[position]
-    return np.where(ids[rows] == wanted, rows, -1).astype(np.int64)
 
 
 def head_anchors(tracks: Tracks, skeleton: Skeleton | None) -> tuple[dict[int, np.ndarray], dict[int, float]]:

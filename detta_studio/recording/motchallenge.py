@@ -102,12 +102,7 @@ def read_ground_truth(path: str | os.PathLike) -> dict[int, GroundTruth]:
     """``gt.txt`` → ground truth by 0-based frame. ``conf == 0`` rows are kept with ``ignore=True``; in MOT16+
     files, rows whose class (8th column) is not a pedestrian (1) are ignored too. Columns 8–9 of MOT15 files with
     world coordinates (not -1) become ``ground_xy`` (metres, as the file gives them)."""
-    rows = read_mot_rows(path)
-    frames = rows[:, 0].astype(np.int64) - 1
-    ids = rows[:, 1].astype(np.int64)
-    duplicated = _duplicated_ids(frames, ids)
-    if duplicated is not None:
-        raise DettaError(f"{path}: id {duplicated[1]} appears twice in frame {duplicated[0] + 1}")
+    rows, frames, ids = _rows_with_unique_ids(path)
     ignore = rows[:, 6] == 0
     visibility = np.ones(len(rows))
     is_mot16 = rows.shape[1] >= 9 and np.all(np.isin(rows[:, 7], np.arange(1, 13))) and np.all(rows[:, 8] >= 0) and np.all(rows[:, 8] <= 1)
@@ -130,10 +125,17 @@ def read_ground_truth(path: str | os.PathLike) -> dict[int, GroundTruth]:
     return truth
 
 
-def _duplicated_ids(frames: np.ndarray, ids: np.ndarray) -> tuple[int, int] | None:
-    pairs = np.stack([frames, ids], axis=1)
-    unique, counts = np.unique(pairs, axis=0, return_counts=True)
-    return None if np.all(counts == 1) else tuple(int(v) for v in unique[np.argmax(counts > 1)])
+def _rows_with_unique_ids(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of a ``gt.txt`` / results file with their 0-based frames and ids; DettaError naming the file when
+    an id appears twice in one frame."""
+    rows = read_mot_rows(path)
+    frames = rows[:, 0].astype(np.int64) - 1
+    ids = rows[:, 1].astype(np.int64)
+    unique, counts = np.unique(np.stack([frames, ids], axis=1), axis=0, return_counts=True)
+    if np.any(counts > 1):
+        frame, track_id = (int(v) for v in unique[np.argmax(counts > 1)])
+        raise DettaError(f"{path}: id {track_id} appears twice in frame {frame + 1}")
+    return rows, frames, ids
 
 
 def write_tracks(path: str | os.PathLike, tracks_by_frame: dict[int, Tracks]) -> None:
@@ -193,12 +195,7 @@ def find_sequences(root: str | os.PathLike, names: list[str] | None = None) -> l
 
 def read_tracks(path: str | os.PathLike) -> dict[int, Tracks]:
     """Tracker results in MOTChallenge format → tracks by 0-based frame (ids from the 2nd column)."""
-    rows = read_mot_rows(path)
-    frames = rows[:, 0].astype(np.int64) - 1
-    ids = rows[:, 1].astype(np.int64)
-    duplicated = _duplicated_ids(frames, ids)
-    if duplicated is not None:
-        raise DettaError(f"{path}: id {duplicated[1]} appears twice in frame {duplicated[0] + 1}")
+    rows, frames, ids = _rows_with_unique_ids(path)
     result = {}
     for frame in np.unique(frames):
         selected = frames == frame

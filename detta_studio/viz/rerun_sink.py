@@ -46,10 +46,9 @@ from detta_studio.recording.annotations import (
     GROUND_TRUTH_COLOR,
     RAW_COLOR,
     head_anchor_arrays,
-    index_of,
     track_color,
 )
-from detta_studio.types import JOINT_NAMES, SKELETON_EDGES, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks
+from detta_studio.types import JOINT_NAMES, SKELETON_EDGES, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks, index_of
 
 APPLICATION_ID = "detta"
 CAMERA = "camera/image"

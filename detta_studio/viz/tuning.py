@@ -22,9 +22,8 @@ import numpy as np
 
 from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, match_by_iou
 from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
-from detta_studio.recording.annotations import index_of
 from detta_studio.recording.results import StoredResults
-from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
+from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState, index_of
 
 MIN_IOU = 0.5
 

@@ -30,13 +30,12 @@ from detta_studio.recording.annotations import (
     RAW_COLOR,
     draw_annotations,
     ground_truth_annotations,
-    index_of,
     result_annotations,
     track_color,
 )
 from detta_studio.recording.reader import Recording
 from detta_studio.recording.results import StoredResults
-from detta_studio.types import Frame, GroundPlane, HeadOrientation, Tracks
+from detta_studio.types import Frame, GroundPlane, HeadOrientation, Tracks, index_of
 from detta_studio.viz.ports import LOOPBACK, check_port_free
 
 HEAD_HEIGHT_M = {"truth": 1.55, "raw": 1.6, "filtered": 1.65}
