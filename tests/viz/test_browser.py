@@ -88,12 +88,13 @@ def _distinct_colours(png: bytes) -> int:
 
 
 def _wait_for_shown_image(page, timeout_s: float = 90.0) -> int:
-    canvas = page.locator("canvas").first
-    canvas.wait_for(timeout=60_000)
+    """Distinct colours of the page once the viewer's canvas shows the camera image. Whole-page screenshots: an
+    element screenshot waits for the canvas to stop changing size, which a slow machine may never see in time."""
+    page.locator("canvas").first.wait_for(timeout=60_000)
     deadline = time.monotonic() + timeout_s
     colours = 0
     while time.monotonic() < deadline:
-        colours = _distinct_colours(canvas.screenshot())
+        colours = _distinct_colours(page.screenshot(timeout=30_000))
         if colours > SHOWN_IMAGE_COLOURS:
             return colours
         time.sleep(2)
