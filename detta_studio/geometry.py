@@ -35,6 +35,47 @@ def iou_matrix(a_xywh: np.ndarray, b_xywh: np.ndarray) -> np.ndarray:
     return intersection / np.where(union > 0, union, np.inf)
 
 
+def iou_rows(a_xywh: np.ndarray, b_xywh: np.ndarray) -> np.ndarray:
+    """Intersection over union of row i of ``a`` with row i of ``b``: (K, 4) and (K, 4) boxes → (K,) in [0, 1]."""
+    a = np.asarray(a_xywh, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b_xywh, dtype=np.float64).reshape(-1, 4)
+    overlap_w = np.minimum(a[:, 0] + a[:, 2], b[:, 0] + b[:, 2]) - np.maximum(a[:, 0], b[:, 0])
+    overlap_h = np.minimum(a[:, 1] + a[:, 3], b[:, 1] + b[:, 3]) - np.maximum(a[:, 1], b[:, 1])
+    intersection = np.maximum(overlap_w, 0.0) * np.maximum(overlap_h, 0.0)
+    union = a[:, 2] * a[:, 3] + b[:, 2] * b[:, 3] - intersection
+    return intersection / np.where(union > 0, union, np.inf)
+
+
+DENSE_PAIRS = 4096
+"""Up to this many box pairs, :func:`iou_pairs` computes the full matrix (cheaper than the sweep's bookkeeping)."""
+
+
+def iou_pairs(a_xywh: np.ndarray, b_xywh: np.ndarray, minimum: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs of (N, 4) ``a`` and (M, 4) ``b`` boxes whose IoU is >= ``minimum`` (> 0), without the N × M
+    matrix beyond small sizes: only boxes whose horizontal extents can overlap are compared (a sweep over ``b``
+    sorted by left edge).
+    Returns (rows into a, cols into b, IoU), in row-major order like ``np.nonzero(iou_matrix(a, b) >= minimum)``."""
+    a = np.asarray(a_xywh, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b_xywh, dtype=np.float64).reshape(-1, 4)
+    if len(a) * len(b) <= DENSE_PAIRS:
+        iou = iou_matrix(a, b)
+        rows, cols = np.nonzero(iou >= minimum)
+        return rows.astype(np.int64), cols.astype(np.int64), iou[rows, cols]
+    order = np.argsort(b[:, 0], kind="stable")
+    lefts = b[order, 0]
+    first = np.searchsorted(lefts, a[:, 0] - b[:, 2].max())  # a b box starting further left cannot reach a
+    last = np.searchsorted(lefts, a[:, 0] + a[:, 2], side="right")
+    counts = np.maximum(last - first, 0)
+    rows = np.repeat(np.arange(len(a)), counts)
+    offsets = np.arange(len(rows)) - np.repeat(np.cumsum(counts) - counts, counts)
+    cols = order[np.repeat(first, counts) + offsets]
+    iou = iou_rows(a[rows], b[cols])
+    keep = iou >= minimum
+    rows, cols, iou = rows[keep], cols[keep], iou[keep]
+    row_major = np.lexsort((cols, rows))
+    return rows[row_major], cols[row_major], iou[row_major]
+
+
 def project_points(points_cam: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """(N, 3) camera-frame points (m, z > 0) → (N, 2) pixels, pinhole model without distortion."""
     p = np.asarray(points_cam, dtype=np.float64)

@@ -25,7 +25,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=60, help="frames per run (default 60)")
     parser.add_argument("--warmup", type=int, default=10, help="frames before timing starts (default 10)")
     parser.add_argument("--trackers", default="online,mdl,trackers.sort", help="comma-separated trackers (default online,mdl,trackers.sort)")
-    parser.add_argument("--mdl-max-people", type=int, default=200, help="run mdl only up to this crowd size (default 200)")
     parser.add_argument("--seed", type=int, default=0)
 
 
@@ -72,16 +71,13 @@ def run(args: argparse.Namespace) -> dict:
     if not sizes or min(sizes) <= 0 or args.frames <= args.warmup:
         raise DettaError("--people must be positive and --frames larger than --warmup")
     names = [n.strip() for n in args.trackers.split(",") if n.strip()]
-    rows: dict[str, dict[str, float | None]] = {}
+    rows: dict[str, dict[str, float]] = {}
     breakdown: dict[str, dict[str, float]] = {}
     for people in sizes:
         detections = synthetic_crowd(people, args.frames, args.seed)
         by_frame = dict(enumerate(detections))
-        row: dict[str, float | None] = {}
+        row: dict[str, float] = {}
         for name in names:
-            if name == "mdl" and people > args.mdl_max_people:
-                row[name] = None
-                continue
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 _, warm = _runner(name)(dict(list(by_frame.items())[: args.warmup]), FPS, args.warmup)
@@ -143,7 +139,7 @@ def format_table(result: dict) -> str:
     names = list(next(iter(rows.values())))
     lines = [f"{'people':>8}" + "".join(f"{n:>20}" for n in names) + "   (ms per frame, CPU time of update)"]
     for people, row in rows.items():
-        lines.append(f"{people:>8}" + "".join(f"{row[n]:>20.3f}" if row[n] is not None else f"{'not run':>20}" for n in names))
+        lines.append(f"{people:>8}" + "".join(f"{row[n]:>20.3f}" for n in names))
     if result["online_breakdown_percent"]:
         steps = list(next(iter(result["online_breakdown_percent"].values())))
         lines.append("")

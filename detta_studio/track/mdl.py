@@ -36,11 +36,20 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.sparse import csr_matrix
+from scipy import sparse
 
-from detta_studio.geometry import iou_matrix
+from detta_studio.geometry import iou_pairs, iou_rows
 from detta_studio.track import kalman
-from detta_studio.track.base import Clock, assign, boxes_to_state, enlarge, ground_positions, state_to_boxes, valid_detections
+from detta_studio.track.base import (
+    Clock,
+    assign,
+    assign_pairs,
+    boxes_to_state,
+    enlarge,
+    ground_positions,
+    state_to_boxes,
+    valid_detections,
+)
 from detta_studio.track.selection import select
 from detta_studio.types import Detections, Frame, Tracks, TrackState
 
@@ -132,6 +141,60 @@ def ground_motion(boxes: np.ndarray, velocity_px: np.ndarray, frame: Frame | Non
     return now, (later - now) / step
 
 
+@dataclass(frozen=True)
+class Support:
+    """Which detections of the window each hypothesis holds, and how well each fits its motion: one entry per
+    (hypothesis, detection) pair, ``rows`` (K,) hypothesis, ``cols`` (K,) window column, ``fit`` (K,) in (0, 1].
+    A hypothesis holds at most one detection per frame, so K stays about H × frames in the window, whatever the
+    number of detections: the (H, D) matrix is never built."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    fit: np.ndarray
+    shape: tuple[int, int]
+
+    @classmethod
+    def empty(cls, hypotheses: int = 0, columns: int = 0) -> Support:
+        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), (hypotheses, columns))
+
+    def counts(self) -> np.ndarray:
+        """(H,) number of detections held by each hypothesis."""
+        return np.bincount(self.rows, minlength=self.shape[0])
+
+    def members(self, values: np.ndarray | None = None) -> sparse.csr_matrix:
+        """The (H, D) matrix holding ``values`` (K,) (default 1) at the entries, for products."""
+        data = np.ones(len(self.rows)) if values is None else values
+        return sparse.csr_matrix((data, (self.rows, self.cols)), shape=self.shape)
+
+    def columns_from(self, start: int) -> Support:
+        """Without the window's first ``start`` columns."""
+        keep = self.cols >= start
+        return Support(self.rows[keep], self.cols[keep] - start, self.fit[keep], (self.shape[0], self.shape[1] - start))
+
+    def beside(self, other: Support) -> Support:
+        """Columns of ``other`` appended after these (same hypotheses)."""
+        return Support(np.concatenate([self.rows, other.rows]), np.concatenate([self.cols, other.cols + self.shape[1]]),
+                       np.concatenate([self.fit, other.fit]), (self.shape[0], self.shape[1] + other.shape[1]))
+
+    def above(self, other: Support) -> Support:
+        """Hypotheses of ``other`` appended after these (same columns)."""
+        return Support(np.concatenate([self.rows, other.rows + self.shape[0]]), np.concatenate([self.cols, other.cols]),
+                       np.concatenate([self.fit, other.fit]), (self.shape[0] + other.shape[0], self.shape[1]))
+
+    def take(self, hypotheses: np.ndarray) -> Support:
+        """Only the given (distinct) hypotheses, renumbered in the given order."""
+        new_row = np.full(self.shape[0], -1, np.int64)
+        new_row[hypotheses] = np.arange(len(hypotheses))
+        keep = new_row[self.rows] >= 0
+        return Support(new_row[self.rows[keep]], self.cols[keep], self.fit[keep], (len(hypotheses), self.shape[1]))
+
+    def row_minimum(self, values: np.ndarray, initial: int) -> np.ndarray:
+        """(H,) the minimum of ``values`` (D,) over each hypothesis' columns and ``initial``."""
+        result = np.full(self.shape[0], initial, dtype=np.asarray(values).dtype)
+        np.minimum.at(result, self.rows, values[self.cols])
+        return result
+
+
 class MdlTracker:
     """The ``mdl`` tracker (see the module docstring). Ids start at 1 and belong to this instance."""
 
@@ -155,7 +218,7 @@ class MdlTracker:
         # Hypotheses: one row each.
         self._filters = np.zeros((0, 11))  # box filters (kalman row layout): cx, cy, w, h (px), rates (px/s), covariance
         self._ground = np.zeros((0, 7))  # ground filters (kalman row layout, m): x, y, vx, vy, covariance; NaN = none yet
-        self._support = np.zeros((0, 0))  # (H, D) motion fit in (0, 1] of each member detection, 0 = not a member
+        self._support = Support.empty()  # detections held by each hypothesis, with their motion fit
         self._ids = np.zeros(0, np.int64)
         self._hits = np.zeros(0, np.int64)
         self._age = np.zeros(0, np.int64)
@@ -190,10 +253,9 @@ class MdlTracker:
             self._lost_s = self._lost_s + dt
             self._age = self._age + 1
         predicted = state_to_boxes(self._filters[:, :4])
-        fit = iou_matrix(enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * self._lost_s), boxes)
-        rows, cols = assign(fit, cfg.iou_gate)
-        current_fit = np.zeros((len(self), len(boxes)))
-        current_fit[rows, cols] = np.maximum(iou_matrix(predicted[rows], boxes[cols]).diagonal(), 1e-3)
+        gated = enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * self._lost_s)
+        rows, cols = assign_pairs(*iou_pairs(gated, boxes, cfg.iou_gate), len(self), len(boxes))
+        current_fit = Support(rows, cols, np.maximum(iou_rows(predicted[rows], boxes[cols]), 1e-3), (len(self), len(boxes)))
         kalman.update(self._filters, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
         self._hits[rows] += 1
         self._lost_s[rows] = 0.0
@@ -204,26 +266,22 @@ class MdlTracker:
             self._appearance[rows] = (1 - cfg.appearance_rate) * self._appearance[rows] + cfg.appearance_rate * histograms[cols]
         first_new_column = len(self._window_scores)
         self._append_window(boxes, scores, int(timestamp_ns), histograms)
-        extended_support = np.concatenate([self._support, current_fit], axis=1)
+        extended_support = self._support.beside(current_fit)
         extended_count = len(self)
 
         # 2. Grow new hypotheses backwards from the current detections.
         seeds = np.flatnonzero(scores >= cfg.seed_score)
         grown_support, grown_velocity = self._grow(boxes[seeds], first_new_column + seeds)
-        members_old = extended_support > 0
-        members_new = grown_support > 0
-        shared = (csr_matrix(members_new, dtype=np.float64) @ csr_matrix(members_old, dtype=np.float64).T).toarray()
-        duplicate = (shared == members_new.sum(1)[:, None]) & (shared == members_old.sum(1)[None, :])
-        fresh = ~duplicate.any(axis=1)
-        seeds, grown_support, grown_velocity = seeds[fresh], grown_support[fresh], grown_velocity[fresh]
+        fresh = np.flatnonzero(~_duplicates(grown_support, extended_support))
+        seeds, grown_support, grown_velocity = seeds[fresh], grown_support.take(fresh), grown_velocity[fresh]
 
-        support = np.concatenate([extended_support, grown_support])
+        support = extended_support.above(grown_support)
         filters = np.concatenate([self._filters, kalman.initial_rows(
             boxes_to_state(boxes[seeds]), cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3], grown_velocity)])
         ground = np.concatenate([self._ground, self._new_ground_rows(boxes[seeds], grown_velocity, frame)])
         ids = np.concatenate([self._ids, np.zeros(len(seeds), np.int64)])
-        hits = np.concatenate([self._hits, (grown_support > 0).sum(1)])
-        first_frame = np.where(grown_support > 0, self._window_frame[None, :], self._frame_count).min(axis=1, initial=self._frame_count)
+        hits = np.concatenate([self._hits, grown_support.counts()])
+        first_frame = grown_support.row_minimum(self._window_frame, self._frame_count)
         age = np.concatenate([self._age, self._frame_count - first_frame])
         lost_s = np.concatenate([self._lost_s, np.zeros(len(seeds))])
         appearance = None if histograms is None else np.concatenate([self._appearance, histograms[seeds]])
@@ -239,21 +297,22 @@ class MdlTracker:
         ids = self._assign_ids(ids, chosen, support, extended_count)
 
         self._filters, self._ground = filters[chosen], ground[chosen]
-        self._support = support[chosen]
+        self._support = support.take(np.flatnonzero(chosen))
         self._ids, self._hits, self._age, self._lost_s = ids[chosen], hits[chosen], age[chosen], lost_s[chosen]
         self._appearance = appearance[chosen] if appearance is not None else None
         return self._output(frame)
 
     # -- steps --------------------------------------------------------------------------------------------------
     def _drop_old_window(self, timestamp_ns: int) -> None:
-        keep = self._window_time_ns >= timestamp_ns - int(self.config.window_s * 1e9)
-        if keep.all():
+        """Drops the detections older than ``window_s`` (the window is in time order: they are its first columns)."""
+        start = int(np.searchsorted(self._window_time_ns, timestamp_ns - int(self.config.window_s * 1e9)))
+        if start == 0:
             return
-        self._window_boxes, self._window_scores = self._window_boxes[keep], self._window_scores[keep]
-        self._window_time_ns, self._window_frame = self._window_time_ns[keep], self._window_frame[keep]
+        self._window_boxes, self._window_scores = self._window_boxes[start:], self._window_scores[start:]
+        self._window_time_ns, self._window_frame = self._window_time_ns[start:], self._window_frame[start:]
         if self._window_hist is not None:
-            self._window_hist = self._window_hist[keep]
-        self._support = self._support[:, keep]
+            self._window_hist = self._window_hist[start:]
+        self._support = self._support.columns_from(start)
 
     def _append_window(self, boxes: np.ndarray, scores: np.ndarray, timestamp_ns: int, histograms: np.ndarray | None) -> None:
         self._window_boxes = np.concatenate([self._window_boxes, boxes])
@@ -266,15 +325,14 @@ class MdlTracker:
                 previous = np.full((len(self._window_scores) - len(boxes), histograms.shape[1]), 1.0 / histograms.shape[1])
             self._window_hist = np.concatenate([previous, histograms])
 
-    def _grow(self, seed_boxes: np.ndarray, seed_columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Grows one hypothesis per seed backwards through the window. Returns its support (S, D) and its forward
-        velocity (S, 4) px/s."""
+    def _grow(self, seed_boxes: np.ndarray, seed_columns: np.ndarray) -> tuple[Support, np.ndarray]:
+        """Grows one hypothesis per seed backwards through the window. Returns their support (S hypotheses) and
+        forward velocity (S, 4) px/s."""
         cfg = self.config
         count = len(seed_boxes)
-        support = np.zeros((count, len(self._window_scores)))
-        support[np.arange(count), seed_columns] = 1.0
+        member_rows, member_columns, member_fit = [np.arange(count)], [np.asarray(seed_columns)], [np.ones(count)]
         if count == 0:
-            return support, np.zeros((0, 4))
+            return Support.empty(0, len(self._window_scores)), np.zeros((0, 4))
         backwards = kalman.initial_rows(boxes_to_state(seed_boxes), cfg.meas_std * seed_boxes[:, 3], 2.0 * seed_boxes[:, 3])
         lost = np.zeros(count)
         current_frame = self._frame_count
@@ -289,14 +347,20 @@ class MdlTracker:
             lost += step
             alive = lost <= cfg.max_lost_s
             predicted = state_to_boxes(backwards[:, :4])
-            fit = iou_matrix(enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * lost), self._window_boxes[columns])
-            best = np.argmax(fit, axis=1)
-            found = alive & (fit[np.arange(count), best] >= cfg.iou_gate)
-            rows = np.flatnonzero(found)
-            chosen_columns = columns[best[rows]]
-            support[rows, chosen_columns] = np.maximum(iou_matrix(predicted[rows], self._window_boxes[chosen_columns]).diagonal(), 1e-3)
+            gated = enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * lost)
+            rows, cols, fit = iou_pairs(gated, self._window_boxes[columns], cfg.iou_gate)
+            best = np.lexsort((-fit, rows))  # per seed, the best fit first (stable: the leftmost column on ties)
+            rows, cols = rows[best], cols[best]
+            first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]]) if len(rows) else np.zeros(0, np.int64)
+            rows, chosen_columns = rows[first], columns[cols[first]]
+            rows, chosen_columns = rows[alive[rows]], chosen_columns[alive[rows]]
+            member_rows.append(rows)
+            member_columns.append(chosen_columns)
+            member_fit.append(np.maximum(iou_rows(predicted[rows], self._window_boxes[chosen_columns]), 1e-3))
             kalman.update(backwards, rows, boxes_to_state(self._window_boxes[chosen_columns]), cfg.meas_std * self._window_boxes[chosen_columns, 3])
             lost[rows] = 0.0
+        support = Support(np.concatenate(member_rows), np.concatenate(member_columns), np.concatenate(member_fit),
+                          (count, len(self._window_scores)))
         return support, -backwards[:, 4:8]
 
     def _update_ground(self, rows: np.ndarray, ground_xy: np.ndarray) -> None:
@@ -325,35 +389,39 @@ class MdlTracker:
             distance = np.linalg.norm(ground_xy[:, None, :] - ground_xy[None, :, :], axis=2)
             close = np.nan_to_num(distance, nan=np.inf) < cfg.overlap_distance_m
             return np.where(close, np.exp(-(np.nan_to_num(distance) ** 2) / (2 * (cfg.overlap_distance_m / 2) ** 2)), 0.0)
-        overlap = iou_matrix(boxes, boxes)
-        return np.where(overlap > cfg.overlap_iou, overlap, 0.0)
+        overlap = np.zeros((len(boxes), len(boxes)))
+        rows, cols, iou = iou_pairs(boxes, boxes, cfg.overlap_iou)
+        above = iou > cfg.overlap_iou
+        overlap[rows[above], cols[above]] = iou[above]
+        return overlap
 
-    def _selection_matrix(self, support: np.ndarray, appearance: np.ndarray | None, overlap: np.ndarray, timestamp_ns: int) -> np.ndarray:
-        """The (H, H) matrix Q of the module docstring."""
+    def _selection_matrix(self, support: Support, appearance: np.ndarray | None, overlap: np.ndarray,
+                          timestamp_ns: int) -> np.ndarray:
+        """The (H, H) matrix Q of the module docstring; evidence is computed only where a hypothesis holds a
+        detection."""
         cfg = self.config
-        members = (support > 0).astype(np.float64)
-        weight = np.exp(-(timestamp_ns - self._window_time_ns) / 1e9 / cfg.decay_s)  # (D,)
-        agreement = support * self._window_scores[None, :]
+        hypothesis, detection = support.rows, support.cols
+        weight = np.exp(-(timestamp_ns - self._window_time_ns[detection]) / 1e9 / cfg.decay_s)
+        agreement = support.fit * self._window_scores[detection]
         if appearance is not None and self._window_hist is not None:
-            agreement = agreement * (np.sqrt(appearance) @ np.sqrt(self._window_hist).T)
-        evidence = members * weight[None, :] * ((1 - cfg.evidence_weight) + cfg.evidence_weight * agreement)
-        # [i, j]: evidence of i's detections that j also claims (hypotheses hold few of the window's detections:
-        # a sparse product).
-        claimed = (csr_matrix(evidence) @ csr_matrix(members).T).toarray()
+            agreement = agreement * np.einsum("kb,kb->k", np.sqrt(appearance)[hypothesis], np.sqrt(self._window_hist)[detection])
+        evidence = weight * ((1 - cfg.evidence_weight) + cfg.evidence_weight * agreement)
+        # [i, j]: evidence of i's detections that j also claims.
+        claimed = (support.members(evidence) @ support.members().T).toarray()
         shared = 0.5 * (claimed + claimed.T)
         Q = -0.5 * shared - 0.5 * cfg.overlap_cost * overlap
-        np.fill_diagonal(Q, evidence.sum(axis=1) - cfg.model_cost)
+        np.fill_diagonal(Q, np.bincount(hypothesis, evidence, minlength=support.shape[0]) - cfg.model_cost)
         return Q
 
-    def _assign_ids(self, ids: np.ndarray, chosen: np.ndarray, support: np.ndarray, extended_count: int) -> np.ndarray:
+    def _assign_ids(self, ids: np.ndarray, chosen: np.ndarray, support: Support, extended_count: int) -> np.ndarray:
         """Ids of the chosen hypotheses: kept, inherited from an unchosen older hypothesis, or new."""
         cfg = self.config
         ids = ids.copy()
         new_rows = np.flatnonzero(chosen & (np.arange(len(ids)) >= extended_count))
         orphans = np.flatnonzero(~chosen[:extended_count] & (ids[:extended_count] > 0))
         if len(new_rows) and len(orphans):
-            members = (support > 0).astype(float)
-            shared = members[new_rows] @ members[orphans].T
+            members = support.members()
+            shared = (members[new_rows] @ members[orphans].T).toarray()
             rows, cols = assign(shared, float(cfg.inherit_min_shared))
             ids[new_rows[rows]] = ids[orphans[cols]]
         unnamed = new_rows[ids[new_rows] == 0]
@@ -371,3 +439,12 @@ class MdlTracker:
         if frame is not None and frame.intrinsics is not None and frame.ground_plane is not None:
             ground_xy, ground_velocity = self._ground[shown, 0:2], self._ground[shown, 2:4]
         return Tracks(self._ids[shown], boxes, self._age[shown], state, ground_xy, ground_velocity)
+
+
+def _duplicates(grown: Support, existing: Support) -> np.ndarray:
+    """(S,) bool: grown hypotheses whose detections are exactly those of an existing hypothesis."""
+    shared = (grown.members() @ existing.members().T).tocoo()
+    same = (shared.data == grown.counts()[shared.row]) & (shared.data == existing.counts()[shared.col])
+    duplicate = np.zeros(grown.shape[0], bool)
+    duplicate[shared.row[same]] = True
+    return duplicate
