@@ -301,7 +301,9 @@ def _eval_skeleton(args: argparse.Namespace) -> int:
     result = evaluate_skeleton(module, args.source, args.images, progress=not args.no_progress)
     result["module"] = {"name": args.module, **options}
     groups = result["pckh"]
-    print(f"{result['source']}: {result['people']} people in {result['frames']} frames, {result['skipped']} without a skeleton")
+    print(f"{result['source']}: {result['people']} people in {result['frames']} frames; the module found no pose for {result['skipped']}")
+    if not result["n"]:
+        print("the ground truth labels no joints: nothing to score")
     print("PCKh@0.5 (%): " + "  ".join(f"{g} {v:.1f}" if v is not None else f"{g} -" for g, v in groups.items()))
     if result["offset_px"] is not None:
         print(f"mean offset {result['offset_px']:.1f} px over {result['n']} labelled joints")
