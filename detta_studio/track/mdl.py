@@ -1,7 +1,9 @@
 """``mdl``: the paper's tracker — hypothesis generation and MDL model selection (Leibe et al. PAMI'08, as used by
 Jafari et al. ICRA'14 and the DetTA pipeline).
 
-Every frame, with arrays over all hypotheses H and all detections D of a sliding time window:
+Every frame, with arrays over all hypotheses H and all detections D of a sliding time window (which detections a
+hypothesis holds is kept as a list of entries, :class:`Support`, never as an H × D matrix; IoU is computed only for
+boxes that can overlap, :func:`detta_studio.geometry.iou_pairs`):
 
 1. **Extend**: every hypothesis kept from the previous frame predicts its box with a constant-velocity Kalman filter
    (image plane, ``cx, cy, w, h`` px) and takes the detection that fits it best (optimal assignment on IoU with the
@@ -155,6 +157,7 @@ class Support:
 
     @classmethod
     def empty(cls, hypotheses: int = 0, columns: int = 0) -> Support:
+        """No entries: ``hypotheses`` hypotheses holding none of ``columns`` detections."""
         return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), (hypotheses, columns))
 
     def counts(self) -> np.ndarray:
