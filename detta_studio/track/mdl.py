@@ -3,7 +3,8 @@ Jafari et al. ICRA'14 and the DetTA pipeline).
 
 Every frame, with arrays over all hypotheses H and all detections D of a sliding time window (which detections a
 hypothesis holds is kept as a list of entries, :class:`Support`, never as an H × D matrix; IoU is computed only for
-boxes that can overlap, :func:`detta_studio.geometry.iou_pairs`):
+boxes that can overlap, :func:`detta_studio.geometry.iou_pairs`, ground distances only for close pairs, and the
+H × H selection matrix stores only interacting pairs, so the cost grows about linearly with the crowd):
 
 1. **Extend**: every hypothesis kept from the previous frame predicts its box with a constant-velocity Kalman filter
    (image plane, ``cx, cy, w, h`` px) and takes the detection that fits it best (optimal assignment on IoU with the
@@ -39,6 +40,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy import sparse
+from scipy.spatial import cKDTree
 
 from detta_studio.geometry import iou_pairs, iou_rows
 from detta_studio.track import kalman
@@ -385,23 +387,27 @@ class MdlTracker:
         rows[~np.isfinite(rows[:, :4]).all(axis=1)] = np.nan
         return rows
 
-    def _physical_overlap(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> np.ndarray:
-        """(H, H) physical overlap o_ij of the module docstring (0 for pairs that do not interact)."""
+    def _physical_overlap(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The physical overlap o_ij of the module docstring as (K,) ``rows``, ``cols``, ``values`` over the
+        interacting pairs i ≠ j only (both orders): never an (H, H) matrix."""
         cfg = self.config
         if ground_xy is not None:
-            distance = np.linalg.norm(ground_xy[:, None, :] - ground_xy[None, :, :], axis=2)
-            close = np.nan_to_num(distance, nan=np.inf) < cfg.overlap_distance_m
-            return np.where(close, np.exp(-(np.nan_to_num(distance) ** 2) / (2 * (cfg.overlap_distance_m / 2) ** 2)), 0.0)
-        overlap = np.zeros((len(boxes), len(boxes)))
+            placed = np.flatnonzero(np.isfinite(ground_xy).all(axis=1))
+            pairs = cKDTree(ground_xy[placed]).query_pairs(cfg.overlap_distance_m, output_type="ndarray")
+            first, second = placed[pairs[:, 0]], placed[pairs[:, 1]]
+            distance = np.linalg.norm(ground_xy[first] - ground_xy[second], axis=1)
+            close = distance < cfg.overlap_distance_m
+            first, second, distance = first[close], second[close], distance[close]
+            values = np.exp(-(distance**2) / (2 * (cfg.overlap_distance_m / 2) ** 2))
+            return np.concatenate([first, second]), np.concatenate([second, first]), np.concatenate([values, values])
         rows, cols, iou = iou_pairs(boxes, boxes, cfg.overlap_iou)
-        above = iou > cfg.overlap_iou
-        overlap[rows[above], cols[above]] = iou[above]
-        return overlap
+        above = (iou > cfg.overlap_iou) & (rows != cols)
+        return rows[above], cols[above], iou[above]
 
-    def _selection_matrix(self, support: Support, appearance: np.ndarray | None, overlap: np.ndarray,
-                          timestamp_ns: int) -> np.ndarray:
-        """The (H, H) matrix Q of the module docstring; evidence is computed only where a hypothesis holds a
-        detection."""
+    def _selection_matrix(self, support: Support, appearance: np.ndarray | None,
+                          overlap: tuple[np.ndarray, np.ndarray, np.ndarray], timestamp_ns: int) -> sparse.csr_matrix:
+        """The (H, H) matrix Q of the module docstring, sparse (only interacting pairs are stored); evidence is
+        computed only where a hypothesis holds a detection. ``overlap``: :meth:`_physical_overlap`'s pairs."""
         cfg = self.config
         hypothesis, detection = support.rows, support.cols
         weight = np.exp(-(timestamp_ns - self._window_time_ns[detection]) / 1e9 / cfg.decay_s)
@@ -410,10 +416,18 @@ class MdlTracker:
             agreement = agreement * np.einsum("kb,kb->k", np.sqrt(appearance)[hypothesis], np.sqrt(self._window_hist)[detection])
         evidence = weight * ((1 - cfg.evidence_weight) + cfg.evidence_weight * agreement)
         # [i, j]: evidence of i's detections that j also claims.
-        claimed = (support.members(evidence) @ support.members().T).toarray()
-        shared = 0.5 * (claimed + claimed.T)
-        Q = -0.5 * shared - 0.5 * cfg.overlap_cost * overlap
-        np.fill_diagonal(Q, np.bincount(hypothesis, evidence, minlength=support.shape[0]) - cfg.model_cost)
+        claimed = support.members(evidence) @ support.members().T
+        shared = (0.5 * (claimed + claimed.T)).tocoo()
+        between = shared.row != shared.col
+        overlap_rows, overlap_cols, overlap_values = overlap
+        hypotheses = support.shape[0]
+        diagonal = np.arange(hypotheses)
+        rows = np.concatenate([shared.row[between], overlap_rows, diagonal])
+        cols = np.concatenate([shared.col[between], overlap_cols, diagonal])
+        values = np.concatenate([-0.5 * shared.data[between], -(0.5 * cfg.overlap_cost) * overlap_values,
+                                 np.bincount(hypothesis, evidence, minlength=hypotheses) - cfg.model_cost])
+        Q = sparse.csr_matrix((values, (rows, cols)), shape=(hypotheses, hypotheses))
+        Q.eliminate_zeros()
         return Q
 
     def _assign_ids(self, ids: np.ndarray, chosen: np.ndarray, support: Support, extended_count: int) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from scipy.sparse import csr_matrix
 
 from detta_studio.track.selection import select
 
@@ -59,3 +60,23 @@ def test_greedy_fallback_is_feasible_and_bounded():
     assert np.isclose(result.value, m @ Q @ m)
     assert result.value <= optimum + 1e-9 <= result.bound + 1e-9
     assert result.value >= 0.8 * optimum  # the greedy ascent with flips gets close on this problem
+
+
+def test_components_in_shuffled_order_are_each_solved_exactly_from_sparse_entries():
+    # Four independent blocks of six hypotheses, their indices interleaved: the optimum is the sum of the blocks'.
+    rng = np.random.default_rng(2)
+    blocks, size = 4, 6
+    permutation = rng.permutation(blocks * size)
+    Q = np.zeros((blocks * size, blocks * size))
+    optimum = 0.0
+    for b in range(blocks):
+        interactions = -np.abs(rng.normal(0, 1, (size, size))) * (rng.random((size, size)) < 0.6)
+        block = (interactions + interactions.T) / 2
+        np.fill_diagonal(block, rng.normal(0.5, 1.0, size))
+        members = permutation[b * size:(b + 1) * size]
+        Q[np.ix_(members, members)] = block
+        optimum += brute_force(block)[1]
+    result = select(csr_matrix(Q))
+    m = result.chosen.astype(float)
+    assert result.exact
+    assert np.isclose(result.value, optimum) and np.isclose(m @ Q @ m, optimum)
