@@ -38,10 +38,21 @@ def _all_subsets(k: int) -> np.ndarray:
     return ((codes[:, None] >> np.arange(k)) & 1).astype(np.float64)
 
 
-def _solve_exact(Q: np.ndarray) -> np.ndarray:
-    subsets = _all_subsets(len(Q))
-    values = np.einsum("si,ij,sj->s", subsets, Q, subsets)
-    return subsets[int(np.argmax(values))].astype(bool)
+EXACT_CHUNK = 1 << 22
+"""Most subset × joint products held at once when scoring same-size components together (floats)."""
+
+
+def _solve_exact(Qs: np.ndarray) -> np.ndarray:
+    """The best subset of each of C problems of the same size k at once: (C, k, k) → (C, k) bool."""
+    count, k = Qs.shape[:2]
+    subsets = _all_subsets(k)
+    best = np.zeros((count, k), bool)
+    step = max(1, EXACT_CHUNK // (len(subsets) * k))
+    for start in range(0, count, step):
+        chunk = Qs[start:start + step]
+        values = ((subsets @ chunk) * subsets).sum(axis=2)  # (c, 2^k): mᵀ Q m of every subset m
+        best[start:start + step] = subsets[np.argmax(values, axis=1)].astype(bool)
+    return best
 
 
 def _solve_greedy(Q: np.ndarray) -> np.ndarray:
@@ -76,27 +87,28 @@ def select(Q: np.ndarray | sparray | spmatrix, exact_limit: int = 12) -> Selecti
     chosen = alone & (diagonal > 0)
     bound = float(np.clip(diagonal[alone], 0, None).sum())
     exact = True
-    grouped = np.flatnonzero(~alone)
-    order = grouped[np.argsort(labels[grouped], kind="stable")]
-    local = np.zeros(n, np.int64)  # each hypothesis' index within its component
-    component_starts = np.flatnonzero(np.diff(labels[order], prepend=-1))
-    local[order] = np.arange(len(order)) - np.repeat(component_starts, np.diff(np.append(component_starts, len(order))))
-    by_component = np.argsort(labels[rows], kind="stable")
-    entry_labels = labels[rows][by_component]
-    for members in np.split(order, component_starts[1:]) if len(order) else []:
-        label = labels[members[0]]
-        first, last = np.searchsorted(entry_labels, [label, label + 1])
-        inside = by_component[first:last]
-        sub = np.diag(diagonal[members])
-        sub[local[rows[inside]], local[cols[inside]]] = values[inside]
-        if len(members) <= exact_limit:
-            picked = _solve_exact(sub)
-            chosen[members] = picked
-            bound += float(picked @ sub @ picked)
+    # Each hypothesis' slot within its component, then the components of each size k solved together.
+    by_label = np.argsort(labels, kind="stable")
+    local = np.empty(n, np.int64)
+    local[by_label] = np.arange(n) - np.searchsorted(labels[by_label], labels[by_label])
+    for k in np.unique(sizes[sizes > 1]):
+        components = np.flatnonzero(sizes == k)
+        slot = np.full(len(sizes), -1, np.int64)
+        slot[components] = np.arange(len(components))
+        members = np.flatnonzero(slot[labels] >= 0)
+        inside = slot[labels[rows]] >= 0
+        subs = np.zeros((len(components), k, k))
+        subs[slot[labels[members]], local[members], local[members]] = diagonal[members]
+        subs[slot[labels[rows[inside]]], local[rows[inside]], local[cols[inside]]] = values[inside]
+        if k <= exact_limit:
+            picked = _solve_exact(subs)
+            m = picked.astype(np.float64)
+            bound += float(np.einsum("ci,cij,cj->", m, subs, m))
         else:
-            chosen[members] = _solve_greedy(sub)
-            bound += float(np.clip(np.diag(sub), 0, None).sum())
+            picked = np.array([_solve_greedy(sub) for sub in subs])
+            bound += float(np.clip(diagonal[members], 0, None).sum())
             exact = False
+        chosen[members] = picked[slot[labels[members]], local[members]]
     m = chosen.astype(np.float64)
     value = float(m @ (Q @ m))
     return Selection(chosen, value, value if exact else bound, exact)
