@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -46,16 +47,27 @@ def tud_recording(tud_campus: Path, tmp_path_factory: pytest.TempPathFactory) ->
 
 
 @pytest.fixture(scope="session")
-def pets_recording(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """PETS09-S2L1 (video, gt, Tsai calibration) imported into an MCAP, once per session; skipped without its video
-    (``bash ../shared/data/get_pets_video.sh`` fetches it; ``DETTA_PETS_VIDEO`` points elsewhere)."""
+def pets_video(shared_data: Path) -> Path:
+    """PETS09-S2L1's video: ``DETTA_PETS_VIDEO``, else fetched once by ``../shared/data/get_pets_video.sh`` (from
+    Debian's opencv-doc package); skipped with the script's message where it cannot be had."""
+    if "DETTA_PETS_VIDEO" in os.environ:
+        video = Path(os.environ["DETTA_PETS_VIDEO"])
+        if not video.is_file():
+            pytest.skip(f"DETTA_PETS_VIDEO={video} is absent")
+        return video
+    fetched = subprocess.run(["bash", str(shared_data / "get_pets_video.sh")], capture_output=True, text=True, timeout=600)
+    if fetched.returncode != 0:
+        pytest.skip(f"PETS09-S2L1 video unavailable: {fetched.stderr.strip()}")
+    return Path(fetched.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="session")
+def pets_recording(shared_data: Path, pets_video: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """PETS09-S2L1 (video, gt, Tsai calibration) imported into an MCAP, once per session."""
     from detta_studio.recording.importers import import_motchallenge
 
-    video = Path(os.environ.get("DETTA_PETS_VIDEO", Path.home() / ".cache" / "detta" / "pets09" / "vtest.avi"))
-    if not video.is_file():
-        pytest.skip(f"{video} is absent (bash ../shared/data/get_pets_video.sh fetches it)")
     path = tmp_path_factory.mktemp("pets") / "pets09-s2l1.mcap"
-    import_motchallenge(shared_data / "mot15" / "PETS09-S2L1", path, video=video, progress=False)
+    import_motchallenge(shared_data / "mot15" / "PETS09-S2L1", path, video=pets_video, progress=False)
     return path
 
 

@@ -50,16 +50,9 @@ def test_cli_import_then_info_json(tud_campus, tmp_path):
     assert topics[channels.GT_TRACKS]["schema"] == "detta.GroundTruthTracks"
 
 
-def test_pets_import_from_video(shared_data, tmp_path):
-    import pytest
-
-    script = shared_data / "get_pets_video.sh"
-    fetched = subprocess.run(["bash", str(script)], capture_output=True, text=True, timeout=600)
-    if fetched.returncode != 0:
-        pytest.skip(f"PETS09 video unavailable: {fetched.stderr.strip()}")
-    video = fetched.stdout.strip().splitlines()[-1]
+def test_pets_import_from_video(shared_data, pets_video, tmp_path):
     out = tmp_path / "pets.mcap"
-    assert import_motchallenge(shared_data / "mot15" / "PETS09-S2L1", out, video=video, progress=False) == 795
+    assert import_motchallenge(shared_data / "mot15" / "PETS09-S2L1", out, video=pets_video, progress=False) == 795
     recording = Recording(out)
     assert (recording.info.width, recording.info.height, recording.info.fps) == (768, 576, 7.0)
     assert recording.has_topic(channels.PUBLIC_DETECTIONS) and recording.has_topic(channels.GT_TRACKS)
