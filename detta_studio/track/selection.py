@@ -73,15 +73,16 @@ def _solve_greedy(Q: np.ndarray) -> np.ndarray:
 def select(Q: np.ndarray | sparray | spmatrix, exact_limit: int = 12) -> Selection:
     """Solves the selection problem for a symmetric (N, N) ``Q``, dense or scipy sparse (only the interacting pairs
     stored: what the tracker passes, so nothing here is N × N); see the module docstring."""
-    Q = csr_matrix(Q, dtype=np.float64)
+    Q = csr_matrix(Q, dtype=np.float64, copy=True)
+    Q.eliminate_zeros()  # a stored zero is no interaction
     n = Q.shape[0]
     if n == 0:
         return Selection(np.zeros(0, bool), 0.0, 0.0, True)
     diagonal = Q.diagonal()
+    _, labels = connected_components(Q, directed=False)  # the diagonal's self-loops join nothing
     entries = Q.tocoo()
-    between = (entries.row != entries.col) & (entries.data != 0)
+    between = entries.row != entries.col
     rows, cols, values = entries.row[between], entries.col[between], entries.data[between]
-    _, labels = connected_components(csr_matrix((values, (rows, cols)), shape=(n, n)), directed=False)
     sizes = np.bincount(labels)
     alone = sizes[labels] == 1  # hypotheses without interactions: chosen iff their merit is positive
     chosen = alone & (diagonal > 0)
