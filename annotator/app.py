@@ -27,14 +27,18 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import mimetypes
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Literal
 
 from fastapi import FastAPI, Header, HTTPException, Path as PathParam, Query, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, ConfigDict, Field, Strict, StrictBool
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, StrictBool
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match, Route
 
 from annotator import interpolate, prefill
 from annotator.images import FrameImages
@@ -75,12 +79,20 @@ class AnnotatorConfig:
 
 
 # -- wire types ---------------------------------------------------------------------------------------------------
+def _integral_as_int(value: object) -> object:
+    """A JSON number with no fraction (``5.0``) as the integer it is (JSON Schema's ``integer`` includes it)."""
+    return int(value) if isinstance(value, float) and value.is_integer() else value
+
+
+AS_JSON_INTEGER = BeforeValidator(_integral_as_int)
+"""Last in an ``Annotated[int, Strict(), Field(...), AS_JSON_INTEGER]``: an integer as JSON Schema means it (5 or
+5.0, never "5" nor true). After the Field, so that its bounds stay in the schema."""
 Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
-Visibility = Annotated[int, Strict(), Field(ge=0, le=2, description="0 not labelled, 1 occluded, 2 visible")]
-TrackId = Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID)]
-FrameNumber = Annotated[int, Strict(), Field(ge=0, le=2**62, description="0-based frame index")]
-Version = Annotated[int, Strict(), Field(ge=0, le=2**62)]
+Visibility = Annotated[int, Strict(), Field(ge=0, le=2, description="0 not labelled, 1 occluded, 2 visible"), AS_JSON_INTEGER]
+TrackId = Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID), AS_JSON_INTEGER]
+FrameNumber = Annotated[int, Strict(), Field(ge=0, le=2**62, description="0-based frame index"), AS_JSON_INTEGER]
+Version = Annotated[int, Strict(), Field(ge=0, le=2**62), AS_JSON_INTEGER]
 FramePath = Annotated[int, PathParam(ge=0, le=2**62, description="0-based frame index")]
 TrackPath = Annotated[int, PathParam(ge=0, le=MAX_TRACK_ID)]
 FrameQuery = Annotated[int | None, Query(ge=0, le=2**62)]
@@ -92,11 +104,14 @@ class AnnotationIn(BaseModel):
     """One person in one frame, as a client sends it."""
 
     model_config = ConfigDict(extra="forbid")
-    box: tuple[Number, Number, Positive, Positive] = Field(description="x, y, w, h in pixels")
+    box: tuple[Number, Number, Positive, Positive] = Field(
+        description="x, y, w, h in pixels; the box must overlap the image (x < width, y < height, x + w > 0, "
+                    "y + h > 0, with the recording's width and height of GET /api/recording), else 422")
     head_yaw_deg: Annotated[float, Strict(), Field(ge=-180, le=180, allow_inf_nan=False)] | None = Field(
         None, description="degrees; 0 = looking at the camera, +90 = towards the image's right, 180 = away")
     joints: Annotated[list[tuple[Number, Number, Visibility]], Field(min_length=8, max_length=8)] | None = Field(
-        None, description=f"8 × [x, y, v] in pixels, in the order {', '.join(JOINT_NAMES)}")
+        None, description=f"8 × [x, y, v] in pixels, in the order {', '.join(JOINT_NAMES)}; a labelled joint (v > 0) "
+                          "must lie inside the image (0 <= x <= width, 0 <= y <= height), else 422")
     ignore: StrictBool = Field(False, description="not to be scored")
     keyframe: StrictBool = Field(True, description="set by a person (interpolation fills between keyframes)")
     version: Version | None = Field(None, description="the version last seen; null = the row must not exist yet")
@@ -107,7 +122,10 @@ class AnnotationOut(BaseModel):
     track_id: int
     box: list[float]
     head_yaw_deg: float | None
-    joints: list[tuple[float, float, int]] | None
+    # [x, y, v] as a plain list, not a tuple: schemathesis 4.32 cannot validate responses whose tuples (prefixItems)
+    # sit inside an anyOf.
+    joints: list[Annotated[list[float | int], Field(min_length=3, max_length=3)]] | None = Field(
+        description="8 × [x, y, v]: pixels and the visibility code (0, 1, 2)")
     ignore: bool
     keyframe: bool
     source: str
@@ -151,7 +169,7 @@ class PrefillOut(ActionOut):
 
 class RelabelIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    to_track_id: TrackId
+    to_track_id: TrackId = Field(description="the new id; not the track's own id (422)")
     first: FrameNumber = 0
     last: FrameNumber | None = Field(None, description="last frame (inclusive); null = to the end")
 
@@ -166,8 +184,9 @@ class InterpolateIn(BaseModel):
 class PrefillIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     source: Literal["gt", "results"]
-    id_offset: Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID)] = Field(
-        0, description="added to every prefilled track id (keeps them apart from ids already in use)")
+    id_offset: Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID), AS_JSON_INTEGER] = Field(
+        0, description="added to every prefilled track id (keeps them apart from ids already in use); 422 when "
+                       f"the source's largest id plus the offset exceeds {MAX_TRACK_ID}")
 
 
 class TrackOut(BaseModel):
@@ -206,6 +225,33 @@ class ActionsOut(BaseModel):
     actions: list[dict]
 
 
+class DetailOut(BaseModel):
+    detail: str
+
+
+class ValidationProblemOut(BaseModel):
+    loc: list[str | int] = Field(description="where: body/query/path/header, then field names and indices")
+    msg: str
+    type: str = Field(description="value_error for the rules stated in the operation's 422 description")
+
+
+class ValidationErrorOut(BaseModel):
+    detail: list[ValidationProblemOut]
+
+
+def _invalid(rules: str = "") -> dict:
+    """The documented 422 response of an operation: schema violations, and ``rules`` it checks beyond the schema."""
+    text = "a parameter or the body does not fit the schema" + (f"; or {rules}" if rules else "")
+    return {422: {"model": ValidationErrorOut, "description": text}}
+
+
+HOST_REFUSED = {400: {"model": DetailOut, "description": "the Host header does not name this server (name and port), "
+                                                         "or the body is not UTF-8"}}
+WRITE_REFUSED = {403: {"model": DetailOut, "description": "the Origin header is not this server's own origin"},
+                 413: {"model": DetailOut, "description": "the body is larger than max_body_bytes of GET /api/recording"}}
+NO_FRAME = {404: {"model": DetailOut, "description": "no such frame"}}
+
+
 def _out(row: Annotation) -> dict:
     return row.to_json()
 
@@ -221,9 +267,40 @@ def _validation_errors(errors: list[dict]) -> list[dict]:
             for error in errors]
 
 
+_HOST = re.compile(r"(?:\[(?P<v6>[0-9A-Fa-f:.]+)\]|(?P<name>[^\s:\[\]/@]+))(?::(?P<port>[0-9]{1,5}))?")
+_DEFAULT_PORTS = {"http": 80, "https": 443}
+
+
+def parse_host(host: str, scheme: str = "http") -> tuple[str, int] | None:
+    """A ``Host`` header (``name[:port]``, ``[v6][:port]``) → (lower-case name, port; the scheme's default when
+    absent); None when it is not one (``127.0.0.1:80.evil.com``, a port above 65535, stray characters)."""
+    match = _HOST.fullmatch(host)
+    if match is None:
+        return None
+    port = int(match["port"]) if match["port"] else _DEFAULT_PORTS.get(scheme)
+    if port is None or not 0 < port <= 65535:
+        return None
+    return (match["v6"] or match["name"]).lower(), port
+
+
+def parse_origin(origin: str) -> tuple[str, str, int] | None:
+    """An ``Origin`` header (``scheme://host[:port]``) → (scheme, lower-case name, port); None when malformed."""
+    scheme, separator, host = origin.partition("://")
+    scheme = scheme.lower()
+    if not separator or scheme not in _DEFAULT_PORTS:
+        return None
+    parsed = parse_host(host, scheme)
+    return None if parsed is None else (scheme, *parsed)
+
+
 class _LocalOnly:
-    """ASGI middleware: ``Host`` must be one of ``allowed_hosts`` (None = any); a write request carrying an
-    ``Origin`` must come from the server's own origin."""
+    """ASGI middleware against DNS rebinding and cross-site writes.
+
+    ``Host`` must parse as ``name[:port]``, name one of ``allowed_hosts`` and port the one the server listens on
+    (``allowed_hosts`` None = any host, for a server bound beyond loopback): 400 otherwise. A write (not GET, HEAD,
+    OPTIONS) carrying an ``Origin`` must come from the server's own origin, same scheme, name and port: 403
+    otherwise.
+    """
 
     def __init__(self, app, allowed_hosts: tuple[str, ...] | None) -> None:
         self.app = app
@@ -231,18 +308,27 @@ class _LocalOnly:
 
     async def __call__(self, scope, receive, send) -> None:
         if scope["type"] == "http":
-            headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
-            host = headers.get("host", "")
-            name = host.rsplit(":", 1)[0] if not host.endswith("]") else host
-            if self.allowed is not None and name.strip("[]").lower() not in self.allowed:
-                await JSONResponse({"detail": f"host {host!r} is not served here"}, 400)(scope, receive, send)
+            refusal = self._refusal(scope)
+            if refusal is not None:
+                status, detail = refusal
+                await JSONResponse({"detail": detail}, status)(scope, receive, send)
                 return
-            origin = headers.get("origin")
-            if scope["method"] not in ("GET", "HEAD", "OPTIONS") and origin is not None:
-                if origin.split("://", 1)[-1].lower() != host.lower():
-                    await JSONResponse({"detail": f"writes from origin {origin!r} are refused"}, 403)(scope, receive, send)
-                    return
         await self.app(scope, receive, send)
+
+    def _refusal(self, scope) -> tuple[int, str] | None:
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        host = headers.get("host", "")
+        scheme = scope.get("scheme", "http")
+        parsed = parse_host(host, scheme)
+        if self.allowed is not None:
+            server_port = (scope.get("server") or (None, None))[1]
+            if parsed is None or parsed[0] not in self.allowed or (server_port is not None and parsed[1] != server_port):
+                return 400, f"host {host!r} is not served here"
+        origin = headers.get("origin")
+        if scope["method"] not in ("GET", "HEAD", "OPTIONS") and origin is not None:
+            if parsed is None or parse_origin(origin) != (scheme, *parsed):
+                return 403, f"writes from origin {origin!r} are refused"
+        return None
 
 
 def _web_files(web_dir: Path) -> dict[str, tuple[bytes, str]]:
@@ -292,7 +378,8 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
         store.close()
         recording.close()
 
-    app = FastAPI(title="DetTA annotator", version="1", max_body_size=config.max_body_bytes, description=__doc__.split("\n\n")[0])
+    app = FastAPI(title="DetTA annotator", version="1", max_body_size=config.max_body_bytes, responses=HOST_REFUSED,
+                  description=__doc__.split("\n\n")[0])
     app.add_middleware(_LocalOnly, allowed_hosts=config.allowed_hosts)
     app.state.close = close  # the files stay open across ASGI lifespans (test clients start and stop many)
 
@@ -300,9 +387,18 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
     async def invalid(_: Request, error: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": _validation_errors(error.errors())}, 422)
 
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, error: StarletteHTTPException) -> Response:
+        if error.status_code == 405:  # Allow: every method of every route of this path, not only the first route's
+            methods = {m for r in app.router.routes if isinstance(r, Route) and r.matches(request.scope)[0] != Match.NONE
+                       for m in r.methods or ()}
+            error = StarletteHTTPException(405, error.detail, headers={"Allow": ", ".join(sorted(methods))})
+        return await http_exception_handler(request, error)
+
     @app.exception_handler(DettaError)
     async def unusable(_: Request, error: DettaError) -> JSONResponse:
-        return JSONResponse({"detail": str(error)}, 422)  # e.g. a prefill file whose messages do not fit the recording
+        # e.g. a prefill file whose messages do not fit the recording
+        return JSONResponse({"detail": [{"loc": ["body", "source"], "msg": str(error), "type": "value_error"}]}, 422)
 
     def frame_index(frame: int) -> int:
         if not 0 <= frame < frames:
@@ -349,28 +445,31 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
         }
 
     @app.get("/api/frames/{frame}/image", response_class=Response,
-             responses={200: {"content": {"image/jpeg": {}, "image/png": {}}}, 404: {"description": "no such frame"}})
+             responses={200: {"content": {"image/jpeg": {}, "image/png": {}}}, **NO_FRAME, **_invalid()})
     def get_image(frame: FramePath, rec: Annotated[str | None, Query(max_length=64, description="the recording's fingerprint")] = None) -> Response:
         data, media = images.get(frame_index(frame))
         cache = "private, max-age=31536000, immutable" if rec == fingerprint else "no-cache"
         return Response(data, media_type=media, headers={"Cache-Control": cache, "ETag": f'"{fingerprint}-{frame}"'})
 
     # -- rows -----------------------------------------------------------------------------------------------------
-    @app.get("/api/frames/{frame}/annotations", response_model=AnnotationsOut, responses={404: {"description": "no such frame"}})
+    @app.get("/api/frames/{frame}/annotations", response_model=AnnotationsOut, responses={**NO_FRAME, **_invalid()})
     def get_frame(frame: FramePath) -> dict:
         return {"annotations": [_out(r) for r in store.frame(frame_index(frame))]}
 
-    @app.get("/api/annotations", response_model=AnnotationsOut)
-    def get_range(first: FrameQuery = 0, last: FrameQuery = None) -> dict:
+    @app.get("/api/annotations", response_model=AnnotationsOut,
+             responses=_invalid(f"last is before first or more than {MAX_RANGE_FRAMES} frames after it"))
+    def get_range(first: FrameQuery = 0,
+                  last: Annotated[int | None, Query(ge=0, le=2**62, description=f"default: first + {MAX_RANGE_FRAMES - 1}")] = None) -> dict:
         first = first or 0
-        last = min(frames - 1, first + MAX_RANGE_FRAMES - 1) if last is None else last
+        last = first + MAX_RANGE_FRAMES - 1 if last is None else last
         if last < first or last - first >= MAX_RANGE_FRAMES:
             raise HTTPException(422, [{"loc": ["query", "last"], "msg": f"last must be in first..first+{MAX_RANGE_FRAMES - 1}",
                                        "type": "value_error"}])
         return {"annotations": [_out(r) for r in store.frames(first, last)]}
 
     @app.put("/api/frames/{frame}/annotations/{track_id}", response_model=AnnotationOut,
-             responses={404: {"description": "no such frame"}, 409: {"model": RowConflictOut}, 413: {"description": "body too large"}})
+             responses={**NO_FRAME, 409: {"model": RowConflictOut}, **WRITE_REFUSED,
+                        **_invalid("the box or a joint breaks a rule of the body's description (outside the image)")})
     def put_row(frame: FramePath, track_id: TrackPath, body: AnnotationIn, client: Client = "") -> dict | JSONResponse:
         frame_index(frame)
         row = semantic_check(Annotation(
@@ -384,7 +483,7 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
             return row_conflict(error)
 
     @app.delete("/api/frames/{frame}/annotations/{track_id}", response_model=DeletedOut,
-                responses={404: {"description": "no such frame"}, 409: {"model": RowConflictOut}})
+                responses={**NO_FRAME, 409: {"model": RowConflictOut}, **WRITE_REFUSED, **_invalid()})
     def delete_row(frame: FramePath, track_id: TrackPath, version: Annotated[int, Query(ge=0, le=2**62)], client: Client = "") -> dict | JSONResponse:
         frame_index(frame)
         try:
@@ -397,11 +496,12 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
     def get_tracks() -> dict:
         return {"tracks": [vars(t) for t in store.tracks()], "next_track_id": store.counts()["next_track_id"]}
 
-    @app.get("/api/tracks/{track_id}/annotations", response_model=AnnotationsOut)
+    @app.get("/api/tracks/{track_id}/annotations", response_model=AnnotationsOut, responses=_invalid())
     def get_track(track_id: TrackPath) -> dict:
         return {"annotations": [_out(r) for r in store.track(track_id)]}
 
-    @app.post("/api/tracks/{track_id}/relabel", response_model=ActionOut, responses={409: {"model": TrackConflictOut}})
+    @app.post("/api/tracks/{track_id}/relabel", response_model=ActionOut,
+              responses={409: {"model": TrackConflictOut}, **WRITE_REFUSED, **_invalid("to_track_id is the track's own id")})
     def relabel(track_id: TrackPath, body: RelabelIn, client: Client = "") -> dict | JSONResponse:
         if body.to_track_id == track_id:
             raise HTTPException(422, [{"loc": ["body", "to_track_id"], "msg": "is the track's own id", "type": "value_error"}])
@@ -411,19 +511,22 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
         except TrackConflict as error:
             return JSONResponse({"detail": str(error), "frames": error.frames}, 409)
 
-    @app.post("/api/tracks/{track_id}/interpolate", response_model=ActionOut)
+    @app.post("/api/tracks/{track_id}/interpolate", response_model=ActionOut, responses={**WRITE_REFUSED, **_invalid()})
     def interpolate_track(track_id: TrackPath, body: InterpolateIn, client: Client = "") -> dict:
         last = frames - 1 if body.last is None else body.last
         filled = interpolate.fill(store.track(track_id), body.method, times_s, body.first, last)
         label = f"{body.method} interpolation of track {track_id}"
         return _action_out(store.replace_rows(filled, keep_keyframes=True, client=client, label=label))
 
-    @app.delete("/api/tracks/{track_id}", response_model=ActionOut)
+    @app.delete("/api/tracks/{track_id}", response_model=ActionOut, responses={**WRITE_REFUSED, **_invalid()})
     def delete_track(track_id: TrackPath, first: FrameQuery = 0, last: FrameQuery = None, client: Client = "") -> dict:
         return _action_out(store.delete_track(track_id, first or 0, frames - 1 if last is None else last, client))
 
     # -- prefill, undo, redo, the log -----------------------------------------------------------------------------
-    @app.post("/api/prefill", response_model=PrefillOut, responses={404: {"description": "no such source"}})
+    @app.post("/api/prefill", response_model=PrefillOut, responses={
+        404: {"model": DetailOut, "description": "no such source"}, **WRITE_REFUSED,
+        **_invalid(f"the source's largest track id plus id_offset exceeds {MAX_TRACK_ID}, or the source's rows do not "
+                   "fit the recording")})
     def prefill_rows(body: PrefillIn, client: Client = "") -> dict:
         if body.source not in sources:
             raise HTTPException(404, f"no {body.source!r} source for this recording (available: {', '.join(sources) or 'none'})")
@@ -439,21 +542,21 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
         result = store.add(shifted, client, f"prefill from {body.source} ({len(rows)} rows, ids +{body.id_offset})")
         return {**_action_out(result), "skipped": len(rows) - len(result.rows)}
 
-    @app.post("/api/undo", response_model=ActionOut, responses={409: {"model": ActionConflictOut}})
+    @app.post("/api/undo", response_model=ActionOut, responses={409: {"model": ActionConflictOut}, **WRITE_REFUSED, **_invalid()})
     def undo(client: Client = "") -> dict | JSONResponse:
         try:
             return _action_out(store.undo(client))
         except VersionConflict as error:
             return action_conflict(error)
 
-    @app.post("/api/redo", response_model=ActionOut, responses={409: {"model": ActionConflictOut}})
+    @app.post("/api/redo", response_model=ActionOut, responses={409: {"model": ActionConflictOut}, **WRITE_REFUSED, **_invalid()})
     def redo(client: Client = "") -> dict | JSONResponse:
         try:
             return _action_out(store.redo(client))
         except VersionConflict as error:
             return action_conflict(error)
 
-    @app.get("/api/actions", response_model=ActionsOut)
+    @app.get("/api/actions", response_model=ActionsOut, responses=_invalid())
     def get_actions(limit: Annotated[int, Query(ge=1, le=1000)] = 50) -> dict:
         return {"actions": store.actions(limit)}
 

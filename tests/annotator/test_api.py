@@ -127,12 +127,53 @@ def test_only_the_recording_and_the_ui_files_are_served(client):
 
 
 def test_host_and_origin_guards(client):
-    assert client.get("/api/recording", headers={"host": "attacker.example"}).status_code == 400
-    assert client.get("/api/recording", headers={"host": "localhost:8766"}).status_code == 200
-    foreign = client.put("/api/frames/0/annotations/1", json={"box": BOX}, headers={"origin": "http://attacker.example"})
-    assert foreign.status_code == 403
-    same = client.put("/api/frames/0/annotations/1", json={"box": BOX}, headers={"origin": "http://127.0.0.1"})
-    assert same.status_code == 200
+    # The TestClient's server is http://127.0.0.1 (port 80): Host must name a loopback name and that port.
+    for host in ["127.0.0.1", "localhost:80", "LOCALHOST", "[::1]:80"]:
+        assert client.get("/api/recording", headers={"host": host}).status_code == 200, host
+    for host in ["attacker.example", "127.0.0.1:80.evil.com", "localhost:99999", "localhost:8766", "127.0.0.1:",
+                 "127.0.0.1:80:80", "user@127.0.0.1", "::1", ""]:
+        refused = client.get("/api/recording", headers={"host": host})
+        assert refused.status_code == 400 and "is not served here" in refused.json()["detail"], host
+    for origin in ["http://attacker.example", "https://127.0.0.1", "https://127.0.0.1:80", "http://127.0.0.1:8766",
+                   "http://127.0.0.1:80.evil.com", "null", "127.0.0.1"]:
+        foreign = client.put("/api/frames/0/annotations/1", json={"box": BOX}, headers={"origin": origin})
+        assert foreign.status_code == 403, origin
+    assert client.get("/api/frames/0/annotations").json()["annotations"] == []
+    for origin in ["http://127.0.0.1", "http://127.0.0.1:80", "HTTP://127.0.0.1"]:
+        same = client.put("/api/frames/0/annotations/1", json={"box": BOX, "version": None}, headers={"origin": origin})
+        assert same.status_code in (200, 409), origin
+    assert client.get("/api/frames/0/annotations").json()["annotations"][0]["track_id"] == 1
+
+
+def test_the_schema_documents_what_the_server_answers(client):
+    spec = client.get("/openapi.json").json()
+    operations = {(method.upper(), path): op for path, item in spec["paths"].items() for method, op in item.items()}
+    # A body that is not UTF-8: 400, documented on every operation (the Host guard answers 400 everywhere too).
+    latin = client.put("/api/frames/0/annotations/1", content='{"box": [1, 2, 3, 4], "x": "é"}'.encode("latin-1"),
+                       headers={"content-type": "application/json"})
+    assert latin.status_code == 400
+    assert all("400" in op["responses"] for op in operations.values())
+    # A method the path does not have: 405 naming every method it has.
+    wrong = client.post("/api/frames/0/annotations/1", json={"box": BOX})
+    assert wrong.status_code == 405 and set(wrong.headers["allow"].split(", ")) == {"PUT", "DELETE"}
+    assert set(client.patch("/api/tracks/1").headers["allow"].split(", ")) == {"DELETE"}
+    # Writes document the Origin refusal (403) and the body limit (413); the rules beyond the schema are in the 422s.
+    put_row = operations[("PUT", "/api/frames/{frame}/annotations/{track_id}")]
+    assert {"403", "413", "409", "404", "422"} <= set(put_row["responses"])
+    assert "outside the image" in put_row["responses"]["422"]["description"]
+    assert "own id" in operations[("POST", "/api/tracks/{track_id}/relabel")]["responses"]["422"]["description"]
+    assert "id_offset" in operations[("POST", "/api/prefill")]["responses"]["422"]["description"]
+    assert "2000 frames" in operations[("GET", "/api/annotations")]["responses"]["422"]["description"]
+    box = spec["components"]["schemas"]["AnnotationIn"]["properties"]["box"]
+    assert "x < width" in box["description"]
+    # JSON Schema's integers include 5.0: so does the server (and never "5" nor true).
+    assert put(client, 0, 2, {"box": BOX, "version": None}).status_code == 200
+    relabel = client.post("/api/tracks/2/relabel", json={"to_track_id": 7.0, "first": 0.0})
+    assert relabel.status_code == 200 and relabel.json()["frames"] == [0]
+    for bad in ["7", True, 7.5]:
+        assert client.post("/api/tracks/7/relabel", json={"to_track_id": bad}).status_code == 422, bad
+    # A range starting past the end is empty, not an error.
+    assert client.get(f"/api/annotations?first={FRAMES + 5}").json()["annotations"] == []
 
 
 def test_range_of_frames_and_track_rows(client):
