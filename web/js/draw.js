@@ -2,8 +2,6 @@
 // Conventions are the project's: boxes [x, y, w, h]; head yaw in degrees, 0 = looking at the camera,
 // +90 = towards the image's right, 180 = away; joints [x, y, v] with v 0 = not labelled, 1 = occluded, 2 = visible.
 
-export const JOINT_LABELS = ["head", "neck", "left shoulder", "right shoulder", "left elbow", "right elbow", "left wrist", "right wrist"];
-
 // A bright, stable colour per track id (golden-ratio hue steps, as detta_studio.recording.annotations does).
 export function trackColor(id, alpha = 1) {
   const hue = ((id * 0.618033988749895) % 1) * 360;
@@ -56,8 +54,9 @@ function arrow(ctx, from, to, width) {
   ctx.stroke();
 }
 
-// Draws one row. ``px`` is the size of a screen pixel in image pixels (so lines keep their width when zoomed).
-export function drawRow(ctx, row, { selected, px, edges, showLabels }) {
+// Draws one row. ``px`` is the size of a screen pixel in image pixels (so lines keep their width when zoomed);
+// ``edges`` the skeleton's joint pairs; ``labels`` the joint names to write beside the joints (null = none).
+export function drawRow(ctx, row, { selected, px, edges, labels }) {
   const color = trackColor(row.track_id);
   const [x, y, w, h] = row.box;
   ctx.strokeStyle = color;
@@ -76,7 +75,7 @@ export function drawRow(ctx, row, { selected, px, edges, showLabels }) {
   if (selected) {
     for (const [hx, hy] of handles(row.box)) ctx.fillRect(hx - 3.5 * px, hy - 3.5 * px, 7 * px, 7 * px);
   }
-  if (row.joints) drawSkeleton(ctx, row, { px, edges, color, showLabels });
+  if (row.joints) drawSkeleton(ctx, row, { px, edges, color, labels });
   const { origin } = headAnchor(row);
   if (row.head_yaw_deg !== null && row.head_yaw_deg !== undefined) {
     ctx.strokeStyle = color;
@@ -91,7 +90,7 @@ export function drawRow(ctx, row, { selected, px, edges, showLabels }) {
   }
 }
 
-function drawSkeleton(ctx, row, { px, edges, color, showLabels }) {
+function drawSkeleton(ctx, row, { px, edges, color, labels }) {
   const joints = row.joints;
   ctx.strokeStyle = color;
   for (const [a, b] of edges) {
@@ -115,10 +114,10 @@ function drawSkeleton(ctx, row, { px, edges, color, showLabels }) {
     ctx.strokeStyle = v === 2 ? "#000" : color;
     ctx.lineWidth = 1.5 * px;
     ctx.stroke();
-    if (showLabels) {
+    if (labels) {
       ctx.fillStyle = "#fff";
       ctx.font = `${10 * px}px system-ui, sans-serif`;
-      ctx.fillText(JOINT_LABELS[index], jx + 6 * px, jy - 4 * px);
+      ctx.fillText(labels[index], jx + 6 * px, jy - 4 * px);
     }
   });
 }
