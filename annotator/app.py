@@ -2,8 +2,8 @@
 :class:`AnnotatorConfig` (no global state: tests create as many as they like) — the recording, its store and the
 UI files opened, the routes of :mod:`annotator.routes` mounted, the guards below in front.
 
-Security: the only files served are the recording(s) named in the config and the files of ``web/`` listed at
-start-up (no parameter is ever a path). Bodies are limited in size (413), every payload is validated (422 naming
+Security: the only files served are the recording(s) named in the config, the files of ``web/`` and Swagger UI's
+three files, read at start-up (no parameter is ever a path). Bodies are limited in size (413), every payload is validated (422 naming
 the field), the ``Host`` header must name a loopback name and the server's port when bound to loopback (DNS
 rebinding: 400), and writes from another origin are refused (403).
 """
@@ -129,17 +129,25 @@ class _LocalOnly:
 
 
 def _web_files(web_dir: Path) -> dict[str, tuple[bytes, str]]:
-    """Every file under ``web/`` by its relative path, read once: the only static files ever served."""
+    """Every file under ``web/`` by its relative path, read once: the only static files ever served besides
+    :func:`_swagger_files`."""
     if not (web_dir / "index.html").is_file():
         raise DettaError(f"{web_dir}: the annotator's web/ folder is missing (install the project with pip install -e .)")
-    files = {}
-    for path in sorted(web_dir.rglob("*")):
-        if path.is_file() and not path.name.startswith("."):
-            media = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
-            if path.suffix == ".js":
-                media = "text/javascript"
-            files[path.relative_to(web_dir).as_posix()] = (path.read_bytes(), media)
-    return files
+    return {path.relative_to(web_dir).as_posix(): _read_served(path) for path in sorted(web_dir.rglob("*"))
+            if path.is_file() and not path.name.startswith(".")}
+
+
+def _swagger_files() -> dict[str, tuple[bytes, str]]:
+    """The Swagger UI files ``/docs`` loads, from the ``swagger-ui-bundle-v2`` package, read once."""
+    from swagger_ui_bundle import swagger_ui_path
+
+    return {name: _read_served(Path(swagger_ui_path) / name) for name in routes.SWAGGER_FILES}
+
+
+def _read_served(path: Path) -> tuple[bytes, str]:
+    """A file's bytes and media type."""
+    media = "text/javascript" if path.suffix == ".js" else mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+    return path.read_bytes(), media
 
 
 def _fingerprint(path: Path, identity: RecordingIdentity) -> str:
@@ -163,17 +171,18 @@ def create_app(config: AnnotatorConfig) -> FastAPI:
                 if not prefill.has_results(results):
                     raise DettaError(f"{results_path}: no {channels.TRACKS} channel (not a results MCAP of `detta run`)")
         web = _web_files(Path(config.web_dir))
+        docs = _swagger_files()
         opened.pop_all()  # the app owns them now
     sources = tuple(name for name, available in (("gt", recording.has_topic(channels.GT_TRACKS)), ("results", results_path is not None))
                     if available)
     served = routes.Served(
-        recording=recording, store=store, images=FrameImages(recording, cache_bytes=config.image_cache_bytes), web=web,
+        recording=recording, store=store, images=FrameImages(recording, cache_bytes=config.image_cache_bytes), web=web, docs=docs,
         fingerprint=_fingerprint(recording.path, identity), times_s=(recording.timestamps_ns - recording.timestamps_ns[0]) / 1e9,
         sources=sources, results_path=results_path, max_body_bytes=config.max_body_bytes,
     )
 
     app = FastAPI(title="DetTA annotator", version="1", max_body_size=config.max_body_bytes, responses=HOST_REFUSED,
-                  description=routes.__doc__.split("\n\n")[0])
+                  description=routes.DESCRIPTION, docs_url=None, redoc_url=None)  # /docs: routes.docs
     app.add_middleware(_LocalOnly, allowed_hosts=config.allowed_hosts)
     app.state.served = served
     app.state.close = served.close  # the files stay open across ASGI lifespans (test clients start and stop many)

@@ -15,8 +15,9 @@ The contract (OpenAPI at ``/openapi.json``, browsable at ``/docs``; bodies and a
 * ``POST /api/prefill`` (from the recording's ground truth or a pipeline's results) ·
   ``POST /api/undo`` · ``POST /api/redo`` (per client: header ``X-Detta-Client``) · ``GET /api/actions``.
 
-Routers: :data:`ui` (``/`` and ``/static/...``, the files of ``web/``), :data:`frames` (the recording, images and
-rows), :data:`tracks` (track operations) and :data:`actions` (prefill, undo, redo, the log).
+Routers: :data:`ui` (``/`` and ``/static/...``, the files of ``web/``), :data:`docs` (``/docs``: Swagger UI from
+the files of the ``swagger-ui-bundle-v2`` package, no CDN), :data:`frames` (the recording, images and rows),
+:data:`tracks` (track operations) and :data:`actions` (prefill, undo, redo, the log).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import Annotated
 
 import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
+from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import JSONResponse, Response
 
 from annotator import interpolate, prefill
@@ -42,17 +44,23 @@ from annotator.wire import (
 from detta_studio.recording.reader import Recording
 from detta_studio.types import JOINT_NAMES, SKELETON_EDGES
 
+DESCRIPTION = ("A REST API over one recording and its annotation store: every edit is saved when the call returns; "
+               "a write names the row version it last saw (409 when another client changed it first). The browser "
+               "UI is at /.")
+"""What the OpenAPI schema says the API is."""
+
 
 @dataclass(frozen=True)
 class Served:
-    """What one app serves: the open recording and store, its frame images, the UI files (relative path → bytes,
-    media type), the recording's ``fingerprint`` (a cache key for images), frame times (s from the first frame,
+    """What one app serves: the open recording and store, its frame images, the UI files and Swagger UI's (relative
+    path → bytes, media type), the recording's ``fingerprint`` (a cache key for images), frame times (s from the first frame,
     shape (frames,)), the prefill sources available and the results MCAP to prefill from (None = none)."""
 
     recording: Recording
     store: AnnotationStore
     images: FrameImages
     web: dict[str, tuple[bytes, str]]
+    docs: dict[str, tuple[bytes, str]]
     fingerprint: str
     times_s: np.ndarray
     sources: tuple[str, ...]
@@ -99,21 +107,41 @@ def _action_conflict(error: VersionConflict) -> JSONResponse:
 ui = APIRouter(include_in_schema=False)
 
 
-def _web_file(served: Served, name: str) -> Response:
-    if name not in served.web:
+def _file(files: dict[str, tuple[bytes, str]], name: str) -> Response:
+    if name not in files:
         raise HTTPException(404, "no such file")
-    data, media = served.web[name]
+    data, media = files[name]
     return Response(data, media_type=media, headers={"Cache-Control": "no-cache"})
 
 
 @ui.get("/")
 def index(served: Serving) -> Response:
-    return _web_file(served, "index.html")
+    return _file(served.web, "index.html")
 
 
 @ui.get("/static/{name:path}")
 def static(served: Serving, name: str) -> Response:
-    return _web_file(served, name)
+    return _file(served.web, name)
+
+
+# -- the API's docs -------------------------------------------------------------------------------------------------
+docs = APIRouter(prefix="/docs", include_in_schema=False)
+SWAGGER_FILES = ("swagger-ui-bundle.js", "swagger-ui.css", "favicon-32x32.png")
+"""The files of Swagger UI that ``/docs`` loads (from ``swagger_ui_bundle.swagger_ui_path``)."""
+
+
+@docs.get("")
+def swagger_ui() -> Response:
+    return get_swagger_ui_html(
+        openapi_url="/openapi.json", title="DetTA annotator API", swagger_js_url="/docs/swagger-ui-bundle.js",
+        swagger_css_url="/docs/swagger-ui.css", swagger_favicon_url="/docs/favicon-32x32.png",
+        swagger_ui_parameters={"validatorUrl": None},  # no badge fetched from validator.swagger.io
+    )
+
+
+@docs.get("/{name}")
+def swagger_file(served: Serving, name: str) -> Response:
+    return _file(served.docs, name)
 
 
 # -- the recording, its images and rows -----------------------------------------------------------------------------
@@ -241,10 +269,11 @@ def prefill_rows(served: Serving, body: PrefillIn, client: Client = "") -> dict:
         else:
             with Recording(served.results_path) as results:
                 rows = prefill.result_rows(results, own)
-    if rows and max(r.track_id for r in rows) + body.id_offset > MAX_TRACK_ID:
+    offset = served.store.counts()["next_track_id"] if body.id_offset is None else body.id_offset
+    if rows and max(r.track_id for r in rows) + offset > MAX_TRACK_ID:
         raise rule_broken(["body", "id_offset"], f"track ids would exceed {MAX_TRACK_ID}")
-    shifted = [replace(r, track_id=r.track_id + body.id_offset) for r in rows]
-    result = served.store.add(shifted, client, f"prefill from {body.source} ({len(rows)} rows, ids +{body.id_offset})")
+    shifted = [replace(r, track_id=r.track_id + offset) for r in rows]
+    result = served.store.add(shifted, client, f"prefill from {body.source} ({len(rows)} rows, ids +{offset})")
     return {**action_out(result), "skipped": len(rows) - len(result.rows)}
 
 
@@ -269,4 +298,4 @@ def get_actions(served: Serving, limit: Annotated[int, Query(ge=1, le=1000)] = 5
     return {"actions": served.store.actions(limit)}
 
 
-ROUTERS = (ui, frames, tracks, actions)
+ROUTERS = (ui, docs, frames, tracks, actions)

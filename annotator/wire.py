@@ -133,9 +133,10 @@ class InterpolateIn(BaseModel):
 class PrefillIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     source: Literal["gt", "results"]
-    id_offset: Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID), AS_JSON_INTEGER] = Field(
-        0, description="added to every prefilled track id (keeps them apart from ids already in use); 422 when "
-                       f"the source's largest id plus the offset exceeds {MAX_TRACK_ID}")
+    id_offset: Annotated[int, Strict(), Field(ge=0, le=MAX_TRACK_ID), AS_JSON_INTEGER] | None = Field(
+        None, description="added to every prefilled track id; null = one more than the largest id in use (no "
+                          "prefilled id meets a track already there); 422 when the source's largest id plus the "
+                          f"offset exceeds {MAX_TRACK_ID}")
 
 
 class TracksOut(BaseModel):

@@ -242,7 +242,7 @@ def test_prefill_from_ground_truth_and_from_results(make_client, results_path, t
     first = client.get("/api/frames/0/annotations").json()["annotations"]
     assert [(r["track_id"], r["box"], r["ignore"], r["keyframe"]) for r in first] == [
         (1, walker_boxes(0)[0].tolist(), False, True), (2, walker_boxes(0)[1].tolist(), True, True)]
-    again = client.post("/api/prefill", json={"source": "gt"}).json()
+    again = client.post("/api/prefill", json={"source": "gt", "id_offset": 0}).json()
     assert again["changed"] == 0 and again["skipped"] == 2 * FRAMES
 
     results = client.post("/api/prefill", json={"source": "results", "id_offset": 100}).json()
@@ -301,3 +301,11 @@ def test_every_edit_is_on_disk_when_the_call_returns(make_client, tmp_path):
     reader = make_client(db=db)  # a second app on the same file sees it at once, no save step
     assert reader.get("/api/frames/7/annotations").json()["annotations"] == [row]
     assert not math.isnan(row["head_yaw_deg"])
+
+
+def test_prefill_by_default_keeps_clear_of_the_ids_in_use(client):
+    put(client, 0, 1, {"box": BOX})  # hand-drawn track 1; the ground truth has tracks 1 and 2
+    result = client.post("/api/prefill", json={"source": "gt"}).json()
+    assert result["changed"] == 2 * FRAMES and result["skipped"] == 0 and "ids +2" in result["label"]
+    first = client.get("/api/frames/0/annotations").json()["annotations"]
+    assert [(r["track_id"], r["source"]) for r in first] == [(1, "manual"), (3, "import"), (4, "import")]

@@ -211,3 +211,59 @@ def test_two_tabs_never_overwrite_each_other_silently(chromium, server):
     b.saved()
     assert a.row(0, 0)["head_yaw_deg"] == 180.0
     assert a.errors == [] and b.errors == []
+
+
+def test_the_api_docs_work_offline(chromium, server):
+    """/docs is Swagger UI from the server's own files: every request stays on 127.0.0.1 and every endpoint shows."""
+    page = chromium.new_page()
+    requests: list[str] = []
+    page.on("request", lambda request: requests.append(request.url))
+    page.goto(f"{server.url}docs")
+    page.wait_for_selector(".opblock-summary-path", timeout=20_000)
+    paths = {element.inner_text().replace("\u200b", "") for element in page.query_selector_all(".opblock-summary-path")}
+    assert {"/api/recording", "/api/frames/{frame}/annotations/{track_id}", "/api/tracks/{track_id}/relabel",
+            "/api/prefill"} <= paths
+    assert len(page.query_selector_all(".opblock")) == 15  # every operation of the API
+    assert requests and {urlsplit(url).hostname for url in requests} == {"127.0.0.1"}, requests
+    page.close()
+
+
+def canvas_pixel(tool: Tool, x: float, y: float) -> list[int]:
+    """The RGBA of the canvas at image point (x, y)."""
+    return tool.page.evaluate(f"""(() => {{
+        const canvas = document.getElementById('canvas');
+        const [cx, cy] = window.annotator.imageToClient({x}, {y});
+        const rect = canvas.getBoundingClientRect();
+        const ratio = window.devicePixelRatio || 1;
+        return Array.from(canvas.getContext('2d').getImageData(Math.round((cx - rect.left) * ratio),
+                                                               Math.round((cy - rect.top) * ratio), 1, 1).data);
+    }})()""")
+
+
+def test_prefill_keeps_clear_of_drawn_ids_and_sides_have_their_colours(chromium, server):
+    tool = Tool(chromium, server.url)
+    tool.drag((150, 20), (190, 140))  # track 0, where the walkers are not
+    tool.saved()
+    tool.page.click("#prefill-button")
+    assert tool.page.input_value("#dialog-body input[name=offset]") == "1"  # above the ids in use
+    tool.page.click("#dialog-ok")
+    tool.saved()
+    tool.page.wait_for_function("fetch('/api/frames/0/annotations').then(r => r.json()).then(d => d.annotations.length === 3)")
+    assert [r["track_id"] for r in tool.page.evaluate("fetch('/api/frames/0/annotations').then(r => r.json())")["annotations"]] == [0, 2, 3]
+
+    # Skeleton for track 0, yaw 0: the left shoulder's dot is blue, the right one's orange; the arrow, along the
+    # head-neck bone, is outlined in black over it.
+    tool.page.click("#people li[data-track='0']")
+    tool.page.keyboard.press("2")
+    tool.page.keyboard.press("k")
+    layout = [(170, 40), (170, 70), (158, 74), (182, 74), (154, 95), (186, 95), (152, 115), (188, 115)]
+    for x, y in layout:
+        tool.click(x, y)
+    tool.saved()
+    tool.page.keyboard.press("f")
+    left, right = canvas_pixel(tool, 158, 74), canvas_pixel(tool, 182, 74)
+    assert left[:3] == [0x33, 0x99, 0xFF] and right[:3] == [0xFF, 0x66, 0x33], (left, right)
+    scale = tool.page.evaluate("window.annotator.state.view.scale")
+    beside = canvas_pixel(tool, 170 + 1.8 / scale, 46)  # 1.8 screen px beside the arrow's line, halfway
+    assert max(beside[:3]) < 80, beside
+    assert tool.errors == []

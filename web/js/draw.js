@@ -2,6 +2,15 @@
 // Conventions are the project's: boxes [x, y, w, h]; head yaw in degrees, 0 = looking at the camera,
 // +90 = towards the image's right, 180 = away; joints [x, y, v] with v 0 = not labelled, 1 = occluded, 2 = visible.
 
+// Joint colours by side (the person's own left and right), whatever the track's colour; head and neck take the
+// track's. Bones keep the track's colour.
+export const SIDE_COLORS = { left: "#3399ff", right: "#ff6633" };
+
+// "left", "right" or null for each joint name of the server's joint_names ("left_shoulder" → "left").
+export function jointSides(names) {
+  return names.map((name) => (name.startsWith("left") ? "left" : name.startsWith("right") ? "right" : null));
+}
+
 // A bright, stable colour per track id (golden-ratio hue steps, as detta_studio.recording.annotations does).
 export function trackColor(id, alpha = 1) {
   const hue = ((id * 0.618033988749895) % 1) * 360;
@@ -38,12 +47,13 @@ export function arrowTip(row) {
   return [origin[0] + v[0], origin[1] + v[1]];
 }
 
-function arrow(ctx, from, to, width) {
+// An arrow in ``color`` over a dark outline ``halo`` wider (so it stands out over a bone of the same colour: at yaw 0
+// it runs along the head-neck bone).
+function arrow(ctx, from, to, width, halo, color) {
   const dx = to[0] - from[0];
   const dy = to[1] - from[1];
   const size = Math.max(4, 0.3 * Math.hypot(dx, dy));
   const angle = Math.atan2(dy, dx);
-  ctx.lineWidth = width;
   ctx.beginPath();
   ctx.moveTo(from[0], from[1]);
   ctx.lineTo(to[0], to[1]);
@@ -51,12 +61,20 @@ function arrow(ctx, from, to, width) {
     ctx.moveTo(to[0], to[1]);
     ctx.lineTo(to[0] - size * Math.cos(angle + side), to[1] - size * Math.sin(angle + side));
   }
+  ctx.lineCap = "round";
+  ctx.strokeStyle = "rgba(0, 0, 0, 0.85)";
+  ctx.lineWidth = width + halo;
   ctx.stroke();
+  ctx.strokeStyle = color;
+  ctx.lineWidth = width;
+  ctx.stroke();
+  ctx.lineCap = "butt";
 }
 
-// Draws one row. ``px`` is the size of a screen pixel in image pixels (so lines keep their width when zoomed);
-// ``edges`` the skeleton's joint pairs; ``labels`` the joint names to write beside the joints (null = none).
-export function drawRow(ctx, row, { selected, px, edges, labels }) {
+// Draws one row: box, label, skeleton, then the head arrow on top. ``px`` is the size of a screen pixel in image
+// pixels (so lines keep their width when zoomed); ``edges`` the skeleton's joint pairs; ``sides`` each joint's side
+// (jointSides); ``labels`` the joint names to write beside the joints (null = none).
+export function drawRow(ctx, row, { selected, px, edges, sides, labels }) {
   const color = trackColor(row.track_id);
   const [x, y, w, h] = row.box;
   ctx.strokeStyle = color;
@@ -75,11 +93,10 @@ export function drawRow(ctx, row, { selected, px, edges, labels }) {
   if (selected) {
     for (const [hx, hy] of handles(row.box)) ctx.fillRect(hx - 3.5 * px, hy - 3.5 * px, 7 * px, 7 * px);
   }
-  if (row.joints) drawSkeleton(ctx, row, { px, edges, color, labels });
+  if (row.joints) drawSkeleton(ctx, row, { px, edges, color, sides, labels });
   const { origin } = headAnchor(row);
   if (row.head_yaw_deg !== null && row.head_yaw_deg !== undefined) {
-    ctx.strokeStyle = color;
-    arrow(ctx, origin, arrowTip(row), (selected ? 3 : 2) * px);
+    arrow(ctx, origin, arrowTip(row), (selected ? 3 : 2.5) * px, 3 * px, color);
   }
   if (selected) {
     ctx.beginPath();
@@ -90,7 +107,7 @@ export function drawRow(ctx, row, { selected, px, edges, labels }) {
   }
 }
 
-function drawSkeleton(ctx, row, { px, edges, color, labels }) {
+function drawSkeleton(ctx, row, { px, edges, color, sides, labels }) {
   const joints = row.joints;
   ctx.strokeStyle = color;
   for (const [a, b] of edges) {
@@ -107,11 +124,12 @@ function drawSkeleton(ctx, row, { px, edges, color, labels }) {
     if (v === 0) return;
     ctx.beginPath();
     ctx.arc(jx, jy, 4 * px, 0, 2 * Math.PI);
+    const jointColor = SIDE_COLORS[sides[index]] || color;
     if (v === 2) {
-      ctx.fillStyle = color;
+      ctx.fillStyle = jointColor;
       ctx.fill();
     }
-    ctx.strokeStyle = v === 2 ? "#000" : color;
+    ctx.strokeStyle = v === 2 ? "#000" : jointColor;
     ctx.lineWidth = 1.5 * px;
     ctx.stroke();
     if (labels) {

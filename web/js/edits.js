@@ -321,7 +321,9 @@ export async function prefill() {
     return;
   }
   const names = { gt: "the recording's ground truth", results: "the pipeline's results (tracks, head, skeleton)" };
-  const offset = state.tracks.length ? state.nextTrackId : 0;
+  const tracks = await api.get("/api/tracks"); // the ids in use now, whoever drew them
+  if (tracks.status === 200) state.nextTrackId = Math.max(state.nextTrackId, tracks.data.next_track_id);
+  const offset = state.nextTrackId; // above every id in use: prefilled tracks never land on drawn ones
   const form = await ask("Prefill", `
     ${sources.map((s, i) => `<label><input type="radio" name="source" value="${s}" ${i ? "" : "checked"}> ${names[s]}</label>`).join("")}
     <label>Add to their track ids <input name="offset" type="number" min="0" step="1" value="${offset}"></label>

@@ -9,6 +9,7 @@ import {
   changeId, copyPrevious, deleteSelectedBox, deleteTrack, interpolateSelected, mergeInto, prefill, split, startSkeleton,
   toggleKeyframe,
 } from "./edits.js";
+import { jointSides } from "./draw.js";
 import { onContextMenu, onKey, onPointerDown, onPointerMove, onPointerUp, onWheel } from "./input.js";
 import { closeDialog, toast, toggleOverlay } from "./panel.js";
 import { $, api, state } from "./state.js";
@@ -74,6 +75,7 @@ async function start() {
   }
   state.rec = result.data;
   state.jointLabels = result.data.joint_names.map((name) => name.replaceAll("_", " "));
+  state.jointSides = jointSides(result.data.joint_names);
   state.nextTrackId = result.data.annotated.next_track_id;
   document.title = `${state.rec.name} · DetTA annotator`;
   $("title").textContent = state.rec.name;

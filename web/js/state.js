@@ -7,6 +7,7 @@ export const $ = (id) => document.getElementById(id);
 export const state = {
   rec: null, // GET /api/recording
   jointLabels: [], // the server's joint_names, as shown ("left shoulder")
+  jointSides: [], // "left", "right" or null per joint (draw.js jointSides)
   frame: 0,
   image: null,
   frames: new Map(), // frame -> Map(track_id -> row), the rows loaded so far

@@ -149,7 +149,8 @@ export function draw() {
   const rows = [...rowsHere().values()].sort((a, b) => (a.track_id === state.selected) - (b.track_id === state.selected));
   for (const row of rows) {
     const selected = row.track_id === state.selected;
-    drawRow(ctx, row, { selected, px, edges: state.rec.skeleton_edges, labels: selected && state.mode === "skeleton" ? state.jointLabels : null });
+    const labels = selected && state.mode === "skeleton" ? state.jointLabels : null;
+    drawRow(ctx, row, { selected, px, edges: state.rec.skeleton_edges, sides: state.jointSides, labels });
   }
   if (state.mode === "skeleton" && state.pointer && selectedRow()) drawJointCursor(px);
 }
