@@ -31,7 +31,9 @@ from detta_studio.errors import DettaError
 from detta_studio.recording import channels
 from detta_studio.recording.reader import Recording
 
-WEB_DIR = Path(__file__).resolve().parents[1] / "web"
+WEB_DIR = Path(__file__).parent / "web"
+"""The browser front ends: ``annotator/web``, a link to the repository's top-level ``web/`` in a checkout, a copy
+of it in a wheel (pyproject's package data)."""
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
@@ -132,7 +134,7 @@ def _web_files(web_dir: Path) -> dict[str, tuple[bytes, str]]:
     """Every file under ``web/`` by its relative path, read once: the only static files ever served besides
     :func:`_swagger_files`."""
     if not (web_dir / "index.html").is_file():
-        raise DettaError(f"{web_dir}: the annotator's web/ folder is missing (install the project with pip install -e .)")
+        raise DettaError(f"{web_dir}: the annotator's web/ folder is missing or has no index.html (reinstall the project)")
     return {path.relative_to(web_dir).as_posix(): _read_served(path) for path in sorted(web_dir.rglob("*"))
             if path.is_file() and not path.name.startswith(".")}
 
