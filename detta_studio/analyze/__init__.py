@@ -115,6 +115,12 @@ def _skeleton_mediapipe(options: dict) -> AnalysisModule:
     return MediapipeSkeleton(_config(MediapipeConfig, options, "mediapipe"))
 
 
+def _skeleton_blazepose(options: dict) -> AnalysisModule:
+    from detta_studio.analyze.blazepose import BlazePoseConfig, BlazePoseSkeleton
+
+    return BlazePoseSkeleton(_config(BlazePoseConfig, options, "blazepose"))
+
+
 def _skeleton_googlenet(options: dict) -> AnalysisModule:
     from detta_studio.analyze.googlenet import GoogLeNetConfig, GoogLeNetSkeleton
 
@@ -136,10 +142,12 @@ HEAD_MODULES: dict[str, Callable[[dict], AnalysisModule]] = {"biternion": _head_
 
 SKELETON_MODULES: dict[str, Callable[[dict], AnalysisModule]] = {
     "mediapipe": _skeleton_mediapipe,
+    "blazepose": _skeleton_blazepose,
     "googlenet": _skeleton_googlenet,
 }
-"""Skeleton module name → factory(options): ``mediapipe`` (bundled BlazePose, works offline, see
-:class:`mediapipe_pose.MediapipeConfig`), ``googlenet`` (the paper's heatmap net, needs weights from
+"""Skeleton module name → factory(options): ``mediapipe`` (bundled BlazePose through mediapipe's pose graph, one
+crop at a time, works offline, see :class:`mediapipe_pose.MediapipeConfig`), ``blazepose`` (the same bundled
+landmark model run directly on the crops, batched, see :class:`blazepose.BlazePoseConfig`), ``googlenet`` (the paper's heatmap net, needs weights from
 ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
 
 

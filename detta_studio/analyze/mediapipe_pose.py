@@ -64,6 +64,36 @@ def landmarks_to_joints(landmarks_xy: np.ndarray, visibility: np.ndarray) -> tup
     return joints, np.clip(confidence, 0.0, 1.0)
 
 
+def person_crops(frame: Frame, tracks: Tracks, padding: float, crop_px: int, min_crop_px: float) -> CropBatch:
+    """The BlazePose crops of ``tracks``: a square around each box clipped to the image, padded by ``padding``,
+    resized to ``crop_px`` × ``crop_px`` (black where the square leaves the image); one batched call."""
+    inside = clip_boxes(tracks.boxes, frame.width, frame.height)
+    return extract_crops(frame.rgb, padded_square(inside, padding), (crop_px, crop_px), min_crop_px, clip=False,
+                         boxes=tracks.boxes)
+
+
+def masked_crops(frame: Frame, tracks: Tracks, batch: CropBatch, mask_margin: float | None) -> np.ndarray:
+    """``batch.crops`` (K, S, S, 3) uint8 with black outside each person's box grown by ``mask_margin`` (None: as cut)."""
+    if mask_margin is None or not len(batch):
+        return batch.crops
+    return black_outside(batch, clip_boxes(tracks.boxes, frame.width, frame.height), mask_margin)
+
+
+def landmarks_to_skeleton(tracks: Tracks, batch: CropBatch, found: np.ndarray, landmarks: np.ndarray,
+                          visibility: np.ndarray, min_visibility: float) -> tuple[Skeleton, dict[int, str]]:
+    """BlazePose results on the crops of ``batch`` → (our Skeleton in image px, skipped track id → reason).
+
+    ``found`` (K,) bool: a pose was found in crop k; ``landmarks`` (K, 33, 2) crop px; ``visibility`` (K, 33) in [0, 1].
+    Joints are ``visible`` where their confidence is at least ``min_visibility``."""
+    skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
+    skipped.update({int(tracks.ids[row]): "no pose found in the crop" for row in batch.rows[~found]})
+    if not found.any():
+        return Skeleton.empty(), skipped
+    joints_crop, confidence = landmarks_to_joints(landmarks[found], visibility[found])
+    joints = batch.to_image(joints_crop, found)
+    return Skeleton(tracks.ids[batch.rows[found]], joints, confidence, confidence >= min_visibility), skipped
+
+
 class MediapipeSkeleton:
     """8 upper-body joints per track from BlazePose; see :mod:`detta_studio.analyze`."""
 
@@ -97,28 +127,15 @@ class MediapipeSkeleton:
 
     def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
         """The crops this module cuts for ``tracks`` (one batched call)."""
-        inside = clip_boxes(tracks.boxes, frame.width, frame.height)
-        size = (self.config.crop_px, self.config.crop_px)
-        return extract_crops(frame.rgb, padded_square(inside, self.config.padding), size, self.config.min_crop_px,
-                             clip=False, boxes=tracks.boxes)
+        return person_crops(frame, tracks, self.config.padding, self.config.crop_px, self.config.min_crop_px)
 
     def analyze(self, frame: Frame, tracks: Tracks) -> Skeleton:
         """Joints of the given tracks in image pixels; tracks without a crop or a found pose are in last_skipped."""
         with Timer() as timer:
             batch = self.crops(frame, tracks)
-            crops = batch.crops
-            if self.config.mask_margin is not None and len(batch):
-                crops = black_outside(batch, clip_boxes(tracks.boxes, frame.width, frame.height), self.config.mask_margin)
-            found, landmarks, visibility = self.predict_crops(crops)
-            skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
-            skipped.update({int(tracks.ids[row]): "no pose found in the crop" for row in batch.rows[~found]})
-            self.last_skipped = skipped
-            if found.any():
-                joints_crop, confidence = landmarks_to_joints(landmarks[found], visibility[found])
-                joints = batch.to_image(joints_crop, found)
-                result = Skeleton(tracks.ids[batch.rows[found]], joints, confidence, confidence >= self.config.min_visibility)
-            else:
-                result = Skeleton.empty()
+            found, landmarks, visibility = self.predict_crops(masked_crops(frame, tracks, batch, self.config.mask_margin))
+            result, self.last_skipped = landmarks_to_skeleton(tracks, batch, found, landmarks, visibility,
+                                                              self.config.min_visibility)
         self.cost.add(timer.seconds, len(batch))
         return result
 

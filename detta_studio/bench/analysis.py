@@ -6,7 +6,10 @@ out and laid side by side on one canvas frame, so every module sees the same peo
 already cut crops (batch = one forward pass; mediapipe runs its crops one by one); "frame" times a whole
 ``analyze(frame, tracks)`` call (cutting included). Each figure is the best of ``--repeats`` rounds, the modules
 alternating within a round. ``head.*`` is the default BiternionNet (``fcn``), ``head.gcpr15.*`` the GCPR'15
-one; ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
+one; ``skeleton.blazepose`` is BlazePose's landmark model alone on ONNX Runtime (all crops in one pass),
+``skeleton.blazepose.litert`` the same model in the LiteRT interpreter (one crop per invocation),
+``skeleton.mediapipe`` mediapipe's whole pose graph per crop (the reference the others' ``ratios`` are taken
+against); ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from detta_studio.types import Frame, Tracks, TrackState
 
 BATCH_SIZES = (1, 8, 32)
 PEOPLE_PER_FRAME = (1, 5, 20)
+REFERENCE_SKELETON = "skeleton.mediapipe"
 CELL_HW = (192, 96)  # canvas cell per person, px (height, width)
 
 
@@ -29,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
     parser.add_argument("--threads", type=int, default=1,
                         help="intra-op threads for torch and ONNX Runtime (default 1: on this shared 2-core machine, 2 threads made torch erratic)")
-    parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,skeleton.googlenet",
+    parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,"
+                        "skeleton.blazepose,skeleton.blazepose.litert,skeleton.googlenet",
                         help="comma-separated subset of the modules (default all)")
 
 
@@ -81,6 +86,8 @@ def _make_modules(names: list[str], threads: int) -> dict:
         "head.gcpr15.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "gcpr15", "threads": threads}),
         "head.gcpr15.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "gcpr15", "threads": threads}),
         "skeleton.mediapipe": lambda: make_skeleton_module("mediapipe", {}),
+        "skeleton.blazepose": lambda: make_skeleton_module("blazepose", {"backend": "onnx", "threads": threads}),
+        "skeleton.blazepose.litert": lambda: make_skeleton_module("blazepose", {"backend": "litert", "threads": threads}),
         "skeleton.googlenet": lambda: make_skeleton_module("googlenet", {"untrained": True, "threads": threads}),
     }
     unknown = [n for n in names if n not in factories]
@@ -113,19 +120,35 @@ def run(args: argparse.Namespace) -> dict:
                 best_frame[name][n] = min(best_frame[name][n], time.perf_counter() - start)
     import torch
 
+    figures = {
+        name: {
+            "crops_per_s": {str(b): b / best_batch[name][b] for b in BATCH_SIZES},
+            "frame_s": {str(n): best_frame[name][n] for n in PEOPLE_PER_FRAME},
+            "skipped_of_32": len(modules[name].crops(frame, tracks).skipped),
+        }
+        for name in modules
+    }
     return {
         "recording": path,
-        "modules": {
-            name: {
-                "crops_per_s": {str(b): b / best_batch[name][b] for b in BATCH_SIZES},
-                "frame_s": {str(n): best_frame[name][n] for n in PEOPLE_PER_FRAME},
-                "skipped_of_32": len(modules[name].crops(frame, tracks).skipped),
-            }
-            for name in modules
-        },
+        "modules": figures,
+        "ratios": skeleton_ratios(figures),
         "repeats": args.repeats,
         "threads": args.threads,
         "machine": f"{platform.machine()}, Python {platform.python_version()}, torch {torch.__version__}",
+    }
+
+
+def skeleton_ratios(figures: dict) -> dict:
+    """Crops/s of every other skeleton module over the reference's (``skeleton.mediapipe``), per batch size, and
+    the ratio of their ``analyze()`` times for 20 people: ``{name: {"crops_per_s": {"1": r, ...}, "frame_20p": r}}``
+    (empty without the reference)."""
+    if REFERENCE_SKELETON not in figures:
+        return {}
+    reference = figures[REFERENCE_SKELETON]
+    return {
+        name: {"crops_per_s": {b: own["crops_per_s"][b] / reference["crops_per_s"][b] for b in own["crops_per_s"]},
+               "frame_20p": reference["frame_s"]["20"] / own["frame_s"]["20"]}
+        for name, own in figures.items() if name.startswith("skeleton.") and name != REFERENCE_SKELETON
     }
 
 
@@ -136,4 +159,8 @@ def format_table(result: dict) -> str:
     for name, figures in result["modules"].items():
         lines.append(f"{name:<20}" + "".join(f"{figures['crops_per_s'][str(b)]:>14.1f}" for b in BATCH_SIZES)
                      + "".join(f"{1000 * figures['frame_s'][str(n)]:>14.1f}" for n in PEOPLE_PER_FRAME))
+    for name, ratio in result.get("ratios", {}).items():
+        lines.append(f"{name} / {REFERENCE_SKELETON}: crops/s "
+                     + " ".join(f"{ratio['crops_per_s'][str(b)]:.1f}x @{b}" for b in BATCH_SIZES)
+                     + f", analyze() for 20 people {ratio['frame_20p']:.1f}x faster")
     return "\n".join(lines)
