@@ -18,6 +18,7 @@ from detta_studio.detect.depth_upper_body import DepthConfig, DepthUpperBodyDete
 from detta_studio.detect.hog import HogConfig, HogDetector
 from detta_studio.detect.replay import ReplayConfig, ReplayDetector
 from detta_studio.errors import DettaError
+from detta_studio.recording.tsai import recording_geometry
 from detta_studio.types import Detections, Frame
 
 if TYPE_CHECKING:
@@ -71,11 +72,12 @@ class FusedDetector:
 
 
 DETECTORS: dict[str, Callable[[Recording | None, DetectionConfig], Detector]] = {
-    "hog": lambda recording, config: HogDetector(config.hog),
+    "hog": lambda recording, config: HogDetector(config.hog, recording_geometry(recording)),
     "depth": lambda recording, config: DepthUpperBodyDetector(config.depth),
     "replay": lambda recording, config: ReplayDetector.from_recording(recording, config.replay),
 }
-"""Detector name → factory taking the recording (used by ``replay``) and a :class:`DetectionConfig`."""
+"""Detector name → factory taking the recording (``replay`` reads its detections, ``hog`` its calibration for frames
+without their own) and a :class:`DetectionConfig`."""
 
 
 def make_detector(spec: str, recording: Recording | None = None, config: DetectionConfig | None = None) -> Detector:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from detta_studio.errors import DettaError
+from detta_studio.types import GroundPlane, Intrinsics
 
 
 def rotation_matrix(rx: float, ry: float, rz: float) -> np.ndarray:
@@ -75,6 +76,35 @@ class TsaiCamera:
             scale = np.where(radius_u > 0, radius_d / radius_u, 1.0)
         distorted = undistorted * scale[:, None]
         return np.stack([self.sx * distorted[:, 0] / self.dpx + self.cx, distorted[:, 1] / self.dy + self.cy], axis=1)
+
+
+    def pinhole_ground(self) -> tuple[Intrinsics, GroundPlane]:
+        """The nearest camera of the project's model (types.py): pinhole intrinsics in pixels (focal ``f·sx/dpx``,
+        ``f/dy``; the principal point), and the ground plane as the optical centre's height above the world's
+        z = 0 plane (m) and the optical axis' tilt below the horizontal. Tsai's radial distortion and the camera's
+        roll (the model has none) are left out: for PETS09-S2L1 View_001, 3° of roll and at most about 3 % of
+        distortion at the image corners."""
+        intrinsics = Intrinsics(self.focal_mm * self.sx / self.dpx, self.focal_mm / self.dy, self.cx, self.cy,
+                                self.width, self.height)
+        optical_axis_world = self.rotation[2]
+        ground = GroundPlane(float(self.centre_mm[2]) / 1000.0, float(np.arcsin(-optical_axis_world[2])))
+        return intrinsics, ground
+
+
+def recording_geometry(recording) -> tuple[Intrinsics, GroundPlane] | None:
+    """A :class:`~detta_studio.recording.reader.Recording`'s intrinsics and ground plane: its own (calibration
+    channel and ``camera_height_m`` / ``pitch_rad`` metadata), else those of the Tsai calibration an import kept in
+    its metadata (:meth:`TsaiCamera.pinhole_ground`), else None."""
+    from detta_studio.recording.importers import TSAI_CALIBRATION_KEY
+
+    if recording is None:
+        return None
+    if recording.intrinsics is not None and recording.ground_plane is not None:
+        return recording.intrinsics, recording.ground_plane
+    meta = recording.metadata.get("detta.recording", {})
+    if TSAI_CALIBRATION_KEY not in meta:
+        return None
+    return parse_tsai_calibration(meta[TSAI_CALIBRATION_KEY], f"{recording.path}: metadata {TSAI_CALIBRATION_KEY}").pinhole_ground()
 
 
 def read_tsai_calibration(path: str | os.PathLike) -> TsaiCamera:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from tests.rgbd_scene import GROUND, INTRINSICS, PERSON_TOP_M, person_box, render
 
-from detta_studio.detect import DETECTORS, DetectionConfig, FusedDetector, HogConfig, make_detector
+from detta_studio.detect import DETECTORS, DetectionConfig, FusedDetector, HogConfig, hog, make_detector
 from detta_studio.detect.replay import ReplayConfig, ReplayDetector
 from detta_studio.errors import DettaError
-from detta_studio.geometry import iou_matrix, standing_heights_m
+from detta_studio.geometry import ground_to_pixels, iou_matrix, pixels_to_ground, standing_heights_m
 from detta_studio.recording import motchallenge
 from detta_studio.types import Detections, Frame, GroundPlane, Intrinsics
 
@@ -128,3 +128,81 @@ def test_bad_detector_specs():
         with pytest.raises(DettaError, match=message):
             make_detector(spec)
     assert set(DETECTORS) == {"hog", "depth", "replay"}
+
+
+def _window_box(row: float, scale: float, intrinsics: Intrinsics) -> np.ndarray:
+    """The person box of a HOG window at level row ``row`` and ``scale`` (a window is 64 x 128 level px)."""
+    _, top, _, height = hog.PERSON_IN_WINDOW
+    return np.array([intrinsics.cx, (row + top * 128) * scale, 1.0, height * 128 * scale])
+
+
+def _stands(box: np.ndarray, intrinsics: Intrinsics, ground: GroundPlane, low_m: float, high_m: float) -> bool:
+    """Whether a low_m..high_m person standing at the box's foot point reaches its top edge, by projecting the
+    person's foot and head points forward (independent of the analytic inverse the detector uses)."""
+    foot = np.array([[box[0] + box[2] / 2, box[1] + box[3]]])
+    where = pixels_to_ground(foot, intrinsics, ground)
+    if not np.isfinite(where).all():
+        return False
+    tall, short = (ground_to_pixels(where, intrinsics, ground, h)[0, 1] for h in (high_m, low_m))
+    return tall <= box[1] <= short
+
+
+def test_ground_scan_covers_exactly_the_rows_and_scales_where_a_person_can_stand():
+    intrinsics, ground = Intrinsics(500.0, 500.0, 320.0, 200.0, 640, 480), GroundPlane(1.6, 0.05)
+    config = HogConfig()
+    plan = hog.scan_plan((480, 640), config, intrinsics, ground)
+    full = hog.scan_plan((480, 640), config)
+    scales = hog.pyramid_scales((480, 640), config.scale_step)
+    assert [level.scale for level in full] == scales and len(scales) == 28  # the fallback: every level, every row
+    assert all((level.first_row, level.last_row) == (-8, round(480 / level.scale) + 8 - 128 - (round(480 / level.scale) + 16 - 128) % 8)
+               for level in full)
+    planned = {level.scale: level for level in plan}
+    assert 0 < len(plan) <= len(scales)
+    for scale in scales:
+        rows = hog.window_rows(round(480 / scale), config.win_stride_px)
+        standing = [row for row in rows if _stands(_window_box(row, scale, intrinsics), intrinsics, ground, 1.4, 2.1)]
+        if not standing:
+            assert scale not in planned
+            continue
+        level = planned[scale]
+        assert (level.first_row, level.last_row) == (min(standing), max(standing))
+    # A band that is wrong by one scale step is caught: the rows of the next level differ.
+    assert any(a.first_row != b.first_row or a.last_row != b.last_row for a, b in zip(plan, plan[1:]))
+
+
+def test_ground_scan_finds_what_the_full_scan_with_gating_finds(tud_campus):
+    frame = tud_frame(tud_campus, 0)
+    level = Frame(frame.timestamp_ns, 0, frame.rgb, None, Intrinsics(500.0, 500.0, 320.0, 200.0, 640, 480), GroundPlane(1.6, 0.0))
+    ground = make_detector("hog")
+    full = make_detector("hog", None, DetectionConfig(hog=HogConfig(ground_scan=False)))
+    scanned, reference = ground.detect(level), full.detect(level)
+    assert ground.last_plan is not None and full.last_plan is None
+    assert len(scanned) == len(reference) > 0
+    assert (iou_matrix(scanned.boxes, reference.boxes).max(axis=1) > 0.99).all()
+    # Scores agree; windows reaching past the image border see this detector's reflected border, not OpenCV's own.
+    assert np.allclose(np.sort(scanned.scores), np.sort(reference.scores), atol=0.01)
+
+
+def test_without_calibration_the_detector_scans_everything(tud_campus):
+    frame = tud_frame(tud_campus, 20)
+    detector = make_detector("hog")
+    result = detector.detect(frame)
+    assert detector.last_plan is None  # OpenCV's full multi-scale scan
+    reference = make_detector("hog", None, DetectionConfig(hog=HogConfig(ground_scan=False))).detect(frame)
+    assert np.array_equal(result.boxes, reference.boxes) and len(result) > 0
+
+
+def test_pets_calibration_gives_the_ground_plane_of_its_people(pets_recording):
+    from detta_studio.recording.reader import Recording
+    from detta_studio.recording.tsai import recording_geometry
+
+    with Recording(pets_recording) as recording:
+        intrinsics, ground = recording_geometry(recording)
+        truth = recording.ground_truth()
+        detector = make_detector("hog", recording)
+        boxes = np.vstack([truth[i].tracks.boxes for i in sorted(truth)[::10]])
+        heights = standing_heights_m(boxes, intrinsics, ground)
+        assert np.mean((heights >= 1.5) & (heights <= 2.0)) > 0.97  # people of PETS09-S2L1 stand 1.6-2.0 m tall
+        result = detector.detect(recording.frame(0))
+        assert detector.last_plan is not None and len(detector.last_plan) < len(hog.pyramid_scales((576, 768), 1.05))
+        assert ((standing_heights_m(result.boxes, intrinsics, ground) >= 1.4)).all()
