@@ -7,6 +7,10 @@ one ``mediapipe`` uses too) runs directly on the same crops the ``mediapipe`` mo
 256 × 256, black outside the box grown by 10 %; :func:`mediapipe_pose.person_crops`), upright, with RGB in [0, 1]
 as mediapipe feeds it.
 
+A crop in which the model finds no pose (e.g. a seated person, whose squat box gives a crop too tight for
+BlazePose) gets one more pass, batched with the others of the frame, on the region mediapipe's own tracking derives
+from landmarks, here from this first pass's (``retry_roi``).
+
 Post-processing follows mediapipe's pose-landmark graph: 39 landmarks × (x, y, z, visibility, presence) in input
 pixels, visibility through a sigmoid; a pose is present when the model's pose score is at least ``min_presence``
 (mediapipe: 0.5); landmark positions are refined from the model's 64 × 64 heatmaps as mediapipe's
@@ -15,9 +19,9 @@ the ``mediapipe`` module's own code (:func:`mediapipe_pose.landmarks_to_skeleton
 
 Backends (``backend``): ``onnx`` (default) converts the TFLite model to ONNX in memory when the module is made
 (:mod:`detta_studio.analyze.tflite_onnx`, about a quarter second), keeping only the landmark, pose-score and
-heatmap outputs (BlazePose's segmentation mask and world landmarks are not computed), and runs every crop of a call
-in one ONNX Runtime pass; ``litert`` runs the unchanged TFLite model with all its outputs in the LiteRT interpreter
-(``ai-edge-litert``, XNNPACK), one crop per invocation.
+heatmap outputs (BlazePose's segmentation mask and world landmarks are not computed), and runs the crops of a call
+in batched ONNX Runtime passes (``max_batch``); ``litert`` runs the unchanged TFLite model with all its outputs in
+the LiteRT interpreter (``ai-edge-litert``, XNNPACK), one crop per invocation.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from detta_studio.analyze import AnalysisCost, Timer
-from detta_studio.analyze.crops import CropBatch
+from detta_studio.analyze.crops import CropBatch, extract_crops
 from detta_studio.analyze.mediapipe_pose import landmarks_to_skeleton, masked_crops, person_crops
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, Skeleton, Tracks
@@ -42,6 +46,8 @@ VALUES_PER_LANDMARK = 5  # x, y (input px), z, visibility logit, presence logit
 HEATMAP_KERNEL = 7
 MIN_HEATMAP_CONFIDENCE = 0.5  # mediapipe's RefineLandmarksFromHeatmap default
 BACKENDS = ("onnx", "litert")
+ROI_CENTRE, ROI_SCALE = 33, 34  # BlazePose's auxiliary landmarks: hip centre, a point on the body's enclosing circle
+ROI_SCALE_UP = 1.25  # mediapipe's region from landmarks: square, 1.25 times 2 × their distance
 TFLITE_OUTPUTS = {"Identity": "landmarks", "Identity_1": "presence", "Identity_3": "heatmaps"}
 
 
@@ -59,17 +65,22 @@ def bundled_model_path() -> Path:
 @dataclass(frozen=True)
 class BlazePoseConfig:
     """Options of the ``blazepose`` skeleton module (see the module docstring). ``backend``: ``onnx`` | ``litert``.
-    ``threads``: intra-op threads of the backend (None: the backend's default). ``padding``, ``mask_margin``,
+    ``threads``: intra-op threads of the backend (None: the backend's default). ``max_batch``: ``onnx`` runs the
+    crops of a call in passes of at most this many (None: all in one pass; on this 2-core machine, passes of more
+    than 4 crops of 256 × 256 were slower per crop, see BENCHMARKS.md). ``padding``, ``mask_margin``,
     ``min_visibility``, ``min_crop_px``: as the ``mediapipe`` module's. ``min_presence``: lowest pose score (0–1)
-    for a pose to count as found."""
+    for a pose to count as found. ``retry_roi``: crops without a pose get a second pass on the region the
+    first pass's landmarks give (as mediapipe's tracking takes it), e.g. a seated person whose box is squat."""
 
     backend: str = "onnx"
     threads: int | None = 1
+    max_batch: int | None = 4
     padding: float = 0.3
     mask_margin: float | None = 0.1
     min_presence: float = 0.5
     min_visibility: float = 0.5
     min_crop_px: float = 16.0
+    retry_roi: bool = True
 
 
 def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np.ndarray:
@@ -144,7 +155,10 @@ class BlazePoseSkeleton:
     def _forward(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, 256, 256, 3) float32 in [0, 1] → (landmarks (K, 195), pose score (K,), heatmaps (K, 39, 64, 64))."""
         if self.config.backend == "onnx":
-            landmarks, presence, heatmaps = self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs})
+            step = self.config.max_batch or len(inputs)
+            chunks = [self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs[start : start + step]})
+                      for start in range(0, len(inputs), step)]
+            landmarks, presence, heatmaps = (np.concatenate(parts) for parts in zip(*chunks))
             return landmarks, presence[:, 0], heatmaps
         outputs = {name: [] for name in TFLITE_OUTPUTS}
         for crop in inputs:  # one crop per invocation
@@ -155,18 +169,22 @@ class BlazePoseSkeleton:
         heatmaps = np.stack(outputs["Identity_3"]).transpose(0, 3, 1, 2)  # NHWC → NCHW
         return np.stack(outputs["Identity"]), np.stack(outputs["Identity_1"])[:, 0], heatmaps
 
-    def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(K, 256, 256, 3) uint8 crops → (found (K,) bool, landmarks (K, 33, 2) crop px, visibility (K, 33)),
-        one forward pass."""
-        if len(crops) == 0:
-            return np.zeros(0, bool), np.zeros((0, BODY_LANDMARKS, 2)), np.zeros((0, BODY_LANDMARKS))
+    def _landmarks(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K, 256, 256, 3) uint8 crops → (pose score (K,), all 39 landmarks (K, 39, 2) crop px, visibility (K, 39))."""
         if crops.shape[1:] != (INPUT_PX, INPUT_PX, 3):
             raise DettaError(f"blazepose: crops must be {INPUT_PX}x{INPUT_PX}x3, got {crops.shape[1:]}")
         landmarks, presence, heatmaps = self._forward(crops.astype(np.float32) / 255.0)
         values = landmarks.reshape(len(crops), LANDMARKS, VALUES_PER_LANDMARK).astype(np.float64)
         refined = refine_from_heatmaps(values[..., :2] / INPUT_PX, heatmaps.astype(np.float64))
-        points = refined[:, :BODY_LANDMARKS] * np.array([crops.shape[2], crops.shape[1]])
-        return presence >= self.config.min_presence, points, _sigmoid(values[:, :BODY_LANDMARKS, 3])
+        return presence, refined * np.array([crops.shape[2], crops.shape[1]]), _sigmoid(values[..., 3])
+
+    def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K, 256, 256, 3) uint8 crops → (found (K,) bool, landmarks (K, 33, 2) crop px, visibility (K, 33)),
+        one forward pass."""
+        if len(crops) == 0:
+            return np.zeros(0, bool), np.zeros((0, BODY_LANDMARKS, 2)), np.zeros((0, BODY_LANDMARKS))
+        presence, points, visibility = self._landmarks(crops)
+        return presence >= self.config.min_presence, points[:, :BODY_LANDMARKS], visibility[:, :BODY_LANDMARKS]
 
     def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
         """The crops this module cuts for ``tracks`` (one batched call; the same as the ``mediapipe`` module's)."""
@@ -176,8 +194,36 @@ class BlazePoseSkeleton:
         """Joints of the given tracks in image pixels; tracks without a crop or a present pose are in last_skipped."""
         with Timer() as timer:
             batch = self.crops(frame, tracks)
-            found, landmarks, visibility = self.predict_crops(masked_crops(frame, tracks, batch, self.config.mask_margin))
+            found, landmarks, visibility = np.zeros(0, bool), np.zeros((0, BODY_LANDMARKS, 2)), np.zeros((0, BODY_LANDMARKS))
+            if len(batch):
+                presence, points, all_visibility = self._landmarks(masked_crops(frame, tracks, batch, self.config.mask_margin))
+                if self.config.retry_roi and (presence < self.config.min_presence).any():
+                    batch, presence, points, all_visibility = self._retry(frame, tracks, batch, presence, points, all_visibility)
+                found = presence >= self.config.min_presence
+                landmarks, visibility = points[:, :BODY_LANDMARKS], all_visibility[:, :BODY_LANDMARKS]
             result, self.last_skipped = landmarks_to_skeleton(tracks, batch, found, landmarks, visibility,
                                                               self.config.min_visibility)
         self.cost.add(timer.seconds, len(batch))
         return result
+
+    def _retry(self, frame: Frame, tracks: Tracks, batch: CropBatch, presence: np.ndarray, points: np.ndarray,
+               visibility: np.ndarray) -> tuple[CropBatch, np.ndarray, np.ndarray, np.ndarray]:
+        """The crops without a present pose once more (one batched pass), on the region mediapipe's tracking takes
+        from landmarks: a square 2 × 1.25 times the distance between BlazePose's two auxiliary landmarks (hip centre
+        and a point above the head), centred on the first (upright here; mediapipe also rotates it). Returns the
+        batch and results with those crops replaced."""
+        retry = np.flatnonzero(presence < self.config.min_presence)
+        image_points = batch.to_image(points[retry][:, [ROI_CENTRE, ROI_SCALE]], retry)  # (R, 2, 2) image px
+        side = 2 * ROI_SCALE_UP * np.linalg.norm(image_points[:, 1] - image_points[:, 0], axis=1)
+        regions = np.column_stack([image_points[:, 0] - side[:, None] / 2, side, side])
+        cut = extract_crops(frame.rgb, regions, (INPUT_PX, INPUT_PX), min_side_px=1, clip=False)
+        if not len(cut):
+            return batch, presence, points, visibility
+        retried = retry[cut.rows]  # crops of ``batch`` that got a second region
+        second = CropBatch(cut.crops, batch.rows[retried], cut.origin_px, cut.scale)
+        again = self._landmarks(masked_crops(frame, tracks, second, self.config.mask_margin))
+        crops, origin, scale = batch.crops.copy(), batch.origin_px.copy(), batch.scale.copy()
+        crops[retried], origin[retried], scale[retried] = second.crops, second.origin_px, second.scale
+        presence, points, visibility = presence.copy(), points.copy(), visibility.copy()
+        presence[retried], points[retried], visibility[retried] = again
+        return CropBatch(crops, batch.rows, origin, scale, batch.skipped), presence, points, visibility

@@ -6,8 +6,8 @@ out and laid side by side on one canvas frame, so every module sees the same peo
 already cut crops (batch = one forward pass; mediapipe runs its crops one by one); "frame" times a whole
 ``analyze(frame, tracks)`` call (cutting included). Each figure is the best of ``--repeats`` rounds, the modules
 alternating within a round. ``head.*`` is the default BiternionNet (``fcn``), ``head.gcpr15.*`` the GCPR'15
-one; ``skeleton.blazepose`` is BlazePose's landmark model alone on ONNX Runtime (all crops in one pass),
-``skeleton.blazepose.litert`` the same model in the LiteRT interpreter (one crop per invocation),
+one; ``skeleton.blazepose`` is BlazePose's landmark model alone on ONNX Runtime (passes of up to 4 crops),
+``skeleton.blazepose.onepass`` the same with every crop of a call in one pass, ``skeleton.blazepose.litert`` the same model in the LiteRT interpreter (one crop per invocation),
 ``skeleton.mediapipe`` mediapipe's whole pose graph per crop (the reference the others' ``ratios`` are taken
 against); ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
 """
@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1,
                         help="intra-op threads for torch and ONNX Runtime (default 1: on this shared 2-core machine, 2 threads made torch erratic)")
     parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,"
-                        "skeleton.blazepose,skeleton.blazepose.litert,skeleton.googlenet",
+                        "skeleton.blazepose,skeleton.blazepose.onepass,skeleton.blazepose.litert,skeleton.googlenet",
                         help="comma-separated subset of the modules (default all)")
 
 
@@ -87,6 +87,8 @@ def _make_modules(names: list[str], threads: int) -> dict:
         "head.gcpr15.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "gcpr15", "threads": threads}),
         "skeleton.mediapipe": lambda: make_skeleton_module("mediapipe", {}),
         "skeleton.blazepose": lambda: make_skeleton_module("blazepose", {"backend": "onnx", "threads": threads}),
+        "skeleton.blazepose.onepass": lambda: make_skeleton_module("blazepose", {"backend": "onnx", "threads": threads,
+                                                                                  "max_batch": None}),
         "skeleton.blazepose.litert": lambda: make_skeleton_module("blazepose", {"backend": "litert", "threads": threads}),
         "skeleton.googlenet": lambda: make_skeleton_module("googlenet", {"untrained": True, "threads": threads}),
     }
@@ -154,10 +156,10 @@ def skeleton_ratios(figures: dict) -> dict:
 
 def format_table(result: dict) -> str:
     lines = [f"people from {result['recording']}, {result['threads']} threads, best of {result['repeats']}",
-             f"{'module':<20}" + "".join(f"{'crops/s @' + str(b):>14}" for b in BATCH_SIZES)
+             f"{'module':<28}" + "".join(f"{'crops/s @' + str(b):>14}" for b in BATCH_SIZES)
              + "".join(f"{'ms/frame ' + str(n) + 'p':>14}" for n in PEOPLE_PER_FRAME)]
     for name, figures in result["modules"].items():
-        lines.append(f"{name:<20}" + "".join(f"{figures['crops_per_s'][str(b)]:>14.1f}" for b in BATCH_SIZES)
+        lines.append(f"{name:<28}" + "".join(f"{figures['crops_per_s'][str(b)]:>14.1f}" for b in BATCH_SIZES)
                      + "".join(f"{1000 * figures['frame_s'][str(n)]:>14.1f}" for n in PEOPLE_PER_FRAME))
     for name, ratio in result.get("ratios", {}).items():
         lines.append(f"{name} / {REFERENCE_SKELETON}: crops/s "

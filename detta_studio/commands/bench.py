@@ -9,6 +9,7 @@ Examples:
   detta bench tracking --data ../shared/data/mot15 --json /tmp/tracking.json
   detta bench tracking-scale --json /tmp/tracking-scale.json
   detta bench analysis --json /tmp/analysis.json
+  detta bench hog --json /tmp/hog.json
   detta bench viz --json /tmp/viz.json
 """
 
@@ -26,6 +27,7 @@ BENCHMARKS: dict[str, str] = {
     "tracking": "detta_studio.bench.tracking",
     "tracking-scale": "detta_studio.bench.tracking_scale",
     "analysis": "detta_studio.bench.analysis",
+    "hog": "detta_studio.bench.hog",
     "viz": "detta_studio.bench.viz",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""

@@ -52,14 +52,16 @@ def test_unknown_backend_and_option_are_refused():
 
 
 def test_a_batch_of_crops_gives_what_each_crop_gives_alone(blazepose, tud_campus):
-    frame, tracks = next(_tud_frames(tud_campus, [9]))
-    crops = blazepose.crops(frame, tracks).crops
-    assert len(crops) >= 4
-    found, landmarks, visibility = blazepose.predict_crops(crops)
-    for k in range(len(crops)):
-        alone = blazepose.predict_crops(crops[k : k + 1])
-        assert alone[0][0] == found[k]
-        assert np.allclose(alone[1][0], landmarks[k], atol=0.05) and np.allclose(alone[2][0], visibility[k], atol=1e-3)
+    frames = list(_tud_frames(tud_campus, [9, 30]))
+    crops = np.concatenate([blazepose.crops(frame, tracks).crops for frame, tracks in frames])
+    assert len(crops) > blazepose.config.max_batch  # several passes
+    one_pass = make_skeleton_module("blazepose", {"max_batch": None})
+    singles = [blazepose.predict_crops(crops[k : k + 1]) for k in range(len(crops))]
+    for module in (blazepose, one_pass):
+        found, landmarks, visibility = module.predict_crops(crops)
+        for k, alone in enumerate(singles):
+            assert alone[0][0] == found[k]
+            assert np.allclose(alone[1][0], landmarks[k], atol=0.05) and np.allclose(alone[2][0], visibility[k], atol=1e-3)
 
 
 def test_onnx_conversion_computes_what_the_tflite_model_computes(blazepose, tud_campus):
@@ -102,3 +104,19 @@ def test_boxes_without_a_crop_are_skipped_with_the_reason(blazepose, tud_campus)
     neck = skeleton.joints_px[:, JOINT_NAMES.index("neck")]
     assert np.all((neck[:, 0] > x) & (neck[:, 0] < x + w) & (neck[:, 1] > y) & (neck[:, 1] < y + 0.5 * h))
     assert blazepose.cost.last_crops == len(boxes) - 2
+
+
+def test_a_crop_without_a_pose_is_retried_on_the_region_of_its_landmarks(blazepose, posetrack_file):
+    """PoseTrack's seated wheelchair users have squat boxes: the box's square crop is too tight for BlazePose, and
+    the second pass on the region from the first pass's landmarks finds them."""
+    from detta_studio.evaluate.analysis import _skeleton_frames, _skeleton_rows, _tracks as truth_tracks
+
+    single = make_skeleton_module("blazepose", {"retry_roi": False})
+    found = {True: 0, False: 0}
+    for frame, truth in _skeleton_frames(posetrack_file, None, False):
+        _, ids, boxes = _skeleton_rows(truth)
+        tracks = truth_tracks(ids, boxes)
+        found[True] += len(blazepose.analyze(frame, tracks))
+        found[False] += len(single.analyze(frame, tracks))
+        assert blazepose.cost.last_crops == single.cost.last_crops == len(tracks)
+    assert found[True] >= found[False] + 3

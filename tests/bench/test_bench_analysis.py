@@ -26,3 +26,12 @@ def test_bench_json_has_crops_per_second_per_module_and_batch(tud_recording, tmp
         assert set(figures["crops_per_s"]) == {"1", "8", "32"} and all(v > 0 for v in figures["crops_per_s"].values())
         assert set(figures["frame_s"]) == {"1", "5", "20"}
     assert "crops/s @32" in analysis.format_table(result)
+
+
+def test_skeleton_ratios_are_taken_against_mediapipe():
+    figures = {"skeleton.mediapipe": {"crops_per_s": {"1": 10.0, "8": 20.0}, "frame_s": {"20": 2.0}},
+               "skeleton.blazepose": {"crops_per_s": {"1": 50.0, "8": 50.0}, "frame_s": {"20": 0.5}},
+               "head.onnx": {"crops_per_s": {"1": 400.0, "8": 400.0}, "frame_s": {"20": 0.05}}}
+    ratios = analysis.skeleton_ratios(figures)
+    assert ratios == {"skeleton.blazepose": {"crops_per_s": {"1": 5.0, "8": 2.5}, "frame_20p": 4.0}}
+    assert analysis.skeleton_ratios({"skeleton.blazepose": figures["skeleton.blazepose"]}) == {}

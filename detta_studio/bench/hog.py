@@ -1,0 +1,139 @@
+"""HOG with and without the ground-plane scan, side by side: frames/s, recall and precision per recording.
+
+``full`` is the detector as it was before the ground-plane scan: OpenCV's multi-scale scan over the whole image
+(gated by the ground plane only where the frames carry their own geometry, as the synthetic scene's do).
+``ground`` is today's ``hog`` as ``make_detector("hog", recording)`` builds it: with the frame's geometry, else the
+recording's Tsai calibration (PETS09-S2L1), only the levels and rows where a 1.4–2.1 m person can stand are
+scanned. Both run on the same frames, alternating frame by frame; recall and precision count one-to-one matches
+(IoU ≥ 0.5) against the ground-truth people (not ignored, at least half visible).
+
+Default recordings: the synthetic sample (seed 0) and PETS09-S2L1, imported into a temporary folder from
+``../shared/data`` with the video ``get_pets_video.sh`` fetches (about a minute; pass an imported ``.mcap`` to skip).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+DETECTORS = ("full", "ground")
+MIN_IOU = 0.5
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recordings", nargs="*", help="MCAP recordings with gt tracks (default: synthetic seed 0 and PETS09-S2L1)")
+    parser.add_argument("--frames", type=int, default=20, help="frames per recording, spread over it (default 20)")
+    parser.add_argument("--upscale", type=float, default=1.0,
+                        help="both detectors enlarge the image by this factor first (HogConfig.upscale; default 1)")
+
+
+def _matches(truth: np.ndarray, boxes: np.ndarray) -> int:
+    """One-to-one matches of IoU at least MIN_IOU between (G, 4) and (D, 4) boxes."""
+    from scipy.optimize import linear_sum_assignment
+
+    from detta_studio.geometry import iou_matrix
+
+    if len(truth) == 0 or len(boxes) == 0:
+        return 0
+    iou = iou_matrix(truth, boxes)
+    rows, cols = linear_sum_assignment(-iou)
+    return int((iou[rows, cols] >= MIN_IOU).sum())
+
+
+def bench_recording(path: str, frames: int, upscale: float = 1.0) -> dict:
+    """Frames/s, recall and precision of both detectors on ``frames`` frames of one recording."""
+    from detta_studio.detect import DetectionConfig, make_detector
+    from detta_studio.detect.hog import HogConfig, HogDetector
+    from detta_studio.errors import DettaError
+    from detta_studio.recording.reader import Recording
+
+    with Recording(path) as recording:
+        truth = recording.ground_truth()
+        if not truth:
+            raise DettaError(f"{path}: no ground-truth tracks to score detections against")
+        indices = sorted(truth)
+        picks = [indices[k] for k in np.unique(np.linspace(0, len(indices) - 1, frames).astype(int))]
+        detectors = {"full": HogDetector(HogConfig(ground_scan=False, upscale=upscale)),
+                     "ground": make_detector("hog", recording, DetectionConfig(hog=HogConfig(upscale=upscale)))}
+        seconds = dict.fromkeys(DETECTORS, 0.0)
+        found, detected = dict.fromkeys(DETECTORS, 0), dict.fromkeys(DETECTORS, 0)
+        people = 0
+        levels = []
+        for index in picks:
+            frame = recording.frame(index)
+            gt = truth[index]
+            wanted = gt.tracks.boxes[(gt.visibility >= 0.5) & ~gt.ignore]
+            people += len(wanted)
+            for name, detector in detectors.items():
+                start = time.perf_counter()
+                result = detector.detect(frame)
+                seconds[name] += time.perf_counter() - start
+                found[name] += _matches(wanted, result.boxes)
+                detected[name] += len(result)
+            plan = detectors["ground"].last_plan
+            levels.append(len(plan) if plan is not None else None)
+    return {
+        "frames": len(picks), "people": people, "image": [frame.width, frame.height],
+        "ground_levels": levels[0], "geometry": levels[0] is not None,
+        "detectors": {name: {"frames_per_s": len(picks) / seconds[name],
+                             "ms_per_frame": 1000 * seconds[name] / len(picks),
+                             "recall": found[name] / people if people else None,
+                             "precision": found[name] / detected[name] if detected[name] else None,
+                             "detections": detected[name]}
+                      for name in DETECTORS},
+        "speedup": seconds["full"] / seconds["ground"],
+    }
+
+
+def _default_recordings(folder: Path) -> dict[str, str]:
+    from detta_studio.errors import DettaError
+    from detta_studio.paths import SHARED_DATA
+    from detta_studio.recording.importers import import_motchallenge
+    from detta_studio.recording.sample import sample_recording
+
+    recordings = {"synthetic-seed0": str(sample_recording(progress=False))}
+    data = SHARED_DATA
+    if not (data / "mot15" / "PETS09-S2L1").is_dir():
+        raise DettaError(f"{data / 'mot15' / 'PETS09-S2L1'}: absent; pass recordings to benchmark instead")
+    fetched = subprocess.run(["bash", str(data / "get_pets_video.sh")], capture_output=True, text=True, timeout=900)
+    if fetched.returncode != 0:
+        raise DettaError(f"PETS09-S2L1 video unavailable: {fetched.stderr.strip()}")
+    pets = folder / "pets09-s2l1.mcap"
+    import_motchallenge(data / "mot15" / "PETS09-S2L1", pets, video=fetched.stdout.strip().splitlines()[-1], progress=False)
+    recordings["PETS09-S2L1"] = str(pets)
+    return recordings
+
+
+def run(args: argparse.Namespace) -> dict:
+    import cv2
+
+    with tempfile.TemporaryDirectory(prefix="detta-bench-hog-") as folder:
+        recordings = ({Path(p).stem: p for p in args.recordings} if args.recordings
+                      else _default_recordings(Path(folder)))
+        results = {name: bench_recording(path, max(1, args.frames), args.upscale) for name, path in recordings.items()}
+    return {
+        "recordings": results,
+        "upscale": args.upscale,
+        "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, OpenCV {cv2.__version__}, "
+                   f"Python {platform.python_version()}",
+    }
+
+
+def format_table(result: dict) -> str:
+    lines = [f"image upscale {result['upscale']:g}",
+             f"{'recording':<18}{'detector':<10}{'frames/s':>10}{'ms/frame':>10}{'recall':>9}{'precision':>11}{'levels':>8}"]
+    for name, figures in result["recordings"].items():
+        for detector in DETECTORS:
+            own = figures["detectors"][detector]
+            levels = figures["ground_levels"] if detector == "ground" and figures["geometry"] else "all"
+            lines.append(f"{name:<18}{detector:<10}{own['frames_per_s']:>10.2f}{own['ms_per_frame']:>10.1f}"
+                         f"{100 * (own['recall'] or 0):>8.1f}%{100 * (own['precision'] or 0):>10.1f}%{levels!s:>8}")
+        lines.append(f"{'':<18}ground / full: {figures['speedup']:.2f}x frames/s "
+                     f"({figures['frames']} frames, {figures['people']} people)")
+    return "\n".join(lines)
