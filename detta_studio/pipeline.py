@@ -26,6 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from detta_studio.analyze import DEFAULT_SKELETON_MODULE
 from detta_studio.errors import DettaError
 from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
 from detta_studio.filters.slots import TrackSlots
@@ -68,7 +69,7 @@ class PipelineConfig:
     detector: str = field(default="hog", metadata={"help": "detector name, or names fused with NMS (e.g. hog,depth)"})
     tracker: str = field(default="online", metadata={"help": f"tracker name, or '{GROUND_TRUTH_TRACKER}' for the recording's ground-truth tracks"})
     head: str = field(default="biternion", metadata={"help": f"head-orientation module, or '{NO_MODULE}'"})
-    skeleton: str = field(default="mediapipe", metadata={"help": f"skeleton module, or '{NO_MODULE}'"})
+    skeleton: str = field(default=DEFAULT_SKELETON_MODULE, metadata={"help": f"skeleton module, or '{NO_MODULE}'"})
     head_options: dict = field(default_factory=dict)
     skeleton_options: dict = field(default_factory=dict)
     filter: FilterConfig = field(default_factory=FilterConfig)

@@ -151,6 +151,10 @@ landmark model run directly on the crops, batched, see :class:`blazepose.BlazePo
 ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
 
 
+DEFAULT_SKELETON_MODULE = "blazepose"
+"""The skeleton module of runs, evaluations and benchmarks unless told otherwise (README: why this one)."""
+
+
 def make_head_module(name: str, config: dict | None = None) -> AnalysisModule:
     """A head-orientation module by registry name; raises DettaError for an unknown name or option."""
     if name not in HEAD_MODULES:

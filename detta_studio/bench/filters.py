@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from detta_studio.analyze import DEFAULT_SKELETON_MODULE
+
 ATTRIBUTES = 9  # head yaw + 8 joints
 
 
@@ -31,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recording", help="recording with ground-truth tracks for the free-flight part (default: the synthetic sample)")
     parser.add_argument("--speed-frames", type=int, default=120, help="frames per stride in the free-flight part (default 120)")
     parser.add_argument("--head", default="biternion", help="head module of the free-flight part (default biternion; none = off)")
-    parser.add_argument("--skeleton", default="mediapipe", help="skeleton module of the free-flight part (default mediapipe; none = off)")
+    parser.add_argument("--skeleton", default=DEFAULT_SKELETON_MODULE,
+                        help=f"skeleton module of the free-flight part (default {DEFAULT_SKELETON_MODULE}; none = off)")
     parser.add_argument("--stagger", action=argparse.BooleanOptionalAction, default=True,
                         help="free-flight part: staggered phases (default) or every track on the same frames")
     parser.add_argument("--no-freeflight", action="store_true", help="only the filtering part")

@@ -26,6 +26,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from detta_studio.analyze import DEFAULT_SKELETON_MODULE
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     kinds = parser.add_subparsers(dest="evaluation", metavar="WHAT", required=True)
@@ -57,7 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                 description=(__doc__ or "").strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
     skeleton.add_argument("source", help="MCAP recording with gt skeletons, or a COCO-style keypoint JSON")
     skeleton.add_argument("--images", help="for a keypoint JSON: the folder its image names are relative to")
-    skeleton.add_argument("--module", default="mediapipe", help="skeleton module: mediapipe | googlenet (default mediapipe)")
+    skeleton.add_argument("--module", default=DEFAULT_SKELETON_MODULE,
+                          help=f"skeleton module: blazepose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
     skeleton.add_argument("--weights", help="googlenet: weights from detta train skeleton")
     skeleton.add_argument("--json", metavar="FILE", help="write the result as JSON")
     skeleton.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -189,7 +192,8 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
                         "quality without tracking errors)")
     stages.add_argument("--detector", default="hog", help="detector when --tracker is not gt (default hog)")
     stages.add_argument("--head", default="biternion", help="head module, or none (default biternion)")
-    stages.add_argument("--skeleton", default="mediapipe", help="skeleton module, or none (default mediapipe)")
+    stages.add_argument("--skeleton", default=DEFAULT_SKELETON_MODULE,
+                        help=f"skeleton module, or none (default {DEFAULT_SKELETON_MODULE})")
     stages.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module")
     stages.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     stages.add_argument("--speed-frames", type=int, default=150, help="frames the Hz of each stride is measured on (default 150)")
