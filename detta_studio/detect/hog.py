@@ -131,10 +131,8 @@ class HogDetector:
         stride = self.config.win_stride_px
         size = (round(gray.shape[1] / level.scale), round(gray.shape[0] / level.scale))
         image = gray if size == gray.shape[::-1] else cv2.resize(gray, size, interpolation=cv2.INTER_LINEAR_EXACT)
-        # The band, one stride more above and below (so that the band's own windows see exact gradients at its
-        # edges), cut from the level reflected by PADDING_PX at its borders as OpenCV's padding does.
-        first = max(level.first_row - stride, -PADDING_PX)
-        last = min(level.last_row + stride, int(window_rows(size[1], stride)[-1]))
+        # The band's rows of the level, reflected by PADDING_PX past the level's borders as OpenCV's padding does.
+        first, last = level.first_row, level.last_row
         top, bottom = max(first, 0), min(last + WINDOW_WH[1], size[1])
         strip = cv2.copyMakeBorder(image[top:bottom], top - first, last + WINDOW_WH[1] - bottom, PADDING_PX, PADDING_PX,
                                    cv2.BORDER_REFLECT_101)
