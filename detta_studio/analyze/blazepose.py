@@ -18,7 +18,7 @@ RefineLandmarksFromHeatmap does (:func:`refine_from_heatmaps`). The 33 body land
 the ``mediapipe`` module's own code (:func:`mediapipe_pose.landmarks_to_skeleton`).
 
 Backends (``backend``): ``onnx`` (default) converts the TFLite model to ONNX in memory when the module is made
-(:mod:`detta_studio.analyze.tflite_onnx`, about a quarter second), keeping only the landmark, pose-score and
+(:mod:`detta_studio.analyze.tflite_onnx`), keeping only the landmark, pose-score and
 heatmap outputs (BlazePose's segmentation mask and world landmarks are not computed), and runs the crops of a call
 in batched ONNX Runtime passes (``max_batch``); ``litert`` runs the unchanged TFLite model with all its outputs in
 the LiteRT interpreter (``ai-edge-litert``, XNNPACK), one crop per invocation.
@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.special import expit
 
 from detta_studio.analyze import AnalysisCost, Timer
 from detta_studio.analyze.crops import CropBatch, extract_crops
@@ -66,8 +67,7 @@ def bundled_model_path() -> Path:
 class BlazePoseConfig:
     """Options of the ``blazepose`` skeleton module (see the module docstring). ``backend``: ``onnx`` | ``litert``.
     ``threads``: intra-op threads of the backend (None: the backend's default). ``max_batch``: ``onnx`` runs the
-    crops of a call in passes of at most this many (None: all in one pass; on this 2-core machine, passes of more
-    than 4 crops of 256 × 256 were slower per crop, see BENCHMARKS.md). ``padding``, ``mask_margin``,
+    crops of a call in passes of at most this many (None: all in one pass). ``padding, ``mask_margin``,
     ``min_visibility``, ``min_crop_px``: as the ``mediapipe`` module's. ``min_presence``: lowest pose score (0–1)
     for a pose to count as found. ``retry_roi``: crops without a pose get a second pass on the region the
     first pass's landmarks give (as mediapipe's tracking takes it), e.g. a seated person whose box is squat."""
@@ -104,7 +104,7 @@ def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np
     k, j = np.meshgrid(np.arange(count), np.arange(landmarks), indexing="ij")
     logits = heatmaps[k[..., None, None], j[..., None, None], np.clip(rows, 0, height - 1)[..., :, None],
                       np.clip(cols, 0, width - 1)[..., None, :]]  # (K, L, 7, 7)
-    weights = np.where(row_ok[..., :, None] & col_ok[..., None, :], 1.0 / (1.0 + np.exp(-logits)), 0.0)
+    weights = np.where(row_ok[..., :, None] & col_ok[..., None, :], expit(logits), 0.0)
     total = weights.sum(axis=(2, 3))
     refine = inside & (weights.max(axis=(2, 3)) >= MIN_HEATMAP_CONFIDENCE) & (total > 0)
     safe_total = np.where(total > 0, total, 1.0)
@@ -112,10 +112,6 @@ def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np
     mean_row = (weights.sum(axis=3) * rows).sum(axis=2) / safe_total
     refined = np.stack([mean_col / width, mean_row / height], axis=-1)
     return np.where(refine[..., None], refined, landmarks_norm)
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
 
 
 class BlazePoseSkeleton:
@@ -176,7 +172,7 @@ class BlazePoseSkeleton:
         landmarks, presence, heatmaps = self._forward(crops.astype(np.float32) / 255.0)
         values = landmarks.reshape(len(crops), LANDMARKS, VALUES_PER_LANDMARK).astype(np.float64)
         refined = refine_from_heatmaps(values[..., :2] / INPUT_PX, heatmaps.astype(np.float64))
-        return presence, refined * np.array([crops.shape[2], crops.shape[1]]), _sigmoid(values[..., 3])
+        return presence, refined * np.array([crops.shape[2], crops.shape[1]]), expit(values[..., 3])
 
     def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, 256, 256, 3) uint8 crops → (found (K,) bool, landmarks (K, 33, 2) crop px, visibility (K, 33)),
