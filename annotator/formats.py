@@ -34,7 +34,7 @@ import numpy as np
 
 from annotator.model import NOT_LABELLED, Annotation, checked, from_ground_truth, ground_truth, head_size_px, normalise
 from detta_studio.errors import DettaError
-from detta_studio.files import atomic_output
+from detta_studio.files import atomic_output, check_output
 from detta_studio.recording import channels, motchallenge
 from detta_studio.recording.annotations import ground_truth_annotations
 from detta_studio.recording.reader import Recording
@@ -383,8 +383,7 @@ def write_ground_truth(recording: Recording, rows: list[Annotation], out: str | 
     a yaw / joints), with ``/detta/gt/annotations`` drawing them for Foxglove and Rerun. Every other channel and
     the metadata are copied unchanged (earlier ground truth is replaced). ``config`` (how the rows were made) goes
     into the metadata. Returns the number of frames written."""
-    if Path(out).resolve() == recording.path.resolve():
-        raise DettaError(f"{out}: is the input recording; write the ground truth to another file")
+    check_output(out, [recording.path])
     by_frame: dict[int, list[Annotation]] = {}
     for row in rows:
         by_frame.setdefault(row.frame, []).append(row)

@@ -31,9 +31,11 @@ def run(args: argparse.Namespace) -> int:
     from annotator.app import AnnotatorConfig
     from annotator.server import is_loopback, serve
     from detta_studio.errors import DettaError
+    from detta_studio.files import check_outputs
 
     if not 0 <= args.port <= 65535:
         raise DettaError(f"--port {args.port}: expected 0..65535")
+    check_outputs({"--db": args.db}, [args.recording, args.results])
     config = AnnotatorConfig(recording=Path(args.recording), db=Path(args.db) if args.db else None,
                              results=Path(args.results) if args.results else None)
     if not is_loopback(args.host):

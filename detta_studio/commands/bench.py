@@ -43,8 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from detta_studio.files import write_json
+    from detta_studio.files import check_outputs, write_json
 
+    check_outputs({"--json": args.json})
     result = args.benchmark_module.run(args)
     print(args.benchmark_module.format_table(result))
     if args.json:

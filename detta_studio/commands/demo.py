@@ -25,11 +25,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import shutil
 
-    from detta_studio.files import atomic_output
+    from detta_studio.files import atomic_output, check_outputs
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.sample import sample_recording
 
+    from detta_studio.errors import DettaError
+
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise DettaError(f"--out {out}: is a file; the demo writes a folder of outputs")
+    check_outputs({"--out": out / "synthetic.mcap"})
     out.mkdir(parents=True, exist_ok=True)
     sample = sample_recording(progress=not args.no_progress)
     recording_path = out / "synthetic.mcap"

@@ -137,8 +137,9 @@ def _track_file(path: Path, name: str) -> dict:
 
 def run_mot(args: argparse.Namespace) -> int:
     from detta_studio.evaluate import mot
-    from detta_studio.files import write_json
+    from detta_studio.files import check_outputs, write_json
 
+    check_outputs({"--json": args.json}, [args.gt, args.tracks])
     sequences = _sequences(Path(args.gt), Path(args.tracks) if args.tracks else None)
     scores = mot.evaluate(sequences, drop_tracks_on_ignored=args.drop_tracks_on_ignored)
     print(mot.format_table(scores))
@@ -235,10 +236,11 @@ def run_freeflight(args: argparse.Namespace) -> int:
     from detta_studio.config_cli import config_from_arguments
     from detta_studio.errors import DettaError
     from detta_studio.evaluate import freeflight
-    from detta_studio.files import atomic_output
+    from detta_studio.files import atomic_output, check_outputs
     from detta_studio.filters import FilterConfig
     from detta_studio.paths import SHARED_DATA
 
+    check_outputs({"--json": args.json, "--md": args.md}, [args.source])
     if not args.strides or min(args.strides) < 1:
         raise DettaError("--strides: positive integers")
     predict = config_from_arguments(FilterConfig, args)
@@ -271,6 +273,9 @@ def _eval_head(args: argparse.Namespace) -> int:
     from detta_studio.analyze import make_head_module
     from detta_studio.evaluate.analysis import evaluate_head
 
+    from detta_studio.files import check_outputs
+
+    check_outputs({"--json": args.json}, [args.recording, args.weights])
     options = {"backend": args.backend, "architecture": args.arch}
     if args.weights:
         options["weights"] = args.weights
@@ -292,7 +297,14 @@ def _eval_skeleton(args: argparse.Namespace) -> int:
     from detta_studio.analyze import make_skeleton_module
     from detta_studio.errors import DettaError
     from detta_studio.evaluate.analysis import evaluate_skeleton
+    from detta_studio.files import check_outputs
 
+    source = Path(args.source)
+    if not source.exists():
+        raise DettaError(f"{source}: no such file")
+    if not source.is_file():
+        raise DettaError(f"{source}: is a folder; expected a recording (.mcap) or a keypoint file (.json)")
+    check_outputs({"--json": args.json}, [source, args.images, args.weights])
     options = {"weights": args.weights} if args.weights else {}
     module = make_skeleton_module(args.module, options)
     trained_files = {Path(f).resolve() for f in getattr(module, "training", {}).get("config", {}).get("files", [])}

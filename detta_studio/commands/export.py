@@ -31,12 +31,14 @@ def run(args: argparse.Namespace) -> int:
     from annotator.formats import RecordingFacts, export_rows, write_frame_images
     from annotator.store import AnnotationStore, RecordingIdentity, default_db_path
     from detta_studio.errors import DettaError
+    from detta_studio.files import check_outputs
     from detta_studio.recording.reader import Recording
 
     with Recording(args.recording) as recording:
         db = args.db or default_db_path(recording.path)
         if not Path(db).is_file():
             raise DettaError(f"{db}: no such annotation database (pass --db)")
+        check_outputs({"--out": args.out}, [recording.path, db])
         with AnnotationStore(db, RecordingIdentity.of(recording)) as store:
             rows = store.all()
         facts = RecordingFacts.of(recording)

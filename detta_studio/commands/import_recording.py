@@ -20,8 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from detta_studio.files import check_outputs
     from detta_studio.recording.importers import import_any
 
+    check_outputs({"--out": args.out}, [args.source, args.video])
     count = import_any(args.source, args.out, fps=args.fps, video=args.video, progress=not args.no_progress)
     print(f"wrote {args.out} ({count} frames)")
     return 0

@@ -24,8 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from detta_studio.files import check_outputs
     from detta_studio.viz.options import RerunOutput
     from detta_studio.viz.replay import show_in_rerun
 
+    check_outputs({"--rrd": args.rrd}, [args.source])
     show_in_rerun(args.source, RerunOutput.from_args(args, Path(args.source).stem, required=True), not args.no_progress)
     return 0

@@ -79,12 +79,13 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from detta_studio.files import write_json
+    from detta_studio.files import check_outputs, write_json
     from detta_studio.pipeline import format_stats, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.viz.options import RerunOutput
 
+    check_outputs({"--out": args.out, "--json": args.json, "--rrd": args.rrd}, [args.recording])
     config = pipeline_config_from_arguments(args)
     frames = tuple(args.frames) if args.frames else (0, None)
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)

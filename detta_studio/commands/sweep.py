@@ -58,8 +58,9 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.config_cli import config_from_arguments
     from detta_studio.errors import DettaError
     from detta_studio.evaluate import freeflight, sweep
-    from detta_studio.files import write_json
+    from detta_studio.files import check_outputs, write_json
 
+    check_outputs({"--out": args.out, "--json": args.json}, [args.source])
     if args.stride < 1:
         raise DettaError("--stride must be >= 1")
     if args.source == "penn":

@@ -21,8 +21,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from detta_studio.errors import DettaError
+    from detta_studio.files import check_outputs
     from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
 
+    check_outputs({"--out": args.out})
     if args.duration <= 0 or args.fps <= 0 or args.people < 0:
         raise DettaError("--duration and --fps must be positive, --people >= 0")
     config = SceneConfig(seed=args.seed, duration_s=args.duration, people=args.people, fps=args.fps)

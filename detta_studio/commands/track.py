@@ -33,12 +33,14 @@ def run(args: argparse.Namespace) -> int:
 
     from detta_studio.detect import DetectionConfig, ReplayConfig
     from detta_studio.evaluate import mot
+    from detta_studio.files import check_outputs
     from detta_studio.recording import motchallenge
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.track import TrackingConfig
     from detta_studio.track.run import track_recording
 
+    check_outputs({"--out": args.out, "--results": args.results}, [args.recording])
     detection_config = DetectionConfig()
     if args.min_score is not None:
         detection_config = dataclasses.replace(detection_config, replay=ReplayConfig(min_score=args.min_score))

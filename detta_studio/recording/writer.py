@@ -23,7 +23,7 @@ from google.protobuf.message import Message as ProtobufMessage
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from detta_studio.files import CompleteOrDiscard
+from detta_studio.files import CompleteOrDiscard, replace_atomically, temporary_beside
 from detta_studio.recording import channels
 from detta_studio.types import Intrinsics
 
@@ -59,8 +59,7 @@ class McapWriter(CompleteOrDiscard):
 
     def __init__(self, path: str | os.PathLike, compression: str = "zstd", profile: str = "") -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._temporary = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
+        self._temporary = temporary_beside(self.path)
         self._stream = open(self._temporary, "wb")
         kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
         self._chunk_size = 1 << 20
@@ -198,11 +197,16 @@ class McapWriter(CompleteOrDiscard):
         if self._closed:
             return
         self._closed = True
-        for channel_id in list(self._blocks):
-            self._write_block(channel_id)
-        self._writer.finish()
-        self._stream.close()
-        os.replace(self._temporary, self.path)
+        try:
+            for channel_id in list(self._blocks):
+                self._write_block(channel_id)
+            self._writer.finish()
+            self._stream.close()
+            replace_atomically(self._temporary, self.path)
+        except BaseException:
+            self._stream.close()
+            self._temporary.unlink(missing_ok=True)
+            raise
 
     def abort(self) -> None:
         """Discards the partial file."""

@@ -39,7 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from detta_studio.evaluate.keypoints import angular_error_rad, match_by_iou
-from detta_studio.files import CompleteOrDiscard
+from detta_studio.files import CompleteOrDiscard, replace_atomically, temporary_beside
 from detta_studio.geometry import head_arrow_vector
 from detta_studio.recording.annotations import (
     FILTERED_COLOR,
@@ -355,9 +355,7 @@ class RerunSink(CompleteOrDiscard):
         sinks = []
         temporary = None
         if rrd_path is not None:
-            path = Path(rrd_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            temporary = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+            temporary = temporary_beside(rrd_path)
             sinks.append(rr.FileSink(str(temporary)))
         if viewer_url is not None:
             sinks.append(rr.GrpcSink(viewer_url))
@@ -484,7 +482,7 @@ class RerunSink(CompleteOrDiscard):
         self._stream.disconnect()
         self._closed = True
         if self._temporary is not None:
-            os.replace(self._temporary, self._file)
+            replace_atomically(self._temporary, self._file)
 
     def abort(self) -> None:
         """Stops without writing the ``.rrd`` file."""
