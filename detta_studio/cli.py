@@ -1,18 +1,24 @@
 """The ``detta`` command: one entry point, one module per subcommand under :mod:`detta_studio.commands`.
 
 Each command module has a docstring (its help), ``add_arguments(parser)`` and ``run(args) -> int``; it imports
-heavy libraries inside ``run`` so that ``detta --help`` stays fast. User errors (:class:`DettaError`) print one
-line on stderr and exit with status 2.
+heavy libraries inside ``run``. Only the module of the command being run is imported (``detta --help`` reads the
+other modules' first docstring lines from their source), so the top-level help stays fast. User errors
+(:class:`DettaError`) and argument errors print one line on stderr and exit with status 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
+import importlib.util
+import os
 import sys
+from pathlib import Path
 
 from detta_studio import __version__
 from detta_studio.errors import DettaError
+from detta_studio.files import OUTPUT_RULES
 
 COMMANDS: dict[str, str] = {
     "demo": "detta_studio.commands.demo",
@@ -33,23 +39,56 @@ COMMANDS: dict[str, str] = {
 }
 """Subcommand name → module implementing it."""
 
+QUIET_NATIVE_LOGS = {"GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "3", "ABSL_MIN_LOG_LEVEL": "2"}
+"""Environment that silences the info/warning lines mediapipe's native code (glog, TFLite, absl) prints on stderr;
+set before any command imports mediapipe (a value the user set is kept)."""
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="detta", description="DetTA Studio: detect, track and analyse people in MCAP recordings.")
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line naming the command, plus where to read its help."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def module_summary(module_name: str) -> str:
+    """The first line of a module's docstring, read from its source without importing it."""
+    spec = importlib.util.find_spec(module_name)
+    source = Path(spec.origin).read_text(encoding="utf-8") if spec and spec.origin else ""
+    return (ast.get_docstring(ast.parse(source)) or "").strip().splitlines()[0] if source else ""
+
+
+def add_command(subcommands, name: str, module_name: str) -> None:
+    """Adds the full parser of one command: its help text, arguments and ``run``."""
+    module = importlib.import_module(module_name)
+    doc = (module.__doc__ or "").strip()
+    subparser = subcommands.add_parser(name, help=doc.splitlines()[0], description=doc, epilog=OUTPUT_RULES,
+                                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    module.add_arguments(subparser)
+    subparser.set_defaults(run=module.run)
+
+
+def build_parser(command: str | None = None) -> ArgumentParser:
+    """The ``detta`` parser. Only ``command``'s module is imported and given its arguments (every command when
+    None); the others are listed with their one-line summaries."""
+    parser = ArgumentParser(prog="detta", description="DetTA Studio: detect, track and analyse people in MCAP recordings.",
+                            epilog=OUTPUT_RULES)
     parser.add_argument("--version", action="version", version=f"detta-studio {__version__}")
     subcommands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name in COMMANDS.items():
-        module = importlib.import_module(module_name)
-        summary = (module.__doc__ or "").strip().splitlines()[0]
-        subparser = subcommands.add_parser(name, help=summary, description=(module.__doc__ or "").strip(),
-                                           formatter_class=argparse.RawDescriptionHelpFormatter)
-        module.add_arguments(subparser)
-        subparser.set_defaults(run=module.run)
+        if command is None or name == command:
+            add_command(subcommands, name, module_name)
+        else:
+            subcommands.add_parser(name, help=module_summary(module_name))
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    for variable, value in QUIET_NATIVE_LOGS.items():
+        os.environ.setdefault(variable, value)
+    command = next((word for word in argv if not word.startswith("-")), None)
+    args = build_parser(command if command in COMMANDS else "").parse_args(argv)
     try:
         return int(args.run(args) or 0)
     except DettaError as error:
@@ -58,6 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"detta {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of stdout went away (e.g. `detta info ... | head`): stop quietly, as other Unix tools do.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":
