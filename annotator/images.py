@@ -21,12 +21,12 @@ class FrameImages:
     """Image bytes of every frame of ``recording``, by 0-based index. Thread-safe.
 
     ``cache_bytes``: upper bound of the bytes kept in memory. ``read_ahead``: frames read per miss.
-    Frames are assumed to have distinct timestamps (as :meth:`Recording.frames` does).
+    Frame ``i`` is the recording's ``i``-th image message (:meth:`Recording.image_records`), whatever the timestamps.
     """
 
     def __init__(self, recording: Recording, cache_bytes: int = 256 << 20, read_ahead: int = 16) -> None:
         self._recording = recording
-        self._times = recording.timestamps_ns
+        self._frames = len(recording)
         self._cache: OrderedDict[int, tuple[bytes, str]] = OrderedDict()
         self._cached_bytes = 0
         self._cache_bytes = int(cache_bytes)
@@ -34,23 +34,20 @@ class FrameImages:
         self._lock = threading.Lock()
 
     def __len__(self) -> int:
-        return len(self._times)
+        return self._frames
 
     def get(self, index: int) -> tuple[bytes, str]:
         """(bytes, media type) of frame ``index`` (0 <= index < len)."""
-        if not 0 <= index < len(self._times):
-            raise IndexError(f"frame {index} out of range (0..{len(self._times) - 1})")
+        if not 0 <= index < self._frames:
+            raise IndexError(f"frame {index} out of range (0..{self._frames - 1})")
         with self._lock:
             hit = self._cache.get(index)
             if hit is not None:
                 self._cache.move_to_end(index)
                 return hit
-            stop = min(len(self._times), index + self._read_ahead)
-            ending_before = int(self._times[stop]) if stop < len(self._times) else None
-            records = self._recording.raw_messages([self._recording.image_topic], int(self._times[index]), ending_before)
-            for offset, (schema, channel, message) in enumerate(records):
-                if index + offset not in self._cache:
-                    self._remember(index + offset, self._encode(index + offset, schema, channel, message))
+            for frame, schema, channel, message in self._recording.image_records(index, index + self._read_ahead):
+                if frame not in self._cache:
+                    self._remember(frame, self._encode(frame, schema, channel, message))
             return self._cache[index]
 
     def _encode(self, index: int, schema, channel, message) -> tuple[bytes, str]:

@@ -1,5 +1,8 @@
 """Show what a recording holds: channels with schema and message count, frames, duration, resolution.
 
+Also reports frames logged at the same time as the previous frame (ties) or before it (backwards): frame i is the
+i-th image of the camera channel either way, but durations and rates computed from the timestamps are then off.
+
 Examples:
   detta info recordings/synthetic-seed0.mcap
   detta info /tmp/tud.mcap --json
@@ -23,6 +26,7 @@ def run(args: argparse.Namespace) -> int:
 
     with Recording(args.recording, image_topic=args.image_topic, depth_topic=args.depth_topic) as recording:
         info = recording.info.to_json()
+        info["timestamps"] = recording.timestamp_anomalies()
     if args.json:
         print(json.dumps(info))
         return 0
@@ -33,7 +37,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'topic':<{width}}  {'schema':<28} {'encoding':<9} {'messages':>8}")
     for channel in info["channels"]:
         print(f"{channel['topic']:<{width}}  {channel['schema']:<28} {channel['encoding']:<9} {channel['messages']:>8}")
+    anomalies = info["timestamps"]
+    if anomalies["ties"] or anomalies["backwards"]:
+        print(f"timestamps: {anomalies['ties']} frames logged at the previous frame's time (first: frame "
+              f"{anomalies['first_tie']}), {anomalies['backwards']} logged before it (first: frame "
+              f"{anomalies['first_backwards']}); frames keep their order in the file")
     for name, values in info["metadata"].items():
         shown = ", ".join(f"{k}={v}" for k, v in values.items() if len(v) < 80)
-        print(f"metadata {name}: {shown}")
+        long_values = [k for k, v in values.items() if len(v) >= 80]
+        if long_values:
+            shown = ", ".join(filter(None, [shown, f"{', '.join(long_values)} (long; see --json)"]))
+        if shown:
+            print(f"metadata {name}: {shown}")
     return 0

@@ -2,13 +2,16 @@
 
 The ``mcap`` library parses every record of every chunk it opens into Python objects; for camera frames that
 costs a large share of a JPEG decode. This iterator uses the summary's chunk indexes to open only the chunks that
-hold the wanted channels, and slices only the wanted messages out of them, in log-time order.
+hold the wanted channels, and slices only the wanted messages out of them, in log-time order. It also lists one
+channel's messages in file order from the chunks' message indexes (no decompression), and reads a single message
+at a known place. Every chunk is checked against its CRC when it is decompressed.
 """
 
 from __future__ import annotations
 
 import heapq
 import struct
+import zlib
 from collections.abc import Iterator
 from typing import BinaryIO
 
@@ -22,6 +25,15 @@ _CHUNK_HEADER = struct.Struct("<QQQI")  # message start, message end, uncompress
 _RECORD_HEADER = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MESSAGE_OPCODE = 0x05
+_MESSAGE_INDEX_OPCODE = 0x07
+
+
+class CorruptChunk(McapError):
+    """A chunk whose data does not decompress or does not match its CRC."""
+
+    def __init__(self, index: ChunkIndex, problem: str) -> None:
+        super().__init__(f"chunk at byte {index.chunk_start_offset} (messages logged {index.message_start_time}.."
+                         f"{index.message_end_time} ns) is corrupt: {problem}")
 
 
 class ChunkReader:
@@ -31,7 +43,7 @@ class ChunkReader:
     messages several times, decompresses each chunk once.
     """
 
-    def __init__(self, stream: BinaryIO, summary: Summary, cache_size: int = 2) -> None:
+    def __init__(self, stream: BinaryIO, summary: Summary, cache_size: int = 4) -> None:
         self._stream = stream
         self._summary = summary
         self._cache: dict[int, bytes] = {}
@@ -46,19 +58,26 @@ class ChunkReader:
         raw = self._stream.read(index.chunk_length - 9)
         if len(raw) != index.chunk_length - 9:
             raise McapError(f"chunk at offset {index.chunk_start_offset} is truncated")
-        _, _, uncompressed_size, _ = _CHUNK_HEADER.unpack_from(raw, 0)
-        position = _CHUNK_HEADER.size
-        (compression_length,) = struct.unpack_from("<I", raw, position)
-        compression = raw[position + 4 : position + 4 + compression_length].decode()
-        position += 4 + compression_length
-        (records_length,) = struct.unpack_from("<Q", raw, position)
-        records = raw[position + 8 : position + 8 + records_length]
-        if compression == "zstd":
-            records = zstandard.ZstdDecompressor().decompress(records, max_output_size=uncompressed_size)
-        elif compression == "lz4":
-            records = lz4.frame.decompress(records)
-        elif compression:
-            raise McapError(f"unsupported chunk compression {compression!r}")
+        try:
+            _, _, uncompressed_size, crc = _CHUNK_HEADER.unpack_from(raw, 0)
+            position = _CHUNK_HEADER.size
+            (compression_length,) = struct.unpack_from("<I", raw, position)
+            compression = raw[position + 4 : position + 4 + compression_length].decode()
+            position += 4 + compression_length
+            (records_length,) = struct.unpack_from("<Q", raw, position)
+            records = raw[position + 8 : position + 8 + records_length]
+            if compression == "zstd":
+                records = zstandard.ZstdDecompressor().decompress(records, max_output_size=uncompressed_size)
+            elif compression == "lz4":
+                records = lz4.frame.decompress(records)
+            elif compression:
+                raise CorruptChunk(index, f"unsupported compression {compression!r}")
+        except (struct.error, UnicodeDecodeError, zstandard.ZstdError, RuntimeError) as error:
+            raise CorruptChunk(index, f"{type(error).__name__}: {error}") from None
+        if len(records) != uncompressed_size:
+            raise CorruptChunk(index, f"{len(records)} bytes after decompression, the header says {uncompressed_size}")
+        if crc != 0 and zlib.crc32(records) != crc:
+            raise CorruptChunk(index, "CRC mismatch")
         if len(self._cache) >= self._cache_size:
             self._cache.pop(next(iter(self._cache)))
         self._cache[index.chunk_start_offset] = records
@@ -107,6 +126,56 @@ class ChunkReader:
                 heapq.heappush(heap, (log_time, number, position, message))
         while heap:
             yield self._with_channel(heapq.heappop(heap)[3])
+
+    def message_index(self, index: ChunkIndex, channel_id: int) -> list[tuple[int, int]]:
+        """(log time, offset in the decompressed chunk) of every message of one channel in one chunk, in file
+        order: from the chunk's message index record, else by scanning the chunk."""
+        position = index.message_index_offsets.get(channel_id)
+        if position is None:
+            return self._scan(index, channel_id)
+        self._stream.seek(position)
+        header = self._stream.read(_RECORD_HEADER.size + 6)
+        if len(header) != _RECORD_HEADER.size + 6:
+            raise McapError(f"message index at byte {position} is truncated")
+        opcode, _ = _RECORD_HEADER.unpack_from(header, 0)
+        indexed_channel, length = struct.unpack_from("<HI", header, _RECORD_HEADER.size)
+        if opcode != _MESSAGE_INDEX_OPCODE or indexed_channel != channel_id or length % 16:
+            raise McapError(f"message index at byte {position} is corrupt")
+        data = self._stream.read(length)
+        if len(data) != length:
+            raise McapError(f"message index at byte {position} is truncated")
+        pairs = list(struct.iter_unpack("<QQ", data))
+        pairs.sort(key=lambda pair: pair[1])
+        return pairs
+
+    def _scan(self, index: ChunkIndex, channel_id: int) -> list[tuple[int, int]]:
+        """(log time, offset) of one channel's messages in a chunk, read from its records."""
+        records = self._records(index)
+        found, offset = [], 0
+        while offset < len(records):
+            opcode, length = _RECORD_HEADER.unpack_from(records, offset)
+            if opcode == _MESSAGE_OPCODE:
+                message_channel, _, log_time, _ = _MESSAGE_HEADER.unpack_from(records, offset + _RECORD_HEADER.size)
+                if message_channel == channel_id:
+                    found.append((log_time, offset))
+            offset += _RECORD_HEADER.size + length
+        return found
+
+    def message_at(self, index: ChunkIndex, offset: int) -> tuple[Schema | None, Channel, Message]:
+        """The message record at ``offset`` of the decompressed chunk, as (schema, channel, message)."""
+        records = self._records(index)
+        try:
+            opcode, length = _RECORD_HEADER.unpack_from(records, offset)
+            if opcode != _MESSAGE_OPCODE or offset + _RECORD_HEADER.size + length > len(records):
+                raise CorruptChunk(index, f"no message record at offset {offset}")
+            start = offset + _RECORD_HEADER.size
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(records, start)
+        except struct.error as error:
+            raise CorruptChunk(index, f"message at offset {offset}: {error}") from None
+        data = bytes(records[start + _MESSAGE_HEADER.size : start + length])
+        if channel_id not in self._summary.channels:
+            raise CorruptChunk(index, f"message at offset {offset} names an unknown channel {channel_id}")
+        return self._with_channel(Message(channel_id, log_time, data, publish_time, sequence))
 
     def last_log_time(self, topic: str) -> int | None:
         """Log time of the last message on ``topic`` (opens only the chunks that end last), or None."""

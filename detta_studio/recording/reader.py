@@ -4,6 +4,10 @@ Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rg
 16UC1 depth in mm, 32FC1 depth in m), ``foxglove.CameraCalibration``, and the ROS 2 ``sensor_msgs/msg/Image``,
 ``sensor_msgs/msg/CompressedImage`` and ``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
 and first message; every choice can be overridden.
+
+Frame ``i`` is the ``i``-th message of the image channel in the file, whatever the timestamps: two frames logged
+at the same time, or a frame logged before its predecessor, keep their places (:meth:`Recording.timestamp_anomalies`
+counts such frames, ``detta info`` reports them). Every chunk read is checked against its CRC.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from detta_studio.errors import DettaError
 from detta_studio.recording import channels
-from detta_studio.recording.chunks import ChunkReader
+from detta_studio.recording.chunks import ChunkReader, CorruptChunk
 from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intrinsics
 
 IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
@@ -168,6 +172,64 @@ def decode_calibration(schema_name: str, message: Any) -> Intrinsics:
     return Intrinsics(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(message.width), int(message.height), distortion)
 
 
+class _MessageTable:
+    """Where the messages of one channel lie, in file order: (n,) int64 ``log_times``, and per message the chunk
+    (index into ``chunks``) and the offset in its decompressed records, or (unchunked files) the record itself."""
+
+    def __init__(self, log_times: list[int], chunk_numbers: list[int], offsets: list[int], chunks: list, records: list | None) -> None:
+        self.log_times = np.asarray(log_times, dtype=np.int64)
+        self._chunk_numbers = chunk_numbers
+        self._offsets = offsets
+        self._chunks = chunks
+        self._records = records
+        self._order = np.argsort(self.log_times, kind="stable")  # frame order among equal times
+        self._sorted_times = self.log_times[self._order]
+
+    @classmethod
+    def from_chunks(cls, reader: ChunkReader, summary, channel_id: int) -> _MessageTable:
+        chunks = sorted((c for c in summary.chunk_indexes if channel_id in c.message_index_offsets or not c.message_index_offsets),
+                        key=lambda c: c.chunk_start_offset)
+        times, numbers, offsets = [], [], []
+        for number, chunk in enumerate(chunks):
+            for log_time, offset in reader.message_index(chunk, channel_id):
+                times.append(log_time)
+                numbers.append(number)
+                offsets.append(offset)
+        return cls(times, numbers, offsets, chunks, None)
+
+    @classmethod
+    def from_records(cls, records: Iterator[tuple]) -> _MessageTable:
+        kept = list(records)
+        return cls([r[2].log_time for r in kept], [], [], [], kept)
+
+    def __len__(self) -> int:
+        return len(self.log_times)
+
+    def record(self, reader: ChunkReader, index: int) -> tuple:
+        """(schema, channel, message) of message ``index``."""
+        if self._records is not None:
+            return self._records[index]
+        return reader.message_at(self._chunks[self._chunk_numbers[index]], self._offsets[index])
+
+    def nearest(self, time_ns: int, tolerance_ns: int | None) -> int | None:
+        """Index of the message nearest in log time to ``time_ns`` (None when farther than ``tolerance_ns``)."""
+        if len(self) == 0:
+            return None
+        position = int(np.searchsorted(self._sorted_times, time_ns))
+        candidates = [p for p in (position - 1, position) if 0 <= p < len(self)]
+        best = min(candidates, key=lambda p: (abs(int(self._sorted_times[p]) - time_ns), p))
+        if tolerance_ns is not None and abs(int(self._sorted_times[best]) - time_ns) > tolerance_ns:
+            return None
+        return int(self._order[best])
+
+    def exactly_at(self, time_ns: int) -> int:
+        """Index of the first message (in file order) logged at ``time_ns``, or -1."""
+        position = int(np.searchsorted(self._sorted_times, time_ns))
+        if position < len(self) and self._sorted_times[position] == time_ns:
+            return int(self._order[position])
+        return -1
+
+
 class Recording:
     """An MCAP recording opened for reading frames and channels.
 
@@ -190,7 +252,7 @@ class Recording:
             raise DettaError(f"{self.path}: no such file")
         self._stream = open(self.path, "rb")
         try:
-            self._reader: SeekingReader = make_reader(self._stream)  # type: ignore[assignment]
+            self._reader: SeekingReader = make_reader(self._stream, validate_crcs=True)  # type: ignore[assignment]
             summary = self._reader.get_summary()
         except (McapError, struct.error, ValueError, EOFError, OSError) as error:
             self._stream.close()
@@ -203,7 +265,8 @@ class Recording:
         self._decoder_factories: list[DecoderFactory] = [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
         self._channels_by_topic = {c.topic: c for c in summary.channels.values()}
-        self._timestamps: np.ndarray | None = None
+        self._image_index: _MessageTable | None = None
+        self._depth_index: _MessageTable | None = None
         try:
             self._metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
             self.image_topic, self.depth_topic, self.calibration_topic = self._discover(image_topic, depth_topic, calibration_topic)
@@ -365,14 +428,46 @@ class Recording:
 
     @property
     def timestamps_ns(self) -> np.ndarray:
-        """(frames,) int64 log times of the camera frames (one pass over the image topic, no decoding)."""
-        if self._timestamps is None:
-            try:
-                times = [m.log_time for _, _, m in self._reader.iter_messages(topics=[self.image_topic])]
-            except (McapError, struct.error, ValueError, EOFError, OSError) as error:
-                raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
-            self._timestamps = np.asarray(times, dtype=np.int64)
-        return self._timestamps
+        """(frames,) int64 log times of the camera frames, in frame order (from the chunks' message indexes; no
+        image is decompressed or decoded). Not necessarily increasing: see :meth:`timestamp_anomalies`."""
+        return self._images().log_times
+
+    def timestamp_anomalies(self) -> dict[str, Any]:
+        """Frames whose log time is not after the previous frame's: ``{"ties": n, "backwards": n, "first_tie":
+        frame or None, "first_backwards": frame or None}`` (frame indexing ignores them either way)."""
+        steps = np.diff(self.timestamps_ns)
+        ties, backwards = np.flatnonzero(steps == 0) + 1, np.flatnonzero(steps < 0) + 1
+        return {"ties": int(len(ties)), "backwards": int(len(backwards)),
+                "first_tie": int(ties[0]) if len(ties) else None, "first_backwards": int(backwards[0]) if len(backwards) else None}
+
+    def _table(self, topic: str) -> _MessageTable:
+        """Where each message of ``topic`` lies, in file order."""
+        try:
+            if self._summary.chunk_indexes:
+                return _MessageTable.from_chunks(self._chunks, self._summary, self._channels_by_topic[topic].id)
+            return _MessageTable.from_records(self._reader.iter_messages(topics=[topic], log_time_order=False))
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
+
+    def _images(self) -> _MessageTable:
+        if self._image_index is None:
+            self._image_index = self._table(self.image_topic)
+        return self._image_index
+
+    def image_records(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, Schema | None, Channel, Message]]:
+        """Yields (frame index, schema, channel, message) of frames ``start`` .. ``stop - 1``, undecoded, in frame
+        order (the file's order of the image channel, whatever the timestamps)."""
+        table = self._images()
+        stop = len(table) if stop is None else min(stop, len(table))
+        try:
+            for index in range(max(start, 0), stop):
+                yield (index, *table.record(self._chunks, index))
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
 
     def __len__(self) -> int:
         return self.info.frame_count
@@ -384,6 +479,8 @@ class Recording:
                 yield from self._chunks.messages(topics, starting_at, ending_before)
             else:
                 yield from self._reader.iter_messages(topics=topics, starting_at=starting_at, ending_before=ending_before)
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
         except (McapError, struct.error, ValueError, EOFError, OSError) as error:
             raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
 
@@ -402,18 +499,12 @@ class Recording:
         releases the GIL, so they overlap with each other and with the consumer's work); ``prefetch=0`` decodes in
         the calling thread.
         """
-        count = len(self)
-        stop = count if stop is None else min(stop, count)
-        if start >= stop:
-            return
-        starting_at = int(self.timestamps_ns[start]) if start > 0 else None
-        ending_before = int(self.timestamps_ns[stop - 1]) + 1 if stop < count else None
-        depth_topic = self.depth_topic if depth else None
-        if depth_topic is None:
-            records = self.raw_messages([self.image_topic], starting_at, ending_before)
-            jobs: Iterator[tuple] = ((index, colour, None) for index, colour in enumerate(records, start))
+        records = self.image_records(start, stop)
+        if depth and self.depth_topic is not None:
+            jobs: Iterator[tuple] = ((index, colour, self._nearest_depth(colour[2].log_time))
+                                     for index, *colour in records)
         else:
-            jobs = self._paired_records(start, depth_topic, starting_at, ending_before)
+            jobs = ((index, colour, None) for index, *colour in records)
         if prefetch <= 0:
             yield from (self._decode_frame(*job) for job in jobs)
             return
@@ -426,37 +517,17 @@ class Recording:
             while queue:
                 yield queue.popleft().result()
 
-    def _paired_records(self, start: int, depth_topic: str, starting_at: int | None, ending_before: int | None) -> Iterator[tuple]:
-        """Merges the colour and depth streams without decoding: yields (index, colour record, depth record or
-        None), the depth image being the one nearest in time within the tolerance."""
-        tolerance = self.depth_tolerance_ns
-        stream = self.raw_messages(
-            [self.image_topic, depth_topic],
-            None if starting_at is None else starting_at - tolerance,
-            None if ending_before is None else ending_before + tolerance,
-        )
-        pending: list[tuple] = []  # colour records logged after ``previous_depth``, waiting for the next depth
-        previous_depth = None
-        index = start
-        for record in stream:
-            log_time = record[2].log_time
-            if record[1].topic == self.image_topic:
-                if (starting_at is None or log_time >= starting_at) and (ending_before is None or log_time < ending_before):
-                    pending.append(record)
-                continue
-            for colour in pending:
-                yield index, colour, self._nearest(colour, previous_depth, record)
-                index += 1
-            pending = []
-            previous_depth = record
-        for colour in pending:
-            yield index, colour, self._nearest(colour, previous_depth, None)
-            index += 1
-
-    def _nearest(self, colour: tuple, before: tuple | None, after: tuple | None) -> tuple | None:
-        time = colour[2].log_time
-        candidates = [c for c in (before, after) if c is not None and abs(c[2].log_time - time) <= self.depth_tolerance_ns]
-        return min(candidates, key=lambda c: abs(c[2].log_time - time)) if candidates else None
+    def _nearest_depth(self, time_ns: int) -> tuple | None:
+        """The undecoded depth record nearest in log time to ``time_ns`` within the tolerance, or None."""
+        if self._depth_index is None:
+            self._depth_index = self._table(self.depth_topic)
+        nearest = self._depth_index.nearest(time_ns, self.depth_tolerance_ns)
+        if nearest is None:
+            return None
+        try:
+            return self._depth_index.record(self._chunks, nearest)
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
 
     def _decode_frame(self, index: int, colour: tuple, depth_record: tuple | None) -> Frame:
         rgb = self._decode_image(*colour)
@@ -472,25 +543,18 @@ class Recording:
         return next(self.frames(index, index + 1))
 
     def frame_at(self, timestamp_ns: int) -> Frame:
-        """The frame nearest in time to ``timestamp_ns``."""
-        times = self.timestamps_ns
-        if len(times) == 0:
+        """The frame nearest in time to ``timestamp_ns`` (the first in frame order among equally near ones)."""
+        if len(self) == 0:
             raise DettaError(f"{self.path}: no frames")
-        index = int(np.clip(np.searchsorted(times, timestamp_ns), 1, len(times) - 1)) if len(times) > 1 else 0
-        if index > 0 and abs(times[index - 1] - timestamp_ns) <= abs(times[index] - timestamp_ns):
-            index -= 1
-        return self.frame(index)
+        return self.frame(self._images().nearest(timestamp_ns, None))
 
     def frame_index_at(self, timestamp_ns: int) -> int:
-        """Index of the frame logged exactly at ``timestamp_ns``, or -1."""
-        times = self.timestamps_ns
-        index = int(np.searchsorted(times, timestamp_ns))
-        return index if index < len(times) and times[index] == timestamp_ns else -1
+        """Index of the (first) frame logged exactly at ``timestamp_ns``, or -1."""
+        return self._images().exactly_at(timestamp_ns)
 
     def raw_images(self) -> Iterator[tuple[int, Schema, Channel, Message]]:
-        """Yields (index, schema, channel, message) of the image topic without decoding (for copying)."""
-        for index, (schema, channel, message) in enumerate(self.raw_messages([self.image_topic])):
-            yield index, schema, channel, message
+        """Yields (index, schema, channel, message) of every frame without decoding (for copying)."""
+        yield from self.image_records()
 
     def encoded_image(self, message: Message, schema: Schema | None, channel: Channel) -> tuple[bytes, str] | None:
         """(bytes, format) of a compressed image message, e.g. to serve a JPEG as it is; None for raw images."""
@@ -513,7 +577,9 @@ class Recording:
                 raise DettaError(f"{self.path}: topic {topic}: message at {message.log_time} ns has no 'frame' field")
             yield decoded
 
-    def _by_frame(self, topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
+    def by_frame(self, topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
+        """``{frame: decode(message)}`` of a JSON channel whose messages carry a ``frame`` field; DettaError naming
+        the topic and frame for a message ``decode`` rejects."""
         result = {}
         for message in self.json_messages(topic):
             try:
@@ -524,15 +590,15 @@ class Recording:
 
     def detections(self, topic: str = channels.PUBLIC_DETECTIONS) -> dict[int, Detections]:
         """Detections stored on a channel, by frame index (frames without a message have none)."""
-        return self._by_frame(topic, channels.decode_detections)
+        return self.by_frame(topic, channels.decode_detections)
 
     def ground_truth(self) -> dict[int, GroundTruth]:
         """Ground truth by frame index, from the ``/detta/gt/...`` channels (empty if the recording has none)."""
         if not self.has_topic(channels.GT_TRACKS):
             return {}
-        tracks = self._by_frame(channels.GT_TRACKS, lambda m: m)
-        heads = self._by_frame(channels.GT_HEAD, lambda m: m) if self.has_topic(channels.GT_HEAD) else {}
-        skeletons = self._by_frame(channels.GT_SKELETON, lambda m: m) if self.has_topic(channels.GT_SKELETON) else {}
+        tracks = self.by_frame(channels.GT_TRACKS, lambda m: m)
+        heads = self.by_frame(channels.GT_HEAD, lambda m: m) if self.has_topic(channels.GT_HEAD) else {}
+        skeletons = self.by_frame(channels.GT_SKELETON, lambda m: m) if self.has_topic(channels.GT_SKELETON) else {}
         try:
             return {i: channels.decode_ground_truth(m, heads.get(i), skeletons.get(i)) for i, m in tracks.items()}
         except (KeyError, ValueError, TypeError) as error:

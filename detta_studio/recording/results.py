@@ -145,15 +145,7 @@ def read_results(results: Recording) -> StoredResults:
         raise DettaError(f"{results.path}: no channel {channels.TRACKS}: the results file is incomplete")
 
     def by_frame(topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
-        if not results.has_topic(topic):
-            return {}
-        decoded = {}
-        for message in results.json_messages(topic):
-            try:
-                decoded[int(message["frame"])] = decode(message)
-            except (KeyError, ValueError, TypeError) as error:
-                raise DettaError(f"{results.path}: topic {topic}: frame {message.get('frame')}: bad message ({error})") from None
-        return decoded
+        return results.by_frame(topic, decode) if results.has_topic(topic) else {}
 
     config_json = results.metadata.get(channels.METADATA_CONFIG, {}).get("json", "{}")
     return StoredResults(
