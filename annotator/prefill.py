@@ -38,11 +38,21 @@ def has_results(recording: Recording) -> bool:
     return recording.has_topic(channels.TRACKS)
 
 
+def check_results_of(results: Recording, recording: Recording) -> None:
+    """Raises DettaError (one line) when ``results`` is a results MCAP computed on another recording than
+    ``recording`` (by content id, see :attr:`Recording.content_id`)."""
+    from detta_studio.recording.results import METADATA_RESULTS, check_content_id
+
+    if results.path.resolve() != recording.path.resolve():
+        check_content_id(results.path, results.metadata.get(METADATA_RESULTS, {}), recording)
+
+
 def result_rows(results: Recording, recording: Recording) -> list[Annotation]:
     """The pipeline's tracks, filtered head yaw and filtered joints in ``results``, as rows of ``recording``'s
     frames (matched by timestamp). Raises DettaError if ``results`` has no tracks or no frame matches."""
     if not has_results(results):
         raise DettaError(f"{results.path}: no {channels.TRACKS} channel (not a results MCAP of `detta run`)")
+    check_results_of(results, recording)
     width, height, frames = recording.info.width, recording.info.height, len(recording)
     by_frame: dict[int, dict] = {}
     for topic in RESULT_TOPICS:

@@ -8,7 +8,7 @@ Tables:
   re-create.
 * ``actions`` — one user step (a PUT, a relabel, an interpolation, a prefill, an undo…) grouping its edits, with
   the client (browser tab) that made it, for undo/redo per client.
-* ``meta`` — which recording the file belongs to (frame count, image size, first and last timestamps).
+* ``meta`` — which recording the file belongs to (frame count, image size, first and last timestamps, content id).
 
 Every write is one ``BEGIN IMMEDIATE`` … ``COMMIT`` transaction with ``synchronous=FULL``: once a call returns, the
 change is on disk, and a killed process loses at most the call in flight. Writers that expect a version get
@@ -85,7 +85,9 @@ def default_db_path(recording_path: str | os.PathLike) -> Path:
 
 @dataclass(frozen=True)
 class RecordingIdentity:
-    """What ties a store to its recording: name (for messages), frame count, image size, first/last timestamps (ns)."""
+    """What ties a store to its recording: name (for messages), frame count, image size, first/last timestamps (ns),
+    and the content id of its first frames (:attr:`Recording.content_id`; "" in stores made before it existed,
+    which are then matched without it)."""
 
     name: str
     frames: int
@@ -93,15 +95,24 @@ class RecordingIdentity:
     height: int
     first_ns: int
     last_ns: int
+    content_id: str = ""
 
     @classmethod
     def of(cls, recording) -> RecordingIdentity:
         """The identity of an open :class:`~detta_studio.recording.reader.Recording`."""
         info = recording.info
-        return cls(recording.path.name, info.frame_count, info.width, info.height, info.start_ns, info.end_ns)
+        return cls(recording.path.name, info.frame_count, info.width, info.height, info.start_ns, info.end_ns,
+                   recording.content_id)
 
     def describe(self) -> str:
-        return f"{self.name} ({self.frames} frames {self.width}x{self.height}, {self.first_ns}..{self.last_ns} ns)"
+        content = f", content id {self.content_id}" if self.content_id else ""
+        return f"{self.name} ({self.frames} frames {self.width}x{self.height}, {self.first_ns}..{self.last_ns} ns{content})"
+
+
+def _identity_from_meta(stored: dict[str, str]) -> RecordingIdentity:
+    """The identity a store's ``meta`` table records."""
+    return RecordingIdentity(stored["name"], int(stored["frames"]), int(stored["width"]), int(stored["height"]),
+                             int(stored["first_ns"]), int(stored["last_ns"]), stored.get("content_id", ""))
 
 
 class VersionConflict(Exception):
@@ -237,8 +248,9 @@ class AnnotationStore:
             raise DettaError(f"{self.path}: annotation database schema {stored.get('schema_version')}, expected {SCHEMA_VERSION}")
         if identity is None:
             return
-        mine = RecordingIdentity(stored["name"], int(stored["frames"]), int(stored["width"]), int(stored["height"]),
-                                 int(stored["first_ns"]), int(stored["last_ns"]))
+        mine = _identity_from_meta(stored)
+        if not (mine.content_id and identity.content_id):
+            mine, identity = replace(mine, content_id=""), replace(identity, content_id="")
         if replace(mine, name="") != replace(identity, name=""):
             raise DettaError(f"{self.path}: holds annotations of {mine.describe()}, not of {identity.describe()}; "
                              "pass another --db")
@@ -246,8 +258,7 @@ class AnnotationStore:
     def _stored_identity(self) -> RecordingIdentity:
         with self._reading() as db:
             stored = dict(db.execute("SELECT key, value FROM meta").fetchall())
-        return RecordingIdentity(stored["name"], int(stored["frames"]), int(stored["width"]), int(stored["height"]),
-                                 int(stored["first_ns"]), int(stored["last_ns"]))
+        return _identity_from_meta(stored)
 
     def close(self) -> None:
         with self._lock:

@@ -36,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise DettaError(f"--port {args.port}: expected 0..65535")
     check_outputs({"--db": args.db}, [args.recording, args.results])
+    if args.results:
+        check_results_belong(Path(args.results), Path(args.recording))
     config = AnnotatorConfig(recording=Path(args.recording), db=Path(args.db) if args.db else None,
                              results=Path(args.results) if args.results else None)
     if not is_loopback(args.host):
@@ -47,3 +49,12 @@ def run(args: argparse.Namespace) -> int:
 
     serve(config, args.host, args.port, announce)
     return 0
+
+
+def check_results_belong(results_path, recording_path) -> None:
+    """Refuses (one line) a ``--results`` file computed on another recording, before the server starts."""
+    from annotator.prefill import check_results_of
+    from detta_studio.recording.reader import Recording
+
+    with Recording(recording_path) as recording, Recording(results_path) as results:
+        check_results_of(results, recording)

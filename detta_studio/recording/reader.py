@@ -12,6 +12,7 @@ counts such frames, ``detta info`` reports them). Every chunk read is checked ag
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import struct
@@ -36,6 +37,8 @@ from detta_studio.recording import channels
 from detta_studio.recording.chunks import ChunkReader, CorruptChunk
 from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intrinsics
 
+CONTENT_ID_FRAMES = 8
+"""How many first frames :attr:`Recording.content_id` hashes."""
 IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
 CALIBRATION_SCHEMAS = {"foxglove.CameraCalibration", "sensor_msgs/msg/CameraInfo"}
 COLOR_ENCODINGS = {"rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC3", "8UC1"}
@@ -266,6 +269,7 @@ class Recording:
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
         self._channels_by_topic = {c.topic: c for c in summary.channels.values()}
         self._image_index: _MessageTable | None = None
+        self._content_id: str | None = None
         self._depth_index: _MessageTable | None = None
         try:
             self._metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
@@ -431,6 +435,20 @@ class Recording:
         """(frames,) int64 log times of the camera frames, in frame order (from the chunks' message indexes; no
         image is decompressed or decoded). Not necessarily increasing: see :meth:`timestamp_anomalies`."""
         return self._images().log_times
+
+    @property
+    def content_id(self) -> str:
+        """What identifies this recording by content, whatever its file name: 32 hex digits of the SHA-256 of the
+        first :data:`CONTENT_ID_FRAMES` image messages' log times and bytes. A results MCAP copies those messages
+        unchanged, so its own content id is its source's."""
+        if self._content_id is None:
+            digest = hashlib.sha256()
+            for _, _, _, message in self.image_records(0, CONTENT_ID_FRAMES):
+                digest.update(int(message.log_time).to_bytes(8, "little"))
+                digest.update(len(message.data).to_bytes(8, "little"))
+                digest.update(message.data)
+            self._content_id = digest.hexdigest()[:32]
+        return self._content_id
 
     def timestamp_anomalies(self) -> dict[str, Any]:
         """Frames whose log time is not after the previous frame's: ``{"ties": n, "backwards": n, "first_tie":

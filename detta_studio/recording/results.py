@@ -49,6 +49,7 @@ class McapResultsSink(CompleteOrDiscard):
             "source_frames": str(len(recording)),
             "source_start_ns": str(recording.info.start_ns),
             "source_end_ns": str(recording.info.end_ns),
+            "source_content_id": recording.content_id,
         })
         topics = [recording.image_topic]
         topics += [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
@@ -162,9 +163,20 @@ def read_results(results: Recording) -> StoredResults:
     )
 
 
+def check_content_id(path, source: dict[str, str], recording: Recording) -> None:
+    """Raises DettaError (one line naming ``path``) when the ``detta.results`` metadata ``source`` of the results file
+    at ``path`` records another recording's content id than ``recording``'s (files without one are not checked)."""
+    recorded = source.get("source_content_id")
+    if recorded and recorded != recording.content_id:
+        raise DettaError(f"{path}: results of another recording ({source.get('source_recording', '?')}, content id "
+                         f"{recorded}), not of {recording.path} (content id {recording.content_id})")
+
+
 def check_results_source(results: StoredResults, recording: Recording) -> None:
-    """Raises DettaError when ``results`` were not computed on ``recording``: its frame count or the times of its
-    first and last frame differ from what the results file's ``detta.results`` metadata records."""
+    """Raises DettaError when ``results`` were not computed on ``recording``: its content id
+    (:attr:`Recording.content_id`), frame count or the times of its first and last frame differ from what the
+    results file's ``detta.results`` metadata records."""
+    check_content_id(results.path, results.source, recording)
     info = recording.info
     expected = (str(info.frame_count), str(info.start_ns), str(info.end_ns))
     recorded = tuple(results.source.get(key) for key in ("source_frames", "source_start_ns", "source_end_ns"))
