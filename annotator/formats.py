@@ -34,7 +34,7 @@ import numpy as np
 
 from annotator.model import NOT_LABELLED, Annotation, checked, from_ground_truth, ground_truth, head_size_px, normalise
 from detta_studio.errors import DettaError
-from detta_studio.files import atomic_output, check_output
+from detta_studio.files import atomic_output, check_input_file, check_output
 from detta_studio.recording import channels, motchallenge
 from detta_studio.recording.annotations import ground_truth_annotations
 from detta_studio.recording.reader import Recording
@@ -187,9 +187,9 @@ def json_document(rows: list[Annotation], facts: RecordingFacts) -> dict:
 
 EXPORTERS: dict[str, Callable[[list[Annotation], RecordingFacts], str]] = {
     "mot": mot_text,
-    "coco": lambda rows, facts: json.dumps(coco_document(rows, facts)),
-    "posetrack": lambda rows, facts: json.dumps(coco_document(rows, facts, posetrack=True)),
-    "json": lambda rows, facts: json.dumps(json_document(rows, facts), indent=1),
+    "coco": lambda rows, facts: json.dumps(coco_document(rows, facts), allow_nan=False),
+    "posetrack": lambda rows, facts: json.dumps(coco_document(rows, facts, posetrack=True), allow_nan=False),
+    "json": lambda rows, facts: json.dumps(json_document(rows, facts), indent=1, allow_nan=False),
 }
 """Format name → function giving the file's text."""
 
@@ -198,7 +198,10 @@ def export_rows(rows: list[Annotation], facts: RecordingFacts, fmt: str, out: st
     """Writes rows in ``fmt`` (one of :data:`EXPORTERS`) to ``out`` atomically."""
     if fmt not in EXPORTERS:
         raise DettaError(f"format {fmt!r}: expected one of {', '.join(EXPORTERS)}")
-    text = EXPORTERS[fmt](rows, facts)
+    try:
+        text = EXPORTERS[fmt](rows, facts)
+    except ValueError as error:  # json.dumps(allow_nan=False): a value JSON cannot hold
+        raise DettaError(f"{out}: cannot write {fmt}: {error}") from None
     with atomic_output(out) as temporary:
         temporary.write_text(text)
 
@@ -347,9 +350,7 @@ IMPORTERS: dict[str, Callable[[Path, RecordingFacts], list[Annotation]]] = {
 
 def detect_format(path: str | os.PathLike) -> str:
     """The format of an annotation file from its content: ``json`` (ours), ``posetrack``, ``coco`` or ``mot``."""
-    path = Path(path)
-    if not path.is_file():
-        raise DettaError(f"{path}: no such file")
+    path = check_input_file(path, "annotation file")
     with open(path, "rb") as stream:
         head = stream.read(1 << 16).lstrip()
     if not head.startswith(b"{"):
@@ -371,8 +372,7 @@ def import_rows(path: str | os.PathLike, facts: RecordingFacts, fmt: str | None 
     fmt = fmt or detect_format(path)
     if fmt not in IMPORTERS:
         raise DettaError(f"format {fmt!r}: expected one of {', '.join(IMPORTERS)}")
-    if not path.is_file():
-        raise DettaError(f"{path}: no such file")
+    check_input_file(path, "annotation file")
     return checked(IMPORTERS[fmt](path, facts), facts.width, facts.height, facts.frames, str(path))
 
 

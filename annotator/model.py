@@ -36,6 +36,10 @@ annotated joints into the head segment PCKh normalises by, the same segment the 
 MAX_TRACK_ID = 2**53 - 1
 """Largest track id (the largest integer a browser's JavaScript number holds exactly)."""
 
+BOX_LIMIT_IMAGES = 10
+"""Box values (x, y, w, h) may reach this many image sizes (the larger of width and height) from the origin: a box
+may stick out of the image, but not by so much that its area overflows in exports."""
+
 SOURCES = ("manual", "import", "prefill", "interpolated")
 """Where a row came from: drawn by a person, imported ground truth, pipeline results, filled between keyframes."""
 
@@ -125,8 +129,8 @@ def normalise(annotation: Annotation) -> Annotation:
 def check(annotation: Annotation, width: int, height: int, frames: int) -> list[Problem]:
     """Everything wrong with a row for a recording of ``frames`` frames of ``width`` × ``height`` px (empty = fine).
 
-    Checks: frame in range; track id in 0..:data:`MAX_TRACK_ID`; the box finite, of positive size and overlapping
-    the image; the yaw finite in [-180, 180]; exactly 8 joints of 3 values, each finite, inside the image
+    Checks: frame in range; track id in 0..:data:`MAX_TRACK_ID`; the box finite, of positive size, within
+    :data:`BOX_LIMIT_IMAGES` image sizes of the origin and overlapping the image; the yaw finite in [-180, 180]; exactly 8 joints of 3 values, each finite, inside the image
     (0 <= x <= width, 0 <= y <= height) and with a visibility code 0, 1 or 2; a known source.
     """
     problems = []
@@ -141,6 +145,9 @@ def check(annotation: Annotation, width: int, height: int, frames: int) -> list[
         problems.append(Problem(("box",), "values must be finite numbers"))
     elif box[2] <= 0 or box[3] <= 0:
         problems.append(Problem(("box",), f"width and height must be positive (got {box[2]:g} x {box[3]:g})"))
+    elif max(abs(v) for v in box) > BOX_LIMIT_IMAGES * max(width, height):
+        problems.append(Problem(("box",), f"values must lie within ±{BOX_LIMIT_IMAGES * max(width, height)} px "
+                                          f"({BOX_LIMIT_IMAGES}× the image), got {[f'{v:g}' for v in box]}"))
     elif box[0] >= width or box[1] >= height or box[0] + box[2] <= 0 or box[1] + box[3] <= 0:
         problems.append(Problem(("box",), f"box {[round(v, 2) for v in box]} lies outside the {width}x{height} image"))
     yaw = annotation.head_yaw_deg

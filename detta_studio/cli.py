@@ -39,9 +39,11 @@ COMMANDS: dict[str, str] = {
 }
 """Subcommand name → module implementing it."""
 
-QUIET_NATIVE_LOGS = {"GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "3", "ABSL_MIN_LOG_LEVEL": "2"}
-"""Environment that silences the info/warning lines mediapipe's native code (glog, TFLite, absl) prints on stderr;
-set before any command imports mediapipe (a value the user set is kept)."""
+QUIET_NATIVE_LOGS = {"GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "3", "ABSL_MIN_LOG_LEVEL": "2",
+                     "OPENCV_FFMPEG_LOGLEVEL": "-8", "OPENCV_LOG_LEVEL": "ERROR"}
+"""Environment that silences the info/warning lines native code prints on stderr (mediapipe's glog, TFLite and
+absl; OpenCV and its FFmpeg, e.g. "moov atom not found" for a truncated MP4): the command's own one-line error
+says what is wrong. Set before any command imports those libraries (a value the user set is kept)."""
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -87,6 +89,17 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     for variable, value in QUIET_NATIVE_LOGS.items():
         os.environ.setdefault(variable, value)
+    try:
+        return _run(argv)
+    except BrokenPipeError:
+        # The reader of stdout went away (e.g. `detta info ... | head`): stop quietly, as other Unix tools do.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+
+
+def _run(argv: list[str]) -> int:
+    """Parses ``argv`` and runs the command; a DettaError becomes one line on stderr and status 2."""
     command = next((word for word in argv if not word.startswith("-")), None)
     args = build_parser(command if command in COMMANDS else "").parse_args(argv)
     try:
@@ -97,11 +110,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"detta {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        # The reader of stdout went away (e.g. `detta info ... | head`): stop quietly, as other Unix tools do.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 141
 
 
 if __name__ == "__main__":

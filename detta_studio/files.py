@@ -81,6 +81,21 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
     return target
 
 
+def check_input_file(path: str | os.PathLike, what: str = "file") -> Path:
+    """``path`` as a :class:`Path` when it is an existing regular file (or a symlink to one); else DettaError naming
+    it and saying what it is instead (missing, a folder, a FIFO, ...). ``what`` names the expected kind."""
+    target = Path(path)
+    try:
+        mode = os.stat(target).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        raise DettaError(f"{target}: no such {what}") from None
+    except OSError as error:
+        raise DettaError(f"{target}: cannot read ({error.strerror})") from None
+    if not stat.S_ISREG(mode):
+        raise DettaError(f"{target}: is {_kind(mode)}, not a {what}")
+    return target
+
+
 def check_outputs(outputs: dict[str, str | os.PathLike | None], inputs: Iterable[str | os.PathLike | None] = ()) -> None:
     """Checks every output of a command (``{flag: path or None}``) with :func:`check_output` against its inputs,
     and that no two outputs name the same file."""

@@ -297,13 +297,9 @@ def _eval_skeleton(args: argparse.Namespace) -> int:
     from detta_studio.analyze import make_skeleton_module
     from detta_studio.errors import DettaError
     from detta_studio.evaluate.analysis import evaluate_skeleton
-    from detta_studio.files import check_outputs
+    from detta_studio.files import check_input_file, check_outputs
 
-    source = Path(args.source)
-    if not source.exists():
-        raise DettaError(f"{source}: no such file")
-    if not source.is_file():
-        raise DettaError(f"{source}: is a folder; expected a recording (.mcap) or a keypoint file (.json)")
+    source = check_input_file(args.source, "recording or keypoint file")
     check_outputs({"--json": args.json}, [source, args.images, args.weights])
     options = {"weights": args.weights} if args.weights else {}
     module = make_skeleton_module(args.module, options)

@@ -40,12 +40,10 @@ def run(args: argparse.Namespace) -> int:
     from annotator.formats import RecordingFacts, import_rows, write_ground_truth
     from annotator.store import AnnotationStore, RecordingIdentity
     from detta_studio.errors import DettaError
-    from detta_studio.files import check_outputs
+    from detta_studio.files import check_input_file, check_outputs
     from detta_studio.recording.reader import Recording
 
-    gt = Path(args.gt)
-    if not gt.is_file():
-        raise DettaError(f"{gt}: no such file")
+    gt = check_input_file(args.gt, "ground-truth file")
     check_outputs({"--out": args.out, "--db": args.db}, [args.recording, gt])
     with Recording(args.recording) as recording:
         identity = RecordingIdentity.of(recording)

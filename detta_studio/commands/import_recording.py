@@ -14,7 +14,8 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", help="video file, folder of images, or MOTChallenge sequence folder (has seqinfo.ini)")
     parser.add_argument("--out", required=True, help="MCAP file to write")
-    parser.add_argument("--fps", type=float, help="frame rate for an image folder (default 25) or a video without one")
+    parser.add_argument("--fps", type=float, help="frame rate for an image folder (default 25) or a video (default: the "
+                        "rate it states); in (0, 10000]")
     parser.add_argument("--video", help="MOTChallenge sequence without img1/: take the frames from this video")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -78,6 +78,19 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
     return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, **options)
 
 
+def check_frame_range(frames: tuple[int, int | None], count: int) -> None:
+    """Refuses a ``--frames START STOP`` range that selects no frame of a ``count``-frame recording."""
+    from detta_studio.errors import DettaError
+
+    start, stop = frames
+    if stop is None:
+        return
+    if not 0 <= start < stop:
+        raise DettaError(f"--frames {start} {stop}: expected 0 <= START < STOP")
+    if start >= count:
+        raise DettaError(f"--frames {start} {stop}: the recording has {count} frames (0..{count - 1})")
+
+
 def run(args: argparse.Namespace) -> int:
     from detta_studio.files import check_outputs, write_json
     from detta_studio.pipeline import format_stats, run_pipeline
@@ -89,14 +102,16 @@ def run(args: argparse.Namespace) -> int:
     config = pipeline_config_from_arguments(args)
     frames = tuple(args.frames) if args.frames else (0, None)
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)
-    with Recording(args.recording) as recording, rerun or contextlib.nullcontext():
-        with McapResultsSink(args.out, recording, config.to_json()) as sink:
-            sinks = [sink] if rerun is None else [sink, rerun]
-            stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames)
-        report = stats.to_json(config, args.recording)
-        print(format_stats(report))
-        print(f"wrote {args.out}")
-        if args.json:
-            write_json(args.json, report)
-            print(f"wrote {args.json}")
+    with Recording(args.recording) as recording:
+        check_frame_range(frames, len(recording))
+        with rerun or contextlib.nullcontext():
+            with McapResultsSink(args.out, recording, config.to_json()) as sink:
+                sinks = [sink] if rerun is None else [sink, rerun]
+                stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames)
+            report = stats.to_json(config, args.recording)
+            print(format_stats(report))
+            print(f"wrote {args.out}")
+            if args.json:
+                write_json(args.json, report)
+                print(f"wrote {args.json}")
     return 0

@@ -63,6 +63,9 @@ class HogDetector:
             return Detections(np.zeros((0, 4)), np.zeros(0), "hog")
         if cfg.upscale != 1.0:
             image = cv2.resize(image, None, fx=cfg.upscale, fy=cfg.upscale, interpolation=cv2.INTER_LINEAR)
+        window_width, window_height = self._hog.winSize
+        if image.shape[0] < window_height or image.shape[1] < window_width:
+            return Detections(np.zeros((0, 4)), np.zeros(0), "hog")  # OpenCV crashes on images smaller than a window
         gray = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
         stride = (cfg.win_stride_px, cfg.win_stride_px)
         windows, margins = self._hog.detectMultiScale(gray, winStride=stride, padding=(8, 8), scale=cfg.scale_step,

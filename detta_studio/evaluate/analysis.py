@@ -21,6 +21,7 @@ import numpy as np
 from detta_studio.analyze import AnalysisModule
 from detta_studio.analyze.head_data import head_labels, person_key
 from detta_studio.errors import DettaError
+from detta_studio.files import check_input_file
 from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, angular_error_rad
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording.coco_keypoints import read_keypoint_file
@@ -114,9 +115,7 @@ def evaluate_skeleton(module: AnalysisModule, source: str | os.PathLike, images:
                       progress: bool = True) -> dict:
     """PCKh@0.5 per joint group and mean, and mean pixel offset, of a skeleton module on ``source`` (a recording
     with gt skeletons or a COCO-style keypoint JSON with images)."""
-    source = Path(source)
-    if not source.exists():
-        raise DettaError(f"{source}: no such file")
+    source = check_input_file(source, "recording or keypoint file")
     accumulator = SkeletonAccumulator()
     people = skipped = frames = 0
     for frame, truth in _skeleton_frames(source, images, progress):

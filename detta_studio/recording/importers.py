@@ -9,6 +9,7 @@ goes whole into the recording metadata (``detta.recording`` key ``tsai_calibrati
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +18,7 @@ import cv2
 import numpy as np
 
 from detta_studio.errors import DettaError
+from detta_studio.files import check_input_file
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording import channels, motchallenge
 from detta_studio.recording.reader import _jpeg_or_png_size
@@ -83,20 +85,31 @@ def _video_frames(path: Path, progress: bool) -> Iterator[bytes]:
 
 
 def _video_fps(path: Path) -> float:
+    """The frame rate a video file states (0 when it states none); DettaError when it does not open."""
     capture = cv2.VideoCapture(str(path))
-    fps = capture.get(cv2.CAP_PROP_FPS) if capture.isOpened() else 0.0
+    if not capture.isOpened():
+        raise DettaError(f"{path}: not a readable video (truncated, or a format OpenCV cannot open)")
+    fps = capture.get(cv2.CAP_PROP_FPS)
     capture.release()
+    return float(fps)
+
+
+def check_fps(fps: float, where: str) -> float:
+    """``fps`` when it is a usable frame rate, in (0, :data:`motchallenge.MAX_FPS`] frames/s; else DettaError
+    naming ``where`` (the flag or file it came from)."""
+    if not (math.isfinite(fps) and 0 < fps <= motchallenge.MAX_FPS):
+        raise DettaError(f"{where} {fps:g}: expected a frame rate in (0, {motchallenge.MAX_FPS:g}] frames/s")
     return float(fps)
 
 
 def import_video(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, progress: bool = True) -> int:
     """Video file → MCAP. Returns the number of frames written."""
-    source = Path(source)
-    if not source.is_file():
-        raise DettaError(f"{source}: no such file")
-    fps = fps or _video_fps(source)
-    if not fps or fps <= 0:
-        raise DettaError(f"{source}: the video does not state a frame rate; pass --fps")
+    source = check_input_file(source, "video file")
+    if fps is None:
+        fps = _video_fps(source)
+        if not (math.isfinite(fps) and 0 < fps <= motchallenge.MAX_FPS):
+            raise DettaError(f"{source}: the video does not state a usable frame rate ({fps:g}); pass --fps")
+    fps = check_fps(fps, "--fps")
     with McapWriter(out) as writer:
         writer.write_metadata(channels.METADATA_RECORDING, {"source": "video", "path": str(source), "fps": fps})
         count = 0
@@ -109,6 +122,7 @@ def import_video(source: str | os.PathLike, out: str | os.PathLike, fps: float |
 def import_image_folder(source: str | os.PathLike, out: str | os.PathLike, fps: float = 25.0, progress: bool = True) -> int:
     """Folder of images (sorted by name) → MCAP. Returns the number of frames written."""
     source = Path(source)
+    fps = check_fps(fps, "--fps")
     files = _image_files(source)
     with McapWriter(out) as writer:
         writer.write_metadata(channels.METADATA_RECORDING, {"source": "images", "path": str(source), "fps": fps})
@@ -141,8 +155,7 @@ def import_motchallenge(
         video_path = Path(video) if video else _find_video(source)
         if video_path is None:
             raise DettaError(f"{source}: no {info.image_dir}/ folder and no video; pass --video FILE")
-        if not video_path.is_file():
-            raise DettaError(f"{video_path}: no such file")
+        check_input_file(video_path, "video file")
         images = ((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress))
     metadata = {"source": "motchallenge", "sequence": info.name, "path": str(source), "fps": info.fps}
     calibrations = sorted((source / "calibration").glob("*.xml")) if (source / "calibration").is_dir() else []
@@ -174,10 +187,12 @@ def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | N
     """Chooses the importer from what ``source`` is: a MOTChallenge folder (has seqinfo.ini), an image folder, or a
     video file."""
     source = Path(source)
+    if fps is not None:
+        check_fps(fps, "--fps")
     if source.is_dir() and (source / "seqinfo.ini").is_file():
         return import_motchallenge(source, out, video=video, progress=progress)
     if source.is_dir():
-        return import_image_folder(source, out, fps=fps or 25.0, progress=progress)
+        return import_image_folder(source, out, fps=25.0 if fps is None else fps, progress=progress)
     if source.is_file():
         return import_video(source, out, fps=fps, progress=progress)
     raise DettaError(f"{source}: no such file or folder")

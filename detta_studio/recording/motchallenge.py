@@ -8,6 +8,7 @@ column (9th), which are used when present. Frames here are returned 0-based (``f
 from __future__ import annotations
 
 import configparser
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +18,14 @@ import numpy as np
 from detta_studio.errors import DettaError
 from detta_studio.files import atomic_output
 from detta_studio.types import Detections, GroundTruth, Tracks, TrackState
+
+
+MAX_FPS = 10_000.0
+"""Highest frame rate accepted from a file or flag (frames/s): beyond it frame times collapse onto each other."""
+MAX_ID = 2**31 - 1
+"""Largest track id (absolute value) a MOTChallenge row may carry."""
+MAX_BOX_PX = 1e6
+"""Largest box coordinate or size (absolute value, px) a MOTChallenge row may carry."""
 
 
 @dataclass(frozen=True)
@@ -38,7 +47,7 @@ def read_seqinfo(path: str | os.PathLike) -> SequenceInfo:
     try:
         parser.read_string(Path(path).read_text())
         section = parser["Sequence"]
-        return SequenceInfo(
+        info = SequenceInfo(
             name=section.get("name", Path(path).parent.name),
             fps=float(section["frameRate"]),
             length=int(section["seqLength"]),
@@ -53,13 +62,20 @@ def read_seqinfo(path: str | os.PathLike) -> SequenceInfo:
         raise DettaError(f"{path}: missing field {error.args[0]}") from None
     except ValueError as error:
         raise DettaError(f"{path}: bad value ({error})") from None
+    if not (math.isfinite(info.fps) and 0 < info.fps <= MAX_FPS):
+        raise DettaError(f"{path}: frameRate {info.fps:g}: expected a frame rate in (0, {MAX_FPS:g}] frames/s")
+    for name, value in (("seqLength", info.length), ("imWidth", info.width), ("imHeight", info.height)):
+        if value < 1:
+            raise DettaError(f"{path}: {name} {value}: expected a positive integer")
+    return info
 
 
 def read_mot_rows(path: str | os.PathLike) -> np.ndarray:
     """Reads a MOTChallenge file into an (N, C) float64 array, C >= 7 (CRLF or LF line endings, blank lines skipped).
 
-    A row that is not numbers, has fewer than 7 columns, a non-positive frame, a non-finite box or a box of
-    zero or negative size raises DettaError naming the file and line.
+    A row that is not numbers, has fewer than 7 columns, a frame that is not a positive integer, an id that is
+    not an integer within :data:`MAX_ID`, a non-finite box, a box value beyond :data:`MAX_BOX_PX` or a box of zero
+    or negative size raises DettaError naming the file and line.
     """
     rows: list[list[float]] = []
     try:
@@ -80,8 +96,12 @@ def read_mot_rows(path: str | os.PathLike) -> np.ndarray:
             raise DettaError(f"{path}:{number}: expected at least 7 columns (frame,id,left,top,width,height,conf), got {len(values)}")
         if not all(np.isfinite(values[:6])):
             raise DettaError(f"{path}:{number}: non-finite frame, id or box")
-        if values[0] < 1 or values[0] != int(values[0]):
-            raise DettaError(f"{path}:{number}: frame {values[0]:g} is not a positive integer")
+        if values[0] < 1 or values[0] != int(values[0]) or values[0] > MAX_ID:
+            raise DettaError(f"{path}:{number}: frame {values[0]:g} is not a positive integer (up to {MAX_ID})")
+        if values[1] != int(values[1]) or abs(values[1]) > MAX_ID:
+            raise DettaError(f"{path}:{number}: id {values[1]:g} is not an integer in -{MAX_ID}..{MAX_ID}")
+        if max(abs(v) for v in values[2:6]) > MAX_BOX_PX:
+            raise DettaError(f"{path}:{number}: box {[f'{v:g}' for v in values[2:6]]} has a value beyond ±{MAX_BOX_PX:g} px")
         if values[4] <= 0 or values[5] <= 0:
             raise DettaError(f"{path}:{number}: box of zero or negative size ({values[4]:g} x {values[5]:g})")
         width = len(values) if width is None else min(width, len(values))

@@ -33,6 +33,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from detta_studio.errors import DettaError
+from detta_studio.files import check_input_file
 from detta_studio.recording import channels
 from detta_studio.recording.chunks import ChunkReader, CorruptChunk
 from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intrinsics
@@ -126,14 +127,20 @@ def _jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
 def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) -> np.ndarray:
     """Pixels of a raw image message → (H, W, 3) uint8 RGB, or (H, W) float32 metres for depth encodings."""
     channels_by_encoding = {"rgb8": 3, "bgr8": 3, "8UC3": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1}
+    pixel_bytes = {"16UC1": 2, "mono16": 2, "32FC1": 4}.get(encoding) or channels_by_encoding.get(encoding)
+    if pixel_bytes is None:
+        raise ValueError(f"unsupported image encoding {encoding!r}")
+    if width < 1 or height < 1:
+        raise ValueError(f"image of {width}x{height} px (expected at least 1x1)")
+    if step < width * pixel_bytes or len(data) < height * step:
+        raise ValueError(f"{encoding} image {width}x{height} needs step >= {width * pixel_bytes} and "
+                         f"{height} rows of it, got step {step} and {len(data)} bytes")
     if encoding in ("16UC1", "mono16"):
         rows = np.frombuffer(data, dtype="<u2", count=height * step // 2).reshape(height, step // 2)
         return rows[:, :width].astype(np.float32) / 1000.0
     if encoding == "32FC1":
         rows = np.frombuffer(data, dtype="<f4", count=height * step // 4).reshape(height, step // 4)
         return rows[:, :width].astype(np.float32)
-    if encoding not in channels_by_encoding:
-        raise ValueError(f"unsupported image encoding {encoding!r}")
     n = channels_by_encoding[encoding]
     rows = np.frombuffer(data, dtype=np.uint8, count=height * step).reshape(height, step)
     pixels = rows[:, : width * n].reshape(height, width, n)
@@ -150,7 +157,12 @@ def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) 
 
 def _decode_compressed(data: bytes) -> np.ndarray:
     """JPEG/PNG bytes → (H, W, 3) uint8 RGB."""
-    rgb = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    if not data:
+        raise ValueError("empty image data (0 bytes)")
+    try:
+        rgb = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    except cv2.error:
+        rgb = None
     if rgb is None:
         raise ValueError("the image data does not decode (not a JPEG/PNG, or corrupt)")
     return rgb
@@ -251,8 +263,7 @@ class Recording:
     ) -> None:
         self.path = Path(path)
         self.depth_tolerance_ns = int(depth_tolerance_ns)
-        if not self.path.is_file():
-            raise DettaError(f"{self.path}: no such file")
+        check_input_file(self.path, "recording (MCAP file)")
         self._stream = open(self.path, "rb")
         try:
             self._reader: SeekingReader = make_reader(self._stream, validate_crcs=True)  # type: ignore[assignment]
@@ -387,8 +398,11 @@ class Recording:
             size = _jpeg_or_png_size(bytes(message.data[:65536]))
             if size is None:
                 raise DettaError(f"{self.path}: topic {self.image_topic}: first image is neither JPEG nor PNG")
-            return size
-        return int(message.width), int(message.height)
+        else:
+            size = int(message.width), int(message.height)
+        if size[0] < 1 or size[1] < 1:
+            raise DettaError(f"{self.path}: topic {self.image_topic}: first image is {size[0]}x{size[1]} px")
+        return size
 
     def _first_and_last_time(self, topic: str) -> tuple[int, int]:
         """Log times of a topic's first and last message (reads only the first and last chunk holding it)."""
@@ -502,12 +516,13 @@ class Recording:
         except (McapError, struct.error, ValueError, EOFError, OSError) as error:
             raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
 
-    def _decode_image(self, schema: Schema | None, channel: Channel, message: Message) -> np.ndarray:
+    def _decode_image(self, schema: Schema | None, channel: Channel, message: Message, frame: int | None = None) -> np.ndarray:
         decoded = self._decode(schema, channel, message)
         try:
             return decode_image(schema.name if schema else "", decoded)
         except (ValueError, AttributeError) as error:
-            raise DettaError(f"{self.path}: topic {channel.topic}: message at {message.log_time} ns: {error}") from None
+            where = f"frame {frame} (message at {message.log_time} ns)" if frame is not None else f"message at {message.log_time} ns"
+            raise DettaError(f"{self.path}: topic {channel.topic}: {where}: {error}") from None
 
     def frames(self, start: int = 0, stop: int | None = None, depth: bool = True, prefetch: int = 4,
                workers: int = 2) -> Iterator[Frame]:
@@ -548,7 +563,7 @@ class Recording:
             raise DettaError(f"{self.path}: {error}") from None
 
     def _decode_frame(self, index: int, colour: tuple, depth_record: tuple | None) -> Frame:
-        rgb = self._decode_image(*colour)
+        rgb = self._decode_image(*colour, frame=index)
         depth = self._decode_image(*depth_record) if depth_record else None
         if depth is not None and depth.shape != rgb.shape[:2]:
             raise DettaError(f"{self.path}: depth {depth.shape} and colour {rgb.shape[:2]} differ in size at frame {index}")
