@@ -101,7 +101,11 @@ def main(argv: list[str] | None = None) -> int:
 def _run(argv: list[str]) -> int:
     """Parses ``argv`` and runs the command; a DettaError becomes one line on stderr and status 2."""
     command = next((word for word in argv if not word.startswith("-")), None)
-    args = build_parser(command if command in COMMANDS else "").parse_args(argv)
+    parser = build_parser(command if command in COMMANDS else "")
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        parser.exit(2, f"detta {args.command}: error: unrecognized arguments: {' '.join(unknown)} "
+                       f"(see `detta {args.command} --help`)\n")
     try:
         return int(args.run(args) or 0)
     except DettaError as error:

@@ -28,6 +28,7 @@ import numpy as np
 
 from detta_studio.analyze import AnalysisCost, Timer
 from detta_studio.analyze.crops import CropBatch, black_outside, clip_boxes, extract_crops, padded_square
+from detta_studio.quiet import native_stderr_silenced
 from detta_studio.types import JOINT_NAMES, Frame, Skeleton, Tracks
 
 LEFT_EAR, RIGHT_EAR, NOSE = 7, 8, 0
@@ -77,8 +78,12 @@ class MediapipeSkeleton:
         self.config = config
         self.cost = AnalysisCost()
         self.last_skipped: dict[int, str] = {}
-        self._pose = mp_pose.Pose(static_image_mode=True, model_complexity=1,
-                                  min_detection_confidence=config.min_detection_confidence)
+        with native_stderr_silenced():  # the graph's start-up prints TFLite / absl lines from its own threads
+            self._pose = mp_pose.Pose(static_image_mode=True, model_complexity=1,
+                                      min_detection_confidence=config.min_detection_confidence)
+            # One run on a blank image waits until every calculator has opened (and printed), still silenced;
+            # it costs the first call's start-up, which the first real call would pay otherwise.
+            self._pose.process(np.zeros((config.crop_px, config.crop_px, 3), np.uint8))
 
     def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, S, S, 3) uint8 crops → (found (K,) bool, landmarks (K, 33, 2) crop px, visibility (K, 33))."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 from pathlib import Path
 
@@ -33,8 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     parser.add_argument("--frames", type=int, nargs=2, metavar=("START", "STOP"), help="only frames START..STOP-1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_config_arguments(parser.add_argument_group("stages"), PipelineConfig,
-                         skip=("head_options", "skeleton_options", "filter", "schedule", "detection", "tracking"))
+    stages = parser.add_argument_group("stages")
+    stages.add_argument("--detector", help="detector name, or names fused with NMS (e.g. hog,depth); default: from the "
+                        "recording's channels: replay with public detections, depth with depth and calibration, else hog")
+    add_config_arguments(stages, PipelineConfig,
+                         skip=("detector", "head_options", "skeleton_options", "filter", "schedule", "detection", "tracking"))
     schedule = parser.add_argument_group("free-flight schedule")
     schedule.add_argument("--stride", type=int, help="the same stride for every module (shorthand for --head-stride N --skeleton-stride N)")
     add_config_arguments(schedule, ScheduleConfig)
@@ -75,7 +79,20 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
         filter_config = config_from_arguments(FilterConfig, args)
     except ValueError as error:
         raise DettaError(str(error)) from None
-    return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, **options)
+    detector = {} if getattr(args, "detector", None) is None else {"detector": args.detector}
+    return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, **options, **detector)
+
+
+def default_detector(recording) -> tuple[str, str]:
+    """(detector name, why) for a recording when ``--detector`` is not given: ``replay`` when it holds public
+    detections, ``depth`` when it has depth images and a camera calibration, else ``hog``."""
+    from detta_studio.recording import channels
+
+    if recording.has_topic(channels.PUBLIC_DETECTIONS):
+        return "replay", f"the recording has {channels.PUBLIC_DETECTIONS}"
+    if recording.depth_topic and recording.intrinsics is not None:
+        return "depth", f"the recording has depth ({recording.depth_topic}) and a calibration"
+    return "hog", "the recording has neither public detections nor depth with a calibration"
 
 
 def check_frame_range(frames: tuple[int, int | None], count: int) -> None:
@@ -93,7 +110,7 @@ def check_frame_range(frames: tuple[int, int | None], count: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from detta_studio.files import check_outputs, write_json
-    from detta_studio.pipeline import format_stats, run_pipeline
+    from detta_studio.pipeline import GROUND_TRUTH_TRACKER, format_stats, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.viz.options import RerunOutput
@@ -104,6 +121,10 @@ def run(args: argparse.Namespace) -> int:
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)
     with Recording(args.recording) as recording:
         check_frame_range(frames, len(recording))
+        if args.detector is None and config.tracker != GROUND_TRUTH_TRACKER:
+            detector, why = default_detector(recording)
+            config = dataclasses.replace(config, detector=detector)
+            print(f"detector: {detector} ({why}; choose another with --detector)")
         with rerun or contextlib.nullcontext():
             with McapResultsSink(args.out, recording, config.to_json()) as sink:
                 sinks = [sink] if rerun is None else [sink, rerun]
