@@ -147,7 +147,7 @@ def check(annotation: Annotation, width: int, height: int, frames: int) -> list[
         problems.append(Problem(("box",), f"width and height must be positive (got {box[2]:g} x {box[3]:g})"))
     elif max(abs(v) for v in box) > BOX_LIMIT_IMAGES * max(width, height):
         problems.append(Problem(("box",), f"values must lie within ±{BOX_LIMIT_IMAGES * max(width, height)} px "
-                                          f"({BOX_LIMIT_IMAGES}× the image), got {[f'{v:g}' for v in box]}"))
+                                          f"({BOX_LIMIT_IMAGES}× the image), got {', '.join(f'{v:g}' for v in box)}"))
     elif box[0] >= width or box[1] >= height or box[0] + box[2] <= 0 or box[1] + box[3] <= 0:
         problems.append(Problem(("box",), f"box {[round(v, 2) for v in box]} lies outside the {width}x{height} image"))
     yaw = annotation.head_yaw_deg

@@ -45,7 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from detta_studio.files import check_outputs, write_json
 
-    check_outputs({"--json": args.json})
+    # Whatever string argument of the benchmark names an existing file is one of its inputs.
+    check_outputs({"--json": args.json}, [value for name, value in vars(args).items() if isinstance(value, str) and name != "json"])
     result = args.benchmark_module.run(args)
     print(args.benchmark_module.format_table(result))
     if args.json:

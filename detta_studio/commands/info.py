@@ -27,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
     with Recording(args.recording, image_topic=args.image_topic, depth_topic=args.depth_topic) as recording:
         info = recording.info.to_json()
         info["timestamps"] = recording.timestamp_anomalies()
+        timestamp_warning = recording.timestamp_warning()
     if args.json:
         print(json.dumps(info))
         return 0
@@ -37,11 +38,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'topic':<{width}}  {'schema':<28} {'encoding':<9} {'messages':>8}")
     for channel in info["channels"]:
         print(f"{channel['topic']:<{width}}  {channel['schema']:<28} {channel['encoding']:<9} {channel['messages']:>8}")
-    anomalies = info["timestamps"]
-    if anomalies["ties"] or anomalies["backwards"]:
-        print(f"timestamps: {anomalies['ties']} frames logged at the previous frame's time (first: frame "
-              f"{anomalies['first_tie']}), {anomalies['backwards']} logged before it (first: frame "
-              f"{anomalies['first_backwards']}); frames keep their order in the file")
+    if timestamp_warning:
+        print(f"timestamps: {timestamp_warning}")
     for name, values in info["metadata"].items():
         shown = ", ".join(f"{k}={v}" for k, v in values.items() if len(v) < 80)
         long_values = [k for k, v in values.items() if len(v) >= 80]

@@ -18,6 +18,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 
@@ -121,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)
     with Recording(args.recording) as recording:
         check_frame_range(frames, len(recording))
+        if recording.timestamp_warning():
+            print(f"detta run: warning: {recording.timestamp_warning()}", file=sys.stderr)
         if args.detector is None and config.tracker != GROUND_TRUTH_TRACKER:
             detector, why = default_detector(recording)
             config = dataclasses.replace(config, detector=detector)

@@ -9,6 +9,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 DETECTOR_NAMES = ("hog", "depth", "replay")
@@ -48,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
     config = {"detector": args.detector, "tracker": args.tracker, "detection": dataclasses.asdict(detection_config),
               "tracking": dataclasses.asdict(tracking_config)}
     with Recording(args.recording) as recording:
+        if recording.timestamp_warning():
+            print(f"detta track: warning: {recording.timestamp_warning()}", file=sys.stderr)
         if args.results:
             with McapResultsSink(args.results, recording, config) as sink:
                 result = track_recording(recording, args.detector, args.tracker, detection_config, tracking_config, sink, not args.no_progress)

@@ -60,6 +60,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from detta_studio.files import check_outputs
+
+    outputs = {"--out": args.out, "--json": args.json}
+    if args.model == "head":
+        outputs["--out (its .onnx)"] = Path(args.out).with_suffix(".onnx")
+        inputs = [*(args.data or []), args.video]
+    else:
+        inputs = [*args.coco, *args.val, args.images]
+    check_outputs(outputs, inputs)  # before any training: a bad output path fails at once
     return args.train(args)
 
 
@@ -85,10 +96,6 @@ def _train_head(args: argparse.Namespace) -> int:
     from detta_studio.errors import DettaError
     from detta_studio.files import atomic_output
 
-    from detta_studio.files import check_outputs
-
-    check_outputs({"--out": args.out, "--out (.onnx beside it)": Path(args.out).with_suffix(".onnx"), "--json": args.json},
-                  [*(args.data or []), args.video])
     if args.epochs < 1 or args.batch_size < 1 or args.frame_step < 1 or not 0 <= args.val_fraction < 1:
         raise DettaError("--epochs, --batch-size and --frame-step must be >= 1, --val-fraction in [0, 1)")
     recordings = args.data or [str(p) for p in default_head_recordings(video=args.video, progress=not args.no_progress)]
@@ -110,9 +117,6 @@ def _train_skeleton(args: argparse.Namespace) -> int:
     from detta_studio.analyze.train_skeleton import SkeletonTrainConfig, train_skeleton
     from detta_studio.errors import DettaError
 
-    from detta_studio.files import check_outputs
-
-    check_outputs({"--out": args.out, "--json": args.json}, [*args.coco, *args.val, args.images])
     if args.epochs < 1 or args.batch_size < 1:
         raise DettaError("--epochs and --batch-size must be >= 1")
     config = SkeletonTrainConfig(files=tuple(args.coco), images=args.images, val_files=tuple(args.val),

@@ -101,7 +101,7 @@ def read_mot_rows(path: str | os.PathLike) -> np.ndarray:
         if values[1] != int(values[1]) or abs(values[1]) > MAX_ID:
             raise DettaError(f"{path}:{number}: id {values[1]:g} is not an integer in -{MAX_ID}..{MAX_ID}")
         if max(abs(v) for v in values[2:6]) > MAX_BOX_PX:
-            raise DettaError(f"{path}:{number}: box {[f'{v:g}' for v in values[2:6]]} has a value beyond ±{MAX_BOX_PX:g} px")
+            raise DettaError(f"{path}:{number}: box {', '.join(f'{v:g}' for v in values[2:6])} has a value beyond ±{MAX_BOX_PX:g} px")
         if values[4] <= 0 or values[5] <= 0:
             raise DettaError(f"{path}:{number}: box of zero or negative size ({values[4]:g} x {values[5]:g})")
         width = len(values) if width is None else min(width, len(values))

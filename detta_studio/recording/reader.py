@@ -263,7 +263,8 @@ class Recording:
     ) -> None:
         self.path = Path(path)
         self.depth_tolerance_ns = int(depth_tolerance_ns)
-        check_input_file(self.path, "recording (MCAP file)")
+        if check_input_file(self.path, "recording (MCAP file)").stat().st_size == 0:
+            raise DettaError(f"{self.path}: is empty (0 bytes), not an MCAP file")
         self._stream = open(self.path, "rb")
         try:
             self._reader: SeekingReader = make_reader(self._stream, validate_crcs=True)  # type: ignore[assignment]
@@ -471,6 +472,19 @@ class Recording:
         ties, backwards = np.flatnonzero(steps == 0) + 1, np.flatnonzero(steps < 0) + 1
         return {"ties": int(len(ties)), "backwards": int(len(backwards)),
                 "first_tie": int(ties[0]) if len(ties) else None, "first_backwards": int(backwards[0]) if len(backwards) else None}
+
+    def timestamp_warning(self) -> str | None:
+        """One line describing :meth:`timestamp_anomalies` when there are any (for ``detta info`` and a warning of
+        commands that filter over time), else None."""
+        found = self.timestamp_anomalies()
+        parts = []
+        if found["ties"]:
+            parts.append(f"{found['ties']} frame(s) logged at the previous frame's time (first: frame {found['first_tie']})")
+        if found["backwards"]:
+            parts.append(f"{found['backwards']} logged before the previous frame (first: frame {found['first_backwards']})")
+        if not parts:
+            return None
+        return f"{self.path}: {', '.join(parts)}; frames keep their order in the file, rates from timestamps are off"
 
     def _table(self, topic: str) -> _MessageTable:
         """Where each message of ``topic`` lies, in file order."""

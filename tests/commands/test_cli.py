@@ -1,0 +1,86 @@
+"""The ``detta`` entry point: one-line argument errors, a top-level help that imports no command, quiet pipes and
+native libraries, and ``detta run``'s choice of detector."""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from detta_studio.cli import COMMANDS, build_parser, main, module_summary
+from detta_studio.recording import channels
+from detta_studio.recording.writer import McapWriter
+from detta_studio.types import Detections
+
+
+def _detta(*args: str, **options) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "detta_studio", *args], capture_output=True, text=True, timeout=120, **options)
+
+
+def test_summaries_are_the_modules_first_docstring_lines():
+    for module_name in COMMANDS.values():
+        source = Path(importlib.util.find_spec(module_name).origin).read_text()
+        assert module_summary(module_name) == ast.get_docstring(ast.parse(source)).splitlines()[0]
+    full = build_parser()  # every command's own arguments
+    assert full.parse_args(["info", "x.mcap", "--json"]).json is True
+
+
+def test_top_level_help_imports_no_command_module():
+    probe = ("import sys\nfrom detta_studio.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+             "print(sorted(m for m in sys.modules if m.startswith('detta_studio.commands.')), file=sys.stderr)")
+    shown = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert shown.stderr.strip() == "[]"
+    assert all(name in shown.stdout for name in COMMANDS)
+
+
+@pytest.mark.parametrize("args, says", [
+    (("run", "x.mcap", "--out", "y.mcap", "--no-such-flag"), "detta run: error: unrecognized arguments: --no-such-flag (see `detta run --help`)"),
+    (("track",), "detta track: error: the following arguments are required: recording (see `detta track --help`)"),
+    (("export", "x.mcap", "--format", "gif", "--out", "y"), "argument --format: invalid choice: 'gif'"),
+])
+def test_argument_errors_are_one_line(args, says):
+    shown = _detta(*args)
+    assert shown.returncode == 2
+    assert shown.stderr.strip().splitlines() == [shown.stderr.strip()] and says in shown.stderr
+
+
+@pytest.fixture
+def replayable(tmp_path):
+    path = tmp_path / "replayable.mcap"
+    with McapWriter(path) as writer:
+        for i in range(6):
+            t = i * 40_000_000
+            writer.write_rgb(channels.COLOR, t, np.full((48, 64, 3), 20 * i, np.uint8))
+            detections = Detections(np.array([[5.0, 4.0, 20.0, 36.0]]), np.array([0.9]), "public")
+            writer.write_json(channels.PUBLIC_DETECTIONS, t, channels.encode_detections(i, t, detections))
+    return path
+
+
+def test_a_closed_pipe_ends_quietly(replayable):
+    process = subprocess.Popen([sys.executable, "-m", "detta_studio", "info", str(replayable)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE)
+    process.stdout.close()  # the reader is gone before the command prints (as `| head` after its lines)
+    stderr = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141
+    assert stderr == ""
+
+
+def test_run_chooses_replay_when_the_recording_has_public_detections(replayable, tmp_path, capsys):
+    assert main(["run", str(replayable), "--out", str(tmp_path / "r.mcap"), "--head", "none", "--skeleton", "none", "--no-progress"]) == 0
+    assert "detector: replay (the recording has /detta/public_detections" in capsys.readouterr().out
+
+
+def test_mediapipe_prints_nothing_on_stderr(capfd):
+    from detta_studio.analyze.mediapipe_pose import MediapipeSkeleton
+
+    capfd.readouterr()
+    module = MediapipeSkeleton()
+    found, _, _ = module.predict_crops(np.zeros((2, 256, 256, 3), np.uint8))
+    module.close()
+    assert not found.any()
+    assert capfd.readouterr().err == ""
