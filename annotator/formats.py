@@ -387,9 +387,11 @@ def write_ground_truth(recording: Recording, rows: list[Annotation], out: str | 
     by_frame: dict[int, list[Annotation]] = {}
     for row in rows:
         by_frame.setdefault(row.frame, []).append(row)
-    times = recording.timestamps_ns
+    # Messages are copied in log-time order; the k-th image among them is frame log_order[k] (frames are in file
+    # order, which differs when a timestamp goes backwards).
+    log_order = np.argsort(recording.timestamps_ns, kind="stable")
     topics = [t for t in recording.topics if t not in GROUND_TRUTH_TOPICS]
-    frame = 0
+    copied = 0
     with McapWriter(out) as writer:
         for name, values in recording.metadata.items():
             if name not in (channels.METADATA_CONFIG, METADATA_GROUND_TRUTH):
@@ -400,10 +402,10 @@ def write_ground_truth(recording: Recording, rows: list[Annotation], out: str | 
             writer.copy_message(schema, channel, message)
             if channel.topic != recording.image_topic:
                 continue
-            t = int(times[frame])
+            frame, t = int(log_order[copied]), int(message.log_time)
             truth = ground_truth(by_frame.get(frame, []))
             for topic, payload in channels.encode_ground_truth(frame, t, truth).items():
                 writer.write_json(topic, t, payload)
             writer.write_annotations(channels.GT_ANNOTATIONS, t, ground_truth_annotations(t, truth))
-            frame += 1
-    return frame
+            copied += 1
+    return copied

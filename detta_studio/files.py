@@ -83,12 +83,12 @@ def check_output(path: str | os.PathLike, inputs: Iterable[str | os.PathLike | N
 
 def check_input_file(path: str | os.PathLike, what: str = "file") -> Path:
     """``path`` as a :class:`Path` when it is an existing regular file (or a symlink to one); else DettaError naming
-    it and saying what it is instead (missing, a folder, a FIFO, ...). ``what`` names the expected kind."""
+    it and saying what it is instead (no such file, a folder, a FIFO, ...). ``what`` names the expected kind."""
     target = Path(path)
     try:
         mode = os.stat(target).st_mode
     except (FileNotFoundError, NotADirectoryError):
-        raise DettaError(f"{target}: no such {what}") from None
+        raise DettaError(f"{target}: no such file" + ("" if what == "file" else f" (expected a {what})")) from None
     except OSError as error:
         raise DettaError(f"{target}: cannot read ({error.strerror})") from None
     if not stat.S_ISREG(mode):

@@ -66,6 +66,6 @@ def test_a_target_that_became_a_folder_meanwhile_is_not_replaced(folder):
 
 def test_inputs_must_be_regular_files(folder):
     assert check_input_file(folder / "sym.mcap") == folder / "sym.mcap"
-    for name, says in (("missing", "no such recording"), ("sub", "is a folder, not a recording"), ("pipe", "is a FIFO")):
+    for name, says in (("missing", r"no such file \(expected a recording\)"), ("sub", "is a folder, not a recording"), ("pipe", "is a FIFO")):
         with pytest.raises(DettaError, match=says):
             check_input_file(folder / name, "recording")

@@ -79,7 +79,7 @@ CASES = [
     Case("info-crc-mismatch", ("info", "flipped-none.mcap"), "CRC mismatch", ("flipped-none.mcap",)),
     Case("track-corrupt-chunk", ("track", "flipped-zstd.mcap", "--no-progress"), "is corrupt", ("flipped-zstd.mcap",)),
     Case("info-folder", ("info", "outdir"), "outdir: is a folder", ("outdir",)),
-    Case("info-missing", ("info", "missing.mcap"), "missing.mcap: no such recording"),
+    Case("info-missing", ("info", "missing.mcap"), "missing.mcap: no such file"),
     Case("info-fifo", ("info", "pipe"), "pipe: is a FIFO", (), (("fifo", "pipe", ""),)),
     Case("track-zero-byte-jpeg", ("track", "zerojpeg.mcap", "--detector", "hog", "--no-progress"), "frame 3", ("zerojpeg.mcap",)),
     Case("run-zero-byte-jpeg", ("run", "zerojpeg.mcap", "--out", "r.mcap", "--head", "none", "--skeleton", "none", "--no-progress"),
@@ -108,7 +108,7 @@ CASES = [
     Case("import-undecodable-image", ("import", "bad_images", "--out", "o.mcap", "--no-progress"), "not a readable image", ("bad_images",)),
     # -- annotation files, databases, results of another recording
     Case("eval-mot-bad-gt-row", ("eval", "mot", "--gt", "gt-text.txt", "--tracks", "tracks.txt"), "gt-text.txt:2", ("gt-text.txt", "tracks.txt")),
-    Case("eval-skeleton-missing-file", ("eval", "skeleton", "missing.json"), "missing.json: no such"),
+    Case("eval-skeleton-missing-file", ("eval", "skeleton", "missing.json"), "missing.json: no such file"),
     Case("annotate-results-of-another-recording", ("annotate", "good.mcap", "--results", "other-results.mcap", "--port", "0"),
          "results of another recording", ("good.mcap", "other-results.mcap")),
     Case("export-db-of-another-recording", ("export", "other.mcap", "--db", "good.sqlite", "--format", "mot", "--out", "gt-out.txt"),

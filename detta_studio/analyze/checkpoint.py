@@ -7,7 +7,6 @@ from pathlib import Path
 import torch
 
 from detta_studio.errors import DettaError
-from detta_studio.files import check_input_file
 
 
 def load_checkpoint(path: str | Path, weights_format: str, made_by: str) -> dict:
@@ -16,7 +15,9 @@ def load_checkpoint(path: str | Path, weights_format: str, made_by: str) -> dict
     Raises DettaError naming the file when it is missing, not a torch file, or another kind of weights
     (``made_by`` names the command that writes the expected kind, for the message).
     """
-    path = check_input_file(path, "weights file")
+    path = Path(path)
+    if not path.is_file():
+        raise DettaError(f"{path}: no such weights file")
     try:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises many types for foreign files

@@ -80,8 +80,8 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
         filter_config = config_from_arguments(FilterConfig, args)
     except ValueError as error:
         raise DettaError(str(error)) from None
-    detector = {} if getattr(args, "detector", None) is None else {"detector": args.detector}
-    return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, **options, **detector)
+    detector = args.detector or PipelineConfig.detector  # run() replaces the default by the recording's choice
+    return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, detector=detector, **options)
 
 
 def default_detector(recording) -> tuple[str, str]:

@@ -535,7 +535,7 @@ class Recording:
         try:
             return decode_image(schema.name if schema else "", decoded)
         except (ValueError, AttributeError) as error:
-            where = f"frame {frame} (message at {message.log_time} ns)" if frame is not None else f"message at {message.log_time} ns"
+            where = f"message at {message.log_time} ns" + (f" (frame {frame})" if frame is not None else "")
             raise DettaError(f"{self.path}: topic {channel.topic}: {where}: {error}") from None
 
     def frames(self, start: int = 0, stop: int | None = None, depth: bool = True, prefetch: int = 4,
