@@ -35,11 +35,8 @@ def _is_sqlite(path) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from annotator.formats import RecordingFacts, import_rows, write_ground_truth
     from annotator.store import AnnotationStore, RecordingIdentity
-    from detta_studio.errors import DettaError
     from detta_studio.files import check_input_file, check_outputs
     from detta_studio.recording.reader import Recording
 
