@@ -3,7 +3,9 @@
 Each case gets a fresh folder holding copies of the inputs it names (built once by :func:`corpus`, nothing is
 committed) and runs ``python -m detta_studio ARGS`` there. It must end with a non-zero exit (or, for a documented
 warning, exit 0), print exactly one line on stderr naming the file or field, no traceback, leave every input
-byte-identical (FIFOs still FIFOs, devices untouched) and no ``.tmp-*`` file behind. The cases run four at a time.
+byte-identical (FIFOs and devices still what they were) and no ``.tmp-*`` file behind. No case names a path
+outside its folder, so even a broken guard cannot touch the machine's own files (e.g. /dev/null). The cases run
+four at a time.
 ``docs/data-safety.md`` gives the totals.
 """
 
@@ -32,8 +34,10 @@ WIDTH, HEIGHT, FRAMES = 64, 48, 12
 class Case:
     """One malformed input. ``argv``: the command line after ``detta``. ``says``: what the stderr line must contain
     (the file or field). ``inputs``: corpus entries copied into the case's folder. ``links``: (kind, name, target)
-    with kind ``hardlink``, ``symlink`` or ``fifo`` (target unused). ``warning``: exit 0 with one warning line is
-    the documented outcome; ``outputs`` are the files it may then write."""
+    with kind ``hardlink``, ``symlink``, ``fifo`` or ``device`` (target unused; a character device like /dev/null
+    made in the folder when allowed, else a symlink to /dev/null: a broken guard then replaces only the folder's
+    entry). ``warning``: exit 0 with one warning line is the documented outcome; ``outputs`` are the files it may
+    then write."""
 
     name: str
     argv: tuple[str, ...]
@@ -68,7 +72,7 @@ CASES = [
     Case("bench-json-is-its-recording", ("bench", "io", "good.mcap", "--json", "good.mcap"), "is the input good.mcap", GOOD),
     Case("train-out-is-coco-file", ("train", "skeleton", "--coco", "notes.txt", "--out", "notes.txt"), "is the input notes.txt", ("notes.txt",)),
     Case("synth-out-is-fifo", ("synth", "--out", "pipe", "--no-progress"), "is a FIFO", (), (("fifo", "pipe", ""),)),
-    Case("track-out-is-device", ("track", "good.mcap", "--out", "/dev/null"), "is a character device", GOOD),
+    Case("track-out-is-device", ("track", "good.mcap", "--out", "null"), "is a character device", GOOD, (("device", "null", ""),)),
     Case("run-out-is-folder", ("run", "good.mcap", "--out", "outdir"), "is a folder", ("good.mcap", "outdir")),
     Case("track-out-under-regular-file", ("track", "good.mcap", "--out", "notes.txt/sub/t.txt"), "notes.txt is not a folder", ("good.mcap", "notes.txt")),
     Case("demo-out-is-file", ("demo", "--out", "notes.txt", "--no-serve"), "notes.txt: is a file", ("notes.txt",)),
@@ -282,7 +286,6 @@ class Outcome:
     stderr: str
     before: dict
     after: dict
-    device_intact: bool
 
 
 def _prepare(case: Case, corpus: Path, folder: Path) -> None:
@@ -298,6 +301,11 @@ def _prepare(case: Case, corpus: Path, folder: Path) -> None:
             os.link(folder / target, folder / name)
         elif kind == "symlink":
             os.symlink(target, folder / name)
+        elif kind == "device":
+            try:
+                os.mknod(folder / name, stat.S_IFCHR | 0o666, os.makedev(1, 3))  # the numbers of /dev/null
+            except PermissionError:
+                os.symlink("/dev/null", folder / name)
         else:
             os.mkfifo(folder / name)
 
@@ -309,7 +317,7 @@ def _run(case: Case, corpus: Path, root: Path) -> Outcome:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, "-m", "detta_studio", *case.argv], cwd=folder, env=env, capture_output=True,
                           text=True, timeout=300, stdin=subprocess.DEVNULL)
-    return Outcome(done.returncode, done.stdout, done.stderr, before, snapshot(folder), stat.S_ISCHR(os.stat("/dev/null").st_mode))
+    return Outcome(done.returncode, done.stdout, done.stderr, before, snapshot(folder))
 
 
 @pytest.fixture(scope="module")
@@ -340,4 +348,3 @@ def test_malformed_input_gets_one_line_and_loses_nothing(case: Case, outcomes: d
     assert not [name for name in outcome.after if ".tmp-" in name], outcome.after
     kept = {name: entry for name, entry in outcome.after.items() if name not in case.outputs}
     assert kept == outcome.before, "an input changed, vanished, or a file appeared"
-    assert outcome.device_intact
