@@ -12,6 +12,7 @@ import argparse
 import ast
 import importlib
 import importlib.util
+import inspect
 import os
 import sys
 from pathlib import Path
@@ -60,26 +61,41 @@ def module_summary(module_name: str) -> str:
     return (ast.get_docstring(ast.parse(source)) or "").strip().splitlines()[0] if source else ""
 
 
-def add_command(subcommands, name: str, module_name: str) -> None:
-    """Adds the full parser of one command: its help text, arguments and ``run``."""
+def add_command(subcommands, name: str, module_name: str, selected: str | None = None) -> None:
+    """Adds the full parser of one command: its help text, arguments and ``run``. A module whose
+    ``add_arguments`` takes ``selected`` gets the word after the command (its nested subcommand, e.g. the benchmark
+    of ``detta bench io``), so that it can import only that one."""
     module = importlib.import_module(module_name)
     doc = (module.__doc__ or "").strip()
     subparser = subcommands.add_parser(name, help=doc.splitlines()[0], description=doc, epilog=OUTPUT_RULES,
                                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    module.add_arguments(subparser)
+    if "selected" in inspect.signature(module.add_arguments).parameters:
+        module.add_arguments(subparser, selected=selected)
+    else:
+        module.add_arguments(subparser)
     subparser.set_defaults(run=module.run)
+    _add_output_rules(subparser)
 
 
-def build_parser(command: str | None = None) -> ArgumentParser:
+def _add_output_rules(parser: argparse.ArgumentParser) -> None:
+    """Ends the help of ``parser``'s nested subcommands (``eval mot``, ``bench io``, ...) with the output rules too."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for nested in action.choices.values():
+                nested.epilog = nested.epilog or OUTPUT_RULES
+                _add_output_rules(nested)
+
+
+def build_parser(command: str | None = None, selected: str | None = None) -> ArgumentParser:
     """The ``detta`` parser. Only ``command``'s module is imported and given its arguments (every command when
-    None); the others are listed with their one-line summaries."""
+    None); the others are listed with their one-line summaries. ``selected``: the word after the command."""
     parser = ArgumentParser(prog="detta", description="DetTA Studio: detect, track and analyse people in MCAP recordings.",
                             epilog=OUTPUT_RULES)
     parser.add_argument("--version", action="version", version=f"detta-studio {__version__}")
     subcommands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name in COMMANDS.items():
         if command is None or name == command:
-            add_command(subcommands, name, module_name)
+            add_command(subcommands, name, module_name, selected)
         else:
             subcommands.add_parser(name, help=module_summary(module_name))
     return parser
@@ -100,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str]) -> int:
     """Parses ``argv`` and runs the command; a DettaError becomes one line on stderr and status 2."""
-    command = next((word for word in argv if not word.startswith("-")), None)
-    parser = build_parser(command if command in COMMANDS else "")
+    words = [word for word in argv if not word.startswith("-")]
+    command, selected = (words + [None, None])[:2]
+    parser = build_parser(command if command in COMMANDS else "", selected)
     args, unknown = parser.parse_known_args(argv)
     if unknown:
         parser.exit(2, f"detta {args.command}: error: unrecognized arguments: {' '.join(unknown)} "

@@ -22,10 +22,10 @@ from pathlib import Path
 
 from detta_studio.errors import DettaError
 
-OUTPUT_RULES = ("Outputs: an existing regular file is replaced atomically (the new file appears complete or not at "
-                "all); an output that is one of the inputs (same path, hard link or symlink), a folder, a device or "
-                "a FIFO is refused; missing parent folders are created.")
-"""The rules above in one sentence, for ``--help``."""
+OUTPUT_RULES = ("Outputs: an existing regular file is replaced atomically (the new file appears complete or not\n"
+                "at all); an output that is one of the inputs (same path, hard link or symlink), a folder, a\n"
+                "device or a FIFO is refused; missing parent folders are created.")
+"""The rules above in one sentence (broken into lines), for ``--help``."""
 
 _KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
           (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))

@@ -31,9 +31,16 @@ BENCHMARKS: dict[str, str] = {
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser, selected: str | None = None) -> None:
+    """The benchmarks' parsers; when ``selected`` names one (the word after ``bench``), only its module is imported
+    and the others are listed with their summaries (``detta bench io`` need not import the torch benchmarks)."""
+    from detta_studio.cli import module_summary
+
     benchmarks = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
     for name, module_name in BENCHMARKS.items():
+        if selected in BENCHMARKS and name != selected:
+            benchmarks.add_parser(name, help=module_summary(module_name))
+            continue
         module = importlib.import_module(module_name)
         sub = benchmarks.add_parser(name, help=(module.__doc__ or "").strip().splitlines()[0], description=(module.__doc__ or "").strip(),
                                     formatter_class=argparse.RawDescriptionHelpFormatter)

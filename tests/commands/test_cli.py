@@ -38,6 +38,13 @@ def test_top_level_help_imports_no_command_module():
     assert all(name in shown.stdout for name in COMMANDS)
 
 
+def test_a_benchmark_imports_only_its_own_module():
+    probe = ("import sys\nfrom detta_studio.cli import main\ntry:\n    main(['bench', 'interpolation', '--help'])\n"
+             "except SystemExit:\n    pass\nprint(sorted(m for m in sys.modules if m.startswith('detta_studio.bench.')), file=sys.stderr)")
+    shown = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert shown.stderr.strip() == "['detta_studio.bench.interpolation']"
+
+
 @pytest.mark.parametrize("args, says", [
     (("run", "x.mcap", "--out", "y.mcap", "--no-such-flag"), "detta run: error: unrecognized arguments: --no-such-flag (see `detta run --help`)"),
     (("track",), "detta track: error: the following arguments are required: recording (see `detta track --help`)"),
