@@ -387,10 +387,7 @@ def write_ground_truth(recording: Recording, rows: list[Annotation], out: str | 
     by_frame: dict[int, list[Annotation]] = {}
     for row in rows:
         by_frame.setdefault(row.frame, []).append(row)
-    # Messages are copied in log-time order; the k-th image among them is frame log_order[k] (frames are in file
-    # order, which differs when a timestamp goes backwards).
-    log_order = np.argsort(recording.timestamps_ns, kind="stable")
-    topics = [t for t in recording.topics if t not in GROUND_TRUTH_TOPICS]
+    topics = [t for t in recording.topics if t not in GROUND_TRUTH_TOPICS and t != recording.image_topic]
     copied = 0
     with McapWriter(out) as writer:
         for name, values in recording.metadata.items():
@@ -398,14 +395,16 @@ def write_ground_truth(recording: Recording, rows: list[Annotation], out: str | 
                 writer.write_metadata(name, values)
         writer.write_config(config)
         writer.write_metadata(METADATA_GROUND_TRUTH, {"rows": len(rows), "frames_with_rows": len(by_frame)})
-        for schema, channel, message in recording.raw_messages(topics):
+        # The camera frames in frame order (frame i of the copy is frame i of the recording, whatever the
+        # timestamps), each with its ground truth; then every other channel, unchanged.
+        for frame, schema, channel, message in recording.image_records():
             writer.copy_message(schema, channel, message)
-            if channel.topic != recording.image_topic:
-                continue
-            frame, t = int(log_order[copied]), int(message.log_time)
+            t = int(message.log_time)
             truth = ground_truth(by_frame.get(frame, []))
             for topic, payload in channels.encode_ground_truth(frame, t, truth).items():
                 writer.write_json(topic, t, payload)
             writer.write_annotations(channels.GT_ANNOTATIONS, t, ground_truth_annotations(t, truth))
             copied += 1
+        for schema, channel, message in recording.raw_messages(topics):
+            writer.copy_message(schema, channel, message)
     return copied

@@ -51,14 +51,21 @@ class McapResultsSink(CompleteOrDiscard):
             "source_end_ns": str(recording.info.end_ns),
             "source_content_id": recording.content_id,
         })
-        topics = [recording.image_topic]
-        topics += [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
+        topics = [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
         topics += [t for t in (channels.GT_TRACKS, channels.GT_HEAD, channels.GT_SKELETON) if recording.has_topic(t)]
         self._copies: Iterator = recording.raw_messages(topics)
         self._pending = None
+        self._next_image = 0  # the camera frames are copied in frame order, up to the latest frame written
+
+    def _copy_images_through(self, frame: int) -> None:
+        """Copies the input's camera frames ``_next_image`` .. ``frame`` (in the input's frame order, so frame i of
+        the results file is frame i of the input whatever the timestamps)."""
+        for _, schema, channel, message in self._recording.image_records(self._next_image, frame + 1):
+            self._writer.copy_message(schema, channel, message)
+        self._next_image = max(self._next_image, frame + 1)
 
     def _copy_until(self, timestamp_ns: int) -> None:
-        """Copies input messages logged at or before ``timestamp_ns``."""
+        """Copies the other input messages (calibration, depth, ground truth) logged at or before ``timestamp_ns``."""
         while True:
             if self._pending is None:
                 self._pending = next(self._copies, None)
@@ -72,6 +79,7 @@ class McapResultsSink(CompleteOrDiscard):
     def write(self, result: FrameResult) -> None:
         """Writes one frame's results (and copies the input's messages up to this frame)."""
         frame, t = result.frame.index, result.frame.timestamp_ns
+        self._copy_images_through(frame)
         self._copy_until(t)
         write = self._writer.write_json
         write(channels.DETECTIONS, t, channels.encode_detections(frame, t, result.detections))

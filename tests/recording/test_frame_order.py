@@ -95,3 +95,25 @@ def test_content_id_follows_the_frames_not_the_name(tmp_path, odd_recording):
             writer.write_rgb(channels.COLOR, i * 40_000_000, np.full((48, 64, 3), 255 - 10 * i, np.uint8))
     with Recording(other) as c, Recording(odd_recording) as a:
         assert c.content_id != a.content_id
+
+
+def test_copies_keep_the_frame_order(odd_recording, tmp_path, capsys):
+    from detta_studio.cli import main
+    from detta_studio.recording.results import McapResultsSink
+    from detta_studio.types import Detections, FrameResult, Tracks
+
+    results, with_truth, truth_file = tmp_path / "results.mcap", tmp_path / "with-gt.mcap", tmp_path / "gt.txt"
+    with Recording(odd_recording) as recording, McapResultsSink(results, recording, {}) as sink:
+        for frame in recording.frames(depth=False):
+            sink.write(FrameResult(frame, Detections.empty(), Tracks.empty()))
+    truth_file.write_text("5,1,10,10,20,30,1,-1,-1,-1\n6,2,12,10,20,30,1,-1,-1,-1\n")  # 1-based frames 5 and 6
+    assert main(["import-gt", str(odd_recording), str(truth_file), "--out", str(with_truth)]) == 0
+    for path in (results, with_truth):
+        with Recording(path) as copy:
+            assert [_level(f.rgb) for f in copy.frames(depth=False)] == list(range(FRAMES))
+    with Recording(with_truth) as copy:
+        truth = copy.ground_truth()
+        assert list(truth[4].tracks.ids) == [1] and list(truth[5].tracks.ids) == [2] and len(truth[3].tracks) == 0
+    # the trackers refuse a backwards timestamp with one line
+    assert main(["track", str(odd_recording), "--detector", "hog", "--no-progress"]) == 2
+    assert "timestamps must not go backwards" in capsys.readouterr().err
