@@ -130,8 +130,9 @@ def check(annotation: Annotation, width: int, height: int, frames: int) -> list[
     """Everything wrong with a row for a recording of ``frames`` frames of ``width`` × ``height`` px (empty = fine).
 
     Checks: frame in range; track id in 0..:data:`MAX_TRACK_ID`; the box finite, of positive size, within
-    :data:`BOX_LIMIT_IMAGES` image sizes of the origin and overlapping the image; the yaw finite in [-180, 180]; exactly 8 joints of 3 values, each finite, inside the image
-    (0 <= x <= width, 0 <= y <= height) and with a visibility code 0, 1 or 2; a known source.
+    :data:`BOX_LIMIT_IMAGES` image sizes of the origin and overlapping the image; the yaw finite in [-180, 180];
+    exactly 8 joints of 3 values, each finite, inside the image (0 <= x <= width, 0 <= y <= height) and with a
+    visibility code 0, 1 or 2; a known source.
     """
     problems = []
     if not 0 <= annotation.frame < frames:
