@@ -14,14 +14,17 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", help="video file, folder of images, or MOTChallenge sequence folder (has seqinfo.ini)")
     parser.add_argument("--out", required=True, help="MCAP file to write")
-    parser.add_argument("--fps", type=float, help="frame rate for an image folder (default 25) or a video without one")
+    parser.add_argument("--fps", type=float, help="frame rate for an image folder (default 25) or a video (default: the "
+                        "rate it states); in (0, 10000]")
     parser.add_argument("--video", help="MOTChallenge sequence without img1/: take the frames from this video")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
+    from detta_studio.files import check_outputs
     from detta_studio.recording.importers import import_any
 
+    check_outputs({"--out": args.out}, [args.source, args.video])
     count = import_any(args.source, args.out, fps=args.fps, video=args.video, progress=not args.no_progress)
     print(f"wrote {args.out} ({count} frames)")
     return 0

@@ -9,6 +9,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 DETECTOR_NAMES = ("hog", "depth", "replay")
@@ -33,12 +34,14 @@ def run(args: argparse.Namespace) -> int:
 
     from detta_studio.detect import DetectionConfig, ReplayConfig
     from detta_studio.evaluate import mot
+    from detta_studio.files import check_outputs
     from detta_studio.recording import motchallenge
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.track import TrackingConfig
     from detta_studio.track.run import track_recording
 
+    check_outputs({"--out": args.out, "--results": args.results}, [args.recording])
     detection_config = DetectionConfig()
     if args.min_score is not None:
         detection_config = dataclasses.replace(detection_config, replay=ReplayConfig(min_score=args.min_score))
@@ -46,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
     config = {"detector": args.detector, "tracker": args.tracker, "detection": dataclasses.asdict(detection_config),
               "tracking": dataclasses.asdict(tracking_config)}
     with Recording(args.recording) as recording:
+        if recording.timestamp_warning():
+            print(f"detta track: warning: {recording.timestamp_warning()}", file=sys.stderr)
         if args.results:
             with McapResultsSink(args.results, recording, config) as sink:
                 result = track_recording(recording, args.detector, args.tracker, detection_config, tracking_config, sink, not args.no_progress)

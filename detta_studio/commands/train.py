@@ -60,6 +60,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from detta_studio.files import check_outputs
+
+    outputs = {"--out": args.out, "--json": args.json}
+    if args.model == "head":
+        outputs["--out (its .onnx)"] = Path(args.out).with_suffix(".onnx")
+        inputs = [*(args.data or []), args.video]
+    else:
+        inputs = [*args.coco, *args.val, args.images]
+    check_outputs(outputs, inputs)  # before any training: a bad output path fails at once
     return args.train(args)
 
 

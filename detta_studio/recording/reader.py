@@ -4,10 +4,15 @@ Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rg
 16UC1 depth in mm, 32FC1 depth in m), ``foxglove.CameraCalibration``, and the ROS 2 ``sensor_msgs/msg/Image``,
 ``sensor_msgs/msg/CompressedImage`` and ``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
 and first message; every choice can be overridden.
+
+Frame ``i`` is the ``i``-th message of the image channel in the file, whatever the timestamps: two frames logged
+at the same time, or a frame logged before its predecessor, keep their places (:meth:`Recording.timestamp_anomalies`
+counts such frames, ``detta info`` reports them). Every chunk read is checked against its CRC.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import struct
@@ -28,10 +33,13 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from detta_studio.errors import DettaError
+from detta_studio.files import check_input_file
 from detta_studio.recording import channels
-from detta_studio.recording.chunks import ChunkReader
+from detta_studio.recording.chunks import ChunkReader, CorruptChunk
 from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intrinsics
 
+CONTENT_ID_FRAMES = 8
+"""How many first frames :attr:`Recording.content_id` hashes."""
 IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
 CALIBRATION_SCHEMAS = {"foxglove.CameraCalibration", "sensor_msgs/msg/CameraInfo"}
 COLOR_ENCODINGS = {"rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC3", "8UC1"}
@@ -119,14 +127,20 @@ def _jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
 def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) -> np.ndarray:
     """Pixels of a raw image message → (H, W, 3) uint8 RGB, or (H, W) float32 metres for depth encodings."""
     channels_by_encoding = {"rgb8": 3, "bgr8": 3, "8UC3": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1}
+    pixel_bytes = {"16UC1": 2, "mono16": 2, "32FC1": 4}.get(encoding) or channels_by_encoding.get(encoding)
+    if pixel_bytes is None:
+        raise ValueError(f"unsupported image encoding {encoding!r}")
+    if width < 1 or height < 1:
+        raise ValueError(f"image of {width}x{height} px (expected at least 1x1)")
+    if step < width * pixel_bytes or len(data) < height * step:
+        raise ValueError(f"{encoding} image {width}x{height} needs step >= {width * pixel_bytes} and "
+                         f"{height} rows of it, got step {step} and {len(data)} bytes")
     if encoding in ("16UC1", "mono16"):
         rows = np.frombuffer(data, dtype="<u2", count=height * step // 2).reshape(height, step // 2)
         return rows[:, :width].astype(np.float32) / 1000.0
     if encoding == "32FC1":
         rows = np.frombuffer(data, dtype="<f4", count=height * step // 4).reshape(height, step // 4)
         return rows[:, :width].astype(np.float32)
-    if encoding not in channels_by_encoding:
-        raise ValueError(f"unsupported image encoding {encoding!r}")
     n = channels_by_encoding[encoding]
     rows = np.frombuffer(data, dtype=np.uint8, count=height * step).reshape(height, step)
     pixels = rows[:, : width * n].reshape(height, width, n)
@@ -143,7 +157,12 @@ def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) 
 
 def _decode_compressed(data: bytes) -> np.ndarray:
     """JPEG/PNG bytes → (H, W, 3) uint8 RGB."""
-    rgb = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    if not data:
+        raise ValueError("empty image data (0 bytes)")
+    try:
+        rgb = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    except cv2.error:
+        rgb = None
     if rgb is None:
         raise ValueError("the image data does not decode (not a JPEG/PNG, or corrupt)")
     return rgb
@@ -168,6 +187,64 @@ def decode_calibration(schema_name: str, message: Any) -> Intrinsics:
     return Intrinsics(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(message.width), int(message.height), distortion)
 
 
+class _MessageTable:
+    """Where the messages of one channel lie, in file order: (n,) int64 ``log_times``, and per message the chunk
+    (index into ``chunks``) and the offset in its decompressed records, or (unchunked files) the record itself."""
+
+    def __init__(self, log_times: list[int], chunk_numbers: list[int], offsets: list[int], chunks: list, records: list | None) -> None:
+        self.log_times = np.asarray(log_times, dtype=np.int64)
+        self._chunk_numbers = chunk_numbers
+        self._offsets = offsets
+        self._chunks = chunks
+        self._records = records
+        self._order = np.argsort(self.log_times, kind="stable")  # frame order among equal times
+        self._sorted_times = self.log_times[self._order]
+
+    @classmethod
+    def from_chunks(cls, reader: ChunkReader, summary, channel_id: int) -> _MessageTable:
+        chunks = sorted((c for c in summary.chunk_indexes if channel_id in c.message_index_offsets or not c.message_index_offsets),
+                        key=lambda c: c.chunk_start_offset)
+        times, numbers, offsets = [], [], []
+        for number, chunk in enumerate(chunks):
+            for log_time, offset in reader.message_index(chunk, channel_id):
+                times.append(log_time)
+                numbers.append(number)
+                offsets.append(offset)
+        return cls(times, numbers, offsets, chunks, None)
+
+    @classmethod
+    def from_records(cls, records: Iterator[tuple]) -> _MessageTable:
+        kept = list(records)
+        return cls([r[2].log_time for r in kept], [], [], [], kept)
+
+    def __len__(self) -> int:
+        return len(self.log_times)
+
+    def record(self, reader: ChunkReader, index: int) -> tuple:
+        """(schema, channel, message) of message ``index``."""
+        if self._records is not None:
+            return self._records[index]
+        return reader.message_at(self._chunks[self._chunk_numbers[index]], self._offsets[index])
+
+    def nearest(self, time_ns: int, tolerance_ns: int | None) -> int | None:
+        """Index of the message nearest in log time to ``time_ns`` (None when farther than ``tolerance_ns``)."""
+        if len(self) == 0:
+            return None
+        position = int(np.searchsorted(self._sorted_times, time_ns))
+        candidates = [p for p in (position - 1, position) if 0 <= p < len(self)]
+        best = min(candidates, key=lambda p: (abs(int(self._sorted_times[p]) - time_ns), p))
+        if tolerance_ns is not None and abs(int(self._sorted_times[best]) - time_ns) > tolerance_ns:
+            return None
+        return int(self._order[best])
+
+    def exactly_at(self, time_ns: int) -> int:
+        """Index of the first message (in file order) logged at ``time_ns``, or -1."""
+        position = int(np.searchsorted(self._sorted_times, time_ns))
+        if position < len(self) and self._sorted_times[position] == time_ns:
+            return int(self._order[position])
+        return -1
+
+
 class Recording:
     """An MCAP recording opened for reading frames and channels.
 
@@ -186,11 +263,11 @@ class Recording:
     ) -> None:
         self.path = Path(path)
         self.depth_tolerance_ns = int(depth_tolerance_ns)
-        if not self.path.is_file():
-            raise DettaError(f"{self.path}: no such file")
+        if check_input_file(self.path, "recording (MCAP file)").stat().st_size == 0:
+            raise DettaError(f"{self.path}: is empty (0 bytes), not an MCAP file")
         self._stream = open(self.path, "rb")
         try:
-            self._reader: SeekingReader = make_reader(self._stream)  # type: ignore[assignment]
+            self._reader: SeekingReader = make_reader(self._stream, validate_crcs=True)  # type: ignore[assignment]
             summary = self._reader.get_summary()
         except (McapError, struct.error, ValueError, EOFError, OSError) as error:
             self._stream.close()
@@ -203,7 +280,9 @@ class Recording:
         self._decoder_factories: list[DecoderFactory] = [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
         self._channels_by_topic = {c.topic: c for c in summary.channels.values()}
-        self._timestamps: np.ndarray | None = None
+        self._image_index: _MessageTable | None = None
+        self._content_id: str | None = None
+        self._depth_index: _MessageTable | None = None
         try:
             self._metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
             self.image_topic, self.depth_topic, self.calibration_topic = self._discover(image_topic, depth_topic, calibration_topic)
@@ -320,8 +399,11 @@ class Recording:
             size = _jpeg_or_png_size(bytes(message.data[:65536]))
             if size is None:
                 raise DettaError(f"{self.path}: topic {self.image_topic}: first image is neither JPEG nor PNG")
-            return size
-        return int(message.width), int(message.height)
+        else:
+            size = int(message.width), int(message.height)
+        if size[0] < 1 or size[1] < 1:
+            raise DettaError(f"{self.path}: topic {self.image_topic}: first image is {size[0]}x{size[1]} px")
+        return size
 
     def _first_and_last_time(self, topic: str) -> tuple[int, int]:
         """Log times of a topic's first and last message (reads only the first and last chunk holding it)."""
@@ -365,14 +447,73 @@ class Recording:
 
     @property
     def timestamps_ns(self) -> np.ndarray:
-        """(frames,) int64 log times of the camera frames (one pass over the image topic, no decoding)."""
-        if self._timestamps is None:
-            try:
-                times = [m.log_time for _, _, m in self._reader.iter_messages(topics=[self.image_topic])]
-            except (McapError, struct.error, ValueError, EOFError, OSError) as error:
-                raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
-            self._timestamps = np.asarray(times, dtype=np.int64)
-        return self._timestamps
+        """(frames,) int64 log times of the camera frames, in frame order (from the chunks' message indexes; no
+        image is decompressed or decoded). Not necessarily increasing: see :meth:`timestamp_anomalies`."""
+        return self._images().log_times
+
+    @property
+    def content_id(self) -> str:
+        """What identifies this recording by content, whatever its file name: 32 hex digits of the SHA-256 of the
+        first :data:`CONTENT_ID_FRAMES` image messages' log times and bytes. A results MCAP copies those messages
+        unchanged, so its own content id is its source's."""
+        if self._content_id is None:
+            digest = hashlib.sha256()
+            for _, _, _, message in self.image_records(0, CONTENT_ID_FRAMES):
+                digest.update(int(message.log_time).to_bytes(8, "little"))
+                digest.update(len(message.data).to_bytes(8, "little"))
+                digest.update(message.data)
+            self._content_id = digest.hexdigest()[:32]
+        return self._content_id
+
+    def timestamp_anomalies(self) -> dict[str, Any]:
+        """Frames whose log time is not after the previous frame's: ``{"ties": n, "backwards": n, "first_tie":
+        frame or None, "first_backwards": frame or None}`` (frame indexing ignores them either way)."""
+        steps = np.diff(self.timestamps_ns)
+        ties, backwards = np.flatnonzero(steps == 0) + 1, np.flatnonzero(steps < 0) + 1
+        return {"ties": int(len(ties)), "backwards": int(len(backwards)),
+                "first_tie": int(ties[0]) if len(ties) else None, "first_backwards": int(backwards[0]) if len(backwards) else None}
+
+    def timestamp_warning(self) -> str | None:
+        """One line describing :meth:`timestamp_anomalies` when there are any (for ``detta info`` and a warning of
+        commands that filter over time), else None."""
+        found = self.timestamp_anomalies()
+        parts = []
+        if found["ties"]:
+            parts.append(f"{found['ties']} frame(s) logged at the previous frame's time (first: frame {found['first_tie']})")
+        if found["backwards"]:
+            parts.append(f"{found['backwards']} logged before the previous frame (first: frame {found['first_backwards']})")
+        if not parts:
+            return None
+        return f"{self.path}: {', '.join(parts)}; frames keep their order in the file, rates from timestamps are off"
+
+    def _table(self, topic: str) -> _MessageTable:
+        """Where each message of ``topic`` lies, in file order."""
+        try:
+            if self._summary.chunk_indexes:
+                return _MessageTable.from_chunks(self._chunks, self._summary, self._channels_by_topic[topic].id)
+            return _MessageTable.from_records(self._reader.iter_messages(topics=[topic], log_time_order=False))
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
+
+    def _images(self) -> _MessageTable:
+        if self._image_index is None:
+            self._image_index = self._table(self.image_topic)
+        return self._image_index
+
+    def image_records(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, Schema | None, Channel, Message]]:
+        """Yields (frame index, schema, channel, message) of frames ``start`` .. ``stop - 1``, undecoded, in frame
+        order (the file's order of the image channel, whatever the timestamps)."""
+        table = self._images()
+        stop = len(table) if stop is None else min(stop, len(table))
+        try:
+            for index in range(max(start, 0), stop):
+                yield (index, *table.record(self._chunks, index))
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
+        except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+            raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
 
     def __len__(self) -> int:
         return self.info.frame_count
@@ -384,15 +525,18 @@ class Recording:
                 yield from self._chunks.messages(topics, starting_at, ending_before)
             else:
                 yield from self._reader.iter_messages(topics=topics, starting_at=starting_at, ending_before=ending_before)
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
         except (McapError, struct.error, ValueError, EOFError, OSError) as error:
             raise DettaError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
 
-    def _decode_image(self, schema: Schema | None, channel: Channel, message: Message) -> np.ndarray:
+    def _decode_image(self, schema: Schema | None, channel: Channel, message: Message, frame: int | None = None) -> np.ndarray:
         decoded = self._decode(schema, channel, message)
         try:
             return decode_image(schema.name if schema else "", decoded)
         except (ValueError, AttributeError) as error:
-            raise DettaError(f"{self.path}: topic {channel.topic}: message at {message.log_time} ns: {error}") from None
+            where = f"message at {message.log_time} ns" + (f" (frame {frame})" if frame is not None else "")
+            raise DettaError(f"{self.path}: topic {channel.topic}: {where}: {error}") from None
 
     def frames(self, start: int = 0, stop: int | None = None, depth: bool = True, prefetch: int = 4,
                workers: int = 2) -> Iterator[Frame]:
@@ -402,18 +546,12 @@ class Recording:
         releases the GIL, so they overlap with each other and with the consumer's work); ``prefetch=0`` decodes in
         the calling thread.
         """
-        count = len(self)
-        stop = count if stop is None else min(stop, count)
-        if start >= stop:
-            return
-        starting_at = int(self.timestamps_ns[start]) if start > 0 else None
-        ending_before = int(self.timestamps_ns[stop - 1]) + 1 if stop < count else None
-        depth_topic = self.depth_topic if depth else None
-        if depth_topic is None:
-            records = self.raw_messages([self.image_topic], starting_at, ending_before)
-            jobs: Iterator[tuple] = ((index, colour, None) for index, colour in enumerate(records, start))
+        records = self.image_records(start, stop)
+        if depth and self.depth_topic is not None:
+            jobs: Iterator[tuple] = ((index, colour, self._nearest_depth(colour[2].log_time))
+                                     for index, *colour in records)
         else:
-            jobs = self._paired_records(start, depth_topic, starting_at, ending_before)
+            jobs = ((index, colour, None) for index, *colour in records)
         if prefetch <= 0:
             yield from (self._decode_frame(*job) for job in jobs)
             return
@@ -426,40 +564,20 @@ class Recording:
             while queue:
                 yield queue.popleft().result()
 
-    def _paired_records(self, start: int, depth_topic: str, starting_at: int | None, ending_before: int | None) -> Iterator[tuple]:
-        """Merges the colour and depth streams without decoding: yields (index, colour record, depth record or
-        None), the depth image being the one nearest in time within the tolerance."""
-        tolerance = self.depth_tolerance_ns
-        stream = self.raw_messages(
-            [self.image_topic, depth_topic],
-            None if starting_at is None else starting_at - tolerance,
-            None if ending_before is None else ending_before + tolerance,
-        )
-        pending: list[tuple] = []  # colour records logged after ``previous_depth``, waiting for the next depth
-        previous_depth = None
-        index = start
-        for record in stream:
-            log_time = record[2].log_time
-            if record[1].topic == self.image_topic:
-                if (starting_at is None or log_time >= starting_at) and (ending_before is None or log_time < ending_before):
-                    pending.append(record)
-                continue
-            for colour in pending:
-                yield index, colour, self._nearest(colour, previous_depth, record)
-                index += 1
-            pending = []
-            previous_depth = record
-        for colour in pending:
-            yield index, colour, self._nearest(colour, previous_depth, None)
-            index += 1
-
-    def _nearest(self, colour: tuple, before: tuple | None, after: tuple | None) -> tuple | None:
-        time = colour[2].log_time
-        candidates = [c for c in (before, after) if c is not None and abs(c[2].log_time - time) <= self.depth_tolerance_ns]
-        return min(candidates, key=lambda c: abs(c[2].log_time - time)) if candidates else None
+    def _nearest_depth(self, time_ns: int) -> tuple | None:
+        """The undecoded depth record nearest in log time to ``time_ns`` within the tolerance, or None."""
+        if self._depth_index is None:
+            self._depth_index = self._table(self.depth_topic)
+        nearest = self._depth_index.nearest(time_ns, self.depth_tolerance_ns)
+        if nearest is None:
+            return None
+        try:
+            return self._depth_index.record(self._chunks, nearest)
+        except CorruptChunk as error:
+            raise DettaError(f"{self.path}: {error}") from None
 
     def _decode_frame(self, index: int, colour: tuple, depth_record: tuple | None) -> Frame:
-        rgb = self._decode_image(*colour)
+        rgb = self._decode_image(*colour, frame=index)
         depth = self._decode_image(*depth_record) if depth_record else None
         if depth is not None and depth.shape != rgb.shape[:2]:
             raise DettaError(f"{self.path}: depth {depth.shape} and colour {rgb.shape[:2]} differ in size at frame {index}")
@@ -472,25 +590,18 @@ class Recording:
         return next(self.frames(index, index + 1))
 
     def frame_at(self, timestamp_ns: int) -> Frame:
-        """The frame nearest in time to ``timestamp_ns``."""
-        times = self.timestamps_ns
-        if len(times) == 0:
+        """The frame nearest in time to ``timestamp_ns`` (the first in frame order among equally near ones)."""
+        if len(self) == 0:
             raise DettaError(f"{self.path}: no frames")
-        index = int(np.clip(np.searchsorted(times, timestamp_ns), 1, len(times) - 1)) if len(times) > 1 else 0
-        if index > 0 and abs(times[index - 1] - timestamp_ns) <= abs(times[index] - timestamp_ns):
-            index -= 1
-        return self.frame(index)
+        return self.frame(self._images().nearest(timestamp_ns, None))
 
     def frame_index_at(self, timestamp_ns: int) -> int:
-        """Index of the frame logged exactly at ``timestamp_ns``, or -1."""
-        times = self.timestamps_ns
-        index = int(np.searchsorted(times, timestamp_ns))
-        return index if index < len(times) and times[index] == timestamp_ns else -1
+        """Index of the (first) frame logged exactly at ``timestamp_ns``, or -1."""
+        return self._images().exactly_at(timestamp_ns)
 
     def raw_images(self) -> Iterator[tuple[int, Schema, Channel, Message]]:
-        """Yields (index, schema, channel, message) of the image topic without decoding (for copying)."""
-        for index, (schema, channel, message) in enumerate(self.raw_messages([self.image_topic])):
-            yield index, schema, channel, message
+        """Yields (index, schema, channel, message) of every frame without decoding (for copying)."""
+        yield from self.image_records()
 
     def encoded_image(self, message: Message, schema: Schema | None, channel: Channel) -> tuple[bytes, str] | None:
         """(bytes, format) of a compressed image message, e.g. to serve a JPEG as it is; None for raw images."""
@@ -513,7 +624,9 @@ class Recording:
                 raise DettaError(f"{self.path}: topic {topic}: message at {message.log_time} ns has no 'frame' field")
             yield decoded
 
-    def _by_frame(self, topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
+    def by_frame(self, topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
+        """``{frame: decode(message)}`` of a JSON channel whose messages carry a ``frame`` field; DettaError naming
+        the topic and frame for a message ``decode`` rejects."""
         result = {}
         for message in self.json_messages(topic):
             try:
@@ -524,15 +637,15 @@ class Recording:
 
     def detections(self, topic: str = channels.PUBLIC_DETECTIONS) -> dict[int, Detections]:
         """Detections stored on a channel, by frame index (frames without a message have none)."""
-        return self._by_frame(topic, channels.decode_detections)
+        return self.by_frame(topic, channels.decode_detections)
 
     def ground_truth(self) -> dict[int, GroundTruth]:
         """Ground truth by frame index, from the ``/detta/gt/...`` channels (empty if the recording has none)."""
         if not self.has_topic(channels.GT_TRACKS):
             return {}
-        tracks = self._by_frame(channels.GT_TRACKS, lambda m: m)
-        heads = self._by_frame(channels.GT_HEAD, lambda m: m) if self.has_topic(channels.GT_HEAD) else {}
-        skeletons = self._by_frame(channels.GT_SKELETON, lambda m: m) if self.has_topic(channels.GT_SKELETON) else {}
+        tracks = self.by_frame(channels.GT_TRACKS, lambda m: m)
+        heads = self.by_frame(channels.GT_HEAD, lambda m: m) if self.has_topic(channels.GT_HEAD) else {}
+        skeletons = self.by_frame(channels.GT_SKELETON, lambda m: m) if self.has_topic(channels.GT_SKELETON) else {}
         try:
             return {i: channels.decode_ground_truth(m, heads.get(i), skeletons.get(i)) for i, m in tracks.items()}
         except (KeyError, ValueError, TypeError) as error:

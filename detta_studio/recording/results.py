@@ -49,15 +49,23 @@ class McapResultsSink(CompleteOrDiscard):
             "source_frames": str(len(recording)),
             "source_start_ns": str(recording.info.start_ns),
             "source_end_ns": str(recording.info.end_ns),
+            "source_content_id": recording.content_id,
         })
-        topics = [recording.image_topic]
-        topics += [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
+        topics = [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
         topics += [t for t in (channels.GT_TRACKS, channels.GT_HEAD, channels.GT_SKELETON) if recording.has_topic(t)]
         self._copies: Iterator = recording.raw_messages(topics)
         self._pending = None
+        self._next_image = 0  # the camera frames are copied in frame order, up to the latest frame written
+
+    def _copy_images_through(self, frame: int) -> None:
+        """Copies the input's camera frames ``_next_image`` .. ``frame`` (in the input's frame order, so frame i of
+        the results file is frame i of the input whatever the timestamps)."""
+        for _, schema, channel, message in self._recording.image_records(self._next_image, frame + 1):
+            self._writer.copy_message(schema, channel, message)
+        self._next_image = max(self._next_image, frame + 1)
 
     def _copy_until(self, timestamp_ns: int) -> None:
-        """Copies input messages logged at or before ``timestamp_ns``."""
+        """Copies the other input messages (calibration, depth, ground truth) logged at or before ``timestamp_ns``."""
         while True:
             if self._pending is None:
                 self._pending = next(self._copies, None)
@@ -71,6 +79,7 @@ class McapResultsSink(CompleteOrDiscard):
     def write(self, result: FrameResult) -> None:
         """Writes one frame's results (and copies the input's messages up to this frame)."""
         frame, t = result.frame.index, result.frame.timestamp_ns
+        self._copy_images_through(frame)
         self._copy_until(t)
         write = self._writer.write_json
         write(channels.DETECTIONS, t, channels.encode_detections(frame, t, result.detections))
@@ -145,15 +154,7 @@ def read_results(results: Recording) -> StoredResults:
         raise DettaError(f"{results.path}: no channel {channels.TRACKS}: the results file is incomplete")
 
     def by_frame(topic: str, decode: Callable[[dict], Any]) -> dict[int, Any]:
-        if not results.has_topic(topic):
-            return {}
-        decoded = {}
-        for message in results.json_messages(topic):
-            try:
-                decoded[int(message["frame"])] = decode(message)
-            except (KeyError, ValueError, TypeError) as error:
-                raise DettaError(f"{results.path}: topic {topic}: frame {message.get('frame')}: bad message ({error})") from None
-        return decoded
+        return results.by_frame(topic, decode) if results.has_topic(topic) else {}
 
     config_json = results.metadata.get(channels.METADATA_CONFIG, {}).get("json", "{}")
     return StoredResults(
@@ -170,9 +171,20 @@ def read_results(results: Recording) -> StoredResults:
     )
 
 
+def check_content_id(path, source: dict[str, str], recording: Recording) -> None:
+    """Raises DettaError (one line naming ``path``) when the ``detta.results`` metadata ``source`` of the results file
+    at ``path`` records another recording's content id than ``recording``'s (files without one are not checked)."""
+    recorded = source.get("source_content_id")
+    if recorded and recorded != recording.content_id:
+        raise DettaError(f"{path}: results of another recording ({source.get('source_recording', '?')}, content id "
+                         f"{recorded}), not of {recording.path} (content id {recording.content_id})")
+
+
 def check_results_source(results: StoredResults, recording: Recording) -> None:
-    """Raises DettaError when ``results`` were not computed on ``recording``: its frame count or the times of its
-    first and last frame differ from what the results file's ``detta.results`` metadata records."""
+    """Raises DettaError when ``results`` were not computed on ``recording``: its content id
+    (:attr:`Recording.content_id`), frame count or the times of its first and last frame differ from what the
+    results file's ``detta.results`` metadata records."""
+    check_content_id(results.path, results.source, recording)
     info = recording.info
     expected = (str(info.frame_count), str(info.start_ns), str(info.end_ns))
     recorded = tuple(results.source.get(key) for key in ("source_frames", "source_start_ns", "source_end_ns"))
