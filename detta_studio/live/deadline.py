@@ -1,0 +1,281 @@
+"""The deadline-driven free-flight scheduler: per frame, which tracks each module analyses so that the frame fits
+its time budget.
+
+:class:`FreeFlightScheduler` analyses every track every s-th frame whatever that costs. Here the stride is not
+given: a :class:`DeadlinePlanner` knows each module's cost (a :class:`CostModel`: seconds per call + seconds per
+crop, exponentially averaged from the module's own measurements) and, each frame, the time left until the frame's
+deadline. It spends that time on the (module, track) analyses that matter most and lets the filters predict the
+rest. Under load the strides rise; when there is room they fall back to 1.
+
+Priority, per module and track (the first rule wins, ties go to the lower track id):
+
+1. a **new** track (never analysed by this module) goes first;
+2. then the largest **expected drift** per second of compute: ``frames since the track's last analysis ×
+   clip(motion rate / reference rate, 0.5, 2) / cost per crop``. The motion rate is the filter's observed rate of
+   change (the adaptive scheduler's measure: a fast-turning head or fast-moving joints drift fastest while
+   predicted), so stale, fast-moving tracks come first, and a track not analysed for long always comes back.
+
+Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
+per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. The plan is made
+for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame (the later modules'
+motion rates are the ones they gave in the previous frame). Given the costs and budgets the choices are
+deterministic.
+
+Use: one planner per run, one :meth:`DeadlinePlanner.scheduler` per module (the call shape of
+:class:`~detta_studio.filters.FreeFlightScheduler`), and per frame :meth:`DeadlinePlanner.begin_frame` with the
+frame's deadline (or an explicit analysis budget) before the modules' ``select`` calls, and
+:meth:`DeadlinePlanner.end_frame` when the frame's results have left (to learn the time the rest of the frame
+takes after the analysis is planned).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from detta_studio.filters.scheduler import ADAPTIVE_RANGE
+from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
+
+SMOOTHING = 0.2
+"""Weight of the newest sample in every exponential average of this module (costs, the frame's reserve)."""
+
+RESERVE_DEVIATIONS = 3.0
+"""The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
+
+
+@dataclass
+class CostModel:
+    """Predicted seconds of one module call on ``n`` crops: ``per_call_s + n · per_crop_s`` (0 for n = 0).
+
+    :meth:`observe` folds in one measured call: exponentially averaged sums of crops, seconds and their products
+    give a least-squares line; while the crop counts barely vary the per-call part is kept and the rest is
+    charged to the crops. Both parts stay >= 0."""
+
+    per_call_s: float = 0.0
+    per_crop_s: float = 0.0
+    smoothing: float = SMOOTHING
+    _moments: np.ndarray | None = field(default=None, repr=False)  # EWMA of (n, t, n², n·t)
+
+    def predict(self, crops: int) -> float:
+        return 0.0 if crops <= 0 else self.per_call_s + crops * self.per_crop_s
+
+    def observe(self, seconds: float, crops: int) -> None:
+        if crops <= 0 or not np.isfinite(seconds):
+            return
+        sample = np.array([crops, seconds, crops * crops, crops * seconds], np.float64)
+        if self._moments is None:
+            self._moments = sample
+        else:
+            self._moments += self.smoothing * (sample - self._moments)
+        n, t, nn, nt = self._moments
+        variance = nn - n * n
+        if variance > 0.25:  # the crop counts vary enough to separate the two parts
+            slope = (nt - n * t) / variance
+            self.per_crop_s = max(slope, 0.0)
+            self.per_call_s = max(t - self.per_crop_s * n, 0.0)
+        if variance <= 0.25 or self.per_call_s + self.per_crop_s * n > t * 1.5:
+            self.per_call_s = min(self.per_call_s, t)
+            self.per_crop_s = max((t - self.per_call_s) / n, 0.0)
+
+    def to_json(self) -> dict:
+        return {"per_call_ms": 1e3 * self.per_call_s, "per_crop_ms": 1e3 * self.per_crop_s}
+
+
+class _Average:
+    """Exponential average of a value and of its absolute deviation."""
+
+    def __init__(self, smoothing: float = SMOOTHING) -> None:
+        self.smoothing = smoothing
+        self.mean: float | None = None
+        self.deviation = 0.0
+
+    def add(self, value: float) -> None:
+        if self.mean is None:
+            self.mean = value
+            return
+        self.deviation += self.smoothing * (abs(value - self.mean) - self.deviation)
+        self.mean += self.smoothing * (value - self.mean)
+
+
+@dataclass
+class _ModuleState:
+    name: str
+    cost: CostModel
+    reference_rate: float
+    source: object | None = None  # the module's AnalysisCost record, polled each frame
+    seen_calls: int = 0
+    last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
+    rate: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) last given motion rate, NaN = none
+    plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
+    planned_cost_s: float = 0.0
+    analysed: int = 0  # track-frames analysed, summed over the run
+    eligible: int = 0  # track-frames that could have been analysed
+
+
+class DeadlinePlanner:
+    """Plans all modules' analyses per frame within a time budget. ``modules``: module names in the order the
+    pipeline calls them; ``reference_rates``: per module the motion rate (units of the ``motion_rate`` its
+    scheduler is given) that counts as normal speed; ``costs``: initial cost models (default: unknown = 0, so the
+    first frames analyse everything and measure). ``clock``: seconds, the same clock the deadlines use."""
+
+    def __init__(self, modules: Sequence[str], reference_rates: dict[str, float] | None = None,
+                 costs: dict[str, CostModel] | None = None, clock: Callable[[], float] = time.perf_counter) -> None:
+        reference_rates = reference_rates or {}
+        costs = costs or {}
+        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel(), float(reference_rates.get(name, 1.0)))
+                        for name in modules}
+        self.clock = clock
+        self.slots = TrackSlots()
+        self.slots.subscribe(self._apply)
+        self.frame = -1
+        self._deadline_s: float | None = None
+        self._budget_s: float | None = None
+        self._planned = False
+        self._plan_started_s: float | None = None
+        self._planned_total_s = 0.0
+        self.reserve = _Average()  # seconds the frame takes beyond the planned analyses, after planning
+        self.budgets_s: list[float] = []  # per frame: the analysis budget the plan had
+
+    def scheduler(self, module: str) -> DeadlineScheduler:
+        """The scheduler of one module (what the pipeline calls ``select`` on)."""
+        if module not in self.modules:
+            raise ValueError(f"module {module!r} is not planned (planned: {', '.join(self.modules)})")
+        return DeadlineScheduler(self, module)
+
+    def bind_cost(self, module: str, cost_record) -> None:
+        """Learn ``module``'s costs from its :class:`~detta_studio.analyze.AnalysisCost` record (read each frame)."""
+        state = self.modules[module]
+        state.source, state.seen_calls = cost_record, cost_record.calls
+
+    def record_cost(self, module: str, seconds: float, crops: int) -> None:
+        """Folds one measured call (``seconds`` for ``crops`` crops) into ``module``'s cost model."""
+        self.modules[module].cost.observe(seconds, crops)
+
+    def begin_frame(self, deadline_s: float | None = None, budget_s: float | None = None) -> None:
+        """Starts a frame whose results must leave by ``deadline_s`` (on :attr:`clock`); or, with ``budget_s``,
+        gives the seconds the analyses of this frame may take (no clock involved: deterministic)."""
+        if (deadline_s is None) == (budget_s is None):
+            raise ValueError("give exactly one of deadline_s and budget_s")
+        for state in self.modules.values():
+            source = state.source
+            if source is not None and source.calls > state.seen_calls:
+                state.cost.observe(source.last_call_s, source.last_crops)
+                state.seen_calls = source.calls
+            state.plan = None
+        self.frame += 1
+        self._deadline_s, self._budget_s = deadline_s, budget_s
+        self._planned = False
+
+    def end_frame(self, now_s: float | None = None) -> None:
+        """The frame's results have left: learns how long the frame took beyond its planned analyses."""
+        if self._plan_started_s is None:
+            return
+        now_s = self.clock() if now_s is None else now_s
+        self.reserve.add(max(now_s - self._plan_started_s - self._planned_total_s, 0.0))
+        self._plan_started_s = None
+
+    @property
+    def reserve_s(self) -> float:
+        """Seconds kept free for the rest of the frame after the analyses (the filters, sinks and misprediction)."""
+        if self.reserve.mean is None:
+            return 0.0
+        return self.reserve.mean + RESERVE_DEVIATIONS * self.reserve.deviation
+
+    def report(self) -> dict:
+        """Per module: ``share`` of eligible track-frames analysed, ``effective_stride`` (1 / share),
+        ``analysed`` / ``eligible`` counts and the learnt cost model."""
+        report = {}
+        for name, state in self.modules.items():
+            share = state.analysed / state.eligible if state.eligible else None
+            report[name] = {"share": share, "effective_stride": (1.0 / share) if share else None,
+                            "analysed": state.analysed, "eligible": state.eligible, "cost": state.cost.to_json()}
+        return report
+
+    # -- planning ---------------------------------------------------------------------------------------------------
+    def _select(self, module: str, track_ids: np.ndarray, motion_rate: np.ndarray | None, eligible: np.ndarray | None) -> np.ndarray:
+        state = self.modules[module]
+        track_ids = np.asarray(track_ids, np.int64).reshape(-1)
+        eligible = np.ones(len(track_ids), bool) if eligible is None else np.asarray(eligible, bool)
+        self.slots.sync(track_ids)
+        slots = self.slots.slots
+        state.rate[slots] = np.nan if motion_rate is None else np.asarray(motion_rate, np.float64)
+        if not self._planned:
+            self._plan(track_ids, eligible)  # the other modules are taken to have the same tracks eligible
+        elif state.plan is None or len(state.plan) != len(track_ids):
+            self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
+        due = state.plan & eligible
+        state.last_analysed[slots[due]] = self.frame
+        state.analysed += int(due.sum())
+        state.eligible += int(eligible.sum())
+        return due
+
+    def _available_s(self) -> float:
+        if self._budget_s is not None:
+            return self._budget_s
+        return self._deadline_s - self.clock() - self.reserve_s
+
+    def _plan(self, track_ids: np.ndarray, eligible: np.ndarray, only: str | None = None) -> None:
+        """Chooses this frame's analyses of every module (or of ``only``, with what is left of the budget)."""
+        if only is None:
+            self._plan_started_s = self.clock()
+            available = self._available_s()
+            self.budgets_s.append(available)
+            spent = 0.0
+        else:
+            available = self.budgets_s[-1] if self.budgets_s else self._available_s()
+            spent = self._planned_total_s
+        names = [only] if only is not None else list(self.modules)
+        slots = self.slots.slots
+        keys, candidates = [], []
+        for order, name in enumerate(names):
+            state = self.modules[name]
+            state.plan = np.zeros(len(track_ids), bool)
+            state.planned_cost_s = 0.0
+            rows = np.flatnonzero(eligible)
+            last = state.last_analysed[slots[rows]]
+            new = last < 0
+            rate = state.rate[slots[rows]]
+            factor = np.clip(np.nan_to_num(rate / state.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
+            drift = (self.frame - last) * factor / max(state.cost.per_crop_s, 1e-6)
+            for row, is_new, value in zip(rows.tolist(), new.tolist(), drift.tolist()):
+                keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
+                candidates.append((name, row))
+        for index in sorted(range(len(keys)), key=keys.__getitem__):
+            name, row = candidates[index]
+            state = self.modules[name]
+            cost = state.cost.per_crop_s + (0.0 if state.plan.any() else state.cost.per_call_s)
+            if spent + cost <= available:
+                state.plan[row] = True
+                state.planned_cost_s += cost
+                spent += cost
+        self._planned_total_s = spent
+        self._planned = True
+
+    def _apply(self, change: SlotChange) -> None:
+        for state in self.modules.values():
+            if change.source is not None:
+                state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
+                state.rate = reindex_rows(state.rate, change.source, fill=np.nan)
+            reset = np.concatenate([change.started, change.ended])
+            state.last_analysed[reset] = -1
+            state.rate[reset] = np.nan
+
+
+class DeadlineScheduler:
+    """One module's view of a :class:`DeadlinePlanner`, with the call shape of
+    :class:`~detta_studio.filters.FreeFlightScheduler` (one :meth:`select` per frame, after the planner's
+    :meth:`~DeadlinePlanner.begin_frame`). ``adaptive`` is True: the pipeline passes the filter's motion rates."""
+
+    adaptive = True
+
+    def __init__(self, planner: DeadlinePlanner, module: str) -> None:
+        self.planner = planner
+        self.module = module
+
+    def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None, eligible: np.ndarray | None = None) -> np.ndarray:
+        """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate`` (N,) their observed
+        motion (None = the reference rate), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
+        return self.planner._select(self.module, track_ids, motion_rate, eligible)

@@ -1,0 +1,127 @@
+"""The deadline scheduler with fixed costs: its choices, the budget, priorities, strides under load and with room."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detta_studio.live.deadline import CostModel, DeadlinePlanner
+
+HEAD = CostModel(per_call_s=0.002, per_crop_s=0.001)
+SKELETON = CostModel(per_call_s=0.0, per_crop_s=0.020)
+
+
+def planner() -> DeadlinePlanner:
+    return DeadlinePlanner(["head", "skeleton"], {"head": 0.5, "skeleton": 0.2},
+                           {"head": CostModel(HEAD.per_call_s, HEAD.per_crop_s), "skeleton": CostModel(SKELETON.per_call_s, SKELETON.per_crop_s)})
+
+
+def run_frames(plan: DeadlinePlanner, ids: np.ndarray, budgets: list[float], rates=None, eligible=None) -> list[dict]:
+    head, skeleton = plan.scheduler("head"), plan.scheduler("skeleton")
+    choices = []
+    for budget in budgets:
+        plan.begin_frame(budget_s=budget)
+        head_rate = skeleton_rate = None if rates is None else rates
+        choice = {"head": head.select(ids, head_rate, eligible), "skeleton": skeleton.select(ids, skeleton_rate, eligible)}
+        choices.append(choice)
+    return choices
+
+
+def cost_of(choice: dict) -> float:
+    return HEAD.predict(int(choice["head"].sum())) + SKELETON.predict(int(choice["skeleton"].sum()))
+
+
+def test_first_frames_take_new_tracks_first_within_the_budget() -> None:
+    ids = np.arange(10, 20)
+    first, second = run_frames(planner(), ids, [0.060, 0.060])
+    # Frame 0: every track is new to both modules; the head's ten (2 + 10 × 1 ms) then two skeletons (40 ms) fit.
+    assert first["head"].all()
+    assert first["skeleton"].tolist() == [True, True] + [False] * 8
+    # Frame 1: the eight tracks the skeleton has never seen come first: three fit (60 ms), nothing else does.
+    assert second["skeleton"].tolist() == [False, False, True, True, True] + [False] * 5
+    assert not second["head"].any()
+    assert cost_of(first) <= 0.060 + 1e-12 and cost_of(second) <= 0.060 + 1e-12
+
+
+def test_budget_is_respected_and_strides_follow_the_load() -> None:
+    ids = np.arange(10)
+    plan = planner()
+    choices = run_frames(plan, ids, [0.060] * 200)
+    assert all(cost_of(choice) <= 0.060 + 1e-12 for choice in choices)
+    steady = choices[20:]
+    # 60 ms a frame: the head on all 10 tracks (12 ms) and two skeletons (40 ms): skeleton stride 5, head stride 1.
+    assert all(choice["head"].all() for choice in steady)
+    assert all(choice["skeleton"].sum() == 2 for choice in steady)
+    report = plan.report()
+    assert report["head"]["effective_stride"] == pytest.approx(1.0, abs=0.02)
+    assert report["skeleton"]["effective_stride"] == pytest.approx(5.0, abs=0.1)
+    # Every skeleton is analysed every 5th frame: the longest-waiting tracks come first.
+    analysed = np.array([choice["skeleton"] for choice in steady])
+    for track in range(10):
+        gaps = np.diff(np.flatnonzero(analysed[:, track]))
+        assert gaps.tolist() == [5] * len(gaps)
+
+    # Under more load (20 ms budget) strides rise; with room (300 ms) they fall back to 1.
+    tight = run_frames(plan, ids, [0.020] * 50)
+    assert all(cost_of(choice) <= 0.020 + 1e-12 for choice in tight)
+    head_per_frame = np.mean([choice["head"].sum() for choice in tight])
+    skeleton_per_frame = np.mean([choice["skeleton"].sum() for choice in tight])
+    assert head_per_frame < 10 and 0 < skeleton_per_frame < 1  # both strides up; stale skeletons still come back
+    roomy = run_frames(plan, ids, [0.300] * 5)
+    assert all(choice["head"].all() and choice["skeleton"].all() for choice in roomy)
+
+
+def test_choices_are_deterministic_given_the_costs() -> None:
+    ids = np.array([3, 7, 11, 12, 40, 41])
+    rates = np.array([0.1, 0.9, 0.2, 0.5, 0.05, 0.3])
+    budgets = [0.030, 0.045, 0.025, 0.060] * 10
+    a = run_frames(planner(), ids, budgets, rates)
+    b = run_frames(planner(), ids, budgets, rates)
+    assert all(np.array_equal(x[m], y[m]) for x, y in zip(a, b) for m in ("head", "skeleton"))
+
+
+def test_fast_moving_tracks_are_analysed_more_often() -> None:
+    ids = np.arange(6)
+    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # skeleton reference rate 0.2: factors 2 and 0.5
+    choices = run_frames(planner(), ids, [0.040] * 120, rates)
+    counts = np.array([choice["skeleton"] for choice in choices[10:]]).sum(axis=0)
+    assert counts[:3].min() > 2 * counts[3:].max() - 2
+    assert counts[3:].min() > 0  # still tracks are not starved
+
+
+def test_ineligible_tracks_are_never_analysed_and_new_tracks_jump_the_queue() -> None:
+    plan = planner()
+    ids = np.arange(8)
+    eligible = np.array([True] * 6 + [False] * 2)
+    choices = run_frames(plan, ids, [0.050] * 30, eligible=eligible)
+    assert not any(choice["head"][6:].any() or choice["skeleton"][6:].any() for choice in choices)
+    grown = np.arange(9)  # track 8 is born
+    (choice,) = run_frames(plan, grown, [0.050], eligible=np.append(eligible, True))
+    assert choice["skeleton"][8] and choice["head"][8]
+
+
+def test_cost_model_learns_per_call_and_per_crop_costs() -> None:
+    model = CostModel()
+    for crops in [1, 5, 2, 8, 3, 6, 4, 7] * 10:
+        model.observe(0.004 + 0.0015 * crops, crops)
+    assert model.per_call_s == pytest.approx(0.004, rel=0.02)
+    assert model.per_crop_s == pytest.approx(0.0015, rel=0.02)
+    constant = CostModel()
+    for _ in range(20):
+        constant.observe(0.025, 1)  # one crop at a time: all of it is the crop's
+    assert constant.predict(3) == pytest.approx(0.075, rel=0.01)
+
+
+def test_deadline_mode_reads_the_clock_and_keeps_a_reserve() -> None:
+    now = [100.0]
+    plan = DeadlinePlanner(["skeleton"], costs={"skeleton": CostModel(0.0, 0.010)}, clock=lambda: now[0])
+    scheduler = plan.scheduler("skeleton")
+    ids = np.arange(10)
+    plan.begin_frame(deadline_s=100.035)
+    assert scheduler.select(ids).sum() == 3  # 35 ms left, nothing known about the rest of the frame
+    now[0] += 0.040  # the frame took 30 ms of analyses + 10 ms more
+    plan.end_frame()
+    assert plan.reserve_s == pytest.approx(0.010)
+    plan.begin_frame(deadline_s=now[0] + 0.035)
+    assert scheduler.select(ids).sum() == 2  # 35 ms − 10 ms reserve
+    assert plan.budgets_s == pytest.approx([0.035, 0.025])
