@@ -214,10 +214,15 @@ class _AnalysisStage:
 
 
 def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), progress: bool = True,
-                 stages: Stages | None = None, frames: tuple[int, int | None] = (0, None)) -> PipelineStats:
+                 stages: Stages | None = None, frames: tuple[int, int | None] = (0, None),
+                 source: Iterable[Frame] | None = None, schedulers: dict[str, Any] | None = None) -> PipelineStats:
     """Runs the pipeline over ``recording`` (a :class:`~detta_studio.recording.reader.Recording`) frames
     ``frames[0]`` … ``frames[1]`` (exclusive; None = to the end), feeding every sink. ``stages``: prebuilt stage
-    instances (default: built from ``config``). Returns the run's :class:`PipelineStats`."""
+    instances (default: built from ``config``). ``source``: frames to run on instead of the recording's (a live
+    source; ``recording`` may then be None: no ground truth). ``schedulers``: per module (``"head"``,
+    ``"skeleton"``) a scheduler with :class:`~detta_studio.filters.FreeFlightScheduler`'s ``select`` instead of the
+    configured stride (e.g. :class:`detta_studio.live.deadline.DeadlineScheduler`). Returns the run's
+    :class:`PipelineStats`."""
     from detta_studio.progress import progress as progress_bar
 
     stages = stages or build_stages(config, recording)
@@ -226,26 +231,33 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
     sinks = list(sinks)
     schedule = config.schedule
     slots = TrackSlots()  # one slot table for all per-track state of this run
-    adaptive = schedule.adaptive
+    schedulers = schedulers or {}
+    adaptive = schedule.adaptive or any(getattr(scheduler, "adaptive", False) for scheduler in schedulers.values())
     head = skeleton = None
     if stages.head is not None:
-        head = _AnalysisStage(stages.head, FreeFlightScheduler(schedule.head_stride, schedule.stagger, adaptive, schedule.head_reference_rate, slots),
+        head = _AnalysisStage(stages.head, schedulers.get("head") or FreeFlightScheduler(schedule.head_stride, schedule.stagger, adaptive,
+                                                                                          schedule.head_reference_rate, slots),
                               HeadFilter(config.filter, adaptive, slots), HeadOrientation.empty)
     if stages.skeleton is not None:
-        skeleton = _AnalysisStage(stages.skeleton, FreeFlightScheduler(schedule.skeleton_stride, schedule.stagger, adaptive,
-                                                                        schedule.skeleton_reference_rate, slots),
+        skeleton = _AnalysisStage(stages.skeleton, schedulers.get("skeleton") or FreeFlightScheduler(schedule.skeleton_stride, schedule.stagger,
+                                                                                                      adaptive, schedule.skeleton_reference_rate, slots),
                                   SkeletonFilter(config.filter, adaptive, slots), Skeleton.empty)
-    truth = recording.ground_truth()  # {} without ground truth; sinks (metrics) get it with each result
+    truth = recording.ground_truth() if recording is not None else {}  # {} without ground truth; sinks (metrics) get it with each result
     if config.tracker == GROUND_TRUTH_TRACKER and not truth:
-        raise DettaError(f"{recording.path}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
+        where = recording.path if recording is not None else "the live source"
+        raise DettaError(f"{where}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
     needs_depth = "depth" in [name.strip() for name in config.detector.split(",")] and config.tracker != GROUND_TRUTH_TRACKER
-    start, stop = frames
-    stop = len(recording) if stop is None else min(stop, len(recording))
+    if source is None:
+        start, stop = frames
+        stop = len(recording) if stop is None else min(stop, len(recording))
+        source, total = recording.frames(start, stop, depth=needs_depth), max(stop - start, 0)
+    else:
+        total = None
     stats = PipelineStats()
     clock = time.perf_counter
     run_start = clock()
     tick = clock()
-    for frame in progress_bar(recording.frames(start, stop, depth=needs_depth), desc="detta run", total=max(stop - start, 0), enabled=progress):
+    for frame in progress_bar(source, desc="detta run", total=total, enabled=progress):
         timings = {"read": clock() - tick}
         tick = clock()
         frame_truth = truth.get(frame.index)

@@ -10,6 +10,9 @@ Examples:
   detta run recordings/synthetic-seed0.mcap --out /tmp/gt.mcap --tracker gt --filter kalman --head-stride 3 --skeleton-stride 2
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --rrd /tmp/run.rrd      (also a Rerun recording)
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --serve                 (and serve it in the browser)
+  detta run recordings/synthetic-seed0.mcap --out /tmp/live.mcap --realtime --budget-ms 66 --foxglove-port 8765
+  detta run clip.mp4 --out /tmp/clip.mcap --realtime            (also a camera: 0, /dev/video0; rtsp:// or http:// streams;
+                                                                 an MCAP file still being written is followed)
 """
 
 from __future__ import annotations
@@ -23,10 +26,11 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.filters import FilterConfig
+    from detta_studio.live.command import add_realtime_arguments
     from detta_studio.pipeline import PipelineConfig, ScheduleConfig
     from detta_studio.viz.options import add_rerun_options
 
-    parser.add_argument("recording", help="MCAP recording")
+    parser.add_argument("recording", help="MCAP recording (with --realtime also a video file, camera, stream URL or MCAP being written)")
     parser.add_argument("--out", required=True, help="results MCAP to write")
     parser.add_argument("--json", metavar="FILE", help="write the run's timing and analysis figures (and config) as JSON")
     parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
@@ -40,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(schedule, ScheduleConfig)
     add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
     add_rerun_options(parser)
+    add_realtime_arguments(parser)
 
 
 def module_options(args: argparse.Namespace) -> dict:
@@ -86,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.viz.options import RerunOutput
 
     config = pipeline_config_from_arguments(args)
+    if args.realtime:
+        from detta_studio.live.command import run_realtime_command
+
+        return run_realtime_command(args, config)
     frames = tuple(args.frames) if args.frames else (0, None)
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)
     with Recording(args.recording) as recording, rerun or contextlib.nullcontext():

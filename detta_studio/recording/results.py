@@ -33,13 +33,21 @@ METADATA_RESULTS = "detta.results"
 
 class McapResultsSink(CompleteOrDiscard):
     """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order.
-    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size)."""
+    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size).
+    ``recording`` None (a live source): each frame's image is written (JPEG, on ``/camera/color``), and the
+    calibration once, instead of copying them."""
 
-    def __init__(self, path: str | os.PathLike, recording: Recording, config: dict, copy_depth: bool = False,
+    def __init__(self, path: str | os.PathLike, recording: Recording | None, config: dict, copy_depth: bool = False,
                  annotated_images: bool = True) -> None:
         self._annotated_images = annotated_images
         self._writer = McapWriter(path)
         self._recording = recording
+        self._pending = None
+        if recording is None:
+            self._writer.write_config(config)
+            self._copies: Iterator | None = None
+            self._calibrated = False
+            return
         for name, values in recording.metadata.items():
             if name not in (channels.METADATA_CONFIG, METADATA_RESULTS):
                 self._writer.write_metadata(name, values)
@@ -53,8 +61,7 @@ class McapResultsSink(CompleteOrDiscard):
         topics = [recording.image_topic]
         topics += [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
         topics += [t for t in (channels.GT_TRACKS, channels.GT_HEAD, channels.GT_SKELETON) if recording.has_topic(t)]
-        self._copies: Iterator = recording.raw_messages(topics)
-        self._pending = None
+        self._copies = recording.raw_messages(topics)
 
     def _copy_until(self, timestamp_ns: int) -> None:
         """Copies input messages logged at or before ``timestamp_ns``."""
@@ -71,7 +78,13 @@ class McapResultsSink(CompleteOrDiscard):
     def write(self, result: FrameResult) -> None:
         """Writes one frame's results (and copies the input's messages up to this frame)."""
         frame, t = result.frame.index, result.frame.timestamp_ns
-        self._copy_until(t)
+        if self._copies is not None:
+            self._copy_until(t)
+        else:
+            if result.frame.intrinsics is not None and not self._calibrated:
+                self._writer.write_calibration(channels.CALIBRATION, t, result.frame.intrinsics)
+                self._calibrated = True
+            self._writer.write_rgb(channels.COLOR, t, result.frame.rgb)
         write = self._writer.write_json
         write(channels.DETECTIONS, t, channels.encode_detections(frame, t, result.detections))
         write(channels.TRACKS, t, channels.encode_tracks(frame, t, result.tracks))
