@@ -192,10 +192,11 @@ WARM_UP_CALLS = 3
 """Calls of each stage on the first frame before the clock starts (compilation, first-call set-up)."""
 
 
-def warm_up(stages, frame: Frame) -> None:
+def warm_up(stages, frame: Frame) -> dict[str, tuple[float, int]]:
     """Runs every stage a few times on ``frame`` (the tracker on a copy of the detections, the modules on the
     detections as confirmed tracks) so that compilation and first-call set-up happen before the real-time clock
-    starts; then resets the tracker and the modules' cost records."""
+    starts; then resets the tracker and the modules' cost records. Returns per module (seconds, crops) of its
+    fastest warm-up call after the first, to seed the deadline scheduler's cost model."""
     from detta_studio.types import Detections, Tracks, TrackState
 
     detections = Detections.empty()
@@ -211,11 +212,16 @@ def warm_up(stages, frame: Frame) -> None:
     boxes = detections.boxes if len(detections) else np.array([[frame.width / 3, height / 6, frame.width / 6, height / 1.5]])
     count = len(boxes)
     tracks = Tracks(np.arange(count), boxes, np.zeros(count, np.int64), np.full(count, TrackState.CONFIRMED, np.int8))
-    for module in (stages.head, stages.skeleton):
+    measured = {}
+    for name, module in (("head", stages.head), ("skeleton", stages.skeleton)):
         if module is not None:
+            calls = []
             for _ in range(WARM_UP_CALLS):
                 module.analyze(frame, tracks)
+                calls.append((module.cost.last_call_s, module.cost.last_crops))
+            measured[name] = min(calls[1:], key=lambda call: call[0])
             module.cost.reset()
+    return measured
 
 
 def _read_frames(frames: Iterator[Frame], source, queue: FrameQueue, stop: threading.Event, clock) -> None:
@@ -256,8 +262,6 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
     modules = [name for name, module in (("head", stages.head), ("skeleton", stages.skeleton)) if module is not None]
     rates = {"head": config.schedule.head_reference_rate, "skeleton": config.schedule.skeleton_reference_rate}
     planner = planner or DeadlinePlanner(modules, rates, clock=clock)
-    for name in modules:
-        planner.bind_cost(name, getattr(stages, name).cost)
     stats = RealtimeStats(describe(source))
     queue = FrameQueue(realtime.queue_frames)
     arrivals: dict[int, float] = {}
@@ -292,7 +296,10 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
             raise DettaError(str(error)) from None
         if first is None:
             raise DettaError(f"{source.name}: no frames")
-        warm_up(stages, first)
+        for name, (seconds, crops) in warm_up(stages, first).items():
+            planner.record_cost(name, seconds, crops)
+        for name in modules:
+            planner.bind_cost(name, getattr(stages, name).cost)
         announce(f"real time: running on {source.name} (Ctrl-C stops after the frame in progress)")
         reader = threading.Thread(target=_read_frames, args=(itertools.chain([first], source_frames), source, queue, stop.event, clock),
                                   name="detta-source", daemon=True)

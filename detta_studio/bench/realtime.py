@@ -1,0 +1,183 @@
+"""Real-time replay: recordings played at their recorded rate with a latency budget; the deadline scheduler's
+latency, drops, strides and quality next to fixed strides that cost no more.
+
+Per recording and budget, ``detta run REC --realtime --budget-ms B`` in-process (the results MCAP written as the
+command writes it, to a temporary folder): target and achieved Hz, latency from a frame's arrival until its results
+have left (p50 / p95 / max), frames dropped by the queue, the scheduler's effective stride per module (1 / the share
+of confirmed track-frames it analysed) and the quality reached against ground truth (filtered head PCO at 45°,
+filtered mean PCKh@0.5, tracks matched to the ground truth by IoU ≥ 0.5, scored on the frames the run processed).
+Then the same pipeline runs offline with fixed strides: per module the smallest integer stride that analyses no
+more track-frames than the deadline scheduler did (``ceil(effective stride)``), i.e. at most its analysis cost.
+
+Recordings: ``synthetic`` — the synthetic scene, seed 0, with ``--people`` people at a time (default 12, rendered
+into ``recordings/`` on first use; the demo's own seed-0 scene has 6), depth detector + online tracker;
+``tud-campus`` — MOTChallenge TUD-Campus imported from the shared data into a temporary file, its public
+detections (``replay``) + online tracker (ground truth has boxes only: no head or skeleton quality).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from detta_studio.paths import RECORDINGS_DIR, SHARED_DATA
+
+BUDGETS_MS = (66.0, 33.0)
+RECORDINGS = ("synthetic", "tud-campus")
+SYNTHETIC_PEOPLE = 12
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--budgets", default=",".join(f"{b:g}" for b in BUDGETS_MS), help="latency budgets, ms (default 66,33)")
+    parser.add_argument("--recordings", default=",".join(RECORDINGS), help="comma-separated: synthetic, tud-campus (default both)")
+    parser.add_argument("--people", type=int, default=SYNTHETIC_PEOPLE, help=f"people at a time in the synthetic scene (default {SYNTHETIC_PEOPLE})")
+    parser.add_argument("--duration", type=float, default=20.0, help="seconds of the synthetic scene (default 20)")
+    parser.add_argument("--data", default=str(SHARED_DATA / "mot15"), help="MOTChallenge 2015 folder holding TUD-Campus")
+    parser.add_argument("--no-fixed", action="store_true", help="skip the fixed-stride runs")
+
+
+def synthetic_recording(people: int, duration_s: float, directory: Path = RECORDINGS_DIR) -> Path:
+    """``recordings/synthetic-seed0-people<N>-<D>s.mcap``, rendered if missing or from an older renderer."""
+    from detta_studio.errors import DettaError
+    from detta_studio.recording.reader import Recording
+    from detta_studio.recording.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
+
+    path = Path(directory) / f"synthetic-seed0-people{people}-{duration_s:g}s.mcap"
+    if path.is_file():
+        try:
+            with Recording(path) as recording:
+                if recording.metadata.get("detta.recording", {}).get("renderer_version") == str(RENDERER_VERSION):
+                    return path
+        except DettaError:
+            pass
+    write_synthetic_recording(path, SceneConfig(seed=0, people=people, duration_s=duration_s), progress=False)
+    return path
+
+
+def _quality(quality: dict) -> dict:
+    """Filtered head PCO and mean PCKh from an :class:`AttributeQualitySink` result (None where not scored)."""
+    head, skeleton = quality["head"], quality["skeleton"]
+    return {"pco": head["filtered"]["pco"] if head else None,
+            "pckh_mean": skeleton["filtered"]["pckh"]["mean"] if skeleton else None}
+
+
+def realtime_run(path: Path, config, budget_ms: float, stages, folder: Path) -> dict:
+    """One real-time replay of ``path``: the real-time report, the pipeline's stage times and the quality."""
+    from detta_studio.evaluate.quality import AttributeQualitySink
+    from detta_studio.live.realtime import RealtimeConfig, run_realtime
+    from detta_studio.live.sources import RecordingSource
+    from detta_studio.recording.reader import Recording
+    from detta_studio.recording.results import McapResultsSink
+
+    needs_depth = "depth" in config.detector
+    quality = AttributeQualitySink()
+    source = RecordingSource(path, depth=needs_depth)
+    with Recording(path) as recording, McapResultsSink(folder / f"{path.stem}-{budget_ms:g}ms.mcap", recording, config.to_json(),
+                                                       annotated_images=False) as results:
+        stats, live = run_realtime(source, config, RealtimeConfig(budget_ms), [results, quality], recording, stages,
+                                   announce=lambda line: None)
+    report = live.to_json()
+    report["stages_ms"] = {name: stage["ms_per_frame"] for name, stage in stats.to_json()["stages"].items()}
+    report["quality"] = _quality(quality.result())
+    return report
+
+
+def fixed_run(path: Path, config, strides: dict[str, int | None], stages) -> dict:
+    """The pipeline offline with fixed strides (None = that module never runs); the quality reached."""
+    from detta_studio.evaluate.quality import AttributeQualitySink
+    from detta_studio.pipeline import ScheduleConfig, Stages, run_pipeline
+    from detta_studio.recording.reader import Recording
+
+    quality = AttributeQualitySink()
+    schedule = ScheduleConfig(head_stride=strides.get("head") or 1, skeleton_stride=strides.get("skeleton") or 1)
+    fixed_stages = Stages(stages.detector, stages.tracker, stages.head if strides.get("head") else None,
+                          stages.skeleton if strides.get("skeleton") else None)
+    with Recording(path) as recording:
+        run_pipeline(recording, replace(config, schedule=schedule), [quality], progress=False, stages=fixed_stages)
+    return _quality(quality.result())
+
+
+def _config(name: str):
+    from detta_studio.pipeline import PipelineConfig
+
+    detector = "depth" if name == "synthetic" else "replay"
+    return PipelineConfig(detector=detector, tracker="online", head="biternion", skeleton="mediapipe")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from detta_studio.errors import DettaError
+    from detta_studio.pipeline import build_stages
+    from detta_studio.recording.importers import import_motchallenge
+    from detta_studio.recording.reader import Recording
+
+    budgets = [float(b) for b in args.budgets.split(",") if b.strip()]
+    names = [n.strip() for n in args.recordings.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(RECORDINGS))
+    if unknown:
+        raise DettaError(f"--recordings: unknown {', '.join(unknown)} (choose from {', '.join(RECORDINGS)})")
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="detta-bench-realtime-") as temporary:
+        folder = Path(temporary)
+        for name in names:
+            if name == "synthetic":
+                path = synthetic_recording(args.people, args.duration)
+            else:
+                sequence = Path(args.data) / "TUD-Campus"
+                if not (sequence / "img1").is_dir():
+                    raise DettaError(f"{sequence}: TUD-Campus is absent (--data names the MOTChallenge 2015 folder)")
+                path = folder / "tud-campus.mcap"
+                import_motchallenge(sequence, path, progress=False)
+            config = _config(name)
+            with Recording(path) as recording:
+                stages = build_stages(config, recording)
+                people = max((len(truth.tracks) for truth in recording.ground_truth().values()), default=0)
+            for budget in budgets:
+                report = realtime_run(path, config, budget, stages, folder)
+                scheduler = report["scheduler"]
+                strides = {module: (math.ceil(scheduler[module]["effective_stride"] - 1e-9) if scheduler[module]["effective_stride"] else None)
+                           for module in ("head", "skeleton")}
+                row = {
+                    "recording": name,
+                    "people_max": people,
+                    "budget_ms": budget,
+                    "target_hz": report["target_hz"],
+                    "achieved_hz": report["achieved_hz"],
+                    "latency_ms": report["latency_ms"],
+                    "frames": report["frames"],
+                    "dropped_frames": report["dropped_frames"],
+                    "over_budget_frames": report["over_budget_frames"],
+                    "effective_stride": {m: scheduler[m]["effective_stride"] for m in ("head", "skeleton")},
+                    "share": {m: scheduler[m]["share"] for m in ("head", "skeleton")},
+                    "cost_ms": {m: scheduler[m]["cost"] for m in ("head", "skeleton")},
+                    "stages_ms": report["stages_ms"],
+                    "quality": report["quality"],
+                    "fixed_strides": strides,
+                    "fixed_stride_quality": None if args.no_fixed else fixed_run(path, config, strides, stages),
+                }
+                runs.append(row)
+    return {"machine": f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}", "runs": runs}
+
+
+def format_table(result: dict) -> str:
+    def number(value, digits: int = 1) -> str:
+        return "–" if value is None else f"{value:.{digits}f}"
+
+    header = (f"{'recording':<11} {'budget':>6} {'target':>6} {'Hz':>5} {'p50':>6} {'p95':>6} {'max':>6} {'drop':>4} "
+              f"{'stride h/s':>11} {'PCO':>5} {'PCKh':>5} {'fixed h/s':>9} {'PCO':>5} {'PCKh':>5}")
+    lines = ["real-time replay (latency ms; quality %: filtered head PCO@45°, mean PCKh@0.5; fixed = strides costing no more)", header]
+    for row in result["runs"]:
+        latency, stride, fixed = row["latency_ms"], row["effective_stride"], row["fixed_strides"]
+        quality, fixed_quality = row["quality"], row["fixed_stride_quality"] or {"pco": None, "pckh_mean": None}
+        fixed_text = f"{fixed['head'] or '–'}/{fixed['skeleton'] or '–'}"
+        lines.append(f"{row['recording']:<11} {row['budget_ms']:>6g} {number(row['target_hz']):>6} {number(row['achieved_hz']):>5} "
+                     f"{number(latency['p50']):>6} {number(latency['p95']):>6} {number(latency['max']):>6} {row['dropped_frames']:>4} "
+                     f"{number(stride['head'], 2) + '/' + number(stride['skeleton'], 1):>11} {number(quality['pco']):>5} "
+                     f"{number(quality['pckh_mean']):>5} {fixed_text:>9} {number(fixed_quality['pco']):>5} {number(fixed_quality['pckh_mean']):>5}")
+    lines.append(f"machine: {result['machine']}")
+    return "\n".join(lines)
