@@ -70,16 +70,14 @@ def _quality(quality: dict) -> dict:
 def realtime_run(path: Path, config, budget_ms: float, stages, folder: Path) -> dict:
     """One real-time replay of ``path``: the real-time report, the pipeline's stage times and the quality."""
     from detta_studio.evaluate.quality import AttributeQualitySink
-    from detta_studio.live.realtime import RealtimeConfig, run_realtime
+    from detta_studio.live.realtime import RealtimeConfig, results_sink, run_realtime
     from detta_studio.live.sources import RecordingSource
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.results import McapResultsSink
 
     needs_depth = "depth" in config.detector
     quality = AttributeQualitySink()
     source = RecordingSource(path, depth=needs_depth)
-    with Recording(path) as recording, McapResultsSink(folder / f"{path.stem}-{budget_ms:g}ms.mcap", recording, config.to_json(),
-                                                       annotated_images=False) as results:
+    with Recording(path) as recording, results_sink(folder / f"{path.stem}-{budget_ms:g}ms.mcap", recording, config) as results:
         stats, live = run_realtime(source, config, RealtimeConfig(budget_ms), [results, quality], recording, stages,
                                    announce=lambda line: None)
     report = live.to_json()

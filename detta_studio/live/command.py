@@ -34,10 +34,9 @@ def run_realtime_command(args: argparse.Namespace, config) -> int:
     from detta_studio.errors import DettaError
     from detta_studio.files import write_json
     from detta_studio.live.foxglove_sink import FoxgloveServerSink
-    from detta_studio.live.realtime import RealtimeConfig, format_realtime, run_realtime
+    from detta_studio.live.realtime import RealtimeConfig, format_realtime, results_sink, run_realtime
     from detta_studio.live.sources import open_source
     from detta_studio.pipeline import GROUND_TRUTH_TRACKER, format_stats
-    from detta_studio.recording.results import McapResultsSink
     from detta_studio.viz.options import RerunOutput
 
     try:
@@ -61,9 +60,7 @@ def run_realtime_command(args: argparse.Namespace, config) -> int:
         if foxglove is not None:
             sinks.append(outputs.enter_context(foxglove))
             print(f"Foxglove: open ws://{args.foxglove_host}:{foxglove.port} in the Foxglove app", flush=True)
-        # No /detta/annotated_image: drawing and encoding it would take a real-time frame's time (viewers draw the
-        # ImageAnnotations themselves; `detta rerun` reads the results).
-        sinks.insert(0, outputs.enter_context(McapResultsSink(args.out, recording, config.to_json(), annotated_images=False)))
+        sinks.insert(0, outputs.enter_context(results_sink(args.out, recording, config)))
         stats, live = run_realtime(source, config, realtime, sinks, recording)
     report = stats.to_json(config, args.recording)
     report["realtime"] = live.to_json()

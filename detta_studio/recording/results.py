@@ -33,13 +33,15 @@ METADATA_RESULTS = "detta.results"
 
 class McapResultsSink(CompleteOrDiscard):
     """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order.
-    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size).
+    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size);
+    ``ground_truth_annotations``: also write ``/detta/gt/annotations`` (where the input has ground truth).
     ``recording`` None (a live source): each frame's image is written (JPEG, on ``/camera/color``), and the
     calibration once, instead of copying them."""
 
     def __init__(self, path: str | os.PathLike, recording: Recording | None, config: dict, copy_depth: bool = False,
-                 annotated_images: bool = True) -> None:
+                 annotated_images: bool = True, ground_truth_annotations: bool = True) -> None:
         self._annotated_images = annotated_images
+        self._ground_truth_annotations = ground_truth_annotations
         self._writer = McapWriter(path)
         self._recording = recording
         self._pending = None
@@ -94,10 +96,11 @@ class McapResultsSink(CompleteOrDiscard):
         for topic, skeleton in ((channels.SKELETON_RAW, result.skeleton_raw), (channels.SKELETON_FILTERED, result.skeleton)):
             if skeleton is not None:
                 write(topic, t, channels.encode_skeleton(frame, t, skeleton))
-        drawn = [ground_truth_annotations(t, result.ground_truth)] if result.ground_truth is not None else []
+        truth = result.ground_truth if self._ground_truth_annotations or self._annotated_images else None
+        drawn = [ground_truth_annotations(t, truth)] if truth is not None else []
         drawn.append(result_annotations(t, result.tracks, result.head, result.skeleton, result.head_raw, result.skeleton_raw))
         self._writer.write_annotations(channels.ANNOTATIONS, t, drawn[-1])
-        if result.ground_truth is not None:
+        if truth is not None and self._ground_truth_annotations:
             self._writer.write_annotations(channels.GT_ANNOTATIONS, t, drawn[0])
         if self._annotated_images:
             self._writer.write_rgb(channels.ANNOTATED_IMAGE, t, draw_annotations(result.frame.rgb, *drawn), quality=85)
