@@ -4,12 +4,14 @@ it, a stalled writer, a frame of another size, Ctrl-C, and the Foxglove WebSocke
 from __future__ import annotations
 
 import asyncio
+import http.server
 import json
 import os
 import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -67,6 +69,54 @@ def test_a_video_file_is_played_at_its_real_rate(tmp_path: Path, capsys: pytest.
     with Recording(out) as results:
         assert results.info.width == 160 and len(results) == report["frames"]
         assert np.allclose(np.diff(results.timestamps_ns), np.diff(np.asarray(frames)) * 1e9 / fps, atol=2e6)
+
+
+class _MjpegStream(http.server.BaseHTTPRequestHandler):
+    """An HTTP MJPEG camera stand-in: ``frames`` JPEGs 0.1 s apart, then either a stall (the connection stays open,
+    silent) or a disconnect."""
+
+    frames, stall = 12, True
+
+    def do_GET(self) -> None:
+        self.send_response(200)
+        self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+        self.end_headers()
+        for index in range(self.frames):
+            ok, jpeg = cv2.imencode(".jpg", np.full((120, 160, 3), 20 * index % 256, np.uint8))
+            self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpeg) + jpeg.tobytes() + b"\r\n")
+            self.wfile.flush()
+            time.sleep(0.1)
+        if self.stall:
+            time.sleep(30)
+
+    def log_message(self, *args) -> None:
+        pass
+
+
+@pytest.mark.parametrize("stall", [True, False], ids=["stall", "disconnect"])
+def test_a_live_stream_that_stalls_or_disconnects_stops_the_run_with_one_line(stall: bool, tmp_path: Path,
+                                                                               capsys: pytest.CaptureFixture) -> None:
+    handler = type("Stream", (_MjpegStream,), {"stall": stall})
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    out, stats = tmp_path / "stream.mcap", tmp_path / "stream.json"
+    started = time.monotonic()
+    try:
+        status = main(["run", f"http://127.0.0.1:{server.server_address[1]}/stream", "--out", str(out), "--realtime",
+                       "--stall-timeout", "1.5", "--detector", "hog", "--head", "none", "--skeleton", "none",
+                       "--json", str(stats), "--no-progress"])
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert status == 0 and time.monotonic() - started < 60
+    live = json.loads(stats.read_text())["realtime"]
+    assert live["source"]["kind"] == "VideoSource" and not live["source"]["paced"]
+    assert "stalled" in live["stopped_by"] or "stopped delivering" in live["stopped_by"]
+    assert len([line for line in capsys.readouterr().out.splitlines() if line.startswith("stopped:")]) == 1
+    assert live["frames"] + live["dropped_frames"] == _MjpegStream.frames
+    with Recording(out) as results:  # a live source's frames are written into the results
+        assert len(results) == live["frames"] and results.info.width == 160
 
 
 def follow(small_scene: Path, tmp_path: Path, frames: int, extra: list[str], writer_args: list[str] = ()) -> tuple[int, dict, subprocess.Popen]:
