@@ -6,8 +6,10 @@ command writes it, to a temporary folder): target and achieved Hz, latency from 
 have left (p50 / p95 / max), frames dropped by the queue, the scheduler's effective stride per module (1 / the share
 of confirmed track-frames it analysed) and the quality reached against ground truth (filtered head PCO at 45°,
 filtered mean PCKh@0.5, tracks matched to the ground truth by IoU ≥ 0.5, scored on the frames the run processed).
-Then the same pipeline runs offline with fixed strides: per module the smallest integer stride that analyses no
-more track-frames than the deadline scheduler did (``ceil(effective stride)``), i.e. at most its analysis cost.
+Then the same pipeline runs offline with fixed strides: per module the smallest integer stride whose share of
+track-frames is no larger than the deadline scheduler's (``ceil(effective stride)``); both runs' analysed
+track-frames per module (``analysed``, ``fixed_stride_quality.analysed``) show the costs side by side (a fixed
+stride also analyses every new track at once, so at very long strides it can cost more).
 
 Recordings: ``synthetic`` — the synthetic scene, seed 0, with ``--people`` people at a time (default 12, rendered
 into ``recordings/`` on first use; the demo's own seed-0 scene has 6), depth detector + online tracker;
@@ -87,7 +89,8 @@ def realtime_run(path: Path, config, budget_ms: float, stages, folder: Path) -> 
 
 
 def fixed_run(path: Path, config, strides: dict[str, int | None], stages) -> dict:
-    """The pipeline offline with fixed strides (None = that module never runs); the quality reached."""
+    """The pipeline offline with fixed strides (None = that module never runs): the quality reached and the
+    track-frames each module analysed (its cost)."""
     from detta_studio.evaluate.quality import AttributeQualitySink
     from detta_studio.pipeline import ScheduleConfig, Stages, run_pipeline
     from detta_studio.recording.reader import Recording
@@ -97,8 +100,8 @@ def fixed_run(path: Path, config, strides: dict[str, int | None], stages) -> dic
     fixed_stages = Stages(stages.detector, stages.tracker, stages.head if strides.get("head") else None,
                           stages.skeleton if strides.get("skeleton") else None)
     with Recording(path) as recording:
-        run_pipeline(recording, replace(config, schedule=schedule), [quality], progress=False, stages=fixed_stages)
-    return _quality(quality.result())
+        stats = run_pipeline(recording, replace(config, schedule=schedule), [quality], progress=False, stages=fixed_stages)
+    return {**_quality(quality.result()), "analysed": dict(stats.analysed)}
 
 
 def _config(name: str):
@@ -152,6 +155,7 @@ def run(args: argparse.Namespace) -> dict:
                     "over_budget_frames": report["over_budget_frames"],
                     "effective_stride": {m: scheduler[m]["effective_stride"] for m in ("head", "skeleton")},
                     "share": {m: scheduler[m]["share"] for m in ("head", "skeleton")},
+                    "analysed": {m: scheduler[m]["analysed"] for m in ("head", "skeleton")},
                     "cost_ms": {m: scheduler[m]["cost"] for m in ("head", "skeleton")},
                     "stages_ms": report["stages_ms"],
                     "quality": report["quality"],

@@ -13,7 +13,8 @@ Priority, per module and track (the first rule wins, ties go to the lower track 
 2. then the largest **expected drift** per second of compute: ``frames since the track's last analysis ×
    clip(motion rate / reference rate, 0.5, 2) / cost per crop``. The motion rate is the filter's observed rate of
    change (the adaptive scheduler's measure: a fast-turning head or fast-moving joints drift fastest while
-   predicted), so stale, fast-moving tracks come first, and a track not analysed for long always comes back.
+   predicted; taken as the reference rate until the module has analysed the track twice), so stale, fast-moving
+   tracks come first, and a track not analysed for long always comes back.
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
 per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. The plan is made
@@ -108,6 +109,7 @@ class _ModuleState:
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
+    analyses: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) analyses of the track so far
     rate: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) last given motion rate, NaN = none
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
@@ -208,6 +210,7 @@ class DeadlinePlanner:
             self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
+        state.analyses[slots[due]] += 1
         state.analysed += int(due.sum())
         state.eligible += int(eligible.sum())
         return due
@@ -237,7 +240,7 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            rate = state.rate[slots[rows]]
+            rate = np.where(state.analyses[slots[rows]] >= 2, state.rate[slots[rows]], np.nan)  # a rate needs 2 analyses
             factor = np.clip(np.nan_to_num(rate / state.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
             drift = (self.frame - last) * factor / max(state.cost.per_crop_s, 1e-6)
             for row, is_new, value in zip(rows.tolist(), new.tolist(), drift.tolist()):
@@ -258,9 +261,11 @@ class DeadlinePlanner:
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
+                state.analyses = reindex_rows(state.analyses, change.source, fill=0)
                 state.rate = reindex_rows(state.rate, change.source, fill=np.nan)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
+            state.analyses[reset] = 0
             state.rate[reset] = np.nan
 
 
