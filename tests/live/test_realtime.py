@@ -260,3 +260,19 @@ def test_the_foxglove_server_streams_the_run_to_a_websocket_client(small_scene: 
     assert len(annotations.points) + len(annotations.texts) > 0  # the ground-truth people's boxes and head arrows
     tracks = json.loads(received["/detta/tracks"][-1][1])
     assert tracks["ids"] and received["/detta/tracks"][-1][0] == tracks["timestamp_ns"]
+
+
+def test_the_queue_drops_the_oldest_frames_and_reports_a_stall() -> None:
+    from detta_studio.live.realtime import FrameQueue
+    from detta_studio.live.sources import SourceEnded
+    from detta_studio.types import Frame
+
+    queue = FrameQueue(2)
+    for index in range(5):
+        queue.put(Frame(index, index, np.zeros((2, 2, 3), np.uint8)), float(index))
+    assert queue.dropped == 3
+    assert [queue.get(0.1)[0].index for _ in range(2)] == [3, 4]
+    with pytest.raises(SourceEnded, match="no frame for 0.05 s"):
+        queue.get(0.05)
+    queue.finish()
+    assert queue.get(0.05) is None
