@@ -6,10 +6,11 @@ command writes it, to a temporary folder): target and achieved Hz, latency from 
 have left (p50 / p95 / max), frames dropped by the queue, the scheduler's effective stride per module (1 / the share
 of confirmed track-frames it analysed) and the quality reached against ground truth (filtered head PCO at 45°,
 filtered mean PCKh@0.5, tracks matched to the ground truth by IoU ≥ 0.5, scored on the frames the run processed).
-Then the same pipeline runs offline with fixed strides: per module the smallest integer stride whose share of
-track-frames is no larger than the deadline scheduler's (``ceil(effective stride)``); both runs' analysed
-track-frames per module (``analysed``, ``fixed_stride_quality.analysed``) show the costs side by side (a fixed
-stride also analyses every new track at once, so at very long strides it can cost more).
+Then the same pipeline runs offline with fixed strides that cost no more: per module the smallest integer stride
+at which the fixed (staggered) schedule, replayed on the tracker's confirmed tracks of the recording, analyses no
+more track-frames than the deadline scheduler did (a fixed stride analyses every new track at once, so this stride
+can be longer than the effective one). Both runs' analysed track-frames per module (``analysed``,
+``fixed_stride_quality.analysed``) show the costs side by side.
 
 Recordings: ``synthetic`` — the synthetic scene, seed 0, with ``--people`` people at a time (default 12, rendered
 into ``recordings/`` on first use; the demo's own seed-0 scene has 6), depth detector + online tracker;
@@ -104,6 +105,38 @@ def fixed_run(path: Path, config, strides: dict[str, int | None], stages) -> dic
     return {**_quality(quality.result()), "analysed": dict(stats.analysed)}
 
 
+def confirmed_tracks(path: Path, config, stages) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per frame (track ids, confirmed mask) of the pipeline's tracker on ``path`` (no analysis modules)."""
+    from detta_studio.pipeline import Stages, run_pipeline
+    from detta_studio.recording.reader import Recording
+    from detta_studio.types import TrackState
+
+    frames = []
+
+    class Collect:
+        def write(self, result) -> None:
+            frames.append((result.tracks.ids, result.tracks.state == TrackState.CONFIRMED))
+
+    with Recording(path) as recording:
+        run_pipeline(recording, config, [Collect()], progress=False, stages=Stages(stages.detector, stages.tracker, None, None))
+    return frames
+
+
+def stride_costing_at_most(frames: list[tuple[np.ndarray, np.ndarray]], analyses: int, start: int) -> int | None:
+    """The smallest stride >= ``start`` at which the fixed (staggered) schedule analyses at most ``analyses``
+    track-frames over ``frames`` (new tracks are analysed at once, so this can exceed 1 / share); None for 0."""
+    from detta_studio.filters import FreeFlightScheduler
+
+    if analyses <= 0:
+        return None
+    stride = max(start, 1)
+    while True:
+        scheduler = FreeFlightScheduler(stride)
+        if sum(int(scheduler.select(ids, None, confirmed).sum()) for ids, confirmed in frames) <= analyses or stride > 10_000:
+            return stride
+        stride += 1
+
+
 def _config(name: str):
     from detta_studio.pipeline import PipelineConfig
 
@@ -138,10 +171,12 @@ def run(args: argparse.Namespace) -> dict:
             with Recording(path) as recording:
                 stages = build_stages(config, recording)
                 people = max((len(truth.tracks) for truth in recording.ground_truth().values()), default=0)
+            tracks = confirmed_tracks(path, config, stages)
             for budget in budgets:
                 report = realtime_run(path, config, budget, stages, folder)
                 scheduler = report["scheduler"]
-                strides = {module: (math.ceil(scheduler[module]["effective_stride"] - 1e-9) if scheduler[module]["effective_stride"] else None)
+                strides = {module: stride_costing_at_most(tracks, scheduler[module]["analysed"],
+                                                          math.ceil((scheduler[module]["effective_stride"] or 1) - 1e-9))
                            for module in ("head", "skeleton")}
                 row = {
                     "recording": name,
