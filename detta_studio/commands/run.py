@@ -91,10 +91,11 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.viz.options import RerunOutput
 
     config = pipeline_config_from_arguments(args)
-    if args.realtime:
-        from detta_studio.live.command import run_realtime_command
+    from detta_studio.live.command import refuse_realtime_options_without_realtime, run_realtime_command
 
+    if args.realtime:
         return run_realtime_command(args, config)
+    refuse_realtime_options_without_realtime(args)
     frames = tuple(args.frames) if args.frames else (0, None)
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)
     with Recording(args.recording) as recording, rerun or contextlib.nullcontext():

@@ -28,6 +28,19 @@ def add_realtime_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--foxglove-host", default="127.0.0.1", help="address the Foxglove server binds (default 127.0.0.1)")
 
 
+def refuse_realtime_options_without_realtime(args: argparse.Namespace) -> None:
+    """DettaError naming a real-time option given without ``--realtime``."""
+    from detta_studio.errors import DettaError
+    from detta_studio.live.realtime import DEFAULT_QUEUE_FRAMES
+    from detta_studio.live.sources import DEFAULT_STALL_TIMEOUT_S
+
+    given = [flag for flag, value, default in (("--budget-ms", args.budget_ms, None), ("--foxglove-port", args.foxglove_port, None),
+                                                 ("--queue-frames", args.queue_frames, DEFAULT_QUEUE_FRAMES),
+                                                 ("--stall-timeout", args.stall_timeout, DEFAULT_STALL_TIMEOUT_S)) if value != default]
+    if given:
+        raise DettaError(f"{', '.join(given)}: only with --realtime")
+
+
 def run_realtime_command(args: argparse.Namespace, config) -> int:
     """Runs ``args.recording`` (any source :func:`~detta_studio.live.sources.open_source` knows) in real time with the
     pipeline ``config``; writes the results MCAP, ``--json`` stats, Rerun and Foxglove outputs."""
