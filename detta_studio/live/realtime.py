@@ -109,7 +109,6 @@ class RealtimeStats:
     stopped_by: str = END_OF_SOURCE
     refused: str | None = None  # the line refusing bad input from the source
     scheduler: dict = field(default_factory=dict)
-    analysis_budgets_s: list[float] = field(default_factory=list)
 
     def to_json(self) -> dict:
         latencies = 1e3 * np.asarray(self.latencies_s, np.float64)
@@ -261,9 +260,10 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
                  announce=lambda line: print(line, flush=True)):
     """Runs the pipeline in real time on ``source``; ``recording``: the finished recording behind it (its ground
     truth goes to the sinks), else None. Returns (:class:`~detta_studio.pipeline.PipelineStats`,
-    :class:`RealtimeStats`). A stall, a disconnect or Ctrl-C end the run normally (``stopped_by`` says which); bad input from the
-    source (e.g. a frame of another size) ends it too, with the one line in ``refused`` (the caller closes its
-    outputs, then reports it as an error)."""
+    :class:`RealtimeStats`). A stall, a disconnect or Ctrl-C end the run normally (``stopped_by`` says which); bad
+    input from the source (e.g. a frame of another size) ends it too, with the one line in ``refused`` (the caller
+    closes its outputs, then reports it as an error). ``planner``: a prebuilt deadline planner (default: a new one
+    with the configured reference rates)."""
     from detta_studio.pipeline import build_stages, run_pipeline
 
     clock = time.perf_counter
@@ -301,10 +301,11 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
         source_frames = source.frames()
         try:
             first = next(source_frames, None)
+            if first is None:
+                raise DettaError(f"{source.name}: no frames")
         except (SourceEnded, DettaError) as error:
+            source.close()
             raise DettaError(str(error)) from None
-        if first is None:
-            raise DettaError(f"{source.name}: no frames")
         for name, (seconds, crops) in warm_up(stages, first).items():
             planner.record_cost(name, seconds, crops)
         for name in modules:
@@ -328,7 +329,6 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
         stats.stopped_by = queue.reason
     stats.dropped_frames = queue.dropped
     stats.scheduler = planner.report()
-    stats.analysis_budgets_s = list(planner.budgets_s)
     if queue.error is not None and stop.signal is None:
         stats.stopped_by = stats.refused = str(queue.error)
     elif stats.stopped_by != END_OF_SOURCE:
