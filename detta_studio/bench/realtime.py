@@ -9,7 +9,7 @@ filtered mean PCKh@0.5, tracks matched to the ground truth by IoU ≥ 0.5, score
 Then the same pipeline runs offline with fixed strides that cost no more: per module the smallest integer stride
 at which the fixed (staggered) schedule, replayed on the tracker's confirmed tracks of the recording, analyses no
 more track-frames than the deadline scheduler did (a fixed stride analyses every new track at once, so this stride
-can be longer than the effective one). Both runs' analysed track-frames per module (``analysed``,
+can be longer than the effective one; when even that costs more, the longest stride, and the counts say so). Both runs' analysed track-frames per module (``analysed``,
 ``fixed_stride_quality.analysed``) show the costs side by side.
 
 Recordings: ``synthetic`` — the synthetic scene, seed 0, with ``--people`` people at a time (default 12, rendered
@@ -124,17 +124,26 @@ def confirmed_tracks(path: Path, config, stages) -> list[tuple[np.ndarray, np.nd
 
 def stride_costing_at_most(frames: list[tuple[np.ndarray, np.ndarray]], analyses: int, start: int) -> int | None:
     """The smallest stride >= ``start`` at which the fixed (staggered) schedule analyses at most ``analyses``
-    track-frames over ``frames`` (new tracks are analysed at once, so this can exceed 1 / share); None for 0."""
+    track-frames over ``frames`` (found by bisection: the count falls as the stride grows); the number of frames
+    when even analysing each new track once costs more; None for 0 analyses."""
     from detta_studio.filters import FreeFlightScheduler
+
+    def cost(stride: int) -> int:
+        scheduler = FreeFlightScheduler(stride)
+        return sum(int(scheduler.select(ids, None, confirmed).sum()) for ids, confirmed in frames)
 
     if analyses <= 0:
         return None
-    stride = max(start, 1)
-    while True:
-        scheduler = FreeFlightScheduler(stride)
-        if sum(int(scheduler.select(ids, None, confirmed).sum()) for ids, confirmed in frames) <= analyses or stride > 10_000:
-            return stride
-        stride += 1
+    low, high = max(start, 1), max(len(frames), start, 1)
+    if cost(high) > analyses:
+        return high
+    while low < high:
+        middle = (low + high) // 2
+        if cost(middle) <= analyses:
+            high = middle
+        else:
+            low = middle + 1
+    return low
 
 
 def _config(name: str):
