@@ -85,14 +85,13 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from detta_studio.files import write_json
+    from detta_studio.live.command import refuse_realtime_options_without_realtime, run_realtime_command
     from detta_studio.pipeline import format_stats, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.viz.options import RerunOutput
 
     config = pipeline_config_from_arguments(args)
-    from detta_studio.live.command import refuse_realtime_options_without_realtime, run_realtime_command
-
     if args.realtime:
         return run_realtime_command(args, config)
     refuse_realtime_options_without_realtime(args)
