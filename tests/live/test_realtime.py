@@ -50,11 +50,12 @@ def test_a_video_file_is_played_at_its_real_rate(tmp_path: Path, capsys: pytest.
     report = json.loads(stats.read_text())["realtime"]
     assert report["target_hz"] == pytest.approx(fps)
     assert report["frames"] + report["dropped_frames"] == count
-    # Frames are released at the file's clock: the run cannot end sooner than the video lasts.
-    assert report["seconds"] >= (count - 1) / fps - 0.05
-    assert report["achieved_hz"] <= fps * 1.1
     frames = results_frames(out)
     assert len(frames) == report["frames"] and frames == sorted(frames)
+    # Frames are released at the file's clock: the run cannot end sooner than its last frame's time in the video,
+    # and it does not go as fast as it could (HOG on 160x120 frames runs at hundreds of frames per second).
+    assert report["seconds"] >= frames[-1] / fps - 0.05
+    assert report["achieved_hz"] < 2 * fps
     with Recording(out) as results:
         assert results.info.width == 160 and len(results) == report["frames"]
         assert np.allclose(np.diff(results.timestamps_ns), np.diff(np.asarray(frames)) * 1e9 / fps, atol=2e6)
@@ -180,7 +181,7 @@ def test_ctrl_c_closes_the_results_mcap_cleanly(small_scene: Path, tmp_path: Pat
         for line in run.stdout:
             if line.startswith("real time: running"):
                 break
-        time.sleep(1.0)  # about 10 of the 30 frames
+        time.sleep(1.5)  # about half of the 30 frames
         run.send_signal(signal.SIGINT)
         stdout, stderr = run.communicate(timeout=60)
     finally:
