@@ -17,7 +17,10 @@ Priority, per module and track (the first rule wins, ties go to the lower track 
    tracks come first, and a track not analysed for long always comes back.
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
-per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. The plan is made
+per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
+analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load spike) has its cost estimate decayed
+until it fits again, and is then measured afresh: a stale estimate costs one over-budget frame now and then
+instead of switching the module off for good. The plan is made
 for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame (the later modules'
 motion rates are the ones they gave in the previous frame). Given the costs and budgets the choices are
 deterministic.
@@ -46,6 +49,13 @@ SMOOTHING = 0.2
 RESERVE_DEVIATIONS = 3.0
 """The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
 
+STALE_FRAMES = 15
+"""A module that has analysed nothing for this many frames has a stale cost estimate: it decays from then on."""
+
+STALE_DECAY = 0.97
+"""Per frame, a stale estimate is multiplied by this: a module that a load spike priced out of the budget is tried
+again (about 40 frames later at a 3.4× overestimate) and measured afresh."""
+
 
 @dataclass
 class CostModel:
@@ -53,21 +63,30 @@ class CostModel:
 
     :meth:`observe` folds in one measured call: exponentially averaged sums of crops, seconds and their products
     give a least-squares line; while the crop counts barely vary the per-call part is kept and the rest is
-    charged to the crops. Both parts stay >= 0."""
+    charged to the crops. Both parts stay >= 0. :meth:`decay` lowers an estimate that has not been measured for
+    long (see :data:`STALE_FRAMES`)."""
 
     per_call_s: float = 0.0
     per_crop_s: float = 0.0
     smoothing: float = SMOOTHING
     _moments: np.ndarray | None = field(default=None, repr=False)  # EWMA of (n, t, n², n·t)
+    _stale: bool = field(default=False, repr=False)
 
     def predict(self, crops: int) -> float:
         return 0.0 if crops <= 0 else self.per_call_s + crops * self.per_crop_s
+
+    def decay(self, factor: float) -> None:
+        """Lowers a stale estimate; the next :meth:`observe` starts the averages afresh."""
+        self.per_call_s *= factor
+        self.per_crop_s *= factor
+        self._stale = True
 
     def observe(self, seconds: float, crops: int) -> None:
         if crops <= 0 or not np.isfinite(seconds):
             return
         sample = np.array([crops, seconds, crops * crops, crops * seconds], np.float64)
-        if self._moments is None:
+        if self._moments is None or self._stale:
+            self._stale = False
             self._moments = sample
         else:
             self._moments += self.smoothing * (sample - self._moments)
@@ -113,6 +132,7 @@ class _ModuleState:
     rate: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) last given motion rate, NaN = none
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
+    idle_frames: int = 0  # frames in a row in which the module analysed nothing
     analysed: int = 0  # track-frames analysed, summed over the run
     eligible: int = 0  # track-frames that could have been analysed
 
@@ -166,6 +186,8 @@ class DeadlinePlanner:
             if source is not None and source.calls > state.seen_calls:
                 state.cost.observe(source.last_call_s, source.last_crops)
                 state.seen_calls = source.calls
+            if state.idle_frames >= STALE_FRAMES:
+                state.cost.decay(STALE_DECAY)
             state.plan = None
         self.frame += 1
         self._deadline_s, self._budget_s = deadline_s, budget_s
@@ -211,6 +233,7 @@ class DeadlinePlanner:
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
         state.analyses[slots[due]] += 1
+        state.idle_frames = 0 if due.any() else state.idle_frames + 1
         state.analysed += int(due.sum())
         state.eligible += int(eligible.sum())
         return due

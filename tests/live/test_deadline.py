@@ -125,3 +125,22 @@ def test_deadline_mode_reads_the_clock_and_keeps_a_reserve() -> None:
     plan.begin_frame(deadline_s=now[0] + 0.035)
     assert scheduler.select(ids).sum() == 2  # 35 ms − 10 ms reserve
     assert plan.budgets_s == pytest.approx([0.035, 0.025])
+
+
+def test_a_module_priced_out_by_a_load_spike_is_tried_again_and_measured_afresh() -> None:
+    plan = DeadlinePlanner(["skeleton"], costs={"skeleton": CostModel(0.0, 0.200)})  # a spike: 200 ms per crop
+    scheduler = plan.scheduler("skeleton")
+    ids = np.arange(4)
+    chosen = []
+    for frame in range(200):
+        plan.begin_frame(budget_s=0.065)
+        due = scheduler.select(ids)
+        chosen.append(int(due.sum()))
+        if due.any():  # the spike is over by frame 40, while the module is idle
+            plan.record_cost("skeleton", (0.020 if frame > 40 else 0.200) * due.sum(), int(due.sum()))
+    first = chosen.index(1)
+    # Idle for 15 frames, then decayed by 0.97 at each frame's start until 1 crop fits (0.2 · 0.97^k <= 0.065 from
+    # k = 37): the 37th decay is at frame 15 + 36.
+    assert first == 51 and sum(chosen[:first]) == 0
+    # Measured afresh at 20 ms: from then on 3 crops a frame fit.
+    assert chosen[first + 1:first + 10] == [3] * 9
