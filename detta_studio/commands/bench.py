@@ -11,6 +11,7 @@ Examples:
   detta bench analysis --json /tmp/analysis.json
   detta bench hog --json /tmp/hog.json
   detta bench viz --json /tmp/viz.json
+  detta bench realtime --json /tmp/realtime.json
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ BENCHMARKS: dict[str, str] = {
     "analysis": "detta_studio.bench.analysis",
     "hog": "detta_studio.bench.hog",
     "viz": "detta_studio.bench.viz",
+    "realtime": "detta_studio.bench.realtime",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

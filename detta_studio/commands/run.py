@@ -10,6 +10,9 @@ Examples:
   detta run recordings/synthetic-seed0.mcap --out /tmp/gt.mcap --tracker gt --filter kalman --head-stride 3 --skeleton-stride 2
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --rrd /tmp/run.rrd      (also a Rerun recording)
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --serve                 (and serve it in the browser)
+  detta run recordings/synthetic-seed0.mcap --out /tmp/live.mcap --realtime --budget-ms 66 --foxglove-port 8765
+  detta run clip.mp4 --out /tmp/clip.mcap --realtime            (also a camera: 0, /dev/video0; rtsp:// or http:// streams;
+                                                                 an MCAP file still being written is followed)
 """
 
 from __future__ import annotations
@@ -25,10 +28,11 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.filters import FilterConfig
+    from detta_studio.live.command import add_realtime_arguments
     from detta_studio.pipeline import PipelineConfig, ScheduleConfig
     from detta_studio.viz.options import add_rerun_options
 
-    parser.add_argument("recording", help="MCAP recording")
+    parser.add_argument("recording", help="MCAP recording (with --realtime also a video file, camera, stream URL or MCAP being written)")
     parser.add_argument("--out", required=True, help="results MCAP to write")
     parser.add_argument("--json", metavar="FILE", help="write the run's timing and analysis figures (and config) as JSON")
     parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
@@ -45,6 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(schedule, ScheduleConfig)
     add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
     add_rerun_options(parser)
+    add_realtime_arguments(parser)
 
 
 def module_options(args: argparse.Namespace) -> dict:
@@ -96,6 +101,18 @@ def default_detector(recording) -> tuple[str, str]:
     return "hog", "the recording has neither public detections nor depth with a calibration"
 
 
+def with_default_detector(args: argparse.Namespace, config, recording):
+    """``config`` with the detector :func:`default_detector` chooses for ``recording`` (the choice printed), unless
+    ``--detector`` was given or the tracker takes the ground truth."""
+    from detta_studio.pipeline import GROUND_TRUTH_TRACKER
+
+    if args.detector is not None or config.tracker == GROUND_TRUTH_TRACKER:
+        return config
+    detector, why = default_detector(recording)
+    print(f"detector: {detector} ({why}; choose another with --detector)")
+    return dataclasses.replace(config, detector=detector)
+
+
 def check_frame_range(frames: tuple[int, int | None], count: int) -> None:
     """Refuses a ``--frames START STOP`` range that selects no frame of a ``count``-frame recording."""
     from detta_studio.errors import DettaError
@@ -110,7 +127,9 @@ def check_frame_range(frames: tuple[int, int | None], count: int) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from detta_studio.errors import DettaError
     from detta_studio.files import check_outputs, write_json
+    from detta_studio.live.command import refuse_realtime_options_without_realtime, run_realtime_command
     from detta_studio.pipeline import GROUND_TRUTH_TRACKER, format_stats, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
@@ -118,16 +137,22 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs({"--out": args.out, "--json": args.json, "--rrd": args.rrd}, [args.recording])
     config = pipeline_config_from_arguments(args)
+    if args.realtime:
+        if args.detector is None and Path(args.recording).suffix == ".mcap" and Path(args.recording).is_file():
+            try:
+                with Recording(args.recording) as recording:
+                    config = with_default_detector(args, config, recording)
+            except DettaError:
+                pass  # a recording still being written: the source follows it with the configured default
+        return run_realtime_command(args, config)
+    refuse_realtime_options_without_realtime(args)
     frames = tuple(args.frames) if args.frames else (0, None)
     rerun = RerunOutput.from_args(args, Path(args.recording).stem)
     with Recording(args.recording) as recording:
         check_frame_range(frames, len(recording))
         if recording.timestamp_warning():
             print(f"detta run: warning: {recording.timestamp_warning()}", file=sys.stderr)
-        if args.detector is None and config.tracker != GROUND_TRUTH_TRACKER:
-            detector, why = default_detector(recording)
-            config = dataclasses.replace(config, detector=detector)
-            print(f"detector: {detector} ({why}; choose another with --detector)")
+        config = with_default_detector(args, config, recording)
         with rerun or contextlib.nullcontext():
             with McapResultsSink(args.out, recording, config.to_json()) as sink:
                 sinks = [sink] if rerun is None else [sink, rerun]

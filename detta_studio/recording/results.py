@@ -33,13 +33,23 @@ METADATA_RESULTS = "detta.results"
 
 class McapResultsSink(CompleteOrDiscard):
     """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order.
-    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size)."""
+    ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size);
+    ``ground_truth_annotations``: also write ``/detta/gt/annotations`` (where the input has ground truth).
+    ``recording`` None (a live source): each frame's image is written (JPEG, on ``/camera/color``), and the
+    calibration once, instead of copying them."""
 
-    def __init__(self, path: str | os.PathLike, recording: Recording, config: dict, copy_depth: bool = False,
-                 annotated_images: bool = True) -> None:
+    def __init__(self, path: str | os.PathLike, recording: Recording | None, config: dict, copy_depth: bool = False,
+                 annotated_images: bool = True, ground_truth_annotations: bool = True) -> None:
         self._annotated_images = annotated_images
+        self._ground_truth_annotations = ground_truth_annotations
         self._writer = McapWriter(path)
         self._recording = recording
+        self._pending = None
+        if recording is None:
+            self._writer.write_config(config)
+            self._copies: Iterator | None = None
+            self._calibrated = False
+            return
         for name, values in recording.metadata.items():
             if name not in (channels.METADATA_CONFIG, METADATA_RESULTS):
                 self._writer.write_metadata(name, values)
@@ -53,8 +63,7 @@ class McapResultsSink(CompleteOrDiscard):
         })
         topics = [t for t in (recording.calibration_topic, recording.depth_topic if copy_depth else None) if t]
         topics += [t for t in (channels.GT_TRACKS, channels.GT_HEAD, channels.GT_SKELETON) if recording.has_topic(t)]
-        self._copies: Iterator = recording.raw_messages(topics)
-        self._pending = None
+        self._copies = recording.raw_messages(topics)
         self._next_image = 0  # the camera frames are copied in frame order, up to the latest frame written
 
     def _copy_images_through(self, frame: int) -> None:
@@ -79,8 +88,14 @@ class McapResultsSink(CompleteOrDiscard):
     def write(self, result: FrameResult) -> None:
         """Writes one frame's results (and copies the input's messages up to this frame)."""
         frame, t = result.frame.index, result.frame.timestamp_ns
-        self._copy_images_through(frame)
-        self._copy_until(t)
+        if self._copies is not None:
+            self._copy_images_through(frame)
+            self._copy_until(t)
+        else:
+            if result.frame.intrinsics is not None and not self._calibrated:
+                self._writer.write_calibration(channels.CALIBRATION, t, result.frame.intrinsics)
+                self._calibrated = True
+            self._writer.write_rgb(channels.COLOR, t, result.frame.rgb)
         write = self._writer.write_json
         write(channels.DETECTIONS, t, channels.encode_detections(frame, t, result.detections))
         write(channels.TRACKS, t, channels.encode_tracks(frame, t, result.tracks))
@@ -90,10 +105,11 @@ class McapResultsSink(CompleteOrDiscard):
         for topic, skeleton in ((channels.SKELETON_RAW, result.skeleton_raw), (channels.SKELETON_FILTERED, result.skeleton)):
             if skeleton is not None:
                 write(topic, t, channels.encode_skeleton(frame, t, skeleton))
-        drawn = [ground_truth_annotations(t, result.ground_truth)] if result.ground_truth is not None else []
+        truth = result.ground_truth if self._ground_truth_annotations or self._annotated_images else None
+        drawn = [ground_truth_annotations(t, truth)] if truth is not None else []
         drawn.append(result_annotations(t, result.tracks, result.head, result.skeleton, result.head_raw, result.skeleton_raw))
         self._writer.write_annotations(channels.ANNOTATIONS, t, drawn[-1])
-        if result.ground_truth is not None:
+        if truth is not None and self._ground_truth_annotations:
             self._writer.write_annotations(channels.GT_ANNOTATIONS, t, drawn[0])
         if self._annotated_images:
             self._writer.write_rgb(channels.ANNOTATED_IMAGE, t, draw_annotations(result.frame.rgb, *drawn), quality=85)
