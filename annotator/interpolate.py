@@ -47,7 +47,7 @@ def linear(key_times_s: np.ndarray, key_values: np.ndarray, angular: np.ndarray,
 def _gains_h() -> np.ndarray:
     """(D,) the g-h filter's h per column: the paper's values of :class:`~detta_studio.filters.FilterConfig`
     (boxes and the body joints ``body_h``, wrists ``wrist_h``, head yaw ``head_h``)."""
-    config = FilterConfig()
+    config = FilterConfig().gh
     per_joint = np.full(len(JOINT_NAMES), config.body_h)
     per_joint[[JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist")]] = config.wrist_h
     h = np.full(COLUMNS, config.body_h)

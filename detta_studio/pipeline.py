@@ -10,9 +10,9 @@ stage and end to end, and how many tracks each module analysed.
 The clock is the recording's: Δt for trackers and filters comes from frame timestamps. Per frame:
 
 1. ``detect`` the people, ``track`` them (or take the recording's ground-truth tracks: ``tracker="gt"``);
-2. per analysis module, the :class:`~detta_studio.filters.FreeFlightScheduler` picks the confirmed tracks to
-   analyse now (every ``stride``-th frame per track, staggered; new tracks at once; adaptive if asked), the module
-   runs on those crops only;
+2. per analysis module, its :class:`~detta_studio.filters.AnalysisStep`: the scheduler (by default the
+   :class:`~detta_studio.filters.FreeFlightScheduler`: every ``stride``-th frame per track, staggered; new tracks
+   at once; adaptive if asked) picks the confirmed tracks to analyse now, the module runs on those crops only;
 3. the filters fold the new observations in and predict every other live track (``predicted`` in the result).
 """
 
@@ -22,14 +22,20 @@ import json
 import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from detta_studio.errors import DettaError
-from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+from detta_studio.filters import ATTRIBUTES, AnalysisStep, FilterConfig, SchedulerFactory
+from detta_studio.filters import ScheduleConfig as ScheduleConfig  # part of PipelineConfig: importable from here
 from detta_studio.filters.slots import TrackSlots
-from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
+from detta_studio.types import Detections, FrameResult, GroundTruth, Tracks, TrackState
+
+if TYPE_CHECKING:
+    from detta_studio.analyze import AnalysisModule
+    from detta_studio.detect import Detector
+    from detta_studio.track import Tracker
 
 GROUND_TRUTH_TRACKER = "gt"
 """Tracker name that takes the recording's ground-truth tracks instead of detecting and tracking."""
@@ -39,25 +45,6 @@ NO_MODULE = "none"
 
 STAGES = ("read", "detect", "track", "head", "skeleton", "filter", "sinks")
 """Timed stages, in order. ``head`` / ``skeleton``: scheduling and the module; ``filter``: both filters."""
-
-
-@dataclass(frozen=True)
-class ScheduleConfig:
-    """When each module runs on a track (free-flight). Strides in frames; reference rates for ``adaptive``:
-    the head turning rate (rad/s) and the joint speed (box heights/s) that keep the nominal stride."""
-
-    head_stride: int = field(default=1, metadata={"help": "analyse each track's head every N-th frame"})
-    skeleton_stride: int = field(default=1, metadata={"help": "analyse each track's skeleton every N-th frame"})
-    stagger: bool = field(default=True, metadata={"help": "spread tracks over the stride's phases (flat cost per frame)"})
-    adaptive: bool = field(default=False, metadata={"help": "re-analyse moving tracks sooner, still ones later"})
-    head_reference_rate: float = field(default=0.5, metadata={"help": "adaptive: head turning rate of the nominal stride, rad/s"})
-    skeleton_reference_rate: float = field(default=0.2, metadata={"help": "adaptive: joint speed of the nominal stride, box heights/s"})
-
-    def __post_init__(self) -> None:
-        if self.head_stride < 1 or self.skeleton_stride < 1:
-            raise ValueError("strides must be >= 1")
-        if self.head_reference_rate <= 0 or self.skeleton_reference_rate <= 0:
-            raise ValueError("adaptive reference rates must be > 0")
 
 
 @dataclass(frozen=True)
@@ -90,12 +77,17 @@ class Sink(Protocol):
 
 @dataclass
 class Stages:
-    """The stage instances of one run (each owns its ids, counters and state)."""
+    """The stage instances of one run (each owns its ids, counters and state); None where switched off (no
+    detector or tracker with ground-truth tracks)."""
 
-    detector: Any
-    tracker: Any
-    head: Any
-    skeleton: Any
+    detector: Detector | None
+    tracker: Tracker | None
+    head: AnalysisModule | None
+    skeleton: AnalysisModule | None
+
+    def module(self, attribute: str) -> AnalysisModule | None:
+        """The analysis module of ``attribute`` ("head" or "skeleton")."""
+        return self.head if attribute == "head" else self.skeleton
 
 
 @dataclass
@@ -167,74 +159,37 @@ def build_stages(config: PipelineConfig, recording) -> Stages:
     return Stages(detector, tracker, head, skeleton)
 
 
-def tracks_subset(tracks: Tracks, rows: np.ndarray) -> Tracks:
-    """The tracks at ``rows`` (bool mask or indices), as a Tracks record."""
-    return Tracks(tracks.ids[rows], tracks.boxes[rows], tracks.age[rows], tracks.state[rows],
-                  None if tracks.ground_xy is None else tracks.ground_xy[rows],
-                  None if tracks.ground_velocity is None else tracks.ground_velocity[rows])
-
-
 def ground_truth_tracks(truth: GroundTruth | None) -> Tracks:
     """The scored (not ignored) ground-truth boxes of a frame as confirmed tracks."""
     if truth is None:
         return Tracks.empty()
-    keep = ~truth.ignore
-    tracks = tracks_subset(truth.tracks, keep)
+    tracks = truth.tracks.take(~truth.ignore)
     return Tracks(tracks.ids, tracks.boxes, tracks.age, np.full(len(tracks), TrackState.CONFIRMED, np.int8),
                   tracks.ground_xy, tracks.ground_velocity)
 
 
-class _AnalysisStage:
-    """One module with its scheduler and filter: which tracks to analyse, the module call, the filtering."""
-
-    def __init__(self, module, scheduler: FreeFlightScheduler, filtered: HeadFilter | SkeletonFilter, empty) -> None:
-        self.module = module
-        self.scheduler = scheduler
-        self.filtered = filtered
-        self.empty = empty
-
-    def filter(self, tracks: Tracks, timestamp_ns: int, raw):
-        """Filtered estimates for every track after this frame's observations."""
-        if isinstance(self.filtered, SkeletonFilter):
-            return self.filtered.step(tracks.ids, timestamp_ns, raw, tracks.boxes)
-        return self.filtered.step(tracks.ids, timestamp_ns, raw)
-
-    def observe(self, frame: Frame, tracks: Tracks, motion_scale: np.ndarray | None) -> tuple[Any, int]:
-        """(observations of the tracks due now, how many were due)."""
-        rate = None
-        if self.scheduler.adaptive:
-            rate = self.filtered.motion_rate(tracks.ids)
-            if motion_scale is not None:
-                rate = rate / np.maximum(motion_scale, 1.0)
-        eligible = tracks.state == TrackState.CONFIRMED
-        due = self.scheduler.select(tracks.ids, rate, eligible)
-        if not due.any():
-            return self.empty(), 0
-        return self.module.analyze(frame, tracks_subset(tracks, due)), int(due.sum())
+def analysis_steps(config: PipelineConfig, stages: Stages, schedulers: SchedulerFactory | None = None) -> dict[str, AnalysisStep]:
+    """The :class:`~detta_studio.filters.AnalysisStep` of each module that is on, on one slot table (all per-track
+    state of a run); ``schedulers``: default the free-flight scheduler of ``config.schedule``."""
+    slots = TrackSlots()
+    return {attribute: AnalysisStep.build(attribute, config.filter, config.schedule, slots, schedulers)
+            for attribute in ATTRIBUTES if stages.module(attribute) is not None}
 
 
 def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), progress: bool = True,
-                 stages: Stages | None = None, frames: tuple[int, int | None] = (0, None)) -> PipelineStats:
+                 stages: Stages | None = None, frames: tuple[int, int | None] = (0, None),
+                 schedulers: SchedulerFactory | None = None) -> PipelineStats:
     """Runs the pipeline over ``recording`` (a :class:`~detta_studio.recording.reader.Recording`) frames
     ``frames[0]`` … ``frames[1]`` (exclusive; None = to the end), feeding every sink. ``stages``: prebuilt stage
-    instances (default: built from ``config``). Returns the run's :class:`PipelineStats`."""
+    instances (default: built from ``config``); ``schedulers``: which tracks each module analyses per frame
+    (default: the free-flight scheduler of ``config.schedule``). Returns the run's :class:`PipelineStats`."""
     from detta_studio.progress import progress as progress_bar
 
     stages = stages or build_stages(config, recording)
     if stages.tracker is not None:
         stages.tracker.reset()  # prebuilt stages may have run before: start from no tracks
     sinks = list(sinks)
-    schedule = config.schedule
-    slots = TrackSlots()  # one slot table for all per-track state of this run
-    adaptive = schedule.adaptive
-    head = skeleton = None
-    if stages.head is not None:
-        head = _AnalysisStage(stages.head, FreeFlightScheduler(schedule.head_stride, schedule.stagger, adaptive, schedule.head_reference_rate, slots),
-                              HeadFilter(config.filter, adaptive, slots), HeadOrientation.empty)
-    if stages.skeleton is not None:
-        skeleton = _AnalysisStage(stages.skeleton, FreeFlightScheduler(schedule.skeleton_stride, schedule.stagger, adaptive,
-                                                                        schedule.skeleton_reference_rate, slots),
-                                  SkeletonFilter(config.filter, adaptive, slots), Skeleton.empty)
+    steps = analysis_steps(config, stages, schedulers)
     truth = recording.ground_truth()  # {} without ground truth; sinks (metrics) get it with each result
     if config.tracker == GROUND_TRUTH_TRACKER and not truth:
         raise DettaError(f"{recording.path}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
@@ -261,18 +216,23 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
             timings["track"] = clock() - tick
         results: dict[str, Any] = {}
         filter_s = 0.0
-        for name, stage, scale in (("head", head, None), ("skeleton", skeleton, tracks.boxes[:, 3])):
-            if stage is None:
+        eligible = tracks.state == TrackState.CONFIRMED
+        for name in ATTRIBUTES:
+            step = steps.get(name)
+            if step is None:
                 timings[name] = 0.0
                 continue
+            module = stages.module(name)
             tick = clock()
-            raw, count = stage.observe(frame, tracks, scale)
+            due = step.select(tracks.ids, tracks.boxes, eligible)
+            raw = step.observe(due, lambda rows: module.analyze(frame, tracks.take(rows)))
             timings[name] = clock() - tick
+            count = int(due.sum())
             stats.analysed[name] += count
             stats.per_frame_s[name].append(timings[name])
             stats.per_frame_analyses[name].append(count)
             tick = clock()
-            results[name] = (raw, stage.filter(tracks, frame.timestamp_ns, raw))
+            results[name] = (raw, step.fold(tracks.ids, tracks.boxes, frame.timestamp_ns, raw))
             filter_s += clock() - tick
         timings["filter"] = filter_s
         head_raw, head_filtered = results.get("head", (None, None))

@@ -224,6 +224,12 @@ class Tracks:
     def empty(cls) -> Tracks:
         return cls(np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0, np.int64), np.zeros(0, np.int8))
 
+    def take(self, rows: np.ndarray) -> Tracks:
+        """The tracks at ``rows``: an (N,) bool mask or indices, in that order."""
+        return Tracks(self.ids[rows], self.boxes[rows], self.age[rows], self.state[rows],
+                      None if self.ground_xy is None else self.ground_xy[rows],
+                      None if self.ground_velocity is None else self.ground_velocity[rows])
+
 
 @dataclass(frozen=True)
 class HeadOrientation:
@@ -253,6 +259,10 @@ class HeadOrientation:
     @classmethod
     def empty(cls) -> HeadOrientation:
         return cls(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
+
+    def take(self, rows: np.ndarray) -> HeadOrientation:
+        """The rows ``rows``: an (N,) bool mask or indices, in that order."""
+        return HeadOrientation(self.track_ids[rows], self.yaw_rad[rows], self.confidence[rows], self.predicted[rows])
 
 
 @dataclass(frozen=True)
@@ -287,6 +297,10 @@ class Skeleton:
     def empty(cls) -> Skeleton:
         n = len(JOINT_NAMES)
         return cls(np.zeros(0, np.int64), np.zeros((0, n, 2)), np.zeros((0, n)), np.zeros((0, n), bool))
+
+    def take(self, rows: np.ndarray) -> Skeleton:
+        """The rows ``rows``: an (N,) bool mask or indices, in that order."""
+        return Skeleton(self.track_ids[rows], self.joints_px[rows], self.confidence[rows], self.visible[rows], self.predicted[rows])
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from detta_studio.cli import main
-from detta_studio.pipeline import PipelineConfig, ScheduleConfig, ground_truth_tracks, run_pipeline, tracks_subset
+from detta_studio.pipeline import PipelineConfig, ScheduleConfig, ground_truth_tracks, run_pipeline
 from detta_studio.recording import channels
 from detta_studio.recording.reader import Recording
 from detta_studio.types import TrackState
@@ -66,12 +66,12 @@ def test_detta_run_writes_results_and_stats(tud_recording, tmp_path):
     assert main(["run", str(tud_recording), "--out", str(out), "--head-options", "[1]", "--tracker", "gt"]) == 2
 
 
-def test_tracks_subset_and_ground_truth_tracks_keep_rows_aligned(tud_recording):
+def test_tracks_take_and_ground_truth_tracks_keep_rows_aligned(tud_recording):
     with Recording(tud_recording) as recording:
         truth = recording.ground_truth()[0]
     tracks = ground_truth_tracks(truth)
     rows = np.arange(len(tracks)) % 2 == 0
-    subset = tracks_subset(tracks, rows)
+    subset = tracks.take(rows)
     assert subset.ids.tolist() == tracks.ids[rows].tolist() and np.array_equal(subset.boxes, tracks.boxes[rows])
 
 

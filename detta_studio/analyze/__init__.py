@@ -24,12 +24,12 @@ Registries (what the CLI flags choose from): :data:`HEAD_MODULES`, :data:`SKELET
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 from detta_studio.analyze.crops import CropBatch
 from detta_studio.errors import DettaError
+from detta_studio.registry import Registry
 from detta_studio.types import Frame, HeadOrientation, Skeleton, Tracks
 
 
@@ -130,14 +130,14 @@ def _config(cls: type, options: dict, name: str):
     return cls(**options)
 
 
-HEAD_MODULES: dict[str, Callable[[dict], AnalysisModule]] = {"biternion": _head_biternion}
+HEAD_MODULES: Registry[AnalysisModule] = Registry("head module", dict, {"biternion": _head_biternion})
 """Head-orientation module name → factory(options). ``biternion`` options: see :class:`head.BiternionConfig`
 (``weights``, ``backend`` = ``torch`` | ``onnx``, ``threads``, ``min_crop_px``)."""
 
-SKELETON_MODULES: dict[str, Callable[[dict], AnalysisModule]] = {
+SKELETON_MODULES: Registry[AnalysisModule] = Registry("skeleton module", dict, {
     "mediapipe": _skeleton_mediapipe,
     "googlenet": _skeleton_googlenet,
-}
+})
 """Skeleton module name → factory(options): ``mediapipe`` (bundled BlazePose, works offline, see
 :class:`mediapipe_pose.MediapipeConfig`), ``googlenet`` (the paper's heatmap net, needs weights from
 ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
@@ -145,13 +145,9 @@ SKELETON_MODULES: dict[str, Callable[[dict], AnalysisModule]] = {
 
 def make_head_module(name: str, config: dict | None = None) -> AnalysisModule:
     """A head-orientation module by registry name; raises DettaError for an unknown name or option."""
-    if name not in HEAD_MODULES:
-        raise DettaError(f"unknown head module {name!r} (known: {', '.join(HEAD_MODULES)})")
-    return HEAD_MODULES[name](dict(config or {}))
+    return HEAD_MODULES.make(name, dict(config or {}))
 
 
 def make_skeleton_module(name: str, config: dict | None = None) -> AnalysisModule:
     """A skeleton module by registry name; raises DettaError for an unknown name or option."""
-    if name not in SKELETON_MODULES:
-        raise DettaError(f"unknown skeleton module {name!r} (known: {', '.join(SKELETON_MODULES)})")
-    return SKELETON_MODULES[name](dict(config or {}))
+    return SKELETON_MODULES.make(name, dict(config or {}))

@@ -40,15 +40,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _filtering_round(tracks: int, frames: int, churn: float, kind: str, seed: int = 0) -> tuple[float, float]:
     """(CPU seconds, wall seconds) per frame of scheduling + head and skeleton filtering for ``tracks`` live
     tracks. CPU time is this thread's: on a shared machine it leaves out the time other processes hold the core."""
-    from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+    from detta_studio.filters import AnalysisStep, FilterConfig
     from detta_studio.filters.slots import TrackSlots
     from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
 
     rng = np.random.default_rng(seed)
     config = FilterConfig(kind=kind)
     slots = TrackSlots()  # one slot table for all per-track state, as the pipeline has
-    heads, skeletons = HeadFilter(config, slots=slots), SkeletonFilter(config, slots=slots)
-    head_schedule, skeleton_schedule = FreeFlightScheduler(1, slots=slots), FreeFlightScheduler(1, slots=slots)
+    head, skeleton = AnalysisStep.build("head", config, slots=slots), AnalysisStep.build("skeleton", config, slots=slots)
     n_joints = len(JOINT_NAMES)
     ids = np.arange(tracks, dtype=np.int64)
     next_id = tracks
@@ -67,11 +66,9 @@ def _filtering_round(tracks: int, frames: int, churn: float, kind: str, seed: in
             ids = np.concatenate([np.delete(ids, ended), np.arange(next_id, next_id + count)])
             next_id += count
         t = frame * 66_666_667
-        head_rows = head_schedule.select(ids)
-        skeleton_rows = skeleton_schedule.select(ids)
         k = frame % 8
-        heads.step(ids, t, HeadOrientation(ids[head_rows], yaw[k][head_rows], ones[head_rows, 0]))
-        skeletons.step(ids, t, Skeleton(ids[skeleton_rows], joints[k][skeleton_rows], ones[skeleton_rows], visible[skeleton_rows]))
+        head.step(ids, None, t, lambda due: HeadOrientation(ids[due], yaw[k][due], ones[due, 0]))
+        skeleton.step(ids, None, t, lambda due: Skeleton(ids[due], joints[k][due], ones[due], visible[due]))
     return (time.thread_time() - start_cpu) / frames, (time.perf_counter() - start) / frames
 
 

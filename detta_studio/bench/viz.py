@@ -226,6 +226,7 @@ def _with_browser(app, count: int) -> float:
 
 def _time_refilter(results: list[FrameResult]) -> tuple[float, float]:
     """(seconds of the first re-filtering, best of three after it) over the whole sequence."""
+    from detta_studio.filters import ScheduleConfig
     from detta_studio.recording.results import StoredResults
     from detta_studio.viz.tuning import CachedSequence, Tuning, refilter
 
@@ -237,7 +238,7 @@ def _time_refilter(results: list[FrameResult]) -> tuple[float, float]:
         ground_truth={r.frame.index: r.ground_truth for r in results},
     )
     sequence = CachedSequence.from_results(stored, np.array([r.frame.timestamp_ns for r in results]))
-    times = [refilter(sequence, Tuning(head_stride=stride, skeleton_stride=stride)).seconds for stride in (1, 2, 3, 1)]
+    times = [refilter(sequence, Tuning(schedule=ScheduleConfig.every(stride))).seconds for stride in (1, 2, 3, 1)]
     return times[0], min(times[1:])
 
 

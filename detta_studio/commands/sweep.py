@@ -48,10 +48,11 @@ def _default_mark(kind: str, attribute: str) -> tuple[float, float]:
     d = FilterConfig()
     head = attribute == "head"
     if kind == "gh":
-        return (d.head_g, d.head_h) if head else (d.wrist_g, d.wrist_h) if attribute == "wrist" else (d.body_g, d.body_h)
+        gh = d.gh
+        return (gh.head_g, gh.head_h) if head else (gh.wrist_g, gh.wrist_h) if attribute == "wrist" else (gh.body_g, gh.body_h)
     if kind == "kalman":
-        return (d.head_kalman_q, d.head_kalman_r) if head else (d.joint_kalman_q, d.joint_kalman_r)
-    return (d.head_one_euro_min_cutoff, d.head_one_euro_beta) if head else (d.joint_one_euro_min_cutoff, d.joint_one_euro_beta)
+        return (d.kalman.head_q, d.kalman.head_r) if head else (d.kalman.joint_q, d.kalman.joint_r)
+    return (d.one_euro.head_min_cutoff, d.one_euro.head_beta) if head else (d.one_euro.joint_min_cutoff, d.one_euro.joint_beta)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,7 +8,6 @@ and keeps, of boxes overlapping by more than ``fusion_nms_iou``, the one with th
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
@@ -18,6 +17,7 @@ from detta_studio.detect.depth_upper_body import DepthConfig, DepthUpperBodyDete
 from detta_studio.detect.hog import HogConfig, HogDetector
 from detta_studio.detect.replay import ReplayConfig, ReplayDetector
 from detta_studio.errors import DettaError
+from detta_studio.registry import Registry
 from detta_studio.types import Detections, Frame
 
 if TYPE_CHECKING:
@@ -70,12 +70,12 @@ class FusedDetector:
         return Detections(boxes[kept], scores[kept], "fused")
 
 
-DETECTORS: dict[str, Callable[[Recording | None, DetectionConfig], Detector]] = {
-    "hog": lambda recording, config: HogDetector(config.hog),
-    "depth": lambda recording, config: DepthUpperBodyDetector(config.depth),
-    "replay": lambda recording, config: ReplayDetector.from_recording(recording, config.replay),
-}
-"""Detector name → factory taking the recording (used by ``replay``) and a :class:`DetectionConfig`."""
+DETECTORS: Registry[Detector] = Registry("detector", DetectionConfig, {
+    "hog": lambda config, recording: HogDetector(config.hog),
+    "depth": lambda config, recording: DepthUpperBodyDetector(config.depth),
+    "replay": lambda config, recording: ReplayDetector.from_recording(recording, config.replay),
+})
+"""Detector name → factory taking a :class:`DetectionConfig` and the recording (used by ``replay``)."""
 
 
 def make_detector(spec: str, recording: Recording | None = None, config: DetectionConfig | None = None) -> Detector:
@@ -89,7 +89,7 @@ def make_detector(spec: str, recording: Recording | None = None, config: Detecti
         raise DettaError(f"unknown detector {', '.join(unknown)} (choose from {', '.join(DETECTORS)})")
     if len(set(names)) != len(names):
         raise DettaError(f"detector spec {spec!r} names a detector twice")
-    detectors = {name: DETECTORS[name](recording, config) for name in names}
+    detectors = {name: DETECTORS.make(name, config, recording) for name in names}
     if len(detectors) == 1:
         return detectors[names[0]]
     return FusedDetector(detectors, config.fusion_nms_iou)

@@ -26,7 +26,7 @@ import numpy as np
 
 from detta_studio.errors import DettaError
 from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator
-from detta_studio.filters import FILTERS, FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+from detta_studio.filters import FILTERS, AnalysisStep, FilterConfig, ScheduleConfig
 from detta_studio.filters.slots import TrackSlots
 from detta_studio.types import JOINT_GROUPS, JOINT_NAMES, HeadOrientation, Skeleton
 
@@ -275,63 +275,55 @@ def penn_action_observations(folder: str | os.PathLike, split: str = "test", noi
 @dataclass(frozen=True)
 class ReplayConfig:
     """One replay: ``filter``; ``raw``: score the observations themselves instead (those of the frames a module ran,
-    missing elsewhere); ``stride`` (both modules), ``stagger``, ``adaptive`` and the adaptive reference rates
-    (``skeleton_reference_rate`` in box heights/s, ``head_reference_rate`` in rad/s), as in the pipeline's
-    :class:`~detta_studio.pipeline.ScheduleConfig`."""
+    missing elsewhere); ``schedule``: when each module runs, as in the pipeline."""
 
     filter: FilterConfig = FilterConfig()
     raw: bool = False
-    stride: int = 1
-    stagger: bool = True
-    adaptive: bool = False
-    skeleton_reference_rate: float = 0.2
-    head_reference_rate: float = 0.5
+    schedule: ScheduleConfig = ScheduleConfig()
 
 
 def replay(observations: ObservationSet, config: ReplayConfig) -> dict:
-    """Runs scheduler + filters over the observation set frame by frame, scoring every live track in every frame.
+    """Runs each attribute's :class:`~detta_studio.filters.AnalysisStep` over the observation set frame by frame,
+    scoring every live track in every frame (every live track may be analysed: the set holds no tentative ones).
 
     Returns ``{"skeleton": SkeletonAccumulator result or None, "head": OrientationAccumulator result or None,
     "analysed_share": {"skeleton": x, "head": y}}`` (share of track-frames the module ran on).
     """
     slots = TrackSlots()
-    motion = config.adaptive
-    skeleton_filter = SkeletonFilter(config.filter, motion, slots) if observations.has_skeleton else None
-    head_filter = HeadFilter(config.filter, motion, slots) if observations.has_head else None
-    skeleton_schedule = FreeFlightScheduler(config.stride, config.stagger, config.adaptive, config.skeleton_reference_rate, slots)
-    head_schedule = FreeFlightScheduler(config.stride, config.stagger, config.adaptive, config.head_reference_rate, slots)
+    present = {"skeleton": observations.has_skeleton, "head": observations.has_head}
+    steps = {attribute: AnalysisStep.build(attribute, config.filter, config.schedule, slots) for attribute in ("skeleton", "head")}
     skeleton_score, head_score = SkeletonAccumulator(), OrientationAccumulator()
     analysed = {"skeleton": 0, "head": 0}
     n_joints = len(JOINT_NAMES)
+
+    def skeletons(frame: int, due_ids: np.ndarray) -> Skeleton:
+        return Skeleton(due_ids, observations.raw_joints[frame, due_ids], observations.raw_confidence[frame, due_ids],
+                        observations.raw_visible[frame, due_ids])
+
+    def heads(frame: int, due_ids: np.ndarray) -> HeadOrientation:
+        due_ids = due_ids[np.isfinite(observations.raw_yaw[frame, due_ids])]  # the module saw no head there
+        return HeadOrientation(due_ids, observations.raw_yaw[frame, due_ids], observations.raw_kappa[frame, due_ids])
+
+    analysers = {"skeleton": skeletons, "head": heads}
     for frame in range(observations.frames):
         ids = np.flatnonzero(observations.alive[frame])
         t_ns = int(round(observations.timestamps_s[frame] * 1e9))
-        if skeleton_filter is not None:
-            rate = None
-            boxes = None if observations.boxes_px is None else observations.boxes_px[frame, ids]
-            if motion:
-                scale = boxes[:, 3] if boxes is not None else 1.0
-                rate = skeleton_filter.motion_rate(ids) / np.maximum(np.nan_to_num(scale, nan=1.0), 1.0)
-            due = ids[skeleton_schedule.select(ids, rate)]
-            analysed["skeleton"] += len(due)
-            observed = Skeleton(due, observations.raw_joints[frame, due], observations.raw_confidence[frame, due],
-                                observations.raw_visible[frame, due])
-            if config.raw:
-                joints, valid = _rows_by_id(observed, len(observations.alive[frame]), n_joints)
-            else:
-                estimate = skeleton_filter.step(ids, t_ns, observed, boxes)
-                joints, valid = _rows_by_id(estimate, len(observations.alive[frame]), n_joints)
+        boxes = None if observations.boxes_px is None else observations.boxes_px[frame, ids]
+        estimates = {}
+        for attribute, step in steps.items():
+            if not present[attribute]:
+                continue
+            due = step.select(ids, boxes)
+            observed = step.observe(due, lambda rows: analysers[attribute](frame, ids[rows]))
+            analysed[attribute] += len(observed)
+            estimates[attribute] = observed if config.raw else step.fold(ids, boxes, t_ns, observed)
+        if "skeleton" in estimates:
+            joints, valid = _rows_by_id(estimates["skeleton"], len(observations.alive[frame]), n_joints)
             skeleton_score.add(joints[ids], valid[ids], observations.truth_joints[frame, ids],
                                observations.truth_visible[frame, ids], observations.head_size_px[frame, ids])
-        if head_filter is not None:
-            rate = head_filter.motion_rate(ids) if motion else None
-            due = ids[head_schedule.select(ids, rate)]
-            due = due[np.isfinite(observations.raw_yaw[frame, due])]
-            analysed["head"] += len(due)
-            observed_head = HeadOrientation(due, observations.raw_yaw[frame, due], observations.raw_kappa[frame, due])
-            estimate = observed_head if config.raw else head_filter.step(ids, t_ns, observed_head)
+        if "head" in estimates:
             yaw = np.full(observations.tracks, np.nan)
-            yaw[estimate.track_ids] = estimate.yaw_rad
+            yaw[estimates["head"].track_ids] = estimates["head"].yaw_rad
             scored = ids[np.isfinite(observations.truth_yaw[frame, ids])]
             head_score.add(yaw[scored], observations.truth_yaw[frame, scored])
     track_frames = max(int(observations.alive.sum()), 1)
@@ -374,7 +366,7 @@ def freeflight_table(observations: ObservationSet, predict: FilterConfig = Filte
     for stride in strides:
         row = {}
         for name, filter_config in (("keep", keep), ("predict", predict)):
-            result = replay(observations, ReplayConfig(filter=filter_config, stride=stride, stagger=stagger, adaptive=adaptive))
+            result = replay(observations, ReplayConfig(filter=filter_config, schedule=ScheduleConfig.every(stride, stagger=stagger, adaptive=adaptive)))
             row[name] = _quality(result)
             row["analysed_share"] = result["analysed_share"]
         table[str(stride)] = row
@@ -417,7 +409,7 @@ def adaptive_table(observations: ObservationSet, predict: FilterConfig = FilterC
             continue
         row: dict = {"analysed_share": {}}
         for name, adaptive in (("fixed", False), ("adaptive", True)):
-            result = replay(observations, ReplayConfig(filter=predict, stride=stride, adaptive=adaptive))
+            result = replay(observations, ReplayConfig(filter=predict, schedule=ScheduleConfig.every(stride, adaptive=adaptive)))
             row[name] = _quality(result)
             share = result["analysed_share"]
             row["analysed_share"][name] = share["skeleton"] if observations.has_skeleton else share["head"]
@@ -433,7 +425,7 @@ def biternion_vs_circular(observations: ObservationSet, base: FilterConfig = Fil
     for stride in strides:
         row = {}
         for kind in ("circular-gh", "gh"):
-            head = replay(observations, ReplayConfig(filter=replace(base, kind=kind), stride=stride))["head"]
+            head = replay(observations, ReplayConfig(filter=replace(base, kind=kind), schedule=ScheduleConfig.every(stride)))["head"]
             row[kind] = {"pco": head["pco"], "mae_deg": head["mae_deg"]}
         table[str(stride)] = row
     return table

@@ -16,9 +16,17 @@ scheduler per module (per-module strides). Rules:
   after as few as s/2 frames, a still one after up to 2·s.
 
 Frames are counted by the scheduler (one :meth:`FreeFlightScheduler.select` call per frame).
+
+:class:`ScheduleConfig` is the one definition of the strides (the pipeline, the free-flight replay and the viewer's
+re-filtering all take it); :class:`Scheduler` is what any scheduler offers (e.g. one that follows a time budget
+instead of strides), and a :data:`SchedulerFactory` builds one per attribute for a run.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -26,6 +34,68 @@ from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
 
 ADAPTIVE_RANGE = (0.5, 2.0)
 """Bounds of the adaptive speed factor: intervals range from stride / 2 to 2 · stride frames."""
+
+ATTRIBUTES = ("head", "skeleton")
+"""The analysed attributes, one analysis module (and one scheduler and filter) each."""
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    """When each module runs on a track (free-flight). Strides in frames; reference rates for ``adaptive``:
+    the head turning rate (rad/s) and the joint speed (box heights/s) that keep the nominal stride."""
+
+    head_stride: int = field(default=1, metadata={"help": "analyse each track's head every N-th frame"})
+    skeleton_stride: int = field(default=1, metadata={"help": "analyse each track's skeleton every N-th frame"})
+    stagger: bool = field(default=True, metadata={"help": "spread tracks over the stride's phases (flat cost per frame)"})
+    adaptive: bool = field(default=False, metadata={"help": "re-analyse moving tracks sooner, still ones later"})
+    head_reference_rate: float = field(default=0.5, metadata={"help": "adaptive: head turning rate of the nominal stride, rad/s"})
+    skeleton_reference_rate: float = field(default=0.2, metadata={"help": "adaptive: joint speed of the nominal stride, box heights/s"})
+
+    def __post_init__(self) -> None:
+        if self.head_stride < 1 or self.skeleton_stride < 1:
+            raise ValueError(f"strides must be >= 1, got head {self.head_stride}, skeleton {self.skeleton_stride}")
+        if self.head_reference_rate <= 0 or self.skeleton_reference_rate <= 0:
+            raise ValueError("adaptive reference rates must be > 0")
+
+    @classmethod
+    def every(cls, stride: int, **options) -> ScheduleConfig:
+        """Both modules at the same ``stride``; ``options``: the other fields."""
+        return cls(head_stride=stride, skeleton_stride=stride, **options)
+
+    def stride(self, attribute: str) -> int:
+        """The stride of ``attribute`` ("head" or "skeleton"), frames."""
+        return self.head_stride if attribute == "head" else self.skeleton_stride
+
+    def reference_rate(self, attribute: str) -> float:
+        """The adaptive reference rate of ``attribute``: rad/s (head) or box heights/s (skeleton)."""
+        return self.head_reference_rate if attribute == "head" else self.skeleton_reference_rate
+
+
+class Scheduler(Protocol):
+    """Chooses, once per frame, which live tracks an analysis module analyses.
+
+    ``uses_motion``: :meth:`select` reads ``motion_rate`` (then the attribute's filter keeps each track's observed
+    rate of change, and the caller passes it)."""
+
+    uses_motion: bool
+
+    def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None,
+               eligible: np.ndarray | None = None) -> np.ndarray:
+        """Advances one frame. ``track_ids`` (N,) live tracks; ``motion_rate`` (N,) or None; ``eligible`` (N,)
+        bool or None (all): tracks that may be analysed now. Returns (N,) bool: analyse this track now."""
+        ...
+
+
+SchedulerFactory = Callable[[str, TrackSlots], Scheduler]
+"""Builds the scheduler of one attribute ("head" or "skeleton") on a run's slot table."""
+
+
+def free_flight_schedulers(config: ScheduleConfig) -> SchedulerFactory:
+    """The factory of :class:`FreeFlightScheduler` s with ``config`` 's stride, staggering and adaptivity."""
+    def build(attribute: str, slots: TrackSlots) -> Scheduler:
+        return FreeFlightScheduler(config.stride(attribute), config.stagger, config.adaptive, config.reference_rate(attribute), slots)
+
+    return build
 
 
 class FreeFlightScheduler:
@@ -49,6 +119,11 @@ class FreeFlightScheduler:
         self.last_analysed = np.zeros(0, np.int64)  # (S,) frame count of the last analysis, -1 = never
         self.slots = TrackSlots() if slots is None else slots
         self.slots.subscribe(self._apply)
+
+    @property
+    def uses_motion(self) -> bool:
+        """Adaptive schedules read each track's motion rate."""
+        return self.adaptive
 
     def reset(self) -> None:
         """Forgets every track and restarts the frame count (a new recording)."""

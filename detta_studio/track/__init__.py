@@ -9,11 +9,10 @@ Handling of bad input (NaN or empty boxes, empty frames, duplicated or backwards
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from detta_studio.errors import DettaError
+from detta_studio.registry import Registry
 from detta_studio.track.mdl import MdlConfig, MdlTracker
 from detta_studio.track.online import OnlineConfig, OnlineTracker
 from detta_studio.types import Detections, Frame, Tracks
@@ -35,15 +34,13 @@ class TrackingConfig:
     mdl: MdlConfig = field(default_factory=MdlConfig)
 
 
-TRACKERS: dict[str, Callable[[TrackingConfig], Tracker]] = {
+TRACKERS: Registry[Tracker] = Registry("tracker", TrackingConfig, {
     "mdl": lambda config: MdlTracker(config.mdl),
     "online": lambda config: OnlineTracker(config.online),
-}
+})
 """Tracker name → factory taking a :class:`TrackingConfig`."""
 
 
 def make_tracker(name: str, config: TrackingConfig | None = None) -> Tracker:
     """A new tracker instance by name (its own ids and state); DettaError for an unknown name."""
-    if name not in TRACKERS:
-        raise DettaError(f"unknown tracker {name!r} (choose from {', '.join(TRACKERS)})")
-    return TRACKERS[name](config or TrackingConfig())
+    return TRACKERS.make(name, config)

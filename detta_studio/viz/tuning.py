@@ -2,10 +2,9 @@
 observations cached from a results file, with new gains and strides, and score raw and filtered against ground
 truth.
 
-The loop is the pipeline's, with :mod:`detta_studio.filters` doing the work: per frame each attribute's
-:class:`FreeFlightScheduler` picks the tracks analysed at its stride, only their cached observations reach the
-:class:`HeadFilter` / :class:`SkeletonFilter` (the other tracks are predicted), and the filter banks follow the
-tracks. A results file holds observations only where the module ran, so replaying a stride needs a file written
+The step is the pipeline's (:class:`~detta_studio.filters.AnalysisStep`): per frame each attribute's scheduler
+picks the tracks analysed, only their cached observations reach the filter (the other tracks are predicted), and
+the filter banks follow the tracks. A results file holds observations only where the module ran, so replaying a stride needs a file written
 at a smaller one (stride 1 allows every stride).
 
 Scores (:mod:`detta_studio.evaluate.keypoints`): every counted ground-truth person matched to a track by box IoU
@@ -21,7 +20,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, match_by_iou
-from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+from detta_studio.filters import ATTRIBUTES, AnalysisStep, FilterConfig, ScheduleConfig
+from detta_studio.filters.slots import TrackSlots
 from detta_studio.recording.results import StoredResults
 from detta_studio.types import JOINT_NAMES, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState, index_of
 
@@ -30,32 +30,23 @@ MIN_IOU = 0.5
 
 @dataclass(frozen=True)
 class Tuning:
-    """What the viser panel sets: the filter (family and g-h gains ``head_g``/``head_h``, ``body_g``/``body_h``,
-    ``wrist_g``/``wrist_h``) and the frames between two analyses of a track for each attribute (>= 1);
-    ``stagger`` spreads the tracks over the stride's phases, as the pipeline's scheduler does by default."""
+    """What the viser panel sets: the filter (family and g-h gains ``filter.gh``) and the schedule (the frames between two analyses of a track per attribute, staggered
+    phases, adaptive intervals), as the pipeline's."""
 
     filter: FilterConfig = field(default_factory=FilterConfig)
-    head_stride: int = 1
-    skeleton_stride: int = 1
-    stagger: bool = True
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
 
     @classmethod
     def of_run(cls, config: dict) -> Tuning:
-        """The tuning a results file was made with: its configuration's ``filter`` and ``schedule`` (strides,
-        stagger) where present and valid, else the defaults. (An adaptive schedule is replayed as a fixed one.)"""
-        names = {f.name for f in fields(FilterConfig)}
+        """The tuning a results file was made with: its configuration's ``filter`` and ``schedule`` where present
+        and valid, else the defaults."""
         given = config.get("filter") if isinstance(config.get("filter"), dict) else {}
         schedule = config.get("schedule") if isinstance(config.get("schedule"), dict) else {}
         try:
-            return cls(FilterConfig(**{k: v for k, v in given.items() if k in names}),
-                       int(schedule.get("head_stride", 1)), int(schedule.get("skeleton_stride", 1)),
-                       bool(schedule.get("stagger", True)))
+            names = {f.name for f in fields(ScheduleConfig)}
+            return cls(FilterConfig.from_json(given), ScheduleConfig(**{k: v for k, v in schedule.items() if k in names}))
         except (TypeError, ValueError):
             return cls()
-
-    def __post_init__(self) -> None:
-        if self.head_stride < 1 or self.skeleton_stride < 1:
-            raise ValueError(f"strides must be >= 1, got head {self.head_stride}, skeleton {self.skeleton_stride}")
 
 
 @dataclass(frozen=True)
@@ -146,48 +137,33 @@ class Refiltered:
     seconds: float
 
 
-def _head_subset(head: HeadOrientation | None, ids: np.ndarray) -> HeadOrientation | None:
-    """The observations of the tracks ``ids`` (the record itself when it has no others)."""
-    if head is None:
+def _observations_of(raw: HeadOrientation | Skeleton | None, ids: np.ndarray) -> HeadOrientation | Skeleton | None:
+    """The cached observations of the tracks ``ids`` (the record itself when it has no others; None without)."""
+    if raw is None:
         return None
-    keep = np.isin(head.track_ids, ids)
-    if keep.all():
-        return head
-    return HeadOrientation(head.track_ids[keep], head.yaw_rad[keep], head.confidence[keep])
-
-
-def _skeleton_subset(skeleton: Skeleton | None, ids: np.ndarray) -> Skeleton | None:
-    """As :func:`_head_subset`, for skeletons."""
-    if skeleton is None:
-        return None
-    keep = np.isin(skeleton.track_ids, ids)
-    if keep.all():
-        return skeleton
-    return Skeleton(skeleton.track_ids[keep], skeleton.joints_px[keep], skeleton.confidence[keep], skeleton.visible[keep])
+    keep = np.isin(raw.track_ids, ids)
+    return raw if keep.all() else raw.take(keep)
 
 
 def refilter(sequence: CachedSequence, tuning: Tuning) -> Refiltered:
-    """Runs schedulers and filters over the whole sequence with ``tuning``; scores raw and filtered."""
+    """Runs each attribute's :class:`~detta_studio.filters.AnalysisStep` over the whole sequence with ``tuning``
+    (only confirmed tracks are analysed, as in the pipeline); scores raw and filtered."""
     start = time.perf_counter()
-    head_filter, skeleton_filter = HeadFilter(tuning.filter), SkeletonFilter(tuning.filter)
-    head_schedule = FreeFlightScheduler(tuning.head_stride, tuning.stagger)
-    skeleton_schedule = FreeFlightScheduler(tuning.skeleton_stride, tuning.stagger)
-    with_head, with_skeleton = sequence.has_head, sequence.has_skeleton
-    heads: list[HeadOrientation | None] = []
-    skeletons: list[Skeleton | None] = []
-    for t, tracks, head_raw, skeleton_raw in zip(sequence.timestamps_ns, sequence.tracks, sequence.head_raw, sequence.skeleton_raw):
+    cached = {"head": sequence.head_raw, "skeleton": sequence.skeleton_raw}
+    present = {"head": sequence.has_head, "skeleton": sequence.has_skeleton}
+    slots = TrackSlots()
+    steps = {attribute: AnalysisStep.build(attribute, tuning.filter, tuning.schedule, slots) for attribute in ATTRIBUTES}
+    estimates: dict[str, list] = {attribute: [] for attribute in ATTRIBUTES}
+    for frame, (t, tracks) in enumerate(zip(sequence.timestamps_ns, sequence.tracks)):
         ids = tracks.ids
-        eligible = tracks.state == TrackState.CONFIRMED  # as in the pipeline: tentative tracks are not analysed
-        if with_head:
-            due = ids[head_schedule.select(ids, None, eligible)]
-            heads.append(head_filter.step(ids, int(t), _head_subset(head_raw, due)))
-        else:
-            heads.append(None)
-        if with_skeleton:
-            due = ids[skeleton_schedule.select(ids, None, eligible)]
-            skeletons.append(skeleton_filter.step(ids, int(t), _skeleton_subset(skeleton_raw, due), tracks.boxes))
-        else:
-            skeletons.append(None)
+        eligible = tracks.state == TrackState.CONFIRMED
+        for attribute, step in steps.items():
+            if not present[attribute]:
+                estimates[attribute].append(None)
+                continue
+            raw = cached[attribute][frame]
+            estimates[attribute].append(step.step(ids, tracks.boxes, int(t), lambda due: _observations_of(raw, ids[due]), eligible).filtered)
+    heads, skeletons = estimates["head"], estimates["skeleton"]
     scores = {"raw": sequence.raw_scores, "filtered": score(sequence, heads, skeletons)}
     return Refiltered(heads, skeletons, scores, time.perf_counter() - start)
 

@@ -235,15 +235,15 @@ class ViserApp:
         self._base_tuning = base
         config = base.filter
         with gui.add_folder("Head yaw filter"):
-            self._add_input("head_g", gui.add_slider("head g", 0.0, 1.0, 0.01, config.head_g))
-            self._add_input("head_h", gui.add_slider("head h", 0.0, 1.0, 0.005, config.head_h))
-            self._add_input("head_stride", gui.add_slider("head stride", 1, 10, 1, base.head_stride))
+            self._add_input("head_g", gui.add_slider("head g", 0.0, 1.0, 0.01, config.gh.head_g))
+            self._add_input("head_h", gui.add_slider("head h", 0.0, 1.0, 0.005, config.gh.head_h))
+            self._add_input("head_stride", gui.add_slider("head stride", 1, 10, 1, base.schedule.head_stride))
         with gui.add_folder("Skeleton filter"):
-            self._add_input("body_g", gui.add_slider("body g", 0.0, 1.0, 0.01, config.body_g))
-            self._add_input("body_h", gui.add_slider("body h", 0.0, 1.0, 0.005, config.body_h))
-            self._add_input("wrist_g", gui.add_slider("wrist g", 0.0, 1.0, 0.01, config.wrist_g))
-            self._add_input("wrist_h", gui.add_slider("wrist h", 0.0, 1.0, 0.005, config.wrist_h))
-            self._add_input("skeleton_stride", gui.add_slider("skeleton stride", 1, 10, 1, base.skeleton_stride))
+            self._add_input("body_g", gui.add_slider("body g", 0.0, 1.0, 0.01, config.gh.body_g))
+            self._add_input("body_h", gui.add_slider("body h", 0.0, 1.0, 0.005, config.gh.body_h))
+            self._add_input("wrist_g", gui.add_slider("wrist g", 0.0, 1.0, 0.01, config.gh.wrist_g))
+            self._add_input("wrist_h", gui.add_slider("wrist h", 0.0, 1.0, 0.005, config.gh.wrist_h))
+            self._add_input("skeleton_stride", gui.add_slider("skeleton stride", 1, 10, 1, base.schedule.skeleton_stride))
         self.metrics = gui.add_markdown("computing…")
         track_ids = sorted({int(i) for tracks in state.sequence.tracks for i in tracks.ids})
         self.track_choice = gui.add_dropdown("curves of track", [str(i) for i in track_ids] or ["-"],
@@ -280,7 +280,9 @@ class ViserApp:
             return
         values = {name: handle.value for name, handle in self.tuning_inputs.items()}
         strides = {"head_stride": int(values.pop("head_stride")), "skeleton_stride": int(values.pop("skeleton_stride"))}
-        self._wanted_tuning = replace(self._base_tuning, filter=replace(self._base_tuning.filter, **values), **strides)
+        base = self._base_tuning
+        gains = replace(base.filter.gh, **values)  # the remaining inputs are the g-h gains
+        self._wanted_tuning = replace(base, filter=replace(base.filter, gh=gains), schedule=replace(base.schedule, **strides))
         self._wake.set()
 
     def _toggle_play(self) -> None:

@@ -16,7 +16,7 @@ from detta_studio.evaluate.freeflight import (
     replay,
 )
 from detta_studio.evaluate.sweep import filter_sweep
-from detta_studio.filters import FilterConfig
+from detta_studio.filters import FilterConfig, GHGains, ScheduleConfig
 from detta_studio.types import JOINT_NAMES
 
 N_JOINTS = len(JOINT_NAMES)
@@ -43,8 +43,8 @@ def test_exact_observations_at_stride_one_are_perfect_and_keep_lags_in_free_flig
     raw = replay(observations, ReplayConfig(raw=True))
     assert raw["skeleton"]["pckh"]["mean"] == 100.0 and raw["skeleton"]["offset_px"] == 0.0
     assert raw["head"]["pco"] == 100.0
-    keep = replay(observations, ReplayConfig(filter=FilterConfig(kind="keep"), stride=5))
-    predict = replay(observations, ReplayConfig(filter=FilterConfig(body_g=0.9, body_h=0.2, wrist_g=0.9, wrist_h=0.2), stride=5))
+    keep = replay(observations, ReplayConfig(filter=FilterConfig(kind="keep"), schedule=ScheduleConfig.every(5)))
+    predict = replay(observations, ReplayConfig(filter=FilterConfig(gh=GHGains(body_g=0.9, body_h=0.2, wrist_g=0.9, wrist_h=0.2)), schedule=ScheduleConfig.every(5)))
     # keep holds the last observation: 60 px/s · up to 4 frames / 15 fps = up to 16 px behind
     assert keep["skeleton"]["offset_px"] == pytest.approx(60.0 / 15.0 * np.mean([0, 1, 2, 3, 4]), rel=0.05)
     assert predict["skeleton"]["offset_px"] < 0.5 * keep["skeleton"]["offset_px"]  # the motion model follows

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from detta_studio.filters import FILTERS, FilterBank, FilterConfig, GHFilter, HeadFilter, SkeletonFilter
+from detta_studio.filters import FILTERS, FilterBank, FilterConfig, GHFilter, GHGains, HeadFilter, SkeletonFilter
 from detta_studio.types import JOINT_NAMES, HeadOrientation, Skeleton
 
 SECOND = 1_000_000_000
@@ -60,7 +60,7 @@ def test_many_tracks_starting_and_ending_keep_their_own_state():
 
 
 def test_a_new_id_starts_a_fresh_filter_and_an_ended_track_is_dropped():
-    config = FilterConfig(kind="circular-gh", head_g=0.5, head_h=0.0)
+    config = FilterConfig(kind="circular-gh", gh=GHGains(head_g=0.5, head_h=0.0))
     filtered = HeadFilter(config)
     for frame in range(5):
         filtered.step([7], frame * SECOND // 10, head([7], [0.0]))
@@ -89,7 +89,7 @@ def test_biternion_and_circular_forms_agree_on_small_turns_and_both_wrap():
     yaw = np.deg2rad([170.0, 178.0, -175.0, -168.0])
     results = {}
     for kind in ("gh", "circular-gh"):
-        filtered = HeadFilter(FilterConfig(kind=kind, head_h=0.0))
+        filtered = HeadFilter(FilterConfig(kind=kind, gh=GHGains(head_h=0.0)))
         results[kind] = [filtered.step([1], i * SECOND // 15, head([1], [y])).yaw_rad[0] for i, y in enumerate(yaw)]
     assert FILTERS["gh"].head_as_biternion and not FILTERS["circular-gh"].head_as_biternion
     assert np.rad2deg(np.abs(np.array(results["gh"]) - np.array(results["circular-gh"]))).max() < 0.5
@@ -100,7 +100,7 @@ def test_skeleton_filter_skips_invisible_joints_and_weights_by_confidence():
     n = len(JOINT_NAMES)
     joints = np.zeros((1, n, 2))
     visible = np.ones((1, n), bool)
-    filtered = SkeletonFilter(FilterConfig(kind="circular-gh", body_h=0.0, wrist_h=0.0, joint_confidence_weighted=True))
+    filtered = SkeletonFilter(FilterConfig(kind="circular-gh", gh=GHGains(body_h=0.0, wrist_h=0.0), joint_confidence_weighted=True))
     filtered.step([4], 0, Skeleton([4], joints, np.ones((1, n)), visible))
     moved = joints + 10.0
     visible[0, 0] = False  # head joint missed by the module
@@ -174,7 +174,7 @@ def test_the_head_filter_turning_through_180_degrees_never_jumps(kind):
 
 
 def test_head_updates_weighted_by_kappa_only_when_asked():
-    config = FilterConfig(kind="circular-gh", head_g=1.0, head_h=0.0, kappa_half=3.0)
+    config = FilterConfig(kind="circular-gh", gh=GHGains(head_g=1.0, head_h=0.0), kappa_half=3.0)
     for weighted, expected in ((False, 1.0), (True, 1.0 * 1.0 / (1.0 + 3.0))):
         filtered = HeadFilter(replace(config, head_confidence_weighted=weighted))
         filtered.step([1], 0, head([1], [0.0], [5.0]))

@@ -4,7 +4,7 @@ between analyses following the motion model."""
 import numpy as np
 import pytest
 
-from detta_studio.filters import FilterConfig, FreeFlightScheduler, SkeletonFilter
+from detta_studio.filters import FilterConfig, FreeFlightScheduler, GHGains, SkeletonFilter
 from detta_studio.types import JOINT_NAMES, Skeleton
 
 
@@ -58,7 +58,7 @@ def test_predictions_between_analyses_follow_the_constant_velocity_model():
     n = len(JOINT_NAMES)
     fps, stride = 10, 3
     scheduler = FreeFlightScheduler(stride)
-    skeletons = SkeletonFilter(FilterConfig(kind="circular-gh", body_g=0.9, body_h=0.2, wrist_g=0.9, wrist_h=0.2))
+    skeletons = SkeletonFilter(FilterConfig(kind="circular-gh", gh=GHGains(body_g=0.9, body_h=0.2, wrist_g=0.9, wrist_h=0.2)))
     speed = np.array([30.0, -12.0])  # px/s, every joint moves with the person
     base = np.arange(2 * n, dtype=float).reshape(n, 2) * 10
     last_update, checked = None, 0

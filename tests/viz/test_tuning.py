@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 
-from detta_studio.filters import FilterConfig  # noqa: E402
+from detta_studio.filters import FilterConfig, GHGains, ScheduleConfig  # noqa: E402
 from detta_studio.recording.reader import Recording  # noqa: E402
 from detta_studio.recording.results import read_results  # noqa: E402
 from detta_studio.viz.tuning import CachedSequence, Tuning, refilter, track_curves  # noqa: E402
@@ -30,9 +30,9 @@ def test_holding_every_observation_reproduces_the_raw_scores(sequence):
 
 def test_gains_and_strides_change_the_estimates(sequence):
     paper = refilter(sequence, Tuning())
-    sluggish = refilter(sequence, Tuning(FilterConfig(head_g=0.05, head_h=0.0)))
+    sluggish = refilter(sequence, Tuning(FilterConfig(gh=GHGains(head_g=0.05, head_h=0.0))))
     assert paper.scores["filtered"]["head"]["mae_deg"] != sluggish.scores["filtered"]["head"]["mae_deg"]
-    strided = refilter(sequence, Tuning(head_stride=3, skeleton_stride=3))
+    strided = refilter(sequence, Tuning(schedule=ScheduleConfig.every(3)))
     predicted = np.concatenate([h.predicted for h in strided.head[1:]])
     assert 0.5 < predicted.mean() < 0.8  # about two frames in three are predictions
     assert strided.scores["filtered"]["head"]["n"] == paper.scores["filtered"]["head"]["n"]  # same people scored
@@ -55,7 +55,8 @@ def test_track_curves_are_nan_where_the_track_is_absent(sequence):
 
 def test_tuning_starts_from_the_runs_configuration():
     tuning = Tuning.of_run({"filter": {"kind": "kalman", "head_g": 0.3}, "schedule": {"head_stride": 3, "stagger": False}})
-    assert (tuning.filter.kind, tuning.filter.head_g, tuning.head_stride, tuning.skeleton_stride, tuning.stagger) == (
-        "kalman", 0.3, 3, 1, False)
+    assert (tuning.filter.kind, tuning.filter.gh.head_g, tuning.schedule.head_stride, tuning.schedule.skeleton_stride,
+            tuning.schedule.stagger) == ("kalman", 0.3, 3, 1, False)
+    assert Tuning.of_run({"schedule": {"adaptive": True}}).schedule.adaptive  # replayed as it ran
     assert Tuning.of_run({"filter": {"kind": "no such filter"}}) == Tuning()
     assert Tuning.of_run({"test": "noisy ground truth"}) == Tuning()
