@@ -18,9 +18,11 @@ The clock is the recording's: Δt for trackers and filters comes from frame time
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -30,7 +32,7 @@ from detta_studio.errors import DettaError
 from detta_studio.filters import ATTRIBUTES, AnalysisStep, FilterConfig, SchedulerFactory
 from detta_studio.filters import ScheduleConfig as ScheduleConfig  # part of PipelineConfig: importable from here
 from detta_studio.filters.slots import TrackSlots
-from detta_studio.types import Detections, FrameResult, GroundTruth, Tracks, TrackState
+from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, Tracks, TrackState
 
 if TYPE_CHECKING:
     from detta_studio.analyze import AnalysisModule
@@ -92,9 +94,11 @@ class Stages:
 
 @dataclass
 class PipelineStats:
-    """What a run measured. ``seconds``: wall time per stage summed over frames; ``analysed``: (track, frame)
-    analyses per module; ``per_frame_s`` / ``per_frame_analyses``: each module's time and number of analyses per
-    frame; ``module_cost``: the modules' own cost records."""
+    """What a run measured. ``seconds``: wall time per stage summed over frames (in an overlapped run the stages'
+    times overlap: their sum exceeds ``wall_s``); ``analysed``: (track, frame) analyses per module;
+    ``per_frame_s`` / ``per_frame_analyses``: each module's time and number of analyses per frame; ``latency_s``:
+    per frame, from the start of its reading to the end of its sinks; ``module_cost``: the modules' own cost
+    records."""
 
     frames: int = 0
     wall_s: float = 0.0
@@ -104,6 +108,7 @@ class PipelineStats:
     track_ids: set = field(default_factory=set)
     per_frame_s: dict[str, list[float]] = field(default_factory=lambda: {"head": [], "skeleton": []})
     per_frame_analyses: dict[str, list[int]] = field(default_factory=lambda: {"head": [], "skeleton": []})
+    latency_s: list[float] = field(default_factory=list)
     module_cost: dict[str, dict] = field(default_factory=dict)
 
     def to_json(self, config: PipelineConfig | None = None, recording: str | None = None) -> dict:
@@ -124,6 +129,7 @@ class PipelineStats:
             "analysed": {name: {"track_frames": count, "per_frame": count / max(self.frames, 1),
                                 "share": count / max(self.track_frames, 1)} for name, count in self.analysed.items()},
             "tracks": {"ids": len(self.track_ids), "track_frames": self.track_frames},
+            "latency_ms": _percentiles_ms(self.latency_s),
             "module_cost": self.module_cost,
             "per_frame_cost_cv": {name: _coefficient_of_variation(times) for name, times in self.per_frame_s.items() if times},
             "per_frame_analyses_cv": {name: _coefficient_of_variation(counts) for name, counts in self.per_frame_analyses.items() if counts},
@@ -131,6 +137,14 @@ class PipelineStats:
         if config is not None:
             report["config"] = config.to_json()
         return report
+
+
+def _percentiles_ms(seconds: list[float]) -> dict[str, float | None]:
+    """``{"p50", "p95"}`` of per-frame latencies, ms (None without frames)."""
+    if not seconds:
+        return {"p50": None, "p95": None}
+    p50, p95 = np.percentile(np.asarray(seconds) * 1e3, [50, 95])
+    return {"p50": float(p50), "p95": float(p95)}
 
 
 def _coefficient_of_variation(values: list[float]) -> float | None:
@@ -176,80 +190,181 @@ def analysis_steps(config: PipelineConfig, stages: Stages, schedulers: Scheduler
             for attribute in ATTRIBUTES if stages.module(attribute) is not None}
 
 
-def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), progress: bool = True,
-                 stages: Stages | None = None, frames: tuple[int, int | None] = (0, None),
-                 schedulers: SchedulerFactory | None = None) -> PipelineStats:
-    """Runs the pipeline over ``recording`` (a :class:`~detta_studio.recording.reader.Recording`) frames
-    ``frames[0]`` … ``frames[1]`` (exclusive; None = to the end), feeding every sink. ``stages``: prebuilt stage
-    instances (default: built from ``config``); ``schedulers``: which tracks each module analyses per frame
-    (default: the free-flight scheduler of ``config.schedule``). Returns the run's :class:`PipelineStats`."""
-    from detta_studio.progress import progress as progress_bar
+@dataclass
+class _Tracked:
+    """A frame after the source stage (read, detect, track): what the analysis stage needs. ``started``: clock
+    when its reading began, s (for the latency)."""
 
-    stages = stages or build_stages(config, recording)
-    if stages.tracker is not None:
-        stages.tracker.reset()  # prebuilt stages may have run before: start from no tracks
-    sinks = list(sinks)
-    steps = analysis_steps(config, stages, schedulers)
-    truth = recording.ground_truth()  # {} without ground truth; sinks (metrics) get it with each result
-    if config.tracker == GROUND_TRUTH_TRACKER and not truth:
-        raise DettaError(f"{recording.path}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
-    needs_depth = "depth" in [name.strip() for name in config.detector.split(",")] and config.tracker != GROUND_TRUTH_TRACKER
-    start, stop = frames
-    stop = len(recording) if stop is None else min(stop, len(recording))
-    stats = PipelineStats()
-    clock = time.perf_counter
-    run_start = clock()
-    tick = clock()
-    for frame in progress_bar(recording.frames(start, stop, depth=needs_depth), desc="detta run", total=max(stop - start, 0), enabled=progress):
-        timings = {"read": clock() - tick}
-        tick = clock()
-        frame_truth = truth.get(frame.index)
-        if config.tracker == GROUND_TRUTH_TRACKER:
-            detections = Detections.empty("gt")
-            tracks = ground_truth_tracks(frame_truth)
-            timings["detect"], timings["track"] = 0.0, clock() - tick
-        else:
-            detections = stages.detector.detect(frame)
-            timings["detect"] = clock() - tick
-            tick = clock()
-            tracks = stages.tracker.update(detections, frame.timestamp_ns, frame)
-            timings["track"] = clock() - tick
-        results: dict[str, Any] = {}
-        filter_s = 0.0
+    frame: Frame
+    detections: Detections
+    tracks: Tracks
+    truth: GroundTruth | None
+    timings: dict[str, float]
+    started: float
+
+
+@dataclass
+class _Analysed:
+    """A frame after the analysis stage: its result, the analyses per module, when its reading began."""
+
+    result: FrameResult
+    analysed: dict[str, int]
+    started: float
+
+
+class _FrameStages:
+    """The per-frame work of one run, cut into the three stages that :mod:`detta_studio.overlap` runs serially or
+    overlapped: :meth:`source` (read, detect, track; in frame order), :meth:`analyse` (schedule, the modules, the
+    filters; in frame order) and :meth:`finish` (the sinks and the stats; in frame order). Each stage keeps its own
+    state, so overlapping them changes no result. ``module_pool``: runs the head module beside the skeleton module
+    (None: one after the other)."""
+
+    def __init__(self, recording, config: PipelineConfig, stages: Stages, sinks: list[Sink], steps: dict[str, AnalysisStep],
+                 frames: tuple[int, int], module_pool: ThreadPoolExecutor | None, progress_bar) -> None:
+        self.recording = recording
+        self.config = config
+        self.stages = stages
+        self.sinks = sinks
+        self.steps = steps
+        self.frames = frames
+        self.module_pool = module_pool
+        self.progress_bar = progress_bar
+        self.truth = recording.ground_truth()  # {} without ground truth; sinks (metrics) get it with each result
+        if config.tracker == GROUND_TRUTH_TRACKER and not self.truth:
+            raise DettaError(f"{recording.path}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
+        detectors = [name.strip() for name in config.detector.split(",")]
+        self.needs_depth = "depth" in detectors and config.tracker != GROUND_TRUTH_TRACKER
+        self.stats = PipelineStats()
+
+    def source(self, recording=None) -> Iterator[_Tracked]:
+        """Read → detect → track, frame by frame, from ``recording`` (default the run's; the overlapped run reads
+        through a handle of its own)."""
+        clock = time.perf_counter
+        with contextlib.closing((recording or self.recording).frames(*self.frames, depth=self.needs_depth)) as frames:
+            while True:  # closing: an error in a stage also ends the reader's decoding threads
+                started = clock()
+                frame = next(frames, None)
+                if frame is None:
+                    return
+                tick = clock()
+                timings = {"read": tick - started}
+                truth = self.truth.get(frame.index)
+                if self.config.tracker == GROUND_TRUTH_TRACKER:
+                    detections = Detections.empty("gt")
+                    tracks = ground_truth_tracks(truth)
+                    timings["detect"], timings["track"] = 0.0, clock() - tick
+                else:
+                    detections = self.stages.detector.detect(frame)
+                    timings["detect"] = clock() - tick
+                    tick = clock()
+                    tracks = self.stages.tracker.update(detections, frame.timestamp_ns, frame)
+                    timings["track"] = clock() - tick
+                yield _Tracked(frame, detections, tracks, truth, timings, started)
+
+    def analyse(self, item: _Tracked) -> _Analysed:
+        """Per module: the scheduler's choice and the module on those tracks (the modules side by side with a
+        pool); then both filters."""
+        clock = time.perf_counter
+        frame, tracks, timings = item.frame, item.tracks, item.timings
         eligible = tracks.state == TrackState.CONFIRMED
-        for name in ATTRIBUTES:
-            step = steps.get(name)
-            if step is None:
-                timings[name] = 0.0
-                continue
-            module = stages.module(name)
+
+        def observe(name: str, due: np.ndarray, selecting_s: float) -> tuple[Any, float]:
+            module = self.stages.module(name)
             tick = clock()
-            due = step.select(tracks.ids, tracks.boxes, eligible)
-            raw = step.observe(due, lambda rows: module.analyze(frame, tracks.take(rows)))
-            timings[name] = clock() - tick
-            count = int(due.sum())
+            raw = self.steps[name].observe(due, lambda rows: module.analyze(frame, tracks.take(rows)))
+            return raw, selecting_s + clock() - tick
+
+        chosen = {}
+        for name, step in self.steps.items():
+            tick = clock()
+            chosen[name] = (step.select(tracks.ids, tracks.boxes, eligible), clock() - tick)
+        names = list(chosen)
+        beside = {}
+        if self.module_pool is not None and len(names) > 1:
+            beside = {name: self.module_pool.submit(observe, name, *chosen[name]) for name in names[:-1]}
+        observed = {name: observe(name, *chosen[name]) for name in names if name not in beside}
+        observed |= {name: future.result() for name, future in beside.items()}
+        outputs: dict[str, tuple[Any, Any]] = {}
+        tick = clock()
+        for name in names:
+            raw, timings[name] = observed[name]
+            outputs[name] = (raw, self.steps[name].fold(tracks.ids, tracks.boxes, frame.timestamp_ns, raw))
+        timings["filter"] = clock() - tick
+        for name in ATTRIBUTES:
+            timings.setdefault(name, 0.0)
+        head_raw, head = outputs.get("head", (None, None))
+        skeleton_raw, skeleton = outputs.get("skeleton", (None, None))
+        result = FrameResult(frame, item.detections, tracks, head_raw, head, skeleton_raw, skeleton, item.truth,
+                             dict(timings))  # the stages before the sinks
+        return _Analysed(result, {name: int(due.sum()) for name, (due, _) in chosen.items()}, item.started)
+
+    def finish(self, item: _Analysed) -> None:
+        """The sinks, then the frame's figures into the stats."""
+        clock = time.perf_counter
+        result, stats = item.result, self.stats
+        tick = clock()
+        for sink in self.sinks:
+            sink.write(result)
+        done = clock()
+        timings = dict(result.timings_s, sinks=done - tick)
+        for name, seconds in timings.items():
+            stats.seconds[name] += seconds
+        for name, count in item.analysed.items():
             stats.analysed[name] += count
             stats.per_frame_s[name].append(timings[name])
             stats.per_frame_analyses[name].append(count)
-            tick = clock()
-            results[name] = (raw, step.fold(tracks.ids, tracks.boxes, frame.timestamp_ns, raw))
-            filter_s += clock() - tick
-        timings["filter"] = filter_s
-        head_raw, head_filtered = results.get("head", (None, None))
-        skeleton_raw, skeleton_filtered = results.get("skeleton", (None, None))
-        tick = clock()
-        result = FrameResult(frame, detections, tracks, head_raw, head_filtered, skeleton_raw, skeleton_filtered, frame_truth,
-                             dict(timings))  # the stages before the sinks
-        for sink in sinks:
-            sink.write(result)
-        timings["sinks"] = clock() - tick
-        for name, seconds in timings.items():
-            stats.seconds[name] += seconds
+        stats.latency_s.append(done - item.started)
         stats.frames += 1
-        stats.track_frames += len(tracks)
-        stats.track_ids.update(tracks.ids.tolist())
-        tick = clock()
-    stats.wall_s = clock() - run_start
+        stats.track_frames += len(result.tracks)
+        stats.track_ids.update(result.tracks.ids.tolist())
+        self.progress_bar.update(1)
+
+
+def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), progress: bool = True,
+                 stages: Stages | None = None, frames: tuple[int, int | None] = (0, None),
+                 schedulers: SchedulerFactory | None = None, workers: int | None = None) -> PipelineStats:
+    """Runs the pipeline over ``recording`` (a :class:`~detta_studio.recording.reader.Recording`) frames
+    ``frames[0]`` … ``frames[1]`` (exclusive; None = to the end), feeding every sink. ``stages``: prebuilt stage
+    instances (default: built from ``config``); ``schedulers``: which tracks each module analyses per frame
+    (default: the free-flight scheduler of ``config.schedule``).
+
+    ``workers``: None runs everything in the calling thread, one frame after the other (serial). A number N >= 1
+    runs the three stages overlapped (:func:`detta_studio.overlap.run_overlapped`: reading, detecting and tracking
+    frame t+1 while frame t is analysed, and the sinks of frame t-1 meanwhile), with N threads for the analysis
+    modules (2: head and skeleton side by side). Results are the same either way, frame by frame. Errors in any
+    stage, and Ctrl-C, stop the whole run and are raised here.
+
+    Returns the run's :class:`PipelineStats`.
+    """
+    from detta_studio.overlap import run_overlapped, run_serial
+    from detta_studio.progress import progress as progress_bar
+
+    if workers is not None and workers < 1:
+        raise DettaError(f"workers: expected >= 1 (or serial), got {workers}")
+    stages = stages or build_stages(config, recording)
+    if stages.tracker is not None:
+        stages.tracker.reset()  # prebuilt stages may have run before: start from no tracks
+    start, stop = frames
+    stop = len(recording) if stop is None else min(stop, len(recording))
+    steps = analysis_steps(config, stages, schedulers)
+    with contextlib.ExitStack() as cleanup:
+        bar = cleanup.enter_context(progress_bar(desc="detta run", total=max(stop - start, 0), enabled=progress))
+        pool = None if workers is None or workers < 2 else cleanup.enter_context(
+            ThreadPoolExecutor(max_workers=workers - 1, thread_name_prefix="detta-module"))
+        run = _FrameStages(recording, config, stages, list(sinks), steps, (start, stop), pool, bar)
+        run_start = time.perf_counter()
+        if workers is None:
+            run_serial(run.source, run.analyse, run.finish)
+        else:
+            from detta_studio.recording.reader import Recording
+
+            def own_source() -> Iterator[_Tracked]:
+                with Recording(recording.path) as own:  # a file handle of its own: the sinks read the input too
+                    yield from run.source(own)
+
+            run_overlapped(own_source, run.analyse, run.finish)
+        stats = run.stats
+        stats.wall_s = time.perf_counter() - run_start
     for name, module in (("head", stages.head), ("skeleton", stages.skeleton)):
         cost = getattr(module, "cost", None)
         if cost is not None and hasattr(cost, "to_json"):
@@ -266,6 +381,9 @@ def format_stats(report: dict) -> str:
         lines.append(f"{name:<10} {stage['ms_per_frame']:>9.2f} {hz:>9}")
     analysis = report["analysis_stage_hz"]
     lines.append(f"analysis stage (head + skeleton + filter): {'–' if analysis is None else f'{analysis:.1f}'} Hz")
+    latency = report["latency_ms"]
+    if latency["p50"] is not None:
+        lines.append(f"latency per frame (read to sinks): p50 {latency['p50']:.1f} ms, p95 {latency['p95']:.1f} ms")
     for name, analysed in report["analysed"].items():
         if analysed["track_frames"]:
             lines.append(f"{name}: {analysed['track_frames']} analyses, {analysed['per_frame']:.2f} per frame, "

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from detta_studio.cli import main
+from detta_studio.errors import DettaError
 from detta_studio.pipeline import PipelineConfig, ScheduleConfig, ground_truth_tracks, run_pipeline
 from detta_studio.recording import channels
 from detta_studio.recording.reader import Recording
-from detta_studio.types import TrackState
+from detta_studio.types import Detections, TrackState
 
 
 @pytest.fixture(scope="module")
@@ -153,3 +154,120 @@ def test_freeflight_speed_runs_each_stride_on_the_same_frames(tiny_scene, module
     assert one["frames"] == two["frames"] == 20
     assert two["analyses_per_frame"] == pytest.approx(one["analyses_per_frame"] / 2, abs=0.3)
     assert one["hz"] > 0 and speed["speedup"]["2"] > 1.0
+
+
+def _records(path):
+    """Every message of an MCAP file as (topic, log time, bytes), in file order."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        return [(channel.topic, message.log_time, bytes(message.data)) for _, channel, message in make_reader(stream).iter_messages()]
+
+
+def _same(a, b) -> bool:
+    """Two records of :mod:`detta_studio.types` (or None) hold equal arrays (NaN equal to NaN)."""
+    if a is None or b is None:
+        return a is b
+    return all(np.array_equal(getattr(a, name), getattr(b, name), equal_nan=getattr(a, name).dtype.kind == "f")
+               for name in a.__dataclass_fields__ if isinstance(getattr(a, name), np.ndarray))
+
+
+def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_scene, tmp_path):
+    from detta_studio.pipeline import build_stages
+    from detta_studio.recording.results import McapResultsSink
+
+    config = PipelineConfig(detector="depth", tracker="online",
+                            schedule=ScheduleConfig(head_stride=2, skeleton_stride=3, adaptive=True))
+    streams, stats = {}, {}
+    with Recording(tiny_scene) as recording:
+        stages = build_stages(config, recording)
+        for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
+            sink = Collect()
+            with McapResultsSink(tmp_path / f"{name}.mcap", recording, config.to_json()) as results:
+                stats[name] = run_pipeline(recording, config, [sink, results], progress=False, stages=stages, workers=workers)
+            streams[name] = sink.results
+    serial = streams["serial"]
+    assert len(serial) == 30 and sum(len(r.head_raw) for r in serial) > 10 and sum(len(r.skeleton_raw) for r in serial) > 10
+    for name in ("pipelined", "overlapped, modules in turn"):
+        assert [r.frame.index for r in streams[name]] == list(range(30))
+        for one, other in zip(serial, streams[name]):
+            for field_name in ("detections", "tracks", "head_raw", "head", "skeleton_raw", "skeleton"):
+                assert _same(getattr(one, field_name), getattr(other, field_name)), (name, one.frame.index, field_name)
+        assert stats[name].analysed == stats["serial"].analysed
+        assert _records(tmp_path / f"{name}.mcap") == _records(tmp_path / "serial.mcap")
+        assert len(stats[name].latency_s) == 30
+
+
+class FailingSink:
+    """A sink that raises (or interrupts the main thread, like Ctrl-C) at one frame."""
+
+    def __init__(self, at: int, interrupt: bool = False):
+        self.at, self.interrupt, self.written = at, interrupt, 0
+
+    def write(self, result):
+        if result.frame.index == self.at:
+            if self.interrupt:
+                import _thread
+
+                _thread.interrupt_main()
+                return
+            raise DettaError(f"sink failed at frame {self.at}")
+        self.written += 1
+
+
+def _detta_threads():
+    import threading
+
+    return [t.name for t in threading.enumerate() if t.name.startswith("detta-")]
+
+
+@pytest.mark.parametrize("workers", [None, 2])
+def test_an_error_in_a_sink_stops_the_run_and_leaves_no_thread_behind(tiny_scene, workers):
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    sink = FailingSink(at=5)
+    with Recording(tiny_scene) as recording, pytest.raises(DettaError, match="sink failed at frame 5"):
+        run_pipeline(recording, config, [sink], progress=False, workers=workers)
+    assert sink.written == 5 and _detta_threads() == []
+
+
+def test_an_error_in_the_source_stage_reaches_the_caller(tiny_scene):
+    from detta_studio.pipeline import Stages
+
+    class BrokenDetector:
+        def detect(self, frame):
+            if frame.index == 3:
+                raise DettaError("detector broke at frame 3")
+            return Detections.empty("broken")
+
+    from detta_studio.track import make_tracker
+
+    stages = Stages(BrokenDetector(), make_tracker("online"), None, None)
+    config = PipelineConfig(detector="broken", head="none", skeleton="none")
+    sink = Collect()
+    with Recording(tiny_scene) as recording, pytest.raises(DettaError, match="detector broke at frame 3"):
+        run_pipeline(recording, config, [sink], progress=False, stages=stages, workers=2)
+    written = [r.frame.index for r in sink.results]
+    assert written == list(range(len(written))) and len(written) <= 3  # frames in flight are dropped, in order
+    assert _detta_threads() == []
+
+
+def test_ctrl_c_stops_the_pipelined_run_cleanly(tiny_scene, tmp_path):
+    from detta_studio.recording.results import McapResultsSink
+
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    out = tmp_path / "interrupted.mcap"
+    with Recording(tiny_scene) as recording, pytest.raises(KeyboardInterrupt):
+        with McapResultsSink(out, recording, config.to_json()) as results:
+            run_pipeline(recording, config, [results, FailingSink(at=4, interrupt=True)], progress=False, workers=2)
+    assert _detta_threads() == [] and not out.exists()  # nothing half-written
+
+
+def test_detta_run_chooses_serial_or_pipelined(tiny_scene, tmp_path):
+    out = tmp_path / "r.mcap"
+    assert main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--head", "none", "--skeleton", "none",
+                 "--serial", "--no-progress"]) == 0
+    serial = _records(out)
+    assert main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--head", "none", "--skeleton", "none",
+                 "--workers", "1", "--no-progress"]) == 0
+    assert _records(out) == serial
+    assert main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--workers", "0"]) == 2

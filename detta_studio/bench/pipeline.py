@@ -1,0 +1,132 @@
+"""Whole-pipeline speed, serial against pipelined (overlapped stages), per stride, in the same run.
+
+Two recordings: TUD-Campus (MOTChallenge, imported into a temporary MCAP; its public detections replayed, the
+``online`` tracker) and the synthetic scene of seed 0 (the depth detector, ``online``). For each stride (both
+modules at that stride) the serial run (:func:`~detta_studio.pipeline.run_pipeline` with ``workers=None``) and the
+pipelined one (``workers=--workers``) alternate on the same frames with the same stage instances, after one
+warm-up run; the best of ``--rounds`` counts. Sinks: the results MCAP (with annotated images), as ``detta run``.
+
+Per stride: ``serial_hz`` and ``pipelined_hz`` (frames / wall seconds, end to end), ``latency_ms_p50`` /
+``latency_ms_p95`` (pipelined: from the start of a frame's reading to the end of its sinks), ``stages_ms`` (serial:
+each stage's ms per frame, not overlapped).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import tempfile
+from pathlib import Path
+
+STRIDES = (1, 2, 3, 5)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--strides", type=int, nargs="+", default=list(STRIDES), help="strides (default 1 2 3 5)")
+    parser.add_argument("--frames", type=int, help="only the first N frames of each recording (default all)")
+    parser.add_argument("--rounds", type=int, default=1, help="rounds of serial + pipelined per stride; the best counts (default 1)")
+    parser.add_argument("--workers", type=int, default=2, help="analysis-module threads of the pipelined run (default 2)")
+    parser.add_argument("--head", default="biternion", help="head module (default biternion; none = off)")
+    parser.add_argument("--skeleton", default="mediapipe", help="skeleton module (default mediapipe; none = off)")
+    parser.add_argument("--recordings", nargs="+", default=["TUD-Campus", "synthetic-seed0"],
+                        choices=["TUD-Campus", "synthetic-seed0"], help="which recordings (default both)")
+
+
+def _recording_setups(names: list[str], directory: Path) -> dict[str, tuple[Path, str]]:
+    """Name → (MCAP path, detector)."""
+    from detta_studio.errors import DettaError
+    from detta_studio.paths import SHARED_DATA
+
+    setups = {}
+    if "TUD-Campus" in names:
+        from detta_studio.recording.importers import import_any
+
+        source = SHARED_DATA / "mot15" / "TUD-Campus"
+        if not source.is_dir():
+            raise DettaError(f"{source}: TUD-Campus not found (the shared data)")
+        path = directory / "TUD-Campus.mcap"
+        import_any(source, path, progress=False)
+        setups["TUD-Campus"] = (path, "replay")
+    if "synthetic-seed0" in names:
+        from detta_studio.recording.sample import sample_recording
+
+        setups["synthetic-seed0"] = (sample_recording(progress=False), "depth")
+    return setups
+
+
+def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: Path) -> dict:
+    from dataclasses import replace
+
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig, build_stages, run_pipeline
+    from detta_studio.recording.reader import Recording
+    from detta_studio.recording.results import McapResultsSink
+
+    base = PipelineConfig(detector=detector, tracker="online", head=args.head, skeleton=args.skeleton)
+    strides: dict[str, dict] = {}
+    with Recording(path) as recording:
+        frames = (0, args.frames)
+        stages = build_stages(base, recording)
+
+        def run(config: PipelineConfig, workers: int | None):
+            with McapResultsSink(results_dir / "results.mcap", recording, config.to_json()) as sink:
+                return run_pipeline(recording, config, [sink], progress=False, stages=stages, frames=frames, workers=workers)
+
+        run(base, None)  # warm-up: the modules' first calls load and compile
+        for stride in args.strides:
+            config = replace(base, schedule=ScheduleConfig.every(stride))
+            best: dict[str, dict] = {}
+            for _ in range(max(1, args.rounds)):
+                for mode, workers in (("serial", None), ("pipelined", args.workers)):
+                    report = run(config, workers).to_json()
+                    if mode not in best or (report["hz"] or 0) > (best[mode]["hz"] or 0):
+                        best[mode] = report
+            serial, pipelined = best["serial"], best["pipelined"]
+            strides[str(stride)] = {
+                "serial_hz": serial["hz"],
+                "pipelined_hz": pipelined["hz"],
+                "latency_ms_p50": pipelined["latency_ms"]["p50"],
+                "latency_ms_p95": pipelined["latency_ms"]["p95"],
+                "stages_ms": {name: stage["ms_per_frame"] for name, stage in serial["stages"].items()},
+            }
+    return {"strides": strides, "frames": serial["frames"]}
+
+
+def run(args: argparse.Namespace) -> dict:
+    import numpy as np
+
+    from detta_studio.errors import DettaError
+
+    if not args.strides or min(args.strides) < 1:
+        raise DettaError("--strides: positive integers")
+    if args.frames is not None and args.frames < 2:
+        raise DettaError("--frames must be >= 2")
+    if args.workers < 1 or args.rounds < 1:
+        raise DettaError("--workers and --rounds must be >= 1")
+    with tempfile.TemporaryDirectory(prefix="detta-bench-pipeline-") as temporary:
+        directory = Path(temporary)
+        setups = _recording_setups(args.recordings, directory)
+        recordings = {name: _measure(path, detector, args, directory) | {"detector": detector}
+                      for name, (path, detector) in setups.items()}
+    return {
+        "recordings": recordings,
+        "modules": {"head": args.head, "skeleton": args.skeleton},
+        "workers": args.workers,
+        "rounds": args.rounds,
+        "machine": f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}",
+    }
+
+
+def format_table(result: dict) -> str:
+    modules = result["modules"]
+    lines = [f"end-to-end Hz, serial against pipelined ({result['workers']} module threads); head {modules['head']}, "
+             f"skeleton {modules['skeleton']}; latency of the pipelined run; stage ms/frame of the serial run",
+             f"{'recording':<16} {'stride':>6} {'serial Hz':>10} {'pipelined':>10} {'×':>6} {'p50 ms':>8} {'p95 ms':>8}  stages ms"]
+    for name, recording in result["recordings"].items():
+        for stride, cells in recording["strides"].items():
+            ratio = cells["pipelined_hz"] / cells["serial_hz"] if cells["serial_hz"] and cells["pipelined_hz"] else None
+            stages = " ".join(f"{stage} {ms:.1f}" for stage, ms in cells["stages_ms"].items() if ms >= 0.05)
+            lines.append(f"{name:<16} {stride:>6} {cells['serial_hz'] or 0:>10.2f} {cells['pipelined_hz'] or 0:>10.2f} "
+                         f"{'–' if ratio is None else f'{ratio:.2f}':>6} {cells['latency_ms_p50'] or 0:>8.1f} "
+                         f"{cells['latency_ms_p95'] or 0:>8.1f}  {stages}")
+    lines.append("target: pipelined >= 1.4 × serial at stride 1")
+    return "\n".join(lines)

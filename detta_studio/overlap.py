@@ -1,0 +1,116 @@
+"""Three stages over a stream of items, overlapped in threads, in order, with bounded queues between them.
+
+:func:`run_overlapped` runs a source (a generator function) in one thread, the middle stage on each item in the
+calling thread and the sink stage on each of its results in a third thread; at most ``depth`` items wait
+between two stages, so memory stays bounded and a slow stage holds the others back. Order is kept (one thread per
+stage). The threads only win where the heavy work releases the GIL (image decoding and encoding with OpenCV,
+ONNX Runtime, TFLite, mediapipe, most numpy kernels).
+
+Stopping: the first exception in any stage — or a KeyboardInterrupt (Ctrl-C) in the calling thread — stops every
+stage at its next item, the threads are joined, and that exception is raised in the calling thread. Nothing is
+left running and no stage waits forever on a queue.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+from collections.abc import Callable, Iterator
+from typing import TypeVar
+
+Item = TypeVar("Item")
+Result = TypeVar("Result")
+
+POLL_S = 0.05
+"""How often a stage blocked on a queue looks whether the run was stopped, s."""
+
+_END = object()
+
+
+class _Stopped(Exception):
+    """The run was stopped elsewhere: leave quietly (the stage that failed reports)."""
+
+
+class _Channel:
+    """A bounded FIFO between two stages that a stop unblocks."""
+
+    def __init__(self, depth: int, stop: threading.Event) -> None:
+        self._queue: queue.Queue = queue.Queue(max(1, depth))
+        self._stop = stop
+
+    def put(self, item: object) -> None:
+        while True:
+            if self._stop.is_set():
+                raise _Stopped
+            try:
+                self._queue.put(item, timeout=POLL_S)
+                return
+            except queue.Full:
+                pass
+
+    def get(self) -> object:
+        while True:
+            try:
+                return self._queue.get(timeout=POLL_S)
+            except queue.Empty:
+                if self._stop.is_set():
+                    raise _Stopped from None
+
+
+def run_serial(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None]) -> None:
+    """The same three stages, one item at a time, in the calling thread."""
+    with contextlib.closing(source()) as items:
+        for item in items:
+            sink(middle(item))
+
+
+def run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None],
+                   depth: int = 1) -> None:
+    """Runs ``source()`` 's items through ``middle`` and ``sink`` as the module docstring says; returns when the
+    sink has taken the last result, raises the first error of any stage."""
+    stop = threading.Event()
+    errors: list[BaseException] = []
+    to_middle, to_sink = _Channel(depth, stop), _Channel(depth, stop)
+
+    def produce() -> None:
+        with contextlib.closing(source()) as items:  # the source's cleanup runs in its own thread
+            for item in items:
+                to_middle.put(item)
+        to_middle.put(_END)
+
+    def consume() -> None:
+        while (result := to_sink.get()) is not _END:
+            sink(result)
+
+    def guarded(work: Callable[[], None]) -> Callable[[], None]:
+        def run() -> None:
+            try:
+                work()
+            except _Stopped:
+                pass
+            except BaseException as error:  # noqa: BLE001 - handed to the calling thread
+                errors.append(error)
+                stop.set()
+        return run
+
+    threads = [threading.Thread(target=guarded(produce), name="detta-source", daemon=True),
+               threading.Thread(target=guarded(consume), name="detta-sinks", daemon=True)]
+    for thread in threads:
+        thread.start()
+    try:
+        while (item := to_middle.get()) is not _END:
+            to_sink.put(middle(item))
+        to_sink.put(_END)
+        while threads[1].is_alive():
+            threads[1].join(POLL_S)
+    except _Stopped:
+        pass
+    except BaseException as error:
+        errors.insert(0, error)  # the calling thread's own error (or Ctrl-C) comes first
+    finally:
+        stop.set()
+        for thread in threads:
+            thread.join()
+    if errors:
+        raise errors[0]
