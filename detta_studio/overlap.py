@@ -2,7 +2,10 @@
 
 :func:`run_overlapped` runs a source (a generator function) in one thread, the middle stage on each item in the
 calling thread and the sink stage on each of its results in a third thread; at most ``depth`` items wait
-between two stages, so memory stays bounded and a slow stage holds the others back. Order is kept (one thread per
+between two stages, so memory stays bounded and a slow stage holds the others back. The source starts an item
+only when the middle stage has taken one of those it made: it works on item t+1 while the middle stage works on
+item t, but items do not queue up behind a slow middle stage (an item's latency stays about the sum of the
+stages' times, not a queue's length more). Order is kept (one thread per
 stage). The threads only win where the heavy work releases the GIL (image decoding and encoding with OpenCV,
 ONNX Runtime, TFLite, mediapipe, most numpy kernels).
 
@@ -58,6 +61,12 @@ class _Channel:
                     raise _Stopped from None
 
 
+def _acquire(semaphore: threading.Semaphore, stop: threading.Event) -> None:
+    while not semaphore.acquire(timeout=POLL_S):
+        if stop.is_set():
+            raise _Stopped
+
+
 def run_serial(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None]) -> None:
     """The same three stages, one item at a time, in the calling thread."""
     with contextlib.closing(source()) as items:
@@ -72,12 +81,16 @@ def run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item]
     stop = threading.Event()
     errors: list[BaseException] = []
     to_middle, to_sink = _Channel(depth, stop), _Channel(depth, stop)
+    ahead = threading.Semaphore(max(1, depth))  # items the source may have made that the middle stage has not taken
 
     def produce() -> None:
         with contextlib.closing(source()) as items:  # the source's cleanup runs in its own thread
-            for item in items:
+            while True:
+                _acquire(ahead, stop)  # start the next item only when the middle stage took one: no waiting in line
+                item = next(items, _END)
                 to_middle.put(item)
-        to_middle.put(_END)
+                if item is _END:
+                    return
 
     def consume() -> None:
         while (result := to_sink.get()) is not _END:
@@ -100,6 +113,7 @@ def run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item]
         thread.start()
     try:
         while (item := to_middle.get()) is not _END:
+            ahead.release()
             to_sink.put(middle(item))
         to_sink.put(_END)
         while threads[1].is_alive():

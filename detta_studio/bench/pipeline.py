@@ -8,7 +8,9 @@ warm-up run; the best of ``--rounds`` counts. Sinks: the results MCAP (with anno
 
 Per stride: ``serial_hz`` and ``pipelined_hz`` (frames / wall seconds, end to end), ``latency_ms_p50`` /
 ``latency_ms_p95`` (pipelined: from the start of a frame's reading to the end of its sinks), ``stages_ms`` (serial:
-each stage's ms per frame, not overlapped).
+each stage's ms per frame, not overlapped). Beside the strides, ``cores_used`` per stride and mode: CPU seconds of
+the process per wall second — near the share of the machine the run got (on a machine busy with other work,
+overlapping cannot use a core that is not free).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import platform
 import tempfile
+import time
 from pathlib import Path
 
 STRIDES = (1, 2, 3, 5)
@@ -63,13 +66,16 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
 
     base = PipelineConfig(detector=detector, tracker="online", head=args.head, skeleton=args.skeleton)
     strides: dict[str, dict] = {}
+    cores: dict[str, dict] = {}
     with Recording(path) as recording:
         frames = (0, args.frames)
         stages = build_stages(base, recording)
 
-        def run(config: PipelineConfig, workers: int | None):
+        def run(config: PipelineConfig, workers: int | None) -> dict:
+            cpu_start = time.process_time()
             with McapResultsSink(results_dir / "results.mcap", recording, config.to_json()) as sink:
-                return run_pipeline(recording, config, [sink], progress=False, stages=stages, frames=frames, workers=workers)
+                stats = run_pipeline(recording, config, [sink], progress=False, stages=stages, frames=frames, workers=workers)
+            return stats.to_json() | {"cores_used": (time.process_time() - cpu_start) / stats.wall_s if stats.wall_s else None}
 
         run(base, None)  # warm-up: the modules' first calls load and compile
         for stride in args.strides:
@@ -77,10 +83,11 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
             best: dict[str, dict] = {}
             for _ in range(max(1, args.rounds)):
                 for mode, workers in (("serial", None), ("pipelined", args.workers)):
-                    report = run(config, workers).to_json()
+                    report = run(config, workers)
                     if mode not in best or (report["hz"] or 0) > (best[mode]["hz"] or 0):
                         best[mode] = report
             serial, pipelined = best["serial"], best["pipelined"]
+            cores[str(stride)] = {mode: best[mode]["cores_used"] for mode in best}
             strides[str(stride)] = {
                 "serial_hz": serial["hz"],
                 "pipelined_hz": pipelined["hz"],
@@ -88,7 +95,7 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
                 "latency_ms_p95": pipelined["latency_ms"]["p95"],
                 "stages_ms": {name: stage["ms_per_frame"] for name, stage in serial["stages"].items()},
             }
-    return {"strides": strides, "frames": serial["frames"]}
+    return {"strides": strides, "frames": serial["frames"], "cores_used": cores}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -128,5 +135,8 @@ def format_table(result: dict) -> str:
             lines.append(f"{name:<16} {stride:>6} {cells['serial_hz'] or 0:>10.2f} {cells['pipelined_hz'] or 0:>10.2f} "
                          f"{'–' if ratio is None else f'{ratio:.2f}':>6} {cells['latency_ms_p50'] or 0:>8.1f} "
                          f"{cells['latency_ms_p95'] or 0:>8.1f}  {stages}")
+        cores = recording.get("cores_used", {}).get("1")
+        if cores:
+            lines.append(f"{'':<16} stride 1: cores used serial {cores['serial']:.2f}, pipelined {cores['pipelined']:.2f}")
     lines.append("target: pipelined >= 1.4 × serial at stride 1")
     return "\n".join(lines)
