@@ -10,7 +10,7 @@ Examples:
   detta run recordings/synthetic-seed0.mcap --out /tmp/gt.mcap --tracker gt --filter kalman --head-stride 3 --skeleton-stride 2
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --rrd /tmp/run.rrd      (also a Rerun recording)
   detta run recordings/synthetic-seed0.mcap --out /tmp/results.mcap --serve                 (and serve it in the browser)
-  detta run /tmp/tud.mcap --out /tmp/tud-results.mcap --detector replay --serial            (one frame after the other)
+  detta run /tmp/tud.mcap --out /tmp/tud-results.mcap --detector replay --workers 2         (pipelined, same results)
 """
 
 from __future__ import annotations
@@ -34,11 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     parser.add_argument("--frames", type=int, nargs=2, metavar=("START", "STOP"), help="only frames START..STOP-1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    execution = parser.add_argument_group("execution (the results are the same either way)")
-    execution.add_argument("--workers", type=int, default=2, metavar="N",
-                           help="overlap reading/detection/tracking, analysis and the sinks across frames, with N threads "
-                                "for the analysis modules (2: head and skeleton side by side; default 2)")
-    execution.add_argument("--serial", action="store_true", help="run every stage of a frame in turn, in one thread")
+    execution = parser.add_argument_group("execution (the results are the same either way)").add_mutually_exclusive_group()
+    execution.add_argument("--serial", action="store_true",
+                           help="run every stage of a frame in turn, in one thread (the default: see BENCHMARKS.md, "
+                                "'Serial against pipelined')")
+    execution.add_argument("--workers", type=int, metavar="N",
+                           help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames, "
+                                "with N threads for the analysis modules (2: head and skeleton side by side)")
     add_config_arguments(parser.add_argument_group("stages"), PipelineConfig,
                          skip=("head_options", "skeleton_options", "filter", "schedule", "detection", "tracking"))
     schedule = parser.add_argument_group("free-flight schedule")
@@ -92,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.viz.options import RerunOutput
 
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise DettaError(f"--workers {args.workers}: expected >= 1 (or --serial)")
     config = pipeline_config_from_arguments(args)
     frames = tuple(args.frames) if args.frames else (0, None)
@@ -101,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         with McapResultsSink(args.out, recording, config.to_json()) as sink:
             sinks = [sink] if rerun is None else [sink, rerun]
             stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames,
-                                 workers=None if args.serial else args.workers)
+                                 workers=args.workers)
         report = stats.to_json(config, args.recording)
         print(format_stats(report))
         print(f"wrote {args.out}")
