@@ -14,6 +14,9 @@ The clock is the recording's: Δt for trackers and filters comes from frame time
    :class:`~detta_studio.filters.FreeFlightScheduler`: every ``stride``-th frame per track, staggered; new tracks
    at once; adaptive if asked) picks the confirmed tracks to analyse now, the module runs on those crops only;
 3. the filters fold the new observations in and predict every other live track (``predicted`` in the result).
+
+Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, the two
+modules side by side); the results are the same.
 """
 
 from __future__ import annotations
@@ -72,7 +75,8 @@ class PipelineConfig:
 
 class Sink(Protocol):
     """Consumes the pipeline's results; the results MCAP (:class:`~detta_studio.recording.results.McapResultsSink`),
-    viewers and metric accumulators are sinks."""
+    viewers and metric accumulators are sinks. ``write`` is called once per frame, in frame order, always from the
+    same thread — in a pipelined run not the caller's."""
 
     def write(self, result: FrameResult) -> None: ...
 
