@@ -271,4 +271,6 @@ def test_detta_run_chooses_serial_or_pipelined(tiny_scene, tmp_path):
                  "--workers", "1", "--no-progress"]) == 0
     assert _records(out) == serial
     assert main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--workers", "0"]) == 2
-    assert main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--workers", "2", "--serial"]) == 2
+    with pytest.raises(SystemExit) as refused:  # argparse: the two flags exclude each other
+        main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--workers", "2", "--serial"])
+    assert refused.value.code == 2
