@@ -10,27 +10,38 @@ stage and end to end, and how many tracks each module analysed.
 The clock is the recording's: Δt for trackers and filters comes from frame timestamps. Per frame:
 
 1. ``detect`` the people, ``track`` them (or take the recording's ground-truth tracks: ``tracker="gt"``);
-2. per analysis module, the :class:`~detta_studio.filters.FreeFlightScheduler` picks the confirmed tracks to
-   analyse now (every ``stride``-th frame per track, staggered; new tracks at once; adaptive if asked), the module
-   runs on those crops only;
+2. per analysis module, its :class:`~detta_studio.filters.AnalysisStep`: the scheduler (by default the
+   :class:`~detta_studio.filters.FreeFlightScheduler`: every ``stride``-th frame per track, staggered; new tracks
+   at once; adaptive if asked) picks the confirmed tracks to analyse now, the module runs on those crops only;
 3. the filters fold the new observations in and predict every other live track (``predicted`` in the result).
+
+Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, the two
+modules side by side); the results are the same.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from detta_studio.analyze import DEFAULT_SKELETON_MODULE
 from detta_studio.errors import DettaError
-from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
+from detta_studio.filters import ATTRIBUTES, AnalysisStep, FilterConfig, SchedulerFactory
+from detta_studio.filters import ScheduleConfig as ScheduleConfig  # part of PipelineConfig: importable from here
 from detta_studio.filters.slots import TrackSlots
-from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
+from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, Tracks, TrackState
+
+if TYPE_CHECKING:
+    from detta_studio.analyze import AnalysisModule
+    from detta_studio.detect import Detector
+    from detta_studio.track import Tracker
 
 GROUND_TRUTH_TRACKER = "gt"
 """Tracker name that takes the recording's ground-truth tracks instead of detecting and tracking."""
@@ -40,25 +51,6 @@ NO_MODULE = "none"
 
 STAGES = ("read", "detect", "track", "head", "skeleton", "filter", "sinks")
 """Timed stages, in order. ``head`` / ``skeleton``: scheduling and the module; ``filter``: both filters."""
-
-
-@dataclass(frozen=True)
-class ScheduleConfig:
-    """When each module runs on a track (free-flight). Strides in frames; reference rates for ``adaptive``:
-    the head turning rate (rad/s) and the joint speed (box heights/s) that keep the nominal stride."""
-
-    head_stride: int = field(default=1, metadata={"help": "analyse each track's head every N-th frame"})
-    skeleton_stride: int = field(default=1, metadata={"help": "analyse each track's skeleton every N-th frame"})
-    stagger: bool = field(default=True, metadata={"help": "spread tracks over the stride's phases (flat cost per frame)"})
-    adaptive: bool = field(default=False, metadata={"help": "re-analyse moving tracks sooner, still ones later"})
-    head_reference_rate: float = field(default=0.5, metadata={"help": "adaptive: head turning rate of the nominal stride, rad/s"})
-    skeleton_reference_rate: float = field(default=0.2, metadata={"help": "adaptive: joint speed of the nominal stride, box heights/s"})
-
-    def __post_init__(self) -> None:
-        if self.head_stride < 1 or self.skeleton_stride < 1:
-            raise ValueError("strides must be >= 1")
-        if self.head_reference_rate <= 0 or self.skeleton_reference_rate <= 0:
-            raise ValueError("adaptive reference rates must be > 0")
 
 
 @dataclass(frozen=True)
@@ -84,26 +76,34 @@ class PipelineConfig:
 
 class Sink(Protocol):
     """Consumes the pipeline's results; the results MCAP (:class:`~detta_studio.recording.results.McapResultsSink`),
-    viewers and metric accumulators are sinks."""
+    viewers and metric accumulators are sinks. ``write`` is called once per frame, in frame order, always from the
+    same thread — in a pipelined run not the caller's."""
 
     def write(self, result: FrameResult) -> None: ...
 
 
 @dataclass
 class Stages:
-    """The stage instances of one run (each owns its ids, counters and state)."""
+    """The stage instances of one run (each owns its ids, counters and state); None where switched off (no
+    detector or tracker with ground-truth tracks)."""
 
-    detector: Any
-    tracker: Any
-    head: Any
-    skeleton: Any
+    detector: Detector | None
+    tracker: Tracker | None
+    head: AnalysisModule | None
+    skeleton: AnalysisModule | None
+
+    def module(self, attribute: str) -> AnalysisModule | None:
+        """The analysis module of ``attribute`` ("head" or "skeleton")."""
+        return self.head if attribute == "head" else self.skeleton
 
 
 @dataclass
 class PipelineStats:
-    """What a run measured. ``seconds``: wall time per stage summed over frames; ``analysed``: (track, frame)
-    analyses per module; ``per_frame_s`` / ``per_frame_analyses``: each module's time and number of analyses per
-    frame; ``module_cost``: the modules' own cost records."""
+    """What a run measured. ``seconds``: wall time per stage summed over frames (in an overlapped run the stages'
+    times overlap: their sum exceeds ``wall_s``); ``analysed``: (track, frame) analyses per module;
+    ``per_frame_s`` / ``per_frame_analyses``: each module's time and number of analyses per frame; ``latency_s``:
+    per frame, from the start of its reading to the end of its sinks; ``module_cost``: the modules' own cost
+    records."""
 
     frames: int = 0
     wall_s: float = 0.0
@@ -113,6 +113,7 @@ class PipelineStats:
     track_ids: set = field(default_factory=set)
     per_frame_s: dict[str, list[float]] = field(default_factory=lambda: {"head": [], "skeleton": []})
     per_frame_analyses: dict[str, list[int]] = field(default_factory=lambda: {"head": [], "skeleton": []})
+    latency_s: list[float] = field(default_factory=list)
     module_cost: dict[str, dict] = field(default_factory=dict)
 
     def to_json(self, config: PipelineConfig | None = None, recording: str | None = None) -> dict:
@@ -133,6 +134,7 @@ class PipelineStats:
             "analysed": {name: {"track_frames": count, "per_frame": count / max(self.frames, 1),
                                 "share": count / max(self.track_frames, 1)} for name, count in self.analysed.items()},
             "tracks": {"ids": len(self.track_ids), "track_frames": self.track_frames},
+            "latency_ms": _percentiles_ms(self.latency_s),
             "module_cost": self.module_cost,
             "per_frame_cost_cv": {name: _coefficient_of_variation(times) for name, times in self.per_frame_s.items() if times},
             "per_frame_analyses_cv": {name: _coefficient_of_variation(counts) for name, counts in self.per_frame_analyses.items() if counts},
@@ -140,6 +142,14 @@ class PipelineStats:
         if config is not None:
             report["config"] = config.to_json()
         return report
+
+
+def _percentiles_ms(seconds: list[float]) -> dict[str, float | None]:
+    """``{"p50", "p95"}`` of per-frame latencies, ms (None without frames)."""
+    if not seconds:
+        return {"p50": None, "p95": None}
+    p50, p95 = np.percentile(np.asarray(seconds) * 1e3, [50, 95])
+    return {"p50": float(p50), "p95": float(p95)}
 
 
 def _coefficient_of_variation(values: list[float]) -> float | None:
@@ -168,141 +178,212 @@ def build_stages(config: PipelineConfig, recording) -> Stages:
     return Stages(detector, tracker, head, skeleton)
 
 
-def tracks_subset(tracks: Tracks, rows: np.ndarray) -> Tracks:
-    """The tracks at ``rows`` (bool mask or indices), as a Tracks record."""
-    return Tracks(tracks.ids[rows], tracks.boxes[rows], tracks.age[rows], tracks.state[rows],
-                  None if tracks.ground_xy is None else tracks.ground_xy[rows],
-                  None if tracks.ground_velocity is None else tracks.ground_velocity[rows])
-
-
 def ground_truth_tracks(truth: GroundTruth | None) -> Tracks:
     """The scored (not ignored) ground-truth boxes of a frame as confirmed tracks."""
     if truth is None:
         return Tracks.empty()
-    keep = ~truth.ignore
-    tracks = tracks_subset(truth.tracks, keep)
+    tracks = truth.tracks.take(~truth.ignore)
     return Tracks(tracks.ids, tracks.boxes, tracks.age, np.full(len(tracks), TrackState.CONFIRMED, np.int8),
                   tracks.ground_xy, tracks.ground_velocity)
 
 
-class _AnalysisStage:
-    """One module with its scheduler and filter: which tracks to analyse, the module call, the filtering."""
+def analysis_steps(config: PipelineConfig, stages: Stages, schedulers: SchedulerFactory | None = None) -> dict[str, AnalysisStep]:
+    """The :class:`~detta_studio.filters.AnalysisStep` of each module that is on, on one slot table (all per-track
+    state of a run); ``schedulers``: default the free-flight scheduler of ``config.schedule``."""
+    slots = TrackSlots()
+    return {attribute: AnalysisStep.build(attribute, config.filter, config.schedule, slots, schedulers)
+            for attribute in ATTRIBUTES if stages.module(attribute) is not None}
 
-    def __init__(self, module, scheduler: FreeFlightScheduler, filtered: HeadFilter | SkeletonFilter, empty) -> None:
-        self.module = module
-        self.scheduler = scheduler
-        self.filtered = filtered
-        self.empty = empty
 
-    def filter(self, tracks: Tracks, timestamp_ns: int, raw):
-        """Filtered estimates for every track after this frame's observations."""
-        if isinstance(self.filtered, SkeletonFilter):
-            return self.filtered.step(tracks.ids, timestamp_ns, raw, tracks.boxes)
-        return self.filtered.step(tracks.ids, timestamp_ns, raw)
+@dataclass
+class _Tracked:
+    """A frame after the source stage (read, detect, track): what the analysis stage needs. ``started``: clock
+    when its reading began, s (for the latency)."""
 
-    def observe(self, frame: Frame, tracks: Tracks, motion_scale: np.ndarray | None) -> tuple[Any, int]:
-        """(observations of the tracks due now, how many were due)."""
-        rate = None
-        if self.scheduler.adaptive:
-            rate = self.filtered.motion_rate(tracks.ids)
-            if motion_scale is not None:
-                rate = rate / np.maximum(motion_scale, 1.0)
+    frame: Frame
+    detections: Detections
+    tracks: Tracks
+    truth: GroundTruth | None
+    timings: dict[str, float]
+    started: float
+
+
+@dataclass
+class _Analysed:
+    """A frame after the analysis stage: its result, the analyses per module, when its reading began."""
+
+    result: FrameResult
+    analysed: dict[str, int]
+    started: float
+
+
+class _FrameStages:
+    """The per-frame work of one run, cut into the three stages that :mod:`detta_studio.overlap` runs serially or
+    overlapped: :meth:`source` (read, detect, track; in frame order), :meth:`analyse` (schedule, the modules, the
+    filters; in frame order) and :meth:`finish` (the sinks and the stats; in frame order). Each stage keeps its own
+    state, so overlapping them changes no result. ``frames``: the recording's (start, stop) range, or the frames
+    themselves (a live source; ``recording`` None or the finished recording behind it). ``module_pool``: runs the
+    head module beside the skeleton module (None: one after the other)."""
+
+    def __init__(self, recording, config: PipelineConfig, stages: Stages, sinks: list[Sink], steps: dict[str, AnalysisStep],
+                 frames: tuple[int, int] | Iterable[Frame], module_pool: ThreadPoolExecutor | None, progress_bar) -> None:
+        self.recording = recording
+        self.config = config
+        self.stages = stages
+        self.sinks = sinks
+        self.steps = steps
+        self.frames = frames
+        self.module_pool = module_pool
+        self.progress_bar = progress_bar
+        self.truth = recording.ground_truth() if recording is not None else {}  # sinks (metrics) get it with each result
+        if config.tracker == GROUND_TRUTH_TRACKER and not self.truth:
+            where = recording.path if recording is not None else "the live source"
+            raise DettaError(f"{where}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
+        detectors = [name.strip() for name in config.detector.split(",")]
+        self.needs_depth = "depth" in detectors and config.tracker != GROUND_TRUTH_TRACKER
+        self.stats = PipelineStats()
+
+    def source(self, recording=None) -> Iterator[_Tracked]:
+        """Read → detect → track, frame by frame, from ``recording`` (default the run's; the overlapped run reads
+        through a handle of its own) or from the live source's frames."""
+        clock = time.perf_counter
+        if isinstance(self.frames, tuple):
+            read = (recording or self.recording).frames(*self.frames, depth=self.needs_depth)
+        else:
+            read = iter(self.frames)
+        with contextlib.closing(read) if hasattr(read, "close") else contextlib.nullcontext(read) as frames:
+            while True:  # closing: an error in a stage also ends the reader's decoding threads
+                started = clock()
+                frame = next(frames, None)
+                if frame is None:
+                    return
+                tick = clock()
+                timings = {"read": tick - started}
+                truth = self.truth.get(frame.index)
+                if self.config.tracker == GROUND_TRUTH_TRACKER:
+                    detections = Detections.empty("gt")
+                    tracks = ground_truth_tracks(truth)
+                    timings["detect"], timings["track"] = 0.0, clock() - tick
+                else:
+                    detections = self.stages.detector.detect(frame)
+                    timings["detect"] = clock() - tick
+                    tick = clock()
+                    tracks = self.stages.tracker.update(detections, frame.timestamp_ns, frame)
+                    timings["track"] = clock() - tick
+                yield _Tracked(frame, detections, tracks, truth, timings, started)
+
+    def analyse(self, item: _Tracked) -> _Analysed:
+        """Per module: the scheduler's choice and the module on those tracks (the modules side by side with a
+        pool); then both filters."""
+        clock = time.perf_counter
+        frame, tracks, timings = item.frame, item.tracks, item.timings
         eligible = tracks.state == TrackState.CONFIRMED
-        due = self.scheduler.select(tracks.ids, rate, eligible)
-        if not due.any():
-            return self.empty(), 0
-        return self.module.analyze(frame, tracks_subset(tracks, due)), int(due.sum())
+
+        def observe(name: str, due: np.ndarray, selecting_s: float) -> tuple[Any, float]:
+            module = self.stages.module(name)
+            tick = clock()
+            raw = self.steps[name].observe(due, lambda rows: module.analyze(frame, tracks.take(rows)))
+            return raw, selecting_s + clock() - tick
+
+        chosen = {}
+        for name, step in self.steps.items():
+            tick = clock()
+            chosen[name] = (step.select(tracks.ids, tracks.boxes, eligible), clock() - tick)
+        names = list(chosen)
+        beside = {}
+        if self.module_pool is not None and len(names) > 1:
+            beside = {name: self.module_pool.submit(observe, name, *chosen[name]) for name in names[:-1]}
+        observed = {name: observe(name, *chosen[name]) for name in names if name not in beside}
+        observed |= {name: future.result() for name, future in beside.items()}
+        outputs: dict[str, tuple[Any, Any]] = {}
+        tick = clock()
+        for name in names:
+            raw, timings[name] = observed[name]
+            outputs[name] = (raw, self.steps[name].fold(tracks.ids, tracks.boxes, frame.timestamp_ns, raw))
+        timings["filter"] = clock() - tick
+        for name in ATTRIBUTES:
+            timings.setdefault(name, 0.0)
+        head_raw, head = outputs.get("head", (None, None))
+        skeleton_raw, skeleton = outputs.get("skeleton", (None, None))
+        result = FrameResult(frame, item.detections, tracks, head_raw, head, skeleton_raw, skeleton, item.truth,
+                             dict(timings))  # the stages before the sinks
+        return _Analysed(result, {name: int(due.sum()) for name, (due, _) in chosen.items()}, item.started)
+
+    def finish(self, item: _Analysed) -> None:
+        """The sinks, then the frame's figures into the stats."""
+        clock = time.perf_counter
+        result, stats = item.result, self.stats
+        tick = clock()
+        for sink in self.sinks:
+            sink.write(result)
+        done = clock()
+        timings = dict(result.timings_s, sinks=done - tick)
+        for name, seconds in timings.items():
+            stats.seconds[name] += seconds
+        for name, count in item.analysed.items():
+            stats.analysed[name] += count
+            stats.per_frame_s[name].append(timings[name])
+            stats.per_frame_analyses[name].append(count)
+        stats.latency_s.append(done - item.started)
+        stats.frames += 1
+        stats.track_frames += len(result.tracks)
+        stats.track_ids.update(result.tracks.ids.tolist())
+        self.progress_bar.update(1)
 
 
 def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), progress: bool = True,
                  stages: Stages | None = None, frames: tuple[int, int | None] = (0, None),
-                 source: Iterable[Frame] | None = None, schedulers: dict[str, Any] | None = None) -> PipelineStats:
+                 schedulers: SchedulerFactory | None = None, workers: int | None = None,
+                 source: Iterable[Frame] | None = None) -> PipelineStats:
     """Runs the pipeline over ``recording`` (a :class:`~detta_studio.recording.reader.Recording`) frames
     ``frames[0]`` … ``frames[1]`` (exclusive; None = to the end), feeding every sink. ``stages``: prebuilt stage
-    instances (default: built from ``config``). ``source``: frames to run on instead of the recording's (a live
-    source; ``recording`` may then be None: no ground truth). ``schedulers``: per module (``"head"``,
-    ``"skeleton"``) a scheduler with :class:`~detta_studio.filters.FreeFlightScheduler`'s ``select`` instead of the
-    configured stride (e.g. :class:`detta_studio.live.deadline.DeadlineScheduler`). Returns the run's
-    :class:`PipelineStats`."""
+    instances (default: built from ``config``); ``schedulers``: which tracks each module analyses per frame
+    (default: the free-flight scheduler of ``config.schedule``). ``source``: frames to run on instead of the
+    recording's (a live source, run serially; ``recording`` may then be None: no ground truth).
+
+    ``workers``: None runs everything in the calling thread, one frame after the other (serial). A number N >= 1
+    runs the three stages overlapped (:func:`detta_studio.overlap.run_overlapped`: reading, detecting and tracking
+    frame t+1 while frame t is analysed, and the sinks of frame t-1 meanwhile), with N threads for the analysis
+    modules (2: head and skeleton side by side). Results are the same either way, frame by frame. Errors in any
+    stage, and Ctrl-C, stop the whole run and are raised here.
+
+    Returns the run's :class:`PipelineStats`.
+    """
+    from detta_studio.overlap import run_overlapped, run_serial
     from detta_studio.progress import progress as progress_bar
 
+    if workers is not None and workers < 1:
+        raise DettaError(f"workers: expected >= 1 (or serial), got {workers}")
     stages = stages or build_stages(config, recording)
     if stages.tracker is not None:
         stages.tracker.reset()  # prebuilt stages may have run before: start from no tracks
-    sinks = list(sinks)
-    schedule = config.schedule
-    slots = TrackSlots()  # one slot table for all per-track state of this run
-    schedulers = schedulers or {}
-    adaptive = schedule.adaptive or any(getattr(scheduler, "adaptive", False) for scheduler in schedulers.values())
-    head = skeleton = None
-    if stages.head is not None:
-        head = _AnalysisStage(stages.head, schedulers.get("head") or FreeFlightScheduler(schedule.head_stride, schedule.stagger, adaptive,
-                                                                                          schedule.head_reference_rate, slots),
-                              HeadFilter(config.filter, adaptive, slots), HeadOrientation.empty)
-    if stages.skeleton is not None:
-        skeleton = _AnalysisStage(stages.skeleton, schedulers.get("skeleton") or FreeFlightScheduler(schedule.skeleton_stride, schedule.stagger,
-                                                                                                      adaptive, schedule.skeleton_reference_rate, slots),
-                                  SkeletonFilter(config.filter, adaptive, slots), Skeleton.empty)
-    truth = recording.ground_truth() if recording is not None else {}  # {} without ground truth; sinks (metrics) get it with each result
-    if config.tracker == GROUND_TRUTH_TRACKER and not truth:
-        where = recording.path if recording is not None else "the live source"
-        raise DettaError(f"{where}: tracker '{GROUND_TRUTH_TRACKER}' needs ground-truth tracks (/detta/gt/tracks)")
-    needs_depth = "depth" in [name.strip() for name in config.detector.split(",")] and config.tracker != GROUND_TRUTH_TRACKER
+    if source is not None and workers is not None:
+        raise DettaError("a live source runs serially (no --workers)")
     if source is None:
         start, stop = frames
         stop = len(recording) if stop is None else min(stop, len(recording))
-        source, total = recording.frames(start, stop, depth=needs_depth), max(stop - start, 0)
+        frames, total = (start, stop), max(stop - start, 0)
     else:
-        total = None
-    stats = PipelineStats()
-    clock = time.perf_counter
-    run_start = clock()
-    tick = clock()
-    for frame in progress_bar(source, desc="detta run", total=total, enabled=progress):
-        timings = {"read": clock() - tick}
-        tick = clock()
-        frame_truth = truth.get(frame.index)
-        if config.tracker == GROUND_TRUTH_TRACKER:
-            detections = Detections.empty("gt")
-            tracks = ground_truth_tracks(frame_truth)
-            timings["detect"], timings["track"] = 0.0, clock() - tick
+        frames, total = source, None
+    steps = analysis_steps(config, stages, schedulers)
+    with contextlib.ExitStack() as cleanup:
+        bar = cleanup.enter_context(progress_bar(desc="detta run", total=total, enabled=progress))
+        pool = None if workers is None or workers < 2 else cleanup.enter_context(
+            ThreadPoolExecutor(max_workers=workers - 1, thread_name_prefix="detta-module"))
+        run = _FrameStages(recording, config, stages, list(sinks), steps, frames, pool, bar)
+        run_start = time.perf_counter()
+        if workers is None:
+            run_serial(run.source, run.analyse, run.finish)
         else:
-            detections = stages.detector.detect(frame)
-            timings["detect"] = clock() - tick
-            tick = clock()
-            tracks = stages.tracker.update(detections, frame.timestamp_ns, frame)
-            timings["track"] = clock() - tick
-        results: dict[str, Any] = {}
-        filter_s = 0.0
-        for name, stage, scale in (("head", head, None), ("skeleton", skeleton, tracks.boxes[:, 3])):
-            if stage is None:
-                timings[name] = 0.0
-                continue
-            tick = clock()
-            raw, count = stage.observe(frame, tracks, scale)
-            timings[name] = clock() - tick
-            stats.analysed[name] += count
-            stats.per_frame_s[name].append(timings[name])
-            stats.per_frame_analyses[name].append(count)
-            tick = clock()
-            results[name] = (raw, stage.filter(tracks, frame.timestamp_ns, raw))
-            filter_s += clock() - tick
-        timings["filter"] = filter_s
-        head_raw, head_filtered = results.get("head", (None, None))
-        skeleton_raw, skeleton_filtered = results.get("skeleton", (None, None))
-        tick = clock()
-        result = FrameResult(frame, detections, tracks, head_raw, head_filtered, skeleton_raw, skeleton_filtered, frame_truth,
-                             dict(timings))  # the stages before the sinks
-        for sink in sinks:
-            sink.write(result)
-        timings["sinks"] = clock() - tick
-        for name, seconds in timings.items():
-            stats.seconds[name] += seconds
-        stats.frames += 1
-        stats.track_frames += len(tracks)
-        stats.track_ids.update(tracks.ids.tolist())
-        tick = clock()
-    stats.wall_s = clock() - run_start
+            from detta_studio.recording.reader import Recording
+
+            def own_source() -> Iterator[_Tracked]:
+                with Recording(recording.path) as own:  # a file handle of its own: the sinks read the input too
+                    yield from run.source(own)
+
+            run_overlapped(own_source, run.analyse, run.finish)
+        stats = run.stats
+        stats.wall_s = time.perf_counter() - run_start
     for name, module in (("head", stages.head), ("skeleton", stages.skeleton)):
         cost = getattr(module, "cost", None)
         if cost is not None and hasattr(cost, "to_json"):
@@ -319,6 +400,9 @@ def format_stats(report: dict) -> str:
         lines.append(f"{name:<10} {stage['ms_per_frame']:>9.2f} {hz:>9}")
     analysis = report["analysis_stage_hz"]
     lines.append(f"analysis stage (head + skeleton + filter): {'–' if analysis is None else f'{analysis:.1f}'} Hz")
+    latency = report["latency_ms"]
+    if latency["p50"] is not None:
+        lines.append(f"latency per frame (read to sinks): p50 {latency['p50']:.1f} ms, p95 {latency['p95']:.1f} ms")
     for name, analysed in report["analysed"].items():
         if analysed["track_frames"]:
             lines.append(f"{name}: {analysed['track_frames']} analyses, {analysed['per_frame']:.2f} per frame, "

@@ -12,6 +12,7 @@ Examples:
   detta bench hog --json /tmp/hog.json
   detta bench viz --json /tmp/viz.json
   detta bench realtime --json /tmp/realtime.json
+  detta bench pipeline --frames 40 --json /tmp/pipeline.json
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ BENCHMARKS: dict[str, str] = {
     "hog": "detta_studio.bench.hog",
     "viz": "detta_studio.bench.viz",
     "realtime": "detta_studio.bench.realtime",
+    "pipeline": "detta_studio.bench.pipeline",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

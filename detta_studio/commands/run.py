@@ -13,6 +13,7 @@ Examples:
   detta run recordings/synthetic-seed0.mcap --out /tmp/live.mcap --realtime --budget-ms 66 --foxglove-port 8765
   detta run clip.mp4 --out /tmp/clip.mcap --realtime            (also a camera: 0, /dev/video0; rtsp:// or http:// streams;
                                                                  an MCAP file still being written is followed)
+  detta run /tmp/tud.mcap --out /tmp/tud-results.mcap --detector replay --workers 2         (pipelined, same results)
 """
 
 from __future__ import annotations
@@ -39,6 +40,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     parser.add_argument("--frames", type=int, nargs=2, metavar=("START", "STOP"), help="only frames START..STOP-1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    execution = parser.add_argument_group("execution (the results are the same either way)").add_mutually_exclusive_group()
+    execution.add_argument("--serial", action="store_true",
+                           help="run every stage of a frame in turn, in one thread (the default: see BENCHMARKS.md, "
+                                "'Serial against pipelined')")
+    execution.add_argument("--workers", type=int, metavar="N",
+                           help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames, "
+                                "with N threads for the analysis modules (2: head and skeleton side by side)")
     stages = parser.add_argument_group("stages")
     stages.add_argument("--detector", help="detector name, or names fused with NMS (e.g. hog,depth); default: from the "
                         "recording's channels: replay with public detections, depth with depth and calibration, else hog")
@@ -136,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.viz.options import RerunOutput
 
     check_outputs({"--out": args.out, "--json": args.json, "--rrd": args.rrd}, [args.recording])
+    if args.workers is not None and args.workers < 1:
+        raise DettaError(f"--workers {args.workers}: expected >= 1 (or --serial)")
     config = pipeline_config_from_arguments(args)
     if args.realtime:
         if args.detector is None and Path(args.recording).suffix == ".mcap" and Path(args.recording).is_file():
@@ -156,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
         with rerun or contextlib.nullcontext():
             with McapResultsSink(args.out, recording, config.to_json()) as sink:
                 sinks = [sink] if rerun is None else [sink, rerun]
-                stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames)
+                stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames,
+                                         workers=args.workers)
             report = stats.to_json(config, args.recording)
             print(format_stats(report))
             print(f"wrote {args.out}")

@@ -295,9 +295,9 @@ class DeadlinePlanner:
 class DeadlineScheduler:
     """One module's view of a :class:`DeadlinePlanner`, with the call shape of
     :class:`~detta_studio.filters.FreeFlightScheduler` (one :meth:`select` per frame, after the planner's
-    :meth:`~DeadlinePlanner.begin_frame`). ``adaptive`` is True: the pipeline passes the filter's motion rates."""
+    :meth:`~DeadlinePlanner.begin_frame`). ``uses_motion`` is True: the pipeline passes the filter's motion rates."""
 
-    adaptive = True
+    uses_motion = True
 
     def __init__(self, planner: DeadlinePlanner, module: str) -> None:
         self.planner = planner

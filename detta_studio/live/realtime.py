@@ -317,7 +317,7 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
         try:
             pipeline_stats = run_pipeline(recording, config, [*sinks, _LatencySink(planner, stats, arrivals, clock)],
                                           progress=False, stages=stages, source=guarded(stop),
-                                          schedulers={name: planner.scheduler(name) for name in modules})
+                                          schedulers=lambda attribute, slots: planner.scheduler(attribute))
         finally:
             stop.event.set()
             reader.join(timeout=1.0)
