@@ -1,11 +1,16 @@
-"""Our trackers against the ``trackers`` package's SORT, ByteTrack and OC-SORT, side by side on the same detections.
+"""Our trackers against the ``trackers`` package's SORT, ByteTrack, OC-SORT and BoT-SORT, side by side on the same
+detections.
 
 For every MOTChallenge sequence with ground truth, each tracker runs on the sequence's public detections
 (``det/det.txt``) in the same process, one after the other, and is scored with :mod:`detta_studio.evaluate.mot`
 (TrackEval's HOTA, CLEAR and identity metrics). Frames per second count only the trackers' ``update`` calls (the
 detections are converted to each tracker's input type beforehand); each tracker's time is the best of
-``--repeats`` runs. The peers run with their default parameters, given only the sequence's frame rate.
+``--repeats`` runs. The peers run with their default parameters, given only the input's frame rate.
 Our trackers run with their defaults (one parameter set for all sequences).
+
+``--robustness`` runs all of them on variants of the sequences instead (:mod:`detta_studio.bench.tracking_variants`:
+frame rate subsampled, scores remapped, detections thinned or jittered, our own HOG detections), one table per
+variant.
 """
 
 from __future__ import annotations
@@ -17,65 +22,79 @@ from collections.abc import Callable
 
 import numpy as np
 
+from detta_studio.bench.tracking_variants import VARIANTS, BenchSequence
+
 OUR_TRACKERS = ("mdl", "online")
-PEER_TRACKERS = ("trackers.sort", "trackers.bytetrack", "trackers.ocsort")
+PEER_TRACKERS = ("trackers.sort", "trackers.bytetrack", "trackers.ocsort", "trackers.botsort")
 COMBINED_FIELDS = ("MOTA", "IDF1", "HOTA", "IDS", "FP", "FN", "MOTP", "fps")
+ROBUSTNESS_FIELDS = ("MOTA", "IDF1", "HOTA", "IDS", "fps")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, help="folder of MOTChallenge sequence folders (e.g. ../shared/data/mot15)")
+    parser.add_argument("--data", help="folder of MOTChallenge sequence folders (default: the shared data's mot15)")
     parser.add_argument("--gt-root", help="take gt/gt.txt from this tree of the same layout instead of --data")
     parser.add_argument("--seqs", help="comma-separated sequence names (default: every sequence with ground truth)")
     parser.add_argument("--trackers", default=",".join(OUR_TRACKERS + PEER_TRACKERS), help="comma-separated trackers to run")
-    parser.add_argument("--repeats", type=int, default=3, help="timed runs per tracker and sequence; the fastest counts (default 3)")
+    parser.add_argument("--repeats", type=int, help="timed runs per tracker and sequence; the fastest counts "
+                                                    "(default 3, with --robustness 1)")
+    parser.add_argument("--robustness", action="store_true",
+                        help=f"run on variants of the sequences instead ({', '.join(VARIANTS)})")
+    parser.add_argument("--variants", help="with --robustness: comma-separated variant names (default: all)")
+    parser.add_argument("--pets-video", help="PETS09-S2L1's video for the hog variant (default: what "
+                                             "../shared/data/get_pets_video.sh fetched, ~/.cache/detta/pets09/vtest.avi)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _ours(name: str) -> Callable:
-    """A runner for one of our trackers: (detections by frame, fps, frames) → (tracks by frame, seconds)."""
+    """A runner for one of our trackers: BenchSequence → (tracks by frame, CPU seconds in ``update``)."""
     from detta_studio.track import make_tracker
 
-    def run(detections: dict, fps: float, frames: int) -> tuple[dict, float]:
-        from detta_studio.types import Detections
+    def run(sequence: BenchSequence) -> tuple[dict, float]:
+        from detta_studio.types import Frame
 
         tracker = make_tracker(name)
-        empty = Detections.empty()
-        inputs = [detections.get(t, empty) for t in range(frames)]
-        stamps = [int(round(t * 1e9 / fps)) for t in range(frames)]
         outputs = {}
-        start = time.process_time()
-        for t in range(frames):
-            outputs[t] = tracker.update(inputs[t], stamps[t])
-        return outputs, time.process_time() - start
+        seconds = 0.0
+        images = sequence.images() if sequence.images is not None else None
+        for t, (detections, stamp) in enumerate(zip(sequence.detections, sequence.timestamps_ns)):
+            frame = Frame(int(stamp), t, next(images)[:, :, ::-1]) if images is not None else None  # BGR → RGB
+            start = time.process_time()
+            outputs[t] = tracker.update(detections, int(stamp), frame)
+            seconds += time.process_time() - start
+        return outputs, seconds
 
     return run
 
 
 def _peer(name: str) -> Callable:
-    """A runner for a ``trackers`` package tracker with default parameters (frame rate given)."""
+    """A runner for a ``trackers`` package tracker with default parameters (the input's frame rate given; BoT-SORT
+    also gets the frames, for its camera-motion compensation, where the sequence has them)."""
 
-    def run(detections: dict, fps: float, frames: int) -> tuple[dict, float]:
+    def run(sequence: BenchSequence) -> tuple[dict, float]:
         import supervision as sv
         import trackers
 
         from detta_studio.geometry import xywh_to_xyxy, xyxy_to_xywh
         from detta_studio.types import Tracks, TrackState
 
-        classes = {"trackers.sort": trackers.SORTTracker, "trackers.bytetrack": trackers.ByteTrackTracker, "trackers.ocsort": trackers.OCSORTTracker}
-        tracker = classes[name](frame_rate=fps)
+        classes = {"trackers.sort": trackers.SORTTracker, "trackers.bytetrack": trackers.ByteTrackTracker,
+                   "trackers.ocsort": trackers.OCSORTTracker, "trackers.botsort": trackers.BoTSORTTracker}
+        tracker = classes[name](frame_rate=sequence.fps)
         inputs = []
-        for t in range(frames):
-            d = detections.get(t)
-            if d is None or len(d) == 0:
+        for d in sequence.detections:
+            if len(d) == 0:
                 inputs.append(sv.Detections.empty())
             else:
                 inputs.append(sv.Detections(xyxy=xywh_to_xyxy(d.boxes).astype(np.float32), confidence=d.scores.astype(np.float32),
                                             class_id=np.zeros(len(d), int)))
+        images = sequence.images() if sequence.images is not None and name == "trackers.botsort" else None
         results = []
-        start = time.process_time()
-        for t in range(frames):
-            results.append(tracker.update(inputs[t]))
-        seconds = time.process_time() - start
+        seconds = 0.0
+        for t in range(len(inputs)):
+            frame = next(images) if images is not None else None
+            start = time.process_time()
+            results.append(tracker.update(inputs[t]) if frame is None else tracker.update(inputs[t], frame))
+            seconds += time.process_time() - start
         outputs = {}
         for t, result in enumerate(results):
             ids = np.asarray(result.tracker_id if result.tracker_id is not None else np.zeros(0), dtype=np.int64)
@@ -97,21 +116,15 @@ def runners(names: list[str]) -> dict[str, Callable]:
     return {n: (_ours(n) if n in OUR_TRACKERS else _peer(n)) for n in names}
 
 
-def run(args: argparse.Namespace) -> dict:
+def score_trackers(sequences: list[BenchSequence], names: list[str], repeats: int, progress_enabled: bool,
+                   desc: str = "tracking") -> tuple[dict, dict]:
+    """Runs every tracker on every sequence: (per sequence → tracker → row, tracker → combined row)."""
     import warnings
 
-    from detta_studio.errors import DettaError
     from detta_studio.evaluate import mot
     from detta_studio.progress import progress
-    from detta_studio.recording import motchallenge
 
-    names = [n.strip() for n in args.trackers.split(",") if n.strip()]
     run_tracker = runners(names)
-    folders = motchallenge.find_sequences(args.data, [s.strip() for s in args.seqs.split(",")] if args.seqs else None)
-    sequences = [motchallenge.read_sequence(f, args.gt_root) for f in folders]
-    sequences = [s for s in sequences if s.ground_truth is not None]
-    if not sequences:
-        raise DettaError(f"{args.data}: no sequence with gt/gt.txt" + (f" (gt root {args.gt_root})" if args.gt_root else ""))
     per_sequence: dict[str, dict[str, dict]] = {}
     raw: dict[str, dict[str, dict]] = {n: {} for n in names}
     frames_total = {n: 0 for n in names}
@@ -119,65 +132,103 @@ def run(args: argparse.Namespace) -> dict:
     jobs = [(s, n) for s in sequences for n in names]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the peers warn about their own deprecations
-        for sequence, name in progress(jobs, desc="tracking", unit="run", enabled=not args.no_progress):
-            frames = sequence.info.length
+        warm_up = sequences[0].first_frames(10)
+        for name in names:  # untimed: loads compiled kernels, fills caches
+            run_tracker[name](warm_up)
+        for sequence, name in progress(jobs, desc=desc, unit="run", enabled=progress_enabled):
+            frames = len(sequence.detections)
             best = np.inf
-            for _ in range(max(1, args.repeats)):
-                tracks, seconds = run_tracker[name](sequence.detections, sequence.info.fps, frames)
+            for _ in range(max(1, repeats)):
+                tracks, seconds = run_tracker[name](sequence)
                 best = min(best, seconds)
             scored = mot.evaluate_sequence(sequence.ground_truth, tracks, frames)
-            raw[name][sequence.info.name] = scored
+            raw[name][sequence.name] = scored
             row = {k: scored[k] for k in ("MOTA", "IDF1", "HOTA", "IDS", "FP", "FN", "MOTP", "MT", "ML", "GT")}
-            row["fps"] = frames / best
-            per_sequence.setdefault(sequence.info.name, {})[name] = row
+            row["fps"] = frames / max(best, 1e-9)
+            per_sequence.setdefault(sequence.name, {})[name] = row
             frames_total[name] += frames
             seconds_total[name] += best
     combined = {}
     for name in names:
         scores = mot.combine(raw[name])
-        combined[name] = {k: scores[k] for k in COMBINED_FIELDS if k != "fps"} | {"fps": frames_total[name] / seconds_total[name]}
-    ours = [n for n in names if n in OUR_TRACKERS]
-    peers = [n for n in names if n in PEER_TRACKERS]
-    verdict = {}
-    if ours and peers:
-        best = max(ours, key=lambda n: combined[n]["MOTA"] + combined[n]["IDF1"] + combined[n]["HOTA"])
-        verdict = {
-            "best_ours": best,
-            "ahead_on_MOTA_IDF1_HOTA": all(combined[best][k] > combined[p][k] for p in peers for k in ("MOTA", "IDF1", "HOTA")),
-        }
-        if "trackers.sort" in combined:
-            verdict["fps_ratio_vs_trackers.sort"] = combined[best]["fps"] / combined["trackers.sort"]["fps"]
+        combined[name] = {k: scores[k] for k in COMBINED_FIELDS if k != "fps"} | {"fps": frames_total[name] / max(seconds_total[name], 1e-9)}
+    return per_sequence, combined
+
+
+def verdict(combined: dict) -> dict:
+    """Our best tracker (by MOTA + IDF1 + HOTA), whether it leads every peer on all three, its speed vs SORT."""
+    ours = [n for n in combined if n in OUR_TRACKERS]
+    peers = [n for n in combined if n in PEER_TRACKERS]
+    if not ours or not peers:
+        return {}
+    best = max(ours, key=lambda n: combined[n]["MOTA"] + combined[n]["IDF1"] + combined[n]["HOTA"])
+    result = {
+        "best_ours": best,
+        "ahead_on_MOTA_IDF1_HOTA": all(combined[best][k] > combined[p][k] for p in peers for k in ("MOTA", "IDF1", "HOTA")),
+    }
+    if "trackers.sort" in combined:
+        result["fps_ratio_vs_trackers.sort"] = combined[best]["fps"] / combined["trackers.sort"]["fps"]
+    return result
+
+
+def run(args: argparse.Namespace) -> dict:
     from dataclasses import asdict
 
+    from detta_studio.bench.tracking_variants import load_sequences, make_variants
     from detta_studio.track import TrackingConfig
 
-    return {
-        "sequences": per_sequence,
-        "combined": combined,
-        "verdict": verdict,
-        "data": str(args.data),
-        "gt_root": args.gt_root,
-        "config": asdict(TrackingConfig()),
-        "machine": f"{platform.machine()}, {platform.python_version()}, {time.strftime('%Y-%m-%d')}",
-    }
+    names = [n.strip() for n in args.trackers.split(",") if n.strip()]
+    runners(names)  # unknown names fail before any work
+    from detta_studio.paths import SHARED_DATA
+
+    data = args.data or SHARED_DATA / "mot15"
+    sequences = load_sequences(data, args.seqs, args.gt_root)
+    about = {"data": str(data), "gt_root": args.gt_root, "config": asdict(TrackingConfig()),
+             "machine": f"{platform.machine()}, {platform.python_version()}, {time.strftime('%Y-%m-%d')}"}
+    if not args.robustness:
+        per_sequence, combined = score_trackers([s.bench_sequence() for s in sequences], names, args.repeats or 3,
+                                                not args.no_progress)
+        return {"sequences": per_sequence, "combined": combined, "verdict": verdict(combined), **about}
+    chosen = [v.strip() for v in args.variants.split(",")] if args.variants else None
+    variants = {}
+    for variant, inputs in make_variants(sequences, chosen, args.pets_video, not args.no_progress):
+        per_sequence, combined = score_trackers(inputs, names, args.repeats or 1, not args.no_progress, desc=variant)
+        variants[variant] = {
+            "combined": {n: {k: row[k] for k in ROBUSTNESS_FIELDS} for n, row in combined.items()},
+            "sequences": {s: {n: {k: row[k] for k in ROBUSTNESS_FIELDS} for n, row in rows.items()} for s, rows in per_sequence.items()},
+            "verdict": verdict(combined),
+        }
+    return {"variants": variants, **about}
+
+
+def _rows(rows: dict, fields: tuple[str, ...]) -> list[str]:
+    lines = [f"{'tracker':<20}" + "".join(f"{f:>9}" for f in fields)]
+    for tracker, row in rows.items():
+        cells = "".join(f"{row[f]:>9.1f}" if isinstance(row[f], float) else f"{row[f]:>9d}" for f in fields)
+        lines.append(f"{tracker:<20}{cells}")
+    return lines
+
+
+def _verdict_line(verdict_: dict) -> str:
+    ratio = verdict_.get("fps_ratio_vs_trackers.sort")
+    return (f"best of ours: {verdict_['best_ours']}; ahead of every peer on MOTA, IDF1 and HOTA: "
+            f"{'yes' if verdict_['ahead_on_MOTA_IDF1_HOTA'] else 'no'}"
+            + (f"; frames/s {ratio:.1f}x trackers.sort (target >= 3x)" if ratio is not None else ""))
 
 
 def format_table(result: dict) -> str:
-    fields = ("MOTA", "IDF1", "HOTA", "IDS", "FP", "FN", "MOTP", "fps")
     lines = []
-    header = f"{'tracker':<20}" + "".join(f"{f:>9}" for f in fields)
-    blocks = [*result["sequences"].items(), ("COMBINED", result["combined"])]
-    for name, rows in blocks:
-        lines.append(f"== {name}")
-        lines.append(header)
-        for tracker, row in rows.items():
-            cells = "".join(f"{row[f]:>9.1f}" if isinstance(row[f], float) else f"{row[f]:>9d}" for f in fields)
-            lines.append(f"{tracker:<20}{cells}")
-    verdict = result.get("verdict") or {}
-    if verdict:
-        ratio = verdict.get("fps_ratio_vs_trackers.sort")
-        lines.append(f"best of ours: {verdict['best_ours']}; ahead of every peer on MOTA, IDF1 and HOTA: "
-                     f"{'yes' if verdict['ahead_on_MOTA_IDF1_HOTA'] else 'no'}"
-                     + (f"; frames/s {ratio:.1f}x trackers.sort (target >= 3x)" if ratio is not None else ""))
+    if "variants" in result:
+        for variant, block in result["variants"].items():
+            lines.append(f"== {variant} (combined over {', '.join(block['sequences'])})")
+            lines += _rows(block["combined"], ROBUSTNESS_FIELDS)
+            if block["verdict"]:
+                lines.append(_verdict_line(block["verdict"]))
+    else:
+        for name, rows in [*result["sequences"].items(), ("COMBINED", result["combined"])]:
+            lines.append(f"== {name}")
+            lines += _rows(rows, COMBINED_FIELDS)
+        if result.get("verdict"):
+            lines.append(_verdict_line(result["verdict"]))
     lines.append("MOTA, IDF1, HOTA, MOTP (mean IoU of matches) in %; fps = tracking-only frames per second")
     return "\n".join(lines)

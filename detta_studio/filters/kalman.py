@@ -1,7 +1,8 @@
 """A constant-velocity Kalman filter, batched over (N, D) independent scalar cells.
 
-State per cell ``(x, v)`` with covariance ``P = [[p00, p01], [p01, p11]]``. Continuous white-noise acceleration
-of spectral density ``q`` (units²/s³) gives, over ``dt`` seconds::
+State per cell ``(x, v)`` with covariance ``P = [[p00, p01], [p01, p11]]``. The *continuous white-noise
+acceleration* model, of spectral density ``q`` (units²/s³), gives over ``dt`` seconds (the trackers' box filters,
+:mod:`detta_studio.track.kalman`, use the *piecewise-constant white acceleration* model instead)::
 
     x = x + v·dt
     P = F P Fᵀ + q·[[dt³/3, dt²/2], [dt²/2, dt]]        F = [[1, dt], [0, 1]]

@@ -1,4 +1,10 @@
-"""What every tracker shares: cleaning detections, the clock (Δt from timestamps), ground-plane positions.
+"""What every tracker shares: cleaning detections, the clock (Δt from timestamps), score ranks, the motion model
+and life-cycle parameters (:class:`MotionConfig`), gating, ground-plane positions and filters.
+
+Score-scale invariance: trackers never compare a detection score with a fixed number. :class:`ScoreRanks` turns
+each score into its rank in the detector's recent score distribution (the fraction of recent scores at or below
+it), and thresholds are ranks: any strictly increasing remap of a detector's scores (s², √s, 0.5·s, a calibration)
+leaves every rank, and so every track, exactly as it was.
 
 Bad input handling, the same for all trackers (tested in ``tests/track/test_tracker_bad_input.py``):
 
@@ -12,12 +18,93 @@ Bad input handling, the same for all trackers (tested in ``tests/track/test_trac
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numba
 import numpy as np
 
 from detta_studio.errors import DettaError
 from detta_studio.geometry import foot_points, pixels_to_ground
+from detta_studio.track import kalman
 from detta_studio.types import Detections, Frame
+
+SCORE_MEMORY = 2000
+"""Number of most recent detection scores :class:`ScoreRanks` ranks against (a few seconds to minutes of video)."""
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Motion model, gating and track life cycle, the same for every tracker (times in seconds, sizes in box
+    heights, so nothing depends on the frame rate or on the person's size in the image)."""
+
+    accel_std: float = 1.0
+    """Process noise of the box filter: acceleration standard deviation, box heights per s²."""
+    meas_std: float = 0.05
+    """Measurement noise: standard deviation of a detected box's centre and size, box heights."""
+    init_velocity_std: float = 2.0
+    """Velocity uncertainty of a new track, box heights per s."""
+    iou_gate: float = 0.3
+    """Minimum buffered IoU (:func:`gate_pairs`) between a detection and a track's predicted box."""
+    gate_sigmas: float = 2.0
+    """The buffer of :func:`gate_pairs`: this many predicted position standard deviations on every side, so the
+    gate widens with Δt (lower frame rates, lost tracks) and with the box's size, never a number of pixels."""
+    max_lost_s: float = 1.0
+    """A track without a detection for longer than this is deleted."""
+    report_lost_s: float = 0.0
+    """Seconds after its last detection during which a track is reported with its predicted box (LOST)."""
+    ground_accel_std_mps2: float = 2.0
+    """Process noise of the ground-plane filter, m/s²."""
+    ground_meas_std_m: float = 0.3
+    """Measurement noise of a foot point projected to the ground, m."""
+    ground_init_velocity_std_mps: float = 2.0
+    """Velocity uncertainty of a new ground-plane filter, m/s."""
+
+
+class ScoreRanks:
+    """Detection scores → ranks in (0, 1]: the fraction of the detector's last :data:`SCORE_MEMORY` scores (the
+    current ones included) at or below each score. Ranks, not scores, are what trackers threshold, so any strictly
+    increasing remap of the scores changes no rank. Equal scores share a rank (a detector with one constant score
+    gives every detection rank 1)."""
+
+    def __init__(self, memory: int = SCORE_MEMORY) -> None:
+        self.memory = memory
+        self.reset()
+
+    def reset(self) -> None:
+        self._recent = np.zeros(0)  # in arrival order
+        self._sorted = np.zeros(0)
+
+    def __call__(self, scores: np.ndarray) -> np.ndarray:
+        """(M,) ranks of ``scores`` (M,), after adding them to the memory."""
+        scores = np.asarray(scores, dtype=np.float64)
+        if len(scores) == 0:
+            return scores
+        self._recent = np.concatenate([self._recent, scores])
+        excess = max(len(self._recent) - self.memory, 0)
+        self._sorted = _merge_sorted(self._sorted, np.sort(scores), np.sort(self._recent[:excess]))
+        self._recent = self._recent[excess:]
+        return np.searchsorted(self._sorted, scores, side="right") / len(self._sorted)
+
+
+@numba.njit(cache=True)
+def _merge_sorted(values: np.ndarray, added: np.ndarray, removed: np.ndarray) -> np.ndarray:
+    """The sorted ``values`` with the sorted ``added`` merged in and the sorted ``removed`` (a sub-multiset of
+    ``values`` and ``added``) taken out, in one pass."""
+    result = np.empty(len(values) + len(added) - len(removed))
+    i = j = k = n = 0
+    while i < len(values) or j < len(added):
+        if j == len(added) or (i < len(values) and values[i] <= added[j]):
+            value = values[i]
+            i += 1
+        else:
+            value = added[j]
+            j += 1
+        if k < len(removed) and removed[k] == value:
+            k += 1
+        else:
+            result[n] = value
+            n += 1
+    return result
 
 
 def valid_detections(detections: Detections) -> tuple[np.ndarray, np.ndarray]:
@@ -194,7 +281,75 @@ def assign_pairs(rows: np.ndarray, cols: np.ndarray, similarity: np.ndarray, n: 
     return matched_rows[:found], matched_cols[:found]
 
 
-def enlarge(boxes: np.ndarray, factor: np.ndarray) -> np.ndarray:
-    """(N, 4) boxes ``x, y, w, h`` scaled about their centres by (N,) factors."""
-    grow = (factor - 1.0)[:, None] * boxes[:, 2:]
-    return np.concatenate([boxes[:, :2] - grow / 2, boxes[:, 2:] + grow], axis=1)
+def gate_pairs(filters: np.ndarray, boxes: np.ndarray, gate_sigmas: float, minimum: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate (track, detection) pairs and their buffered IoU, for box filters (N, 11)
+    (:mod:`detta_studio.track.kalman` rows of ``cx, cy, w, h``) and detections ``boxes`` (M, 4) ``x, y, w, h``.
+
+    The buffered IoU of a pair is the IoU of the track's predicted box and the detection after both are grown on
+    every side by the same margin, ``gate_sigmas`` times the track's predicted position standard deviation (px): the
+    gate widens with Δt (lower frame rates, time lost) and with the person's size, and a margin of 0 is the plain
+    IoU. Returns (K,) track rows, (K,) detection rows and their buffered IoU (>= ``minimum`` > 0).
+    """
+    margins = gate_sigmas * np.sqrt(np.maximum(filters[:, 8], 0.0))
+    return _buffered_iou_pairs(state_to_boxes(filters[:, :4]), margins, np.asarray(boxes, dtype=np.float64), minimum)
+
+
+@numba.njit(cache=True)
+def _buffered_iou_pairs(predicted: np.ndarray, margins: np.ndarray, boxes: np.ndarray, minimum: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`gate_pairs` on predicted boxes (N, 4) ``x, y, w, h`` with margins (N,) px. Only boxes that can
+    overlap are compared: detections sorted by their left edge, each track looks at those within its reach."""
+    n, m = predicted.shape[0], boxes.shape[0]
+    capacity = 4 * (n + m) + 16
+    pair_rows, pair_cols, pair_values = np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity)
+    count = 0
+    if n == 0 or m == 0:
+        return pair_rows[:0], pair_cols[:0], pair_values[:0]
+    order = np.argsort(boxes[:, 0])
+    lefts = boxes[order, 0]
+    widest = boxes[:, 2].max()
+    for i in range(n):
+        g = margins[i]
+        left, top = predicted[i, 0] - g, predicted[i, 1] - g
+        width, height = predicted[i, 2] + 2 * g, predicted[i, 3] + 2 * g
+        first = np.searchsorted(lefts, left - widest - g)
+        last = np.searchsorted(lefts, left + width + g, side="right")
+        for k in range(first, last):
+            j = order[k]
+            other_left, other_top = boxes[j, 0] - g, boxes[j, 1] - g
+            other_width, other_height = boxes[j, 2] + 2 * g, boxes[j, 3] + 2 * g
+            overlap_w = min(left + width, other_left + other_width) - max(left, other_left)
+            overlap_h = min(top + height, other_top + other_height) - max(top, other_top)
+            if overlap_w <= 0 or overlap_h <= 0:
+                continue
+            intersection = overlap_w * overlap_h
+            iou = intersection / (width * height + other_width * other_height - intersection)
+            if iou < minimum:
+                continue
+            if count == capacity:
+                capacity *= 2
+                pair_rows, pair_cols, pair_values = (np.concatenate((pair_rows, np.empty(capacity - count, np.int64))),
+                                                     np.concatenate((pair_cols, np.empty(capacity - count, np.int64))),
+                                                     np.concatenate((pair_values, np.empty(capacity - count))))
+            pair_rows[count], pair_cols[count], pair_values[count] = i, j, iou
+            count += 1
+    return pair_rows[:count], pair_cols[:count], pair_values[:count]
+
+
+def new_ground_filters(ground_xy: np.ndarray, motion: MotionConfig, velocity: np.ndarray | None = None) -> np.ndarray:
+    """(M, 7) ground-plane filter rows (kalman layout, m) at ``ground_xy`` (M, 2) moving at ``velocity`` (M, 2) m/s
+    (default 0); all-NaN rows where the position or velocity is not finite (a track without a ground filter yet)."""
+    rows = kalman.initial_rows(np.nan_to_num(ground_xy), motion.ground_meas_std_m, motion.ground_init_velocity_std_mps,
+                               None if velocity is None else np.nan_to_num(velocity))
+    known = np.isfinite(ground_xy).all(axis=1) & (True if velocity is None else np.isfinite(velocity).all(axis=1))
+    rows[~known] = np.nan
+    return rows
+
+
+def update_ground_filters(filters: np.ndarray, rows: np.ndarray, ground_xy: np.ndarray, motion: MotionConfig) -> None:
+    """Corrects the ground-plane filters (N, 7) of tracks ``rows`` (M,) with foot points ``ground_xy`` (M, 2) m, in
+    place; a track without a filter yet (NaN row) starts one at its measurement; non-finite measurements are skipped."""
+    finite = np.isfinite(ground_xy).all(axis=1)
+    rows, ground_xy = rows[finite], ground_xy[finite]
+    fresh = np.isnan(filters[rows, 0])
+    filters[rows[fresh]] = new_ground_filters(ground_xy[fresh], motion)
+    kalman.update(filters, rows[~fresh], ground_xy[~fresh], np.full(int((~fresh).sum()), motion.ground_meas_std_m))

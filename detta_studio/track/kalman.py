@@ -4,8 +4,11 @@ Row layout of a filter table ``F`` (N, 2d + 3): ``(p_1 … p_d, v_1 … v_d, P_p
 unit u (pixels for image boxes, metres on the ground plane), their rates in u/s, and the covariance (below).
 
 Motion model over Δt seconds (the same Δt for all rows, from the frame timestamps): ``p ← p + Δt·v``, ``v ← v``;
-process noise is white acceleration of standard deviation σₐ (u/s²): ``Q = σₐ²·[[Δt⁴/4, Δt³/2], [Δt³/2, Δt²]]``
-per dimension, the discretised continuous-white-noise model. Measurement: ``z = p + e``, ``e ~ N(0, σₘ²)`` per
+process noise is the *piecewise-constant white acceleration* model (an acceleration of standard deviation σₐ, u/s²,
+constant over each step): ``Q = σₐ²·[[Δt⁴/4, Δt³/2], [Δt³/2, Δt²]]`` per dimension. (The per-track attribute
+filters, :class:`detta_studio.filters.kalman.KalmanCVFilter`, use the *continuous white-noise acceleration* model
+instead, ``Q = q·[[Δt³/3, Δt²/2], [Δt²/2, Δt]]`` with a noise density q: the same constant-velocity model, with
+the noise stated per step here — a size-scaled σₐ per track — and as a density there, for irregular steps.) Measurement: ``z = p + e``, ``e ~ N(0, σₘ²)`` per
 dimension. Predict: ``P ← F P Fᵀ + Q``; update: ``K = P Hᵀ / (H P Hᵀ + σₘ²)``, ``x ← x + K (z − H x)``,
 ``P ← (I − K H) P``.
 

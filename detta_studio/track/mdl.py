@@ -7,14 +7,16 @@ boxes that can overlap, :func:`detta_studio.geometry.iou_pairs`, ground distance
 H × H selection matrix stores only interacting pairs, so the cost grows about linearly with the crowd):
 
 1. **Extend**: every hypothesis kept from the previous frame predicts its box with a constant-velocity Kalman filter
-   (image plane, ``cx, cy, w, h`` px) and takes the detection that fits it best (optimal assignment on IoU with the
-   prediction, gate ``iou_gate``); unmatched ones continue on their prediction.
-2. **Grow**: from every current detection with score >= ``seed_score`` a new hypothesis is grown *backwards in
+   (image plane, ``cx, cy, w, h`` px) and takes the detection that fits it best (optimal assignment on the buffered
+   IoU with the prediction — both boxes grown by the prediction's uncertainty,
+   :func:`~detta_studio.track.base.gate_pairs` — gate ``iou_gate``); unmatched ones continue on their prediction.
+2. **Grow**: from every current detection whose score rank (:class:`~detta_studio.track.base.ScoreRanks`, in
+   (0, 1], unchanged by any monotone remap of the scores) is >= ``seed_rank`` a new hypothesis is grown *backwards in
    time*: a Kalman filter started at the detection runs over the window's earlier frames (newest first) and at each
    takes the detection that best fits its prediction (no exclusivity: the set is overcomplete). A grown
    hypothesis whose detections are exactly those of an extended one is dropped as a duplicate.
 3. **Score**: hypothesis i's merit ``Q_ii = Σ_d w_d·((1 − ε₂) + ε₂·s_d·f_id·a_id) − ε₁`` over its detections d, with
-   ``w_d = exp(−age_d / decay_s)`` (older evidence counts less), ``s_d`` the detection score, ``f_id`` the motion
+   ``w_d = exp(−age_d / decay_s)`` (older evidence counts less), ``s_d`` the detection's score rank, ``f_id`` the motion
    agreement (IoU of the detection with the hypothesis' prediction) and ``a_id`` the appearance agreement
    (Bhattacharyya coefficient between the detection's colour histogram and the hypothesis' running histogram; 1
    without a frame). Interactions ``Q_ij = −½·(shared evidence) − ½·ε₃·o_ij`` penalise detections claimed by both
@@ -35,7 +37,7 @@ intrinsics and a ground plane, fed with its detections' foot points; tracks then
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -46,12 +48,16 @@ from detta_studio.geometry import iou_pairs, iou_rows
 from detta_studio.track import kalman
 from detta_studio.track.base import (
     Clock,
+    MotionConfig,
+    ScoreRanks,
     assign,
     assign_pairs,
     boxes_to_state,
-    enlarge,
+    gate_pairs,
     ground_positions,
+    new_ground_filters,
     state_to_boxes,
+    update_ground_filters,
     valid_detections,
 )
 from detta_studio.track.selection import select
@@ -63,17 +69,16 @@ HISTOGRAM_BINS = (8, 4)
 
 @dataclass(frozen=True)
 class MdlConfig:
-    """Parameters of the ``mdl`` tracker (scores on the detector's scale, times in seconds).
+    """Parameters of the ``mdl`` tracker: score thresholds are ranks in (0, 1] (the fraction of the detector's
+    recent scores at or below a score, :class:`~detta_studio.track.base.ScoreRanks`), times are seconds; the same
+    defaults for every detector and frame rate (see BENCHMARKS.md, "Tracking robustness")."""
 
-    The defaults were chosen once, for all MOT15 sequences together (see BENCHMARKS.md, "Tracking").
-    """
-
-    min_score: float = 0.3
-    """Detections below this score are not used at all."""
-    seed_score: float = 0.95
-    """Detections at or above this score seed new hypotheses."""
-    iou_gate: float = 0.3
-    """Minimum IoU between a detection and a hypothesis' (possibly enlarged) prediction."""
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    """Motion model, gates and life cycle (shared with ``online``)."""
+    min_rank: float = 0.0
+    """Detections ranked below this are not used at all."""
+    seed_rank: float = 0.35
+    """Detections ranked at or above this seed new hypotheses."""
     window_s: float = 2.0
     """Length of the detection window hypotheses are grown back over and scored on."""
     max_window_frames: int = 15
@@ -83,31 +88,17 @@ class MdlConfig:
     model_cost: float = 1.0
     """ε₁: the cost of one more hypothesis in the explanation (MDL model cost)."""
     evidence_weight: float = 0.5
-    """ε₂: share of a detection's evidence that depends on its score, motion and appearance agreement."""
+    """ε₂: share of a detection's evidence that depends on its score rank, motion and appearance agreement."""
     overlap_cost: float = 2.0
     """ε₃: weight of the physical-overlap interaction."""
     overlap_iou: float = 0.5
     """Without camera geometry: current boxes overlapping more than this interact."""
     overlap_distance_m: float = 0.5
     """With camera geometry: hypotheses closer than this on the ground interact."""
-    ground_accel_std_mps2: float = 2.0
-    """Process noise of the ground-plane filter, m/s²."""
-    ground_meas_std_m: float = 0.3
-    """Measurement noise of a foot point projected to the ground, m."""
     inherit_min_shared: int = 2
     """A grown hypothesis needs this many shared detections to take over an older hypothesis' id."""
     min_hits: int = 2
     """Hypotheses with fewer detections are tracked but not reported."""
-    max_lost_s: float = 1.0
-    """A hypothesis without a detection for longer than this is deleted."""
-    report_lost_s: float = 0.0
-    """Seconds after its last detection during which a hypothesis is reported with its predicted box (LOST)."""
-    lost_box_growth_per_s: float = 0.5
-    """Relative enlargement per second of a lost hypothesis' predicted box for gating."""
-    accel_std: float = 1.0
-    """Process noise, box heights per s²."""
-    meas_std: float = 0.05
-    """Measurement noise, box heights."""
     appearance_rate: float = 0.2
     """Weight of a new detection in a hypothesis' running colour histogram."""
     exact_limit: int = 12
@@ -210,13 +201,14 @@ class MdlTracker:
         self.reset()
 
     def reset(self) -> None:
-        """Forgets all hypotheses, the detection window, the clock and the id counter."""
+        """Forgets all hypotheses, the detection window, the clock, the score memory and the id counter."""
         self._clock = Clock()
+        self._ranks = ScoreRanks()
         self._frame_count = 0
         self._next_id = 1
         # Detection window: one column per detection of the last window_s seconds.
         self._window_boxes = np.zeros((0, 4))
-        self._window_scores = np.zeros(0)
+        self._window_ranks = np.zeros(0)
         self._window_time_ns = np.zeros(0, np.int64)
         self._window_frame = np.zeros(0, np.int64)
         self._window_hist: np.ndarray | None = None
@@ -239,10 +231,12 @@ class MdlTracker:
     def update(self, detections: Detections, timestamp_ns: int, frame: Frame | None = None) -> Tracks:
         """Tracks one frame: ``detections`` at ``timestamp_ns``; ``frame`` (optional) gives pixels and geometry."""
         cfg = self.config
+        motion = cfg.motion
         dt = self._clock.step(timestamp_ns)
         boxes, scores = valid_detections(detections)
-        keep = scores >= cfg.min_score
-        boxes, scores = boxes[keep], scores[keep]
+        ranks = self._ranks(scores)
+        keep = ranks >= cfg.min_rank
+        boxes, ranks = boxes[keep], ranks[keep]
         histograms = colour_histograms(frame.rgb if frame is not None else None, boxes)
         self._drop_old_window(int(timestamp_ns))
         if histograms is None:
@@ -253,36 +247,35 @@ class MdlTracker:
 
         # 1. Extend the kept hypotheses.
         if dt > 0 and len(self):
-            kalman.predict(self._filters, dt, cfg.accel_std * np.maximum(self._filters[:, 3], 1.0))
-            kalman.predict(self._ground, dt, np.full(len(self), cfg.ground_accel_std_mps2))
+            kalman.predict(self._filters, dt, motion.accel_std * np.maximum(self._filters[:, 3], 1.0))
+            kalman.predict(self._ground, dt, np.full(len(self), motion.ground_accel_std_mps2))
             self._lost_s = self._lost_s + dt
             self._age = self._age + 1
         predicted = state_to_boxes(self._filters[:, :4])
-        gated = enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * self._lost_s)
-        rows, cols = assign_pairs(*iou_pairs(gated, boxes, cfg.iou_gate), len(self), len(boxes))
+        rows, cols = assign_pairs(*gate_pairs(self._filters, boxes, motion.gate_sigmas, motion.iou_gate), len(self), len(boxes))
         current_fit = Support(rows, cols, np.maximum(iou_rows(predicted[rows], boxes[cols]), 1e-3), (len(self), len(boxes)))
-        kalman.update(self._filters, rows, boxes_to_state(boxes[cols]), cfg.meas_std * boxes[cols, 3])
+        kalman.update(self._filters, rows, boxes_to_state(boxes[cols]), motion.meas_std * boxes[cols, 3])
         self._hits[rows] += 1
         self._lost_s[rows] = 0.0
         ground_xy = ground_positions(boxes, frame)
         if ground_xy is not None:
-            self._update_ground(rows, ground_xy[cols])
+            update_ground_filters(self._ground, rows, ground_xy[cols], motion)
         if histograms is not None:
             self._appearance[rows] = (1 - cfg.appearance_rate) * self._appearance[rows] + cfg.appearance_rate * histograms[cols]
-        first_new_column = len(self._window_scores)
-        self._append_window(boxes, scores, int(timestamp_ns), histograms)
+        first_new_column = len(self._window_ranks)
+        self._append_window(boxes, ranks, int(timestamp_ns), histograms)
         extended_support = self._support.beside(current_fit)
         extended_count = len(self)
 
         # 2. Grow new hypotheses backwards from the current detections.
-        seeds = np.flatnonzero(scores >= cfg.seed_score)
+        seeds = np.flatnonzero(ranks >= cfg.seed_rank)
         grown_support, grown_velocity = self._grow(boxes[seeds], first_new_column + seeds)
         fresh = np.flatnonzero(~_duplicates(grown_support, extended_support))
         seeds, grown_support, grown_velocity = seeds[fresh], grown_support.take(fresh), grown_velocity[fresh]
 
         support = extended_support.above(grown_support)
         filters = np.concatenate([self._filters, kalman.initial_rows(
-            boxes_to_state(boxes[seeds]), cfg.meas_std * boxes[seeds, 3], 2.0 * boxes[seeds, 3], grown_velocity)])
+            boxes_to_state(boxes[seeds]), motion.meas_std * boxes[seeds, 3], motion.init_velocity_std * boxes[seeds, 3], grown_velocity)])
         ground = np.concatenate([self._ground, self._new_ground_rows(boxes[seeds], grown_velocity, frame)])
         ids = np.concatenate([self._ids, np.zeros(len(seeds), np.int64)])
         hits = np.concatenate([self._hits, grown_support.counts()])
@@ -296,7 +289,7 @@ class MdlTracker:
         Q = self._selection_matrix(support, appearance, overlap, int(timestamp_ns))
         selection = select(Q, cfg.exact_limit)
         self.last_selection = selection
-        chosen = selection.chosen & (lost_s <= cfg.max_lost_s)
+        chosen = selection.chosen & (lost_s <= motion.max_lost_s)
 
         # 5. Identity.
         ids = self._assign_ids(ids, chosen, support, extended_count)
@@ -313,32 +306,34 @@ class MdlTracker:
         start = int(np.searchsorted(self._window_time_ns, timestamp_ns - int(self.config.window_s * 1e9)))
         if start == 0:
             return
-        self._window_boxes, self._window_scores = self._window_boxes[start:], self._window_scores[start:]
+        self._window_boxes, self._window_ranks = self._window_boxes[start:], self._window_ranks[start:]
         self._window_time_ns, self._window_frame = self._window_time_ns[start:], self._window_frame[start:]
         if self._window_hist is not None:
             self._window_hist = self._window_hist[start:]
         self._support = self._support.columns_from(start)
 
-    def _append_window(self, boxes: np.ndarray, scores: np.ndarray, timestamp_ns: int, histograms: np.ndarray | None) -> None:
+    def _append_window(self, boxes: np.ndarray, ranks: np.ndarray, timestamp_ns: int, histograms: np.ndarray | None) -> None:
         self._window_boxes = np.concatenate([self._window_boxes, boxes])
-        self._window_scores = np.concatenate([self._window_scores, scores])
+        self._window_ranks = np.concatenate([self._window_ranks, ranks])
         self._window_time_ns = np.concatenate([self._window_time_ns, np.full(len(boxes), timestamp_ns, np.int64)])
         self._window_frame = np.concatenate([self._window_frame, np.full(len(boxes), self._frame_count, np.int64)])
         if histograms is not None:
-            previous = self._window_hist if self._window_hist is not None and len(self._window_hist) == len(self._window_scores) - len(boxes) else None
+            previous = self._window_hist if self._window_hist is not None and len(self._window_hist) == len(self._window_ranks) - len(boxes) else None
             if previous is None:
-                previous = np.full((len(self._window_scores) - len(boxes), histograms.shape[1]), 1.0 / histograms.shape[1])
+                previous = np.full((len(self._window_ranks) - len(boxes), histograms.shape[1]), 1.0 / histograms.shape[1])
             self._window_hist = np.concatenate([previous, histograms])
 
     def _grow(self, seed_boxes: np.ndarray, seed_columns: np.ndarray) -> tuple[Support, np.ndarray]:
         """Grows one hypothesis per seed backwards through the window. Returns their support (S hypotheses) and
         forward velocity (S, 4) px/s."""
         cfg = self.config
+        motion = cfg.motion
         count = len(seed_boxes)
         member_rows, member_columns, member_fit = [np.arange(count)], [np.asarray(seed_columns)], [np.ones(count)]
         if count == 0:
-            return Support.empty(0, len(self._window_scores)), np.zeros((0, 4))
-        backwards = kalman.initial_rows(boxes_to_state(seed_boxes), cfg.meas_std * seed_boxes[:, 3], 2.0 * seed_boxes[:, 3])
+            return Support.empty(0, len(self._window_ranks)), np.zeros((0, 4))
+        backwards = kalman.initial_rows(boxes_to_state(seed_boxes), motion.meas_std * seed_boxes[:, 3],
+                                        motion.init_velocity_std * seed_boxes[:, 3])
         lost = np.zeros(count)
         current_frame = self._frame_count
         past_frames = np.unique(self._window_frame[self._window_frame < current_frame])[::-1][: cfg.max_window_frames]
@@ -348,12 +343,11 @@ class MdlTracker:
             time_ns = int(self._window_time_ns[columns[0]])
             step = (previous_ns - time_ns) / 1e9  # positive: time runs backwards for this filter
             previous_ns = time_ns
-            kalman.predict(backwards, step, cfg.accel_std * np.maximum(backwards[:, 3], 1.0))
+            kalman.predict(backwards, step, motion.accel_std * np.maximum(backwards[:, 3], 1.0))
             lost += step
-            alive = lost <= cfg.max_lost_s
+            alive = lost <= motion.max_lost_s
             predicted = state_to_boxes(backwards[:, :4])
-            gated = enlarge(predicted, 1.0 + cfg.lost_box_growth_per_s * lost)
-            rows, cols, fit = iou_pairs(gated, self._window_boxes[columns], cfg.iou_gate)
+            rows, cols, fit = gate_pairs(backwards, self._window_boxes[columns], motion.gate_sigmas, motion.iou_gate)
             best = np.lexsort((-fit, rows))  # per seed, the best fit first (stable: the leftmost column on ties)
             rows, cols = rows[best], cols[best]
             first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]]) if len(rows) else np.zeros(0, np.int64)
@@ -362,20 +356,11 @@ class MdlTracker:
             member_rows.append(rows)
             member_columns.append(chosen_columns)
             member_fit.append(np.maximum(iou_rows(predicted[rows], self._window_boxes[chosen_columns]), 1e-3))
-            kalman.update(backwards, rows, boxes_to_state(self._window_boxes[chosen_columns]), cfg.meas_std * self._window_boxes[chosen_columns, 3])
+            kalman.update(backwards, rows, boxes_to_state(self._window_boxes[chosen_columns]), motion.meas_std * self._window_boxes[chosen_columns, 3])
             lost[rows] = 0.0
         support = Support(np.concatenate(member_rows), np.concatenate(member_columns), np.concatenate(member_fit),
-                          (count, len(self._window_scores)))
+                          (count, len(self._window_ranks)))
         return support, -backwards[:, 4:8]
-
-    def _update_ground(self, rows: np.ndarray, ground_xy: np.ndarray) -> None:
-        """Ground-filter correction of the matched hypotheses (a first measurement starts the filter)."""
-        cfg = self.config
-        finite = np.isfinite(ground_xy).all(axis=1)
-        rows, ground_xy = rows[finite], ground_xy[finite]
-        fresh = np.isnan(self._ground[rows, 0])
-        self._ground[rows[fresh]] = kalman.initial_rows(ground_xy[fresh], cfg.ground_meas_std_m, 2.0)
-        kalman.update(self._ground, rows[~fresh], ground_xy[~fresh], np.full(int((~fresh).sum()), cfg.ground_meas_std_m))
 
     def _new_ground_rows(self, boxes: np.ndarray, velocity_px: np.ndarray, frame: Frame | None) -> np.ndarray:
         """Ground filters of grown hypotheses: at the seed's foot point, moving as its image velocity implies
@@ -383,9 +368,7 @@ class MdlTracker:
         position, velocity = ground_motion(boxes, velocity_px, frame)
         if position is None:
             return np.full((len(boxes), 7), np.nan)
-        rows = kalman.initial_rows(position, self.config.ground_meas_std_m, 1.0, velocity)
-        rows[~np.isfinite(rows[:, :4]).all(axis=1)] = np.nan
-        return rows
+        return new_ground_filters(position, self.config.motion, velocity)
 
     def _physical_overlap(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The physical overlap o_ij of the module docstring as (K,) ``rows``, ``cols``, ``values`` over the
@@ -411,7 +394,7 @@ class MdlTracker:
         cfg = self.config
         hypothesis, detection = support.rows, support.cols
         weight = np.exp(-(timestamp_ns - self._window_time_ns[detection]) / 1e9 / cfg.decay_s)
-        agreement = support.fit * self._window_scores[detection]
+        agreement = support.fit * self._window_ranks[detection]
         if appearance is not None and self._window_hist is not None:
             agreement = agreement * np.einsum("kb,kb->k", np.sqrt(appearance)[hypothesis], np.sqrt(self._window_hist)[detection])
         evidence = weight * ((1 - cfg.evidence_weight) + cfg.evidence_weight * agreement)
@@ -449,7 +432,7 @@ class MdlTracker:
     def _output(self, frame: Frame | None) -> Tracks:
         cfg = self.config
         seen = self._lost_s == 0
-        shown = (self._hits >= cfg.min_hits) & (seen | (self._lost_s <= cfg.report_lost_s))
+        shown = (self._hits >= cfg.min_hits) & (seen | (self._lost_s <= cfg.motion.report_lost_s))
         boxes = state_to_boxes(self._filters[shown, :4])
         state = np.where(seen[shown], TrackState.CONFIRMED, TrackState.LOST).astype(np.int8)
         ground_xy = ground_velocity = None

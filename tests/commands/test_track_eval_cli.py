@@ -62,13 +62,35 @@ def test_bench_tracking_json_shape(shared_data, tmp_path, capsys):
     assert main(["bench", "tracking", "--data", str(shared_data / "mot15"), "--seqs", "TUD-Campus,KITTI-17", "--repeats", "1",
                  "--no-progress", "--json", str(path)]) == 0
     result = json.loads(path.read_text())
-    names = {"mdl", "online", "trackers.sort", "trackers.bytetrack", "trackers.ocsort"}
+    names = {"mdl", "online", "trackers.sort", "trackers.bytetrack", "trackers.ocsort", "trackers.botsort"}
     assert set(result["sequences"]) == {"TUD-Campus", "KITTI-17"}
     assert all(set(rows) == names for rows in result["sequences"].values())
     assert set(result["combined"]) == names
     for row in result["combined"].values():
         assert set(row) == {"MOTA", "IDF1", "HOTA", "IDS", "FP", "FN", "MOTP", "fps"}
         assert 0 < row["MOTP"] <= 100 and row["fps"] > 0 and np.isfinite(row["MOTA"])
+
+
+def test_bench_tracking_robustness_json_shape_and_remap_invariance(shared_data, tmp_path):
+    path = tmp_path / "robustness.json"
+    assert main(["bench", "tracking", "--robustness", "--data", str(shared_data / "mot15"), "--seqs", "TUD-Campus,KITTI-17",
+                 "--variants", "public,fps/4,score^2,thinned", "--trackers", "online,trackers.sort", "--no-progress",
+                 "--json", str(path)]) == 0
+    variants = json.loads(path.read_text())["variants"]
+    assert list(variants) == ["public", "fps/4", "score^2", "thinned"]
+    for block in variants.values():
+        assert set(block["sequences"]) == {"TUD-Campus", "KITTI-17"}
+        assert set(block["combined"]) == {"online", "trackers.sort"}
+        assert all(set(row) == {"MOTA", "IDF1", "HOTA", "IDS", "fps"} for row in block["combined"].values())
+    public, squared = variants["public"]["combined"]["online"], variants["score^2"]["combined"]["online"]
+    assert all(public[k] == squared[k] for k in ("MOTA", "IDF1", "HOTA", "IDS"))  # ranks, not scores
+    assert variants["thinned"]["combined"]["online"]["MOTA"] != public["MOTA"]  # the variant changes the input
+
+
+def test_bench_tracking_rejects_an_unknown_variant(shared_data, capsys):
+    assert main(["bench", "tracking", "--robustness", "--data", str(shared_data / "mot15"), "--variants", "fps/3",
+                 "--no-progress"]) == 2
+    assert "--variants: unknown fps/3" in capsys.readouterr().err
 
 
 def test_help_names_every_detector_and_tracker():
