@@ -30,6 +30,8 @@ from detta_studio.types import Detections, Frame
 
 SCORE_MEMORY = 2000
 """Number of most recent detection scores :class:`ScoreRanks` ranks against (a few seconds to minutes of video)."""
+RANK_REFRESH = 0.05
+""":class:`ScoreRanks` re-sorts its memory when this share of it arrived since the last sort."""
 
 
 @dataclass(frozen=True)
@@ -45,10 +47,10 @@ class MotionConfig:
     """Velocity uncertainty of a new track, box heights per s."""
     iou_gate: float = 0.3
     """Minimum buffered IoU (:func:`gate_pairs`) between a detection and a track's predicted box."""
-    gate_sigmas: float = 2.0
+    gate_sigmas: float = 1.0
     """The buffer of :func:`gate_pairs`: this many predicted position standard deviations on every side, so the
     gate widens with Δt (lower frame rates, lost tracks) and with the box's size, never a number of pixels."""
-    max_lost_s: float = 1.0
+    max_lost_s: float = 0.75
     """A track without a detection for longer than this is deleted."""
     report_lost_s: float = 0.0
     """Seconds after its last detection during which a track is reported with its predicted box (LOST)."""
@@ -61,50 +63,56 @@ class MotionConfig:
 
 
 class ScoreRanks:
-    """Detection scores → ranks in (0, 1]: the fraction of the detector's last :data:`SCORE_MEMORY` scores (the
-    current ones included) at or below each score. Ranks, not scores, are what trackers threshold, so any strictly
+    """Detection scores → ranks in [0, 1]: the fraction of the detector's remembered scores (up to the last
+    :data:`SCORE_MEMORY`) at or below each score. Ranks, not scores, are what trackers threshold, so any strictly
     increasing remap of the scores changes no rank. Equal scores share a rank (a detector with one constant score
-    gives every detection rank 1)."""
+    gives every detection rank 1).
+
+    The sorted reference is refreshed whenever the scores that arrived since the last refresh make up more than
+    :data:`RANK_REFRESH` of the memory (so at every frame while the memory is small, about every 20th frame once it
+    is full): one sort per refresh instead of an insertion per detection.
+    """
 
     def __init__(self, memory: int = SCORE_MEMORY) -> None:
         self.memory = memory
         self.reset()
 
     def reset(self) -> None:
-        self._recent = np.zeros(0)  # in arrival order
-        self._sorted = np.zeros(0)
+        self._ring = np.zeros(self.memory)  # remembered scores, circular
+        self._reference = np.zeros(0)  # the remembered scores at the last refresh, sorted
+        self._state = np.zeros(2, np.int64)  # scores seen so far, scores seen since the last refresh
 
     def __call__(self, scores: np.ndarray) -> np.ndarray:
         """(M,) ranks of ``scores`` (M,), after adding them to the memory."""
         scores = np.asarray(scores, dtype=np.float64)
-        if len(scores) == 0:
-            return scores
-        self._recent = np.concatenate([self._recent, scores])
-        excess = max(len(self._recent) - self.memory, 0)
-        self._sorted = _merge_sorted(self._sorted, np.sort(scores), np.sort(self._recent[:excess]))
-        self._recent = self._recent[excess:]
-        return np.searchsorted(self._sorted, scores, side="right") / len(self._sorted)
+        remembered = _remember(self._ring, self._state, scores, RANK_REFRESH)
+        if remembered:  # re-sort (numpy's sort: numba's is several times slower)
+            self._reference = np.sort(self._ring[:remembered])
+        return _ranks(self._reference, scores)
 
 
 @numba.njit(cache=True)
-def _merge_sorted(values: np.ndarray, added: np.ndarray, removed: np.ndarray) -> np.ndarray:
-    """The sorted ``values`` with the sorted ``added`` merged in and the sorted ``removed`` (a sub-multiset of
-    ``values`` and ``added``) taken out, in one pass."""
-    result = np.empty(len(values) + len(added) - len(removed))
-    i = j = k = n = 0
-    while i < len(values) or j < len(added):
-        if j == len(added) or (i < len(values) and values[i] <= added[j]):
-            value = values[i]
-            i += 1
-        else:
-            value = added[j]
-            j += 1
-        if k < len(removed) and removed[k] == value:
-            k += 1
-        else:
-            result[n] = value
-            n += 1
-    return result
+def _remember(ring: np.ndarray, state: np.ndarray, scores: np.ndarray, refresh: float) -> int:
+    """Writes ``scores`` into the circular ``ring``; returns the number of remembered scores when the sorted
+    reference is due for a refresh, else 0. ``state``: (scores seen so far, scores seen since the last refresh)."""
+    memory = ring.shape[0]
+    for score in scores:
+        ring[state[0] % memory] = score
+        state[0] += 1
+    state[1] += scores.shape[0]
+    remembered = min(state[0], memory)
+    if scores.shape[0] and (state[1] > refresh * remembered or state[1] == state[0]):
+        state[1] = 0
+        return remembered
+    return 0
+
+
+@numba.njit(cache=True)
+def _ranks(reference: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    ranks = np.empty(scores.shape[0])
+    for k in range(scores.shape[0]):
+        ranks[k] = np.searchsorted(reference, scores[k], side="right") / reference.shape[0]
+    return ranks
 
 
 def valid_detections(detections: Detections) -> tuple[np.ndarray, np.ndarray]:
@@ -290,15 +298,14 @@ def gate_pairs(filters: np.ndarray, boxes: np.ndarray, gate_sigmas: float, minim
     gate widens with Δt (lower frame rates, time lost) and with the person's size, and a margin of 0 is the plain
     IoU. Returns (K,) track rows, (K,) detection rows and their buffered IoU (>= ``minimum`` > 0).
     """
-    margins = gate_sigmas * np.sqrt(np.maximum(filters[:, 8], 0.0))
-    return _buffered_iou_pairs(state_to_boxes(filters[:, :4]), margins, np.asarray(boxes, dtype=np.float64), minimum)
+    return gate_pairs_compiled(filters, np.asarray(boxes, dtype=np.float64), gate_sigmas, minimum)
 
 
 @numba.njit(cache=True)
-def _buffered_iou_pairs(predicted: np.ndarray, margins: np.ndarray, boxes: np.ndarray, minimum: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`gate_pairs` on predicted boxes (N, 4) ``x, y, w, h`` with margins (N,) px. Only boxes that can
-    overlap are compared: detections sorted by their left edge, each track looks at those within its reach."""
-    n, m = predicted.shape[0], boxes.shape[0]
+def gate_pairs_compiled(filters: np.ndarray, boxes: np.ndarray, gate_sigmas: float, minimum: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`gate_pairs`, callable from other compiled kernels. Only boxes that can overlap are compared:
+    detections sorted by their left edge, each track looks at those within its reach."""
+    n, m = filters.shape[0], boxes.shape[0]
     capacity = 4 * (n + m) + 16
     pair_rows, pair_cols, pair_values = np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity)
     count = 0
@@ -308,9 +315,9 @@ def _buffered_iou_pairs(predicted: np.ndarray, margins: np.ndarray, boxes: np.nd
     lefts = boxes[order, 0]
     widest = boxes[:, 2].max()
     for i in range(n):
-        g = margins[i]
-        left, top = predicted[i, 0] - g, predicted[i, 1] - g
-        width, height = predicted[i, 2] + 2 * g, predicted[i, 3] + 2 * g
+        g = gate_sigmas * np.sqrt(max(filters[i, 8], 0.0))  # the margin, px
+        width, height = max(filters[i, 2], 1.0) + 2 * g, max(filters[i, 3], 1.0) + 2 * g  # sizes as state_to_boxes
+        left, top = filters[i, 0] - width / 2, filters[i, 1] - height / 2
         first = np.searchsorted(lefts, left - widest - g)
         last = np.searchsorted(lefts, left + width + g, side="right")
         for k in range(first, last):

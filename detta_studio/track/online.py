@@ -44,7 +44,7 @@ from detta_studio.track.base import (
     ScoreRanks,
     assign_pairs,
     boxes_to_state,
-    gate_pairs,
+    gate_pairs_compiled,
     ground_positions,
     new_ground_filters,
     state_to_boxes,
@@ -70,11 +70,11 @@ class OnlineConfig:
 
     motion: MotionConfig = field(default_factory=MotionConfig)
     """Motion model, gates and life cycle (shared with ``mdl``)."""
-    weak_rank: float = 0.1
+    weak_rank: float = 0.3
     """Detections ranked below this are weak: they only continue confirmed or lost tracks."""
     min_rank: float = 0.0
     """Detections ranked below this are not used at all."""
-    start_rank: float = 0.35
+    start_rank: float = 0.65
     """An unmatched detection ranked at or above this starts a track."""
     low_iou_gate: float = 0.5
     """Minimum buffered IoU between a weak detection and a confirmed or lost track."""
@@ -82,18 +82,24 @@ class OnlineConfig:
     """A new track is confirmed when matched this many seconds or more after its birth (0: confirmed at birth)."""
 
 
+@numba.njit(cache=True)
 def association_pairs(table: np.ndarray, boxes: np.ndarray, ranks: np.ndarray, gate_sigmas: float, weak_rank: float,
                       min_rank: float, iou_gate: float, low_iou_gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The allowed pairs of step 3 (module docstring) between the tracks of ``table`` and detections ``boxes``
     (M, 4) ranked ``ranks`` (M,): (K,) track rows, (K,) detection rows and their similarity — the buffered IoU of
     :func:`~detta_studio.track.base.gate_pairs` (the plain IoU at margin 0, tested equal to
     :func:`detta_studio.geometry.iou_matrix`'s), plus a bonus of ``min(N, M) + 1`` for strong pairs."""
-    rows, cols, iou = gate_pairs(table[:, BOX], boxes, gate_sigmas, min(iou_gate, low_iou_gate))
-    rank = ranks[cols]
-    strong = rank >= weak_rank
-    allowed = (rank >= min_rank) & (strong | (table[rows, STATE] != TENTATIVE)) & (iou >= np.where(strong, iou_gate, low_iou_gate))
-    bonus = min(len(table), len(boxes)) + 1.0
-    return rows[allowed], cols[allowed], iou[allowed] + bonus * strong[allowed]
+    rows, cols, iou = gate_pairs_compiled(table[:, 0:11], boxes, gate_sigmas, min(iou_gate, low_iou_gate))
+    bonus = min(table.shape[0], boxes.shape[0]) + 1.0
+    kept = 0
+    for k in range(rows.shape[0]):
+        rank = ranks[cols[k]]
+        strong = rank >= weak_rank
+        if rank < min_rank or (not strong and table[rows[k], STATE] == TENTATIVE) or iou[k] < (iou_gate if strong else low_iou_gate):
+            continue
+        rows[kept], cols[kept], iou[kept] = rows[k], cols[k], iou[k] + (bonus if strong else 0.0)
+        kept += 1
+    return rows[:kept], cols[:kept], iou[:kept]
 
 
 @numba.njit(cache=True)

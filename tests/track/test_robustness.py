@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from detta_studio.track import TRACKERS, TrackingConfig, make_tracker
-from detta_studio.track.base import MotionConfig, ScoreRanks
+from detta_studio.track.base import RANK_REFRESH, MotionConfig, ScoreRanks
 from detta_studio.types import Detections
 
 FPS = 15.0
@@ -43,15 +43,19 @@ def run(name: str, detections: list[Detections], config: TrackingConfig | None =
     return outputs
 
 
-def test_score_ranks_match_a_brute_force_count_over_the_memory():
-    ranks = ScoreRanks(memory=40)
+def test_score_ranks_follow_the_recent_score_distribution():
+    ranks = ScoreRanks(memory=400)
     rng = np.random.default_rng(1)
-    seen: list[float] = []
-    for _ in range(100):
-        scores = rng.integers(0, 6, rng.integers(0, 7)).astype(float)  # many ties
+    first = np.array([0.2, 0.9, 0.5, 0.5])
+    np.testing.assert_allclose(ranks(first), [0.25, 1.0, 0.75, 0.75])  # the first frame ranks among itself; ties share
+    seen = first.tolist()
+    for _ in range(300):
+        scores = rng.integers(0, 20, rng.integers(0, 7)).astype(float)  # many ties
         seen += scores.tolist()
-        memory = np.array(seen[-40:])
-        np.testing.assert_allclose(ranks(scores), [(memory <= s).mean() for s in scores])
+        memory = np.array(seen[-400:])
+        exact = np.array([(memory <= s).mean() for s in scores])
+        # The sorted reference is refreshed once 5 % of the memory is new: ranks are off by at most that much.
+        np.testing.assert_allclose(ranks(scores), exact, atol=RANK_REFRESH + 1e-9)
 
 
 @pytest.mark.parametrize("name", list(TRACKERS))
