@@ -50,7 +50,7 @@ class MotionConfig:
     gate_sigmas: float = 1.0
     """The buffer of :func:`gate_pairs`: this many predicted position standard deviations on every side, so the
     gate widens with Δt (lower frame rates, lost tracks) and with the box's size, never a number of pixels."""
-    max_lost_s: float = 0.75
+    max_lost_s: float = 1.0
     """A track without a detection for longer than this is deleted."""
     report_lost_s: float = 0.0
     """Seconds after its last detection during which a track is reported with its predicted box (LOST)."""

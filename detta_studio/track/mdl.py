@@ -77,7 +77,7 @@ class MdlConfig:
     """Motion model, gates and life cycle (shared with ``online``)."""
     min_rank: float = 0.0
     """Detections ranked below this are not used at all."""
-    seed_rank: float = 0.35
+    seed_rank: float = 0.65
     """Detections ranked at or above this seed new hypotheses."""
     window_s: float = 2.0
     """Length of the detection window hypotheses are grown back over and scored on."""

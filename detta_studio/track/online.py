@@ -18,8 +18,9 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
    pairs: :func:`detta_studio.track.base.assign_pairs`);
 5. Kalman correction of matched tracks; unmatched tentative tracks die; unmatched confirmed tracks become LOST
    (bridging: the box is the prediction) and die after ``max_lost_s`` seconds without a detection;
-6. unmatched detections with r >= ``start_rank`` start tracks, confirmed when matched ``confirm_s`` seconds or
-   more after their birth (0: at once).
+6. unmatched detections with r >= ``confirmed_start_rank`` start confirmed tracks; those with ``start_rank <= r <
+   confirmed_start_rank`` start tentative tracks, confirmed when matched again ``confirm_s`` seconds or more after
+   their birth (0: at their next match), dropped when unmatched before.
 
 Output: CONFIRMED tracks matched in this frame, and LOST tracks for the first ``report_lost_s`` seconds of their
 gap. Ground-plane position and velocity come from a second Kalman filter on the boxes' foot points when the frame
@@ -75,11 +76,13 @@ class OnlineConfig:
     min_rank: float = 0.0
     """Detections ranked below this are not used at all."""
     start_rank: float = 0.65
-    """An unmatched detection ranked at or above this starts a track."""
+    """An unmatched detection ranked at or above this starts a tentative track."""
+    confirmed_start_rank: float = 0.65
+    """An unmatched detection ranked at or above this starts a track that is confirmed at once."""
     low_iou_gate: float = 0.5
     """Minimum buffered IoU between a weak detection and a confirmed or lost track."""
     confirm_s: float = 0.0
-    """A new track is confirmed when matched this many seconds or more after its birth (0: confirmed at birth)."""
+    """A tentative track is confirmed when matched this many seconds or more after its birth (0: at its next match)."""
 
 
 @numba.njit(cache=True)
@@ -155,7 +158,7 @@ class OnlineTracker:
         starts = ranks >= self.config.start_rank
         starts[det_rows] = False
         if starts.any():
-            self._start(boxes[starts], None if ground_xy is None else ground_xy[starts])
+            self._start(boxes[starts], ranks[starts] >= self.config.confirmed_start_rank, None if ground_xy is None else ground_xy[starts])
         return self._output(ground_xy is not None)
 
     def _predict(self, dt: float) -> None:
@@ -186,11 +189,11 @@ class OnlineTracker:
         if not alive.all():
             self._table = table[alive]
 
-    def _start(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> None:
-        """Step 6: new tracks for the unmatched strong detections."""
-        self._table = np.concatenate([self._table, self._new_rows(boxes, ground_xy)])
+    def _start(self, boxes: np.ndarray, confirmed: np.ndarray, ground_xy: np.ndarray | None) -> None:
+        """Step 6: new tracks for the unmatched detections ranked high enough (``confirmed`` (M,) bool: at birth)."""
+        self._table = np.concatenate([self._table, self._new_rows(boxes, confirmed, ground_xy)])
 
-    def _new_rows(self, boxes: np.ndarray, ground_xy: np.ndarray | None) -> np.ndarray:
+    def _new_rows(self, boxes: np.ndarray, confirmed: np.ndarray, ground_xy: np.ndarray | None) -> np.ndarray:
         cfg = self.config
         motion = cfg.motion
         m = len(boxes)
@@ -198,7 +201,7 @@ class OnlineTracker:
         rows[:, BOX] = kalman.initial_rows(boxes_to_state(boxes), motion.meas_std * boxes[:, 3], motion.init_velocity_std * boxes[:, 3])
         rows[:, GROUND] = np.nan if ground_xy is None else new_ground_filters(ground_xy, motion)
         rows[:, ID] = np.arange(self._next_id, self._next_id + m)
-        rows[:, STATE] = CONFIRMED if cfg.confirm_s <= 0 else TENTATIVE
+        rows[:, STATE] = np.where(confirmed, CONFIRMED, TENTATIVE)
         self._next_id += m
         return rows
 

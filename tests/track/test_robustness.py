@@ -83,3 +83,19 @@ def test_a_walker_at_half_the_frame_rate_keeps_one_id(name):
                             mdl=dataclasses.replace(TrackingConfig().mdl, motion=fixed))
     ids = {i for frame_ids, _, _ in run(name, detections, config, step=2) for i in frame_ids}
     assert ids != {1}
+
+
+@pytest.mark.parametrize("fps", [15.0, 5.0])
+def test_tentative_tracks_are_confirmed_after_seconds_not_frames(fps):
+    # Every track starts tentative (no rank reaches 1.01) and is confirmed by a match 0.2 s or more after birth.
+    online = dataclasses.replace(TrackingConfig().online, start_rank=0.0, confirmed_start_rank=1.01, confirm_s=0.2)
+    tracker = make_tracker("online", TrackingConfig(online=online))
+    speed_px_s = 30.0
+    first_reported_s = None
+    for t in range(20):
+        time_s = t / fps
+        box = [[100.0 + speed_px_s * time_s, 100.0, 50.0, 120.0]]
+        tracks = tracker.update(Detections(box, [0.9], "test"), stamp(t, fps))
+        if len(tracks) and first_reported_s is None:
+            first_reported_s = time_s
+    assert first_reported_s is not None and 0.2 - 1e-9 <= first_reported_s < 0.2 + 1.0 / fps
