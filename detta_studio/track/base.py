@@ -109,6 +109,7 @@ def _remember(ring: np.ndarray, state: np.ndarray, scores: np.ndarray, refresh: 
 
 @numba.njit(cache=True)
 def _ranks(reference: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """(M,) the fraction of the sorted ``reference`` at or below each of ``scores`` (M,)."""
     ranks = np.empty(scores.shape[0])
     for k in range(scores.shape[0]):
         ranks[k] = np.searchsorted(reference, scores[k], side="right") / reference.shape[0]

@@ -11,7 +11,7 @@ H × H selection matrix stores only interacting pairs, so the cost grows about l
    IoU with the prediction — both boxes grown by the prediction's uncertainty,
    :func:`~detta_studio.track.base.gate_pairs` — gate ``iou_gate``); unmatched ones continue on their prediction.
 2. **Grow**: from every current detection whose score rank (:class:`~detta_studio.track.base.ScoreRanks`, in
-   (0, 1], unchanged by any monotone remap of the scores) is >= ``seed_rank`` a new hypothesis is grown *backwards in
+   [0, 1], unchanged by any monotone remap of the scores) is >= ``seed_rank`` a new hypothesis is grown *backwards in
    time*: a Kalman filter started at the detection runs over the window's earlier frames (newest first) and at each
    takes the detection that best fits its prediction (no exclusivity: the set is overcomplete). A grown
    hypothesis whose detections are exactly those of an extended one is dropped as a duplicate.
@@ -69,7 +69,7 @@ HISTOGRAM_BINS = (8, 4)
 
 @dataclass(frozen=True)
 class MdlConfig:
-    """Parameters of the ``mdl`` tracker: score thresholds are ranks in (0, 1] (the fraction of the detector's
+    """Parameters of the ``mdl`` tracker: score thresholds are ranks in [0, 1] (the fraction of the detector's
     recent scores at or below a score, :class:`~detta_studio.track.base.ScoreRanks`), times are seconds; the same
     defaults for every detector and frame rate (see BENCHMARKS.md, "Tracking robustness")."""
 

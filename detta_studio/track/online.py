@@ -5,7 +5,7 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
 1. predict every track's box state ``(cx, cy, w, h)`` px with a constant-velocity Kalman filter over Δt seconds
    (:mod:`detta_studio.track.kalman`);
 2. rank every detection's score in the detector's recent score distribution
-   (:class:`~detta_studio.track.base.ScoreRanks`: rank r in (0, 1], unchanged by any monotone remap of the scores);
+   (:class:`~detta_studio.track.base.ScoreRanks`: rank r in [0, 1], unchanged by any monotone remap of the scores);
 3. association similarity of the candidate pairs: the buffered IoU of a detection and a track's predicted box (both
    grown by ``gate_sigmas`` predicted position standard deviations on each side, so the gate widens with Δt, with
    time lost and with the box's size: :func:`~detta_studio.track.base.gate_pairs`). Strong
@@ -65,7 +65,7 @@ COLUMNS = 23
 
 @dataclass(frozen=True)
 class OnlineConfig:
-    """Parameters of the ``online`` tracker: score thresholds are ranks in (0, 1] (the fraction of the detector's
+    """Parameters of the ``online`` tracker: score thresholds are ranks in [0, 1] (the fraction of the detector's
     recent scores at or below a score), times are seconds, sizes box heights; the same defaults for every detector
     and frame rate (what they were chosen on: BENCHMARKS.md, "Tracking robustness")."""
 
