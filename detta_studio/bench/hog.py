@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from detta_studio.detect.hog import HogConfig
+
 DETECTORS = ("full", "ground")
 MIN_IOU = 0.5
 
@@ -31,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=20, help="frames per recording, spread over it (default 20)")
     parser.add_argument("--upscale", type=float, default=1.0,
                         help="both detectors enlarge the image by this factor first (HogConfig.upscale; default 1)")
+    parser.add_argument("--height-tolerance", type=float, default=HogConfig.height_tolerance,
+                        help="the ground-plane gate's factor on 1.4-2.1 m (HogConfig.height_tolerance; default √2, "
+                             "1 = the strict range)")
 
 
 def _matches(truth: np.ndarray, boxes: np.ndarray) -> int:
@@ -46,10 +51,41 @@ def _matches(truth: np.ndarray, boxes: np.ndarray) -> int:
     return int((iou[rows, cols] >= MIN_IOU).sum())
 
 
-def bench_recording(path: str, frames: int, upscale: float = 1.0) -> dict:
-    """Frames/s, recall and precision of both detectors on ``frames`` frames of one recording."""
+def level_costs(detector, frame) -> list[dict]:
+    """Where the ground scan's time goes on one frame: per planned level (run one after another, best of 3), its
+    scale, window rows scanned, rows HOG features are computed on, level size and ms."""
+    from detta_studio.detect.hog import strip_rows
+
+    gray = detector.grey_input(frame)
+    detector.detect(frame)
+    costs = []
+    for level in detector.last_plan or []:
+        level_hw = (round(gray.shape[0] / level.scale), round(gray.shape[1] / level.scale))
+        times = []
+        for _ in range(3):
+            start = time.perf_counter()
+            detector.scan_level(gray, level)
+            times.append(time.perf_counter() - start)
+        costs.append({"scale": level.scale, "window_rows": (level.last_row - level.first_row) // detector.config.win_stride_px + 1,
+                      "feature_rows": strip_rows(level, level_hw[0]), "level_hw": list(level_hw),
+                      "ms": 1000 * min(times)})
+    return costs
+
+
+def pixel_share(costs: list[dict], image_hw: tuple[int, int], scale_step: float) -> float:
+    """The ground scan's level pixels (feature rows × level width) over the full scan's (every level, whole)."""
+    from detta_studio.detect.hog import pyramid_scales
+
+    full = sum(round(image_hw[0] / s) * round(image_hw[1] / s) for s in pyramid_scales(image_hw, scale_step))
+    return sum(level["feature_rows"] * level["level_hw"][1] for level in costs) / full
+
+
+def bench_recording(path: str, frames: int, upscale: float = 1.0,
+                    height_tolerance: float = HogConfig.height_tolerance) -> dict:
+    """Frames/s, recall and precision of both detectors on ``frames`` frames of one recording, and the ground scan's
+    per-level cost on the first of them."""
     from detta_studio.detect import DetectionConfig, make_detector
-    from detta_studio.detect.hog import HogConfig, HogDetector
+    from detta_studio.detect.hog import HogDetector
     from detta_studio.errors import DettaError
     from detta_studio.recording.reader import Recording
 
@@ -59,8 +95,9 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0) -> dict:
             raise DettaError(f"{path}: no ground-truth tracks to score detections against")
         indices = sorted(truth)
         picks = [indices[k] for k in np.unique(np.linspace(0, len(indices) - 1, frames).astype(int))]
-        detectors = {"full": HogDetector(HogConfig(ground_scan=False, upscale=upscale)),
-                     "ground": make_detector("hog", recording, DetectionConfig(hog=HogConfig(upscale=upscale)))}
+        detectors = {"full": HogDetector(HogConfig(ground_scan=False, upscale=upscale, height_tolerance=height_tolerance)),
+                     "ground": make_detector("hog", recording, DetectionConfig(
+                         hog=HogConfig(upscale=upscale, height_tolerance=height_tolerance)))}
         seconds = dict.fromkeys(DETECTORS, 0.0)
         found, detected = dict.fromkeys(DETECTORS, 0), dict.fromkeys(DETECTORS, 0)
         people = 0
@@ -78,6 +115,8 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0) -> dict:
                 detected[name] += len(result)
             plan = detectors["ground"].last_plan
             levels.append(len(plan) if plan is not None else None)
+        costs = level_costs(detectors["ground"], recording.frame(picks[0]))
+        scanned_hw = detectors["ground"].grey_input(recording.frame(picks[0])).shape
     return {
         "frames": len(picks), "people": people, "image": [frame.width, frame.height],
         "ground_levels": levels[0], "geometry": levels[0] is not None,
@@ -88,6 +127,8 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0) -> dict:
                              "detections": detected[name]}
                       for name in DETECTORS},
         "speedup": seconds["full"] / seconds["ground"],
+        "ground_level_costs": costs,
+        "ground_pixel_share": pixel_share(costs, scanned_hw, HogConfig().scale_step) if costs else None,
     }
 
 
@@ -116,17 +157,19 @@ def run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory(prefix="detta-bench-hog-") as folder:
         recordings = ({Path(p).stem: p for p in args.recordings} if args.recordings
                       else _default_recordings(Path(folder)))
-        results = {name: bench_recording(path, max(1, args.frames), args.upscale) for name, path in recordings.items()}
+        results = {name: bench_recording(path, max(1, args.frames), args.upscale, args.height_tolerance)
+                   for name, path in recordings.items()}
     return {
         "recordings": results,
         "upscale": args.upscale,
+        "height_tolerance": args.height_tolerance,
         "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, OpenCV {cv2.__version__}, "
                    f"Python {platform.python_version()}",
     }
 
 
 def format_table(result: dict) -> str:
-    lines = [f"image upscale {result['upscale']:g}",
+    lines = [f"image upscale {result['upscale']:g}, ground-plane gate 1.4-2.1 m within a factor {result['height_tolerance']:.3g}",
              f"{'recording':<18}{'detector':<10}{'frames/s':>10}{'ms/frame':>10}{'recall':>9}{'precision':>11}{'levels':>8}"]
     for name, figures in result["recordings"].items():
         for detector in DETECTORS:
@@ -136,4 +179,13 @@ def format_table(result: dict) -> str:
                          f"{100 * (own['recall'] or 0):>8.1f}%{100 * (own['precision'] or 0):>10.1f}%{levels!s:>8}")
         lines.append(f"{'':<18}ground / full: {figures['speedup']:.2f}x frames/s "
                      f"({figures['frames']} frames, {figures['people']} people)")
+        costs = figures["ground_level_costs"]
+        if costs:
+            costliest = sorted(costs, key=lambda level: -level["ms"])[:3]
+            lines.append(f"{'':<18}ground scan, first frame: {len(costs)} levels, "
+                         f"{sum(level['window_rows'] for level in costs)} window rows, "
+                         f"{100 * figures['ground_pixel_share']:.0f}% of the full scan's level pixels, "
+                         f"{sum(level['ms'] for level in costs):.0f} ms one level after another; costliest: "
+                         + ", ".join(f"scale {level['scale']:.2f} ({level['window_rows']} rows, {level['ms']:.0f} ms)"
+                                     for level in costliest))
     return "\n".join(lines)

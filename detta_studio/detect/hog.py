@@ -19,6 +19,7 @@ shrunk to the person (:data:`PERSON_IN_WINDOW`). Scores are the SVM margin m map
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -69,6 +70,18 @@ class HogConfig:
     """With gating and the frame's geometry: scan only the levels and rows where such a person can stand."""
     min_height_m: float = 1.4
     max_height_m: float = 2.1
+    height_tolerance: float = math.sqrt(2.0)
+    """A box passes as a ``min_height_m``–``max_height_m`` person when the height it implies lies within this factor
+    of that range (:func:`gate_heights_m`). HOG reports one box size per pyramid level, the window shrunk by a fixed
+    fraction (:data:`PERSON_IN_WINDOW`), whatever the size of the person it fired on; a box of its own aspect still
+    matches a person (IoU ≥ 0.5) who is up to √2 taller or shorter, so √2 rejects only boxes that cannot be such a
+    person's detection (chosen on that matching rule, not on data)."""
+
+
+def gate_heights_m(config: HogConfig) -> tuple[float, float]:
+    """The implied standing heights, m, lowest and highest, of the boxes the ground-plane gate and scan keep:
+    ``[min_height_m / height_tolerance, max_height_m · height_tolerance]``."""
+    return config.min_height_m / config.height_tolerance, config.max_height_m * config.height_tolerance
 
 
 def pyramid_scales(image_hw: tuple[int, int], scale_step: float) -> list[float]:
@@ -84,6 +97,12 @@ def pyramid_scales(image_hw: tuple[int, int], scale_step: float) -> list[float]:
     return scales
 
 
+def strip_rows(level: ScanLevel, level_height: int) -> int:
+    """Rows of the level image a scan of ``level`` computes HOG features on: its window rows plus one window
+    height, within the level's ``level_height`` rows."""
+    return min(level.last_row + WINDOW_WH[1], level_height) - max(level.first_row, 0)
+
+
 def window_rows(level_height: int, stride: int) -> np.ndarray:
     """Top rows (level px) of every window position of a level ``level_height`` px tall, padding included."""
     return np.arange(-PADDING_PX, level_height + PADDING_PX - WINDOW_WH[1] + 1, stride)
@@ -94,8 +113,9 @@ def scan_plan(image_hw: tuple[int, int], config: HogConfig, intrinsics: Intrinsi
     """The levels and rows a scan of an image of (height, width) px (the detector's input, i.e. after ``upscale``)
     covers. Without ``intrinsics`` and ``ground``: every level, every row. With them: only the rows whose window's
     person box, mapped back to the frame (÷ ``upscale``), would be ``min_height_m``–``max_height_m`` tall standing at
-    its foot point; levels without such rows are left out."""
+    its foot point (within :func:`gate_heights_m`); levels without such rows are left out."""
     plan = []
+    low_m, high_m = gate_heights_m(config)
     for scale in pyramid_scales(image_hw, config.scale_step):
         rows = window_rows(round(image_hw[0] / scale), config.win_stride_px)
         if intrinsics is not None and ground is not None:
@@ -105,7 +125,7 @@ def scan_plan(image_hw: tuple[int, int], config: HogConfig, intrinsics: Intrinsi
                                      np.ones(len(rows)), np.full(len(rows), height * window_h)])
             with np.errstate(invalid="ignore"):
                 metres = standing_heights_m(boxes, intrinsics, ground)
-                rows = rows[(metres >= config.min_height_m) & (metres <= config.max_height_m)]
+                rows = rows[(metres >= low_m) & (metres <= high_m)]
         if len(rows):
             plan.append(ScanLevel(scale, int(rows.min()), int(rows.max())))
     return plan
@@ -126,14 +146,16 @@ class HogDetector:
         self._hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
         self.last_plan: list[ScanLevel] | None = None
 
-    def _scan_level(self, gray: np.ndarray, level: ScanLevel) -> tuple[np.ndarray, np.ndarray]:
-        """Windows (N, 4) x, y, w, h in ``gray``'s px and SVM margins (N,) of one level's planned rows."""
+    def scan_level(self, gray: np.ndarray, level: ScanLevel) -> tuple[np.ndarray, np.ndarray]:
+        """Windows (N, 4) x, y, w, h in ``gray``'s px and SVM margins (N,) of one level's planned rows (``gray``: the
+        detector's grey input image, after ``upscale``)."""
         stride = self.config.win_stride_px
         size = (round(gray.shape[1] / level.scale), round(gray.shape[0] / level.scale))
         image = gray if size == gray.shape[::-1] else cv2.resize(gray, size, interpolation=cv2.INTER_LINEAR_EXACT)
         # The band's rows of the level, reflected by PADDING_PX past the level's borders as OpenCV's padding does.
         first, last = level.first_row, level.last_row
-        top, bottom = max(first, 0), min(last + WINDOW_WH[1], size[1])
+        top = max(first, 0)
+        bottom = top + strip_rows(level, size[1])
         strip = cv2.copyMakeBorder(image[top:bottom], top - first, last + WINDOW_WH[1] - bottom, PADDING_PX, PADDING_PX,
                                    cv2.BORDER_REFLECT_101)
         found, weights = self._hog.detect(strip, winStride=(stride, stride), padding=(0, 0))
@@ -150,9 +172,9 @@ class HogDetector:
         if workers > 1:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hog")
-            results = list(self._pool.map(lambda level: self._scan_level(gray, level), plan))
+            results = list(self._pool.map(lambda level: self.scan_level(gray, level), plan))
         else:
-            results = [self._scan_level(gray, level) for level in plan]
+            results = [self.scan_level(gray, level) for level in plan]
         if not results:
             return np.zeros((0, 4)), np.zeros(0)
         windows, margins = np.vstack([r[0] for r in results]), np.concatenate([r[1] for r in results])
@@ -162,16 +184,20 @@ class HogDetector:
         inside = (high > low).all(axis=1)
         return np.column_stack([low, high - low])[inside], margins[inside]
 
+    def grey_input(self, frame: Frame) -> np.ndarray:
+        """The image the scan runs on: the frame's RGB enlarged by ``upscale``, in grey, (H, W) uint8."""
+        image = frame.rgb
+        if self.config.upscale != 1.0:
+            image = cv2.resize(image, None, fx=self.config.upscale, fy=self.config.upscale, interpolation=cv2.INTER_LINEAR)
+        return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+
     def detect(self, frame: Frame) -> Detections:
         from detta_studio.detect import non_maximum_suppression
 
         cfg = self.config
-        image = frame.rgb
-        if image.size == 0:
+        if frame.rgb.size == 0:
             return Detections(np.zeros((0, 4)), np.zeros(0), "hog")
-        if cfg.upscale != 1.0:
-            image = cv2.resize(image, None, fx=cfg.upscale, fy=cfg.upscale, interpolation=cv2.INTER_LINEAR)
-        gray = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+        gray = self.grey_input(frame)
         intrinsics, ground = frame.intrinsics, frame.ground_plane
         if (intrinsics is None or ground is None) and self.geometry is not None:
             intrinsics, ground = self.geometry
@@ -191,8 +217,9 @@ class HogDetector:
                           width * windows[:, 2], height * windows[:, 3]], axis=1)
         keep = scores >= cfg.min_score
         if geometry and len(boxes):
+            low_m, high_m = gate_heights_m(cfg)
             heights = standing_heights_m(boxes, intrinsics, ground)
-            keep &= (heights >= cfg.min_height_m) & (heights <= cfg.max_height_m)
+            keep &= (heights >= low_m) & (heights <= high_m)
         boxes, scores = boxes[keep], scores[keep]
         kept = non_maximum_suppression(boxes, scores, cfg.nms_iou)
         return Detections(boxes[kept], scores[kept], "hog")

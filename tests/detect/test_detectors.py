@@ -44,11 +44,16 @@ def test_ground_gating_keeps_only_plausible_heights(tud_campus):
     frame = tud_frame(tud_campus, 0)
     level = Frame(frame.timestamp_ns, 0, frame.rgb, None, Intrinsics(500.0, 500.0, 320.0, 200.0, 640, 480), GroundPlane(1.6, 0.0))
     ungated = make_detector("hog", None, DetectionConfig(hog=HogConfig(ground_gating=False))).detect(level)
-    gated = make_detector("hog").detect(level)
-    heights = standing_heights_m(gated.boxes, level.intrinsics, level.ground_plane)
-    assert len(gated) < len(ungated)
-    assert ((heights >= 1.4) & (heights <= 2.1)).all()
-    assert (iou_matrix(gated.boxes, ungated.boxes).max(axis=1) > 0.999).all()  # gating only removes boxes
+    for config in (HogConfig(), HogConfig(height_tolerance=1.0)):
+        gated = make_detector("hog", None, DetectionConfig(hog=config)).detect(level)
+        low_m, high_m = hog.gate_heights_m(config)
+        heights, unchecked = (standing_heights_m(result.boxes, level.intrinsics, level.ground_plane)
+                              for result in (gated, ungated))
+        assert ((heights >= low_m) & (heights <= high_m)).all()
+        assert not ((unchecked >= low_m) & (unchecked <= high_m)).all()  # the ungated detector keeps what this rejects
+        # Gating only removes boxes, though one it removes may have suppressed (NMS) a neighbour that now shows.
+        assert (iou_matrix(gated.boxes, ungated.boxes).max(axis=1) > 0.5).all()
+    assert hog.gate_heights_m(HogConfig()) == pytest.approx((1.4 / 2 ** 0.5, 2.1 * 2 ** 0.5))
 
 
 def test_depth_detector_finds_the_visible_people():
@@ -160,7 +165,8 @@ def test_ground_scan_covers_exactly_the_rows_and_scales_where_a_person_can_stand
     assert 0 < len(plan) <= len(scales)
     for scale in scales:
         rows = hog.window_rows(round(480 / scale), config.win_stride_px)
-        standing = [row for row in rows if _stands(_window_box(row, scale, intrinsics), intrinsics, ground, 1.4, 2.1)]
+        low_m, high_m = 1.4 / config.height_tolerance, 2.1 * config.height_tolerance
+        standing = [row for row in rows if _stands(_window_box(row, scale, intrinsics), intrinsics, ground, low_m, high_m)]
         if not standing:
             assert scale not in planned
             continue
