@@ -7,7 +7,8 @@ the levels and image rows where a ``min_height_m``–``max_height_m`` person can
 (:func:`scan_plan`): a window at pyramid scale s and top row y holds a person box (:data:`PERSON_IN_WINDOW`) whose
 foot row and pixel height fix how tall a person standing there would be
 (:func:`detta_studio.geometry.standing_heights_m`; with no camera roll this depends on the row alone); a level is
-scanned only over the band of rows where that height lies in range, and a level without such rows not at all.
+scanned only over the band of rows where that height lies in range — widened by ``height_tolerance``, since HOG
+gives every person one box size per level (:func:`gate_heights_m`) — and a level without such rows not at all.
 The geometry is the frame's, else the recording's
 Tsai calibration's (``make_detector`` passes it; PETS09-S2L1 keeps one). Every box is then gated by the same rule (boxes whose height disagrees with their foot point are rejected), so the
 ground-plane scan keeps the boxes the full scan with gating keeps, at a fraction of the work.

@@ -3,7 +3,7 @@
 import json
 
 from detta_studio.bench import hog
-from detta_studio.detect.hog import pyramid_scales
+from detta_studio.detect.hog import HogConfig, pyramid_scales
 from detta_studio.cli import main
 
 
@@ -19,4 +19,10 @@ def test_bench_hog_compares_full_and_ground_scan(tud_recording, pets_recording, 
         for detector in hog.DETECTORS:
             own = figures["detectors"][detector]
             assert own["frames_per_s"] > 0 and 0 <= own["recall"] <= 1
-    assert "ground / full" in hog.format_table(result)
+    assert tud["ground_level_costs"] == [] and tud["ground_pixel_share"] is None
+    costs = pets["ground_level_costs"]
+    assert len(costs) == pets["ground_levels"] and all(level["ms"] > 0 and level["window_rows"] > 0 for level in costs)
+    # Features on the band's window rows plus one window (128 rows), less the padding rows past the level's border.
+    assert all(level["window_rows"] * 8 + 120 - 16 <= level["feature_rows"] <= level["level_hw"][0] for level in costs)
+    assert 0 < pets["ground_pixel_share"] < 1 and result["height_tolerance"] == HogConfig.height_tolerance
+    assert "ground / full" in hog.format_table(result) and "costliest" in hog.format_table(result)
