@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
+    "studio": "detta_studio.commands.studio",
 }
 """Subcommand name → module implementing it."""
 

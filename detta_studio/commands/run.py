@@ -92,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
         with McapResultsSink(args.out, recording, config.to_json()) as sink:
             sinks = [sink] if rerun is None else [sink, rerun]
             stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames)
-        report = stats.to_json(config, args.recording)
+            report = stats.to_json(config, args.recording)
+            sink.write_stats(report)
         print(format_stats(report))
         print(f"wrote {args.out}")
         if args.json:

@@ -116,5 +116,6 @@ def evaluate_run(recording_path, results_path, config, progress: bool = True) ->
 
     quality = AttributeQualitySink()
     with Recording(recording_path) as recording, McapResultsSink(results_path, recording, config.to_json()) as results:
-        stats = run_pipeline(recording, config, [results, quality], progress=progress)
-    return stats.to_json(config, str(recording_path)), quality.result()
+        report = run_pipeline(recording, config, [results, quality], progress=progress).to_json(config, str(recording_path))
+        results.write_stats(report)
+    return report, quality.result()

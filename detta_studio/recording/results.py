@@ -29,6 +29,8 @@ from detta_studio.recording.writer import McapWriter
 from detta_studio.types import Detections, Frame, FrameResult, GroundTruth, HeadOrientation, Skeleton, Tracks
 
 METADATA_RESULTS = "detta.results"
+METADATA_STATS = "detta.stats"
+"""Metadata holding the run's stats (:meth:`PipelineStats.to_json`) as ``{"json": ...}``, written at the end."""
 
 
 class McapResultsSink(CompleteOrDiscard):
@@ -89,11 +91,22 @@ class McapResultsSink(CompleteOrDiscard):
         if self._annotated_images:
             self._writer.write_rgb(channels.ANNOTATED_IMAGE, t, draw_annotations(result.frame.rgb, *drawn), quality=85)
 
+    def write_stats(self, stats: dict) -> None:
+        """Records the run's stats JSON (timing per stage, analyses, config) in metadata ``detta.stats``; call it
+        once, after the last frame and before the file is closed."""
+        self._writer.write_metadata(METADATA_STATS, {"json": json.dumps(stats, default=str)})  # stage order kept
+
     def close(self) -> None:
         self._writer.close()
 
     def abort(self) -> None:
         self._writer.abort()
+
+
+def stored_stats(results: Recording) -> dict | None:
+    """The stats JSON a results file recorded (``detta.stats``), or None (files written before it existed)."""
+    text = results.metadata.get(METADATA_STATS, {}).get("json")
+    return None if text is None else json.loads(text)
 
 
 @dataclass(frozen=True)
