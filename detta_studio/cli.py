@@ -31,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
     "studio": "detta_studio.commands.studio",
+    "report": "detta_studio.commands.report",
 }
 """Subcommand name → module implementing it."""
 

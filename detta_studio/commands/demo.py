@@ -44,6 +44,9 @@ def run(args: argparse.Namespace) -> int:
     results_path = out / "results.mcap"
     pipeline_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
     print(f"results: {results_path} (frames, detections, tracks, raw and filtered head and skeleton, ground truth, annotations)")
+    from detta_studio.report.html import write_report
+
+    print(f"report: {write_report(results_path, out / 'report.html')} (self-contained HTML: timing, scores, tables, plots)")
     print(f"outputs are in {out.resolve()}")
     if not args.no_serve:
         from detta_studio.viz.options import RerunOutput

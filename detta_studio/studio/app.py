@@ -9,7 +9,8 @@
 * ``POST /api/runs`` ``{"recording", "options": {...}}`` — queue a pipeline run; ``GET /api/runs`` ·
   ``GET /api/runs/{id}`` · ``GET /api/runs/{id}/events`` (server-sent events, one per progress change, until the run
   ends) · ``POST /api/runs/{id}/cancel``.
-* ``GET /api/results/{name}/summary`` — a run's figures (:func:`detta_studio.report.summary.run_summary`).
+* ``GET /api/results/{name}/summary`` — a run's figures (:func:`detta_studio.report.summary.run_summary`);
+  ``GET /results/{name}/report.html`` — its self-contained report page.
 * ``POST /api/open`` ``{"tool": "annotate" | "rerun" | "view", "recording", "results"}`` → ``{"url"}`` of the tool
   started on free loopback ports.
 
@@ -27,7 +28,7 @@ from pathlib import Path
 from typing import Literal
 
 from fastapi import FastAPI, HTTPException
-from fastapi.responses import JSONResponse, Response, StreamingResponse
+from fastapi.responses import HTMLResponse, JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from annotator.app import LOOPBACK_HOSTS, WEB_DIR, _LocalOnly, _web_files
@@ -212,6 +213,15 @@ def create_app(config: StudioConfig) -> FastAPI:
     def summary(name: str) -> JSONResponse:
         try:
             return JSONResponse(state.summary(name))
+        except DettaError as error:
+            raise _not_found(error) from None
+
+    @app.get("/results/{name}/report.html", include_in_schema=False)
+    def report(name: str) -> HTMLResponse:
+        from detta_studio.report.html import render_report
+
+        try:
+            return HTMLResponse(render_report(state.catalog.results_path(name)))
         except DettaError as error:
             raise _not_found(error) from None
 

@@ -1,6 +1,6 @@
 """The studio end to end in real headless Chromium (Debian's chromium driven by playwright; every request that does
 not go to 127.0.0.1 is aborted): list the folder, see a dropped-in recording appear, run the pipeline from the form
-with live progress, look at the run's tables and plots, open the run in the annotation tool."""
+with live progress, look at the run's tables and plots, open the run in the annotation tool, open its report."""
 
 from __future__ import annotations
 
@@ -119,4 +119,8 @@ def test_list_run_and_open_results(browser, tmp_path):
         annotator.wait_for_url(re.compile(r"http://127\.0\.0\.1:\d+/"), timeout=120_000)
         annotator.wait_for_function("document.title.includes('small.mcap')", timeout=60_000)
 
+        with page.expect_popup() as report_info:
+            page.locator("#report-link").click()
+        report = report_info.value
+        report.locator("svg.plot").first.wait_for(timeout=60_000)
     assert not [u for u in browser.blocked if "127.0.0.1" in u]

@@ -60,10 +60,12 @@ def test_names_not_listed_are_refused(client):
     assert client.post("/api/open", json={"tool": "annotate", "recording": "nope.mcap"}).status_code == 404
 
 
-def test_summary_of_a_results_file(client):
+def test_summary_and_report_of_a_results_file(client):
     summary = client.get("/api/results/small.results.mcap/summary").json()
     assert summary["quality"]["head"]["raw"]["n"] > 0
     assert set(summary["tracks"]) == {"1", "2"}
+    report = client.get("/results/small.results.mcap/report.html")
+    assert report.status_code == 200 and "renderRun(" in report.text
 
 
 def test_host_and_origin_guard(client):
