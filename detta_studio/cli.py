@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "sweep": "detta_studio.commands.sweep",
     "studio": "detta_studio.commands.studio",
     "report": "detta_studio.commands.report",
+    "data": "detta_studio.commands.data",
 }
 """Subcommand name → module implementing it."""
 

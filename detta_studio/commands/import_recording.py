@@ -1,9 +1,13 @@
-"""Import a video file, an image folder or a MOTChallenge sequence folder into an MCAP recording.
+"""Import a video file, an image folder, a MOTChallenge sequence folder or a ROS bag into an MCAP recording.
+
+ROS bags: ROS 1 .bag files and ROS 2 bags (.db3 or .mcap storage files, or a bag folder with metadata.yaml); a colour
+image topic (Image or CompressedImage), a depth image topic and CameraInfo become a recording.
 
 Examples:
   detta import ../shared/data/mot15/TUD-Campus --out recordings/tud-campus.mcap
   detta import ../shared/data/mot15/PETS09-S2L1 --video ~/.cache/detta/pets09/vtest.avi --out recordings/pets.mcap
   detta import clip.mp4 --out clip.mcap
+  detta import run.bag --out run.mcap --image-topic /camera/rgb/image_raw
 """
 
 from __future__ import annotations
@@ -12,16 +16,19 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("source", help="video file, folder of images, or MOTChallenge sequence folder (has seqinfo.ini)")
+    parser.add_argument("source", help="video file, folder of images, MOTChallenge sequence folder (has seqinfo.ini), or ROS bag")
     parser.add_argument("--out", required=True, help="MCAP file to write")
     parser.add_argument("--fps", type=float, help="frame rate for an image folder (default 25) or a video without one")
     parser.add_argument("--video", help="MOTChallenge sequence without img1/: take the frames from this video")
+    parser.add_argument("--image-topic", help="ROS bag: the colour image topic (default: the first one)")
+    parser.add_argument("--depth-topic", help="ROS bag: the depth image topic (default: the first one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     from detta_studio.recording.importers import import_any
 
-    count = import_any(args.source, args.out, fps=args.fps, video=args.video, progress=not args.no_progress)
+    count = import_any(args.source, args.out, fps=args.fps, video=args.video, progress=not args.no_progress,
+                       image_topic=args.image_topic, depth_topic=args.depth_topic)
     print(f"wrote {args.out} ({count} frames)")
     return 0

@@ -1,4 +1,4 @@
-"""Importers: a video file, a folder of images, or a MOTChallenge sequence folder → an MCAP recording.
+"""Importers: a video file, a folder of images, a MOTChallenge sequence folder or a ROS bag → an MCAP recording.
 
 Images go to ``/camera/color`` as ``foxglove.CompressedImage`` (JPEG files are copied byte for byte, anything else
 is encoded once); a MOTChallenge ``det/det.txt`` becomes ``/detta/public_detections`` and ``gt/gt.txt`` the
@@ -170,10 +170,15 @@ def import_motchallenge(
     return count
 
 
-def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, video: str | None = None, progress: bool = True) -> int:
-    """Chooses the importer from what ``source`` is: a MOTChallenge folder (has seqinfo.ini), an image folder, or a
-    video file."""
+def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, video: str | None = None,
+               progress: bool = True, image_topic: str | None = None, depth_topic: str | None = None) -> int:
+    """Chooses the importer from what ``source`` is: a ROS bag (:mod:`recording.rosbag`; ``image_topic`` /
+    ``depth_topic`` choose its topics), a MOTChallenge folder (has seqinfo.ini), an image folder, or a video file."""
+    from detta_studio.recording import rosbag
+
     source = Path(source)
+    if rosbag.is_ros_bag(source):
+        return rosbag.import_ros_bag(source, out, image_topic, depth_topic, progress=progress)
     if source.is_dir() and (source / "seqinfo.ini").is_file():
         return import_motchallenge(source, out, video=video, progress=progress)
     if source.is_dir():
