@@ -104,14 +104,14 @@ class _CountFrames:
             raise RunCancelled
 
 
-def results_name(recording: Path, now: datetime | None = None) -> str:
-    """A new results file name beside ``recording``: ``NAME.run-YYYYMMDD-HHMMSS.mcap`` (UTC, -2, -3… if taken)."""
+def results_name(recording: Path, taken: set[str] = frozenset(), now: datetime | None = None) -> str:
+    """A new results file name beside ``recording``: ``NAME.run-YYYYMMDD-HHMMSS.mcap`` (UTC; -2, -3… when that
+    file exists or is in ``taken``, the names of runs not written yet)."""
     stamp = (now or datetime.now(timezone.utc)).strftime("%Y%m%d-%H%M%S")
-    for suffix in itertools.chain([""], (f"-{n}" for n in itertools.count(2))):
-        name = f"{recording.stem}.run-{stamp}{suffix}.mcap"
-        if not (recording.parent / name).exists():
-            return name
-    raise AssertionError("unreachable")
+    name, copy = f"{recording.stem}.run-{stamp}.mcap", 2
+    while name in taken or (recording.parent / name).exists():
+        name, copy = f"{recording.stem}.run-{stamp}-{copy}.mcap", copy + 1
+    return name
 
 
 class RunQueue:
@@ -130,11 +130,7 @@ class RunQueue:
         options.pipeline_config()
         with self._lock:
             taken = {run.results for run in self._runs.values() if run.state in ("queued", "running")}
-            name = results_name(recording)
-            while name in taken:
-                time.sleep(1.0)  # two runs submitted within one second: the next second's name
-                name = results_name(recording)
-            run = PipelineRun(next(self._ids), recording, name, options)
+            run = PipelineRun(next(self._ids), recording, results_name(recording, taken), options)
             self._runs[run.id] = run
         self._pending.put(run)
         return run

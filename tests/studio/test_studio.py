@@ -109,3 +109,16 @@ def test_a_cancelled_run_leaves_no_file(tmp_path):
         assert (tmp_path / done.results).is_file()
     finally:
         queue.close()
+
+
+def test_results_names_never_collide(tmp_path):
+    from datetime import datetime, timezone
+
+    from detta_studio.studio.jobs import results_name
+
+    now = datetime(2026, 12, 23, 22, 0, 5, tzinfo=timezone.utc)
+    recording = tmp_path / "scene.mcap"
+    assert results_name(recording, now=now) == "scene.run-20261223-220005.mcap"
+    (tmp_path / "scene.run-20261223-220005.mcap").touch()
+    assert results_name(recording, now=now) == "scene.run-20261223-220005-2.mcap"
+    assert results_name(recording, {"scene.run-20261223-220005-2.mcap"}, now) == "scene.run-20261223-220005-3.mcap"
