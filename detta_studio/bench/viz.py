@@ -11,6 +11,9 @@ Three figures, each with a side-by-side reference from the same run:
   headless Chromium connected and drawing (on the same two cores), when ``/usr/bin/chromium`` is there.
 * **refilter**: seconds to re-filter and re-score the whole ``--frames`` × ``--people`` sequence, what one move
   of a slider in the viser panel costs (target: under a second).
+* **Rerun web view** (with Chromium): ``--web-frames`` frames logged to a served Rerun web viewer, sent in batches
+  of 15 frames (what a live pipeline run sends) and of the whole replay (what ``detta rerun --serve`` sends); then
+  seconds from opening the page in headless Chromium until it shows the camera image with every frame there.
 
 The scene is generated: people walk across a 640x480 textured image, turn their heads, and have noisy raw and
 smoothed skeletons; no data is read.
@@ -53,7 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=1000, help="frames logged to the .rrd and re-filtered (default 1000)")
     parser.add_argument("--people", type=int, default=20, help="people per frame (default 20)")
     parser.add_argument("--scrub-frames", type=int, default=150, help="frames the scrubber steps through (default 150)")
-    parser.add_argument("--no-browser", action="store_true", help="do not measure the scrubber with Chromium connected")
+    parser.add_argument("--web-frames", type=int, default=300, help="frames served to the Rerun web viewer (default 300)")
+    parser.add_argument("--no-browser", action="store_true", help="no Chromium: neither the connected scrubber nor the Rerun web view")
 
 
 def _textures(count: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -224,6 +228,51 @@ def _with_browser(app, count: int) -> float:
             context.close()
 
 
+SHOWN_IMAGE_COLOURS = 10_000
+"""Distinct colours above which a screenshot of the Rerun viewer shows a camera image (its UI alone has ~1000)."""
+WEB_VIEW_TIMEOUT_S = 420.0
+"""Longest wait for the Rerun page to show the image (reported as infinite beyond)."""
+
+
+def _time_rerun_web_view(results: list[FrameResult], flush_every: int) -> tuple[float, float]:
+    """(seconds to log ``results`` to a served Rerun web viewer in batches of ``flush_every`` frames, seconds from
+    opening the viewer page in headless Chromium until it shows the camera image)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+    from playwright.sync_api import sync_playwright
+
+    from detta_studio.viz.rerun_sink import RerunConfig, RerunSink
+    from detta_studio.viz.rerun_viewer import RerunWebViewer
+
+    with RerunWebViewer(0, 0) as viewer:
+        start = time.perf_counter()
+        with RerunSink.open(None, viewer.grpc_url, RerunConfig(flush_every=flush_every)) as sink:
+            for result in results:
+                sink.write(result)
+        log_s = time.perf_counter() - start
+        with tempfile.TemporaryDirectory(prefix="detta-bench-chromium-") as profile, sync_playwright() as playwright:
+            context = playwright.chromium.launch_persistent_context(profile, executable_path=str(CHROMIUM), headless=True,
+                                                                    args=CHROMIUM_FLAGS, viewport={"width": 1280, "height": 800})
+            context.route("**/*", lambda route: route.continue_() if route.request.url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:"))
+                          else route.abort())
+            try:
+                page = context.new_page()
+                start = time.perf_counter()
+                page.goto(viewer.url)
+                page.locator("canvas").first.wait_for(timeout=120_000)
+                while time.perf_counter() - start < WEB_VIEW_TIMEOUT_S:
+                    try:
+                        png = page.screenshot(timeout=30_000)
+                    except PlaywrightTimeout:  # the page is too busy ingesting to draw a screenshot: still loading
+                        continue
+                    shot = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+                    if len(np.unique(shot.reshape(-1, 3), axis=0)) > SHOWN_IMAGE_COLOURS:
+                        return log_s, time.perf_counter() - start
+                    time.sleep(0.5)
+                return log_s, float("inf")  # not shown within WEB_VIEW_TIMEOUT_S
+            finally:
+                context.close()
+
+
 def _time_refilter(results: list[FrameResult]) -> tuple[float, float]:
     """(seconds of the first re-filtering, best of three after it) over the whole sequence."""
     from detta_studio.recording.results import StoredResults
@@ -244,8 +293,8 @@ def _time_refilter(results: list[FrameResult]) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> dict:
     from detta_studio.errors import DettaError
 
-    if args.frames < 1 or args.people < 1 or args.scrub_frames < 1:
-        raise DettaError("--frames, --people and --scrub-frames must be >= 1")
+    if args.frames < 1 or args.people < 1 or args.scrub_frames < 1 or args.web_frames < 1:
+        raise DettaError("--frames, --people, --scrub-frames and --web-frames must be >= 1")
     import rerun  # noqa: F401  (import time is not what is measured)
 
     results = generated_results(args.frames, args.people)
@@ -259,6 +308,14 @@ def run(args: argparse.Namespace) -> dict:
         scrub = generated_results(args.scrub_frames, args.people, seed=1, depth=True)
         recording_path, results_path = _write_recording_and_results(scrub, folder)
         scrub_fps, scrub_browser_fps, scrubbed = _time_scrubber(recording_path, results_path, not args.no_browser)
+    web = {}
+    if not args.no_browser and CHROMIUM.is_file():
+        from detta_studio.viz.options import LIVE_FLUSH_FRAMES
+
+        served = generated_results(args.web_frames, args.people, seed=2)
+        for name, flush_every in (("live", LIVE_FLUSH_FRAMES), ("replay", args.web_frames)):
+            log_s, view_s = _time_rerun_web_view(served, flush_every)
+            web[name] = {"flush_every_frames": flush_every, "log_seconds": log_s, "first_full_view_seconds": view_s}
     return {
         "frames": args.frames,
         "people": args.people,
@@ -274,6 +331,8 @@ def run(args: argparse.Namespace) -> dict:
         "scrubber_frames": scrubbed,
         "scrubber_frames_per_s": scrub_fps,
         "scrubber_with_browser_frames_per_s": scrub_browser_fps,
+        "rerun_web_frames": args.web_frames,
+        "rerun_web_view": web,
         "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, Python {platform.python_version()}",
     }
 
@@ -293,4 +352,7 @@ def format_table(result: dict) -> str:
         f"viser scrubber over {result['scrubber_frames']} frames with depth: {result['scrubber_frames_per_s']:.1f} frames/s "
         "without a browser" + ("" if result["scrubber_with_browser_frames_per_s"] is None else
                                f", {result['scrubber_with_browser_frames_per_s']:.1f} frames/s with headless Chromium connected"),
+        *(f"Rerun web viewer, {result['rerun_web_frames']} frames sent {w['flush_every_frames']} at a time ({name}): logged in "
+          f"{w['log_seconds']:.1f} s, page to first full view {w['first_full_view_seconds']:.1f} s"
+          for name, w in result.get("rerun_web_view", {}).items()),
     ])

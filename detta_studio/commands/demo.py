@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         from detta_studio.viz.replay import show_in_rerun
 
         output = RerunOutput(out / "demo.rrd", serve=True, serve_port=args.serve_port, grpc_port=args.grpc_port,
-                             recording_name="detta demo")
+                             recording_name="detta demo", live=False)
         show_in_rerun(results_path, output, not args.no_progress)
     return 0
 

@@ -27,5 +27,6 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.viz.options import RerunOutput
     from detta_studio.viz.replay import show_in_rerun
 
-    show_in_rerun(args.source, RerunOutput.from_args(args, Path(args.source).stem, required=True), not args.no_progress)
+    output = RerunOutput.from_args(args, Path(args.source).stem, required=True, live=False)  # a file: send it whole
+    show_in_rerun(args.source, output, not args.no_progress)
     return 0

@@ -48,12 +48,14 @@ class RerunOutput:
 
     Inside the ``with`` block, :meth:`write` logs one :class:`FrameResult`. On a normal exit the recording is
     completed, and with ``serve`` the viewer keeps serving until Ctrl-C or SIGTERM, then stops (its process
-    is ended either way). On an exception nothing is written and the viewer stops.
+    is ended either way). On an exception nothing is written and the viewer stops. ``live``: a served viewer gets
+    frames every :data:`LIVE_FLUSH_FRAMES` as they come (a pipeline run); otherwise it gets them in one batch at the
+    end (a replay of a file: far fewer, larger messages, and the viewer fills much sooner, see BENCHMARKS.md).
     """
 
     def __init__(self, rrd: str | os.PathLike | None = None, serve: bool = False, serve_port: int = DEFAULT_SERVE_PORT,
                  grpc_port: int = DEFAULT_GRPC_PORT, depth: bool = False, recording_name: str | None = None,
-                 announce=lambda message: print(message, flush=True)) -> None:
+                 announce=lambda message: print(message, flush=True), live: bool = True) -> None:
         if rrd is None and not serve:
             raise DettaError("nothing to write: pass --rrd FILE, --serve or both")
         if rrd is not None and Path(rrd).suffix != ".rrd":
@@ -64,16 +66,18 @@ class RerunOutput:
         self.depth = depth
         self.recording_name = recording_name
         self.announce = announce
+        self.live = live
         self.viewer = None
         self._sink = None
 
     @classmethod
-    def from_args(cls, args: argparse.Namespace, recording_name: str | None = None, required: bool = False) -> RerunOutput | None:
+    def from_args(cls, args: argparse.Namespace, recording_name: str | None = None, required: bool = False,
+                  live: bool = True) -> RerunOutput | None:
         """The output :func:`add_rerun_options` asked for; when neither ``--rrd`` nor ``--serve`` was given, None
         (or DettaError if ``required``)."""
         if args.rrd is None and not args.serve and not required:
             return None
-        return cls(args.rrd, args.serve, args.serve_port, args.grpc_port, args.rrd_depth, recording_name)
+        return cls(args.rrd, args.serve, args.serve_port, args.grpc_port, args.rrd_depth, recording_name, live=live)
 
     def __enter__(self) -> RerunOutput:
         from detta_studio.viz.rerun_sink import RerunConfig, RerunSink
@@ -83,7 +87,7 @@ class RerunOutput:
             self.viewer = RerunWebViewer(self.serve_port, self.grpc_port).start()
             self.announce(f"Rerun web viewer: {self.viewer.url}")
         config = RerunConfig(depth=self.depth)
-        if self.viewer is not None:
+        if self.viewer is not None and self.live:
             config = replace(config, flush_every=LIVE_FLUSH_FRAMES)
         try:
             self._sink = RerunSink.open(self.rrd, self.viewer.grpc_url if self.viewer else None, config, self.recording_name)

@@ -11,9 +11,12 @@ timestamp), under these entities (``<id>`` is the track id):
                                                             raw blue, filtered purple (faded where only predicted)
 ``camera/image/skeleton/raw/track_<id>``, ``.../filtered/…``  joints as keypoints of the :data:`SKELETON_CLASSES`
                                                             annotation context (joint names, :data:`SKELETON_EDGES`)
-``camera/image/gt/boxes``, ``gt/head``, ``gt/skeleton/…``   ground truth, green
+``camera/image/gt/boxes``, ``gt/head``, ``gt/skeleton/…``   ground truth, green; ``gt/labels``: "gt <id>" at the box's
+                                                            top-left corner (Rerun writes box labels, the track ids, below
+                                                            the box: the two never overlap)
 ``camera/depth``                                            depth in metres (only with ``RerunConfig.depth``)
-``curves/yaw_deg/track_<id>/raw|filtered|gt``               head yaw, degrees
+``curves/yaw_deg/track_<id>/raw|filtered|gt``               head yaw, degrees (a sample that jumps across the ±180°
+                                                            seam is logged as NaN: a gap, not a vertical line)
 ``curves/yaw_error_deg/track_<id>/raw|filtered``            |yaw − ground truth|, degrees
 ``curves/joints_px/track_<id>/raw|filtered|gt``             x and y of the 8 joints, pixels (16 series)
 ``curves/joint_error_px/track_<id>/raw|filtered``           distance to the ground-truth joint, pixels (8 series)
@@ -22,7 +25,8 @@ timestamp), under these entities (``<id>`` is the track id):
 Ground truth is assigned to tracks frame by frame by IoU matching of the boxes
 (:func:`evaluate.keypoints.match_by_iou`). Rows are buffered and sent with ``send_columns`` every
 ``flush_every`` frames: one call per entity for many frames, instead of one ``log`` call per entity per frame.
-A blueprint lays out the camera view beside the curves.
+A blueprint lays out the camera view beside the curves: at first all tracks' curves in one view per quantity
+(legend hidden), and once the sink closes one tab per track (the :data:`TRACK_TABS` longest) with its own curves.
 """
 
 from __future__ import annotations
@@ -67,11 +71,17 @@ STATIC_STYLES = (
     (f"{CAMERA}/detections", rr.Boxes2D, {"radii": [0.75], "draw_order": 10.0}),
     (f"{CAMERA}/gt/boxes", rr.Boxes2D, {"radii": [1.0], "draw_order": 20.0}),
     (f"{CAMERA}/tracks", rr.Boxes2D, {"radii": [1.5], "draw_order": 30.0}),
+    (f"{CAMERA}/gt/labels", rr.Points2D, {"radii": [0.5], "draw_order": 21.0}),
     (f"{CAMERA}/gt/head", rr.Arrows2D, {"radii": [1.2], "draw_order": 40.0}),
     (f"{CAMERA}/head/raw", rr.Arrows2D, {"radii": [1.2], "draw_order": 41.0}),
     (f"{CAMERA}/head/filtered", rr.Arrows2D, {"radii": [1.5], "draw_order": 42.0}),
 )
 """Line widths (px) and stacking of the overlays: track boxes over ground truth over detections, arrows on top."""
+
+TRACK_TABS = 12
+"""Tracks that get their own tab of curves in the final blueprint (the longest ones)."""
+WRAP_JUMP_DEG = 180.0
+"""A yaw step larger than this between neighbouring samples of a track crosses the ±180° seam."""
 
 JOINT_SERIES = tuple(f"{joint} {axis}" for joint in JOINT_NAMES for axis in ("x", "y"))
 """Names of the 16 joint-coordinate series, in the column order of ``joints_px.reshape(N, 16)``."""
@@ -118,21 +128,31 @@ def annotation_context() -> rr.AnnotationContext:
     ])
 
 
-def blueprint(depth: bool = False) -> rrb.Blueprint:
-    """The camera view (with every overlay) on the left, the curves on the right."""
+def _curve_views(track: int | None) -> rrb.Vertical:
+    """Yaw, yaw error and joint error views of one track (its legend: raw / filtered / gt), or of every track
+    (``None``: no legend, which would cover the data of many tracks)."""
+    suffix = "" if track is None else f"/track_{track}"
+    title = "all tracks" if track is None else f"track {track}"
+    legend = rrb.PlotLegend(visible=track is not None, corner=rrb.Corner2D.RightTop)
+    return rrb.Vertical(
+        rrb.TimeSeriesView(origin=f"{CURVES}/yaw_deg{suffix}", name=f"{title}: head yaw (deg)", plot_legend=legend),
+        rrb.TimeSeriesView(origin=f"{CURVES}/yaw_error_deg{suffix}", name=f"{title}: yaw error vs ground truth (deg)",
+                           plot_legend=legend),
+        rrb.TimeSeriesView(origin=f"{CURVES}/joint_error_px{suffix}", name=f"{title}: joint error vs ground truth (px)",
+                           plot_legend=rrb.PlotLegend(visible=False)),
+        name=title,
+    )
+
+
+def blueprint(depth: bool = False, track_ids: tuple[int, ...] = ()) -> rrb.Blueprint:
+    """The camera view (with every overlay) on the left, the curves on the right: one tab per track of
+    ``track_ids`` and a tab of all tracks together (the only one without ``track_ids``)."""
     camera: rrb.Container | rrb.View = rrb.Spatial2DView(
         origin=CAMERA, name="camera: raw blue, filtered purple, ground truth green")
     if depth:
         camera = rrb.Vertical(camera, rrb.Spatial2DView(origin=DEPTH, name="depth (m)"))
-    curves = rrb.Vertical(
-        rrb.TimeSeriesView(origin=f"{CURVES}/yaw_deg", name="head yaw (deg)"),
-        rrb.TimeSeriesView(origin=f"{CURVES}/yaw_error_deg", name="head yaw error vs ground truth (deg)"),
-        rrb.Tabs(
-            rrb.TimeSeriesView(origin=f"{CURVES}/joint_error_px", name="joint error vs ground truth (px)",
-                               plot_legend=rrb.PlotLegend(visible=False)),
-            rrb.TimeSeriesView(origin=f"{CURVES}/joints_px", name="joints (px)", plot_legend=rrb.PlotLegend(visible=False)),
-        ),
-    )
+    curves = rrb.Tabs(*(_curve_views(track) for track in track_ids), _curve_views(None),
+                      rrb.TimeSeriesView(origin=f"{CURVES}/joints_px", name="joints (px)", plot_legend=rrb.PlotLegend(visible=False)))
     return rrb.Blueprint(rrb.Horizontal(camera, curves, column_shares=[3, 2]), rrb.TimePanel(timeline="frame"))
 
 
@@ -206,10 +226,12 @@ class _TrackRows:
 class _Series:
     """A per-track time series entity family ``curves/<quantity>/track_<id>/<kind>`` of ``width`` scalars."""
 
-    def __init__(self, quantity: str, kind: str, names: tuple[str, ...], style: str) -> None:
+    def __init__(self, quantity: str, kind: str, names: tuple[str, ...], style: str, wraps: bool = False) -> None:
         self.quantity, self.kind, self.names, self.style = quantity, kind, names, style
         self.rows = _TrackRows(len(names))
         self.styled: set[int] = set()
+        self.wraps = wraps  # an angle in degrees: open the line at the ±180° seam
+        self._last: dict[int, float] = {}  # per track, the last finite value sent (seams across sends)
 
     def entity(self, track_id: int) -> str:
         return f"{CURVES}/{self.quantity}/track_{track_id}/{self.kind}"
@@ -230,7 +252,22 @@ class _Series:
             if track_id not in self.styled:
                 stream.log(entity, self._style(track_id), static=True)
                 self.styled.add(track_id)
+            if self.wraps:
+                values = self._open_at_seam(track_id, values)
             stream.send_columns(entity, indexes=_time_indexes(frames, times), columns=rr.Scalars.columns(scalars=values))
+
+    def _open_at_seam(self, track_id: int, values: np.ndarray) -> np.ndarray:
+        """(R, 1) degrees with NaN at each sample more than :data:`WRAP_JUMP_DEG` from the previous finite one."""
+        values = values.copy()
+        previous = self._last.get(track_id, np.nan)
+        for row, value in enumerate(values[:, 0]):
+            if not np.isfinite(value):
+                continue
+            if np.isfinite(previous) and abs(value - previous) > WRAP_JUMP_DEG:
+                values[row, 0] = np.nan
+            previous = value
+        self._last[track_id] = previous
+        return values
 
 
 class _Skeletons:
@@ -327,8 +364,10 @@ class RerunSink(CompleteOrDiscard):
             f"{CAMERA}/head/raw": _FrameRows(rr.Arrows2D),
             f"{CAMERA}/head/filtered": _FrameRows(rr.Arrows2D),
             f"{CAMERA}/gt/boxes": _FrameRows(rr.Boxes2D),
+            f"{CAMERA}/gt/labels": _FrameRows(rr.Points2D),
             f"{CAMERA}/gt/head": _FrameRows(rr.Arrows2D),
         }
+        self._track_frames: dict[int, int] = {}  # frames per track id, for the final blueprint's tabs
         self._skeletons = {
             "raw": _Skeletons(f"{CAMERA}/skeleton/raw", RAW_CLASS),
             "filtered": _Skeletons(f"{CAMERA}/skeleton/filtered", FILTERED_CLASS),
@@ -337,7 +376,8 @@ class RerunSink(CompleteOrDiscard):
         self._series: dict[tuple[str, str], _Series] = {}
         for quantity, names in (("yaw_deg", ("",)), ("joints_px", JOINT_SERIES)):
             for kind in ("raw", "filtered", "gt"):
-                self._series[quantity, kind] = _Series(quantity, kind, names, "points" if kind == "raw" else "lines")
+                self._series[quantity, kind] = _Series(quantity, kind, names, "points" if kind == "raw" else "lines",
+                                                       wraps=quantity == "yaw_deg")
         for quantity, names in (("yaw_error_deg", ("",)), ("joint_error_px", JOINT_NAMES)):
             for kind in ("raw", "filtered"):
                 self._series[quantity, kind] = _Series(quantity, kind, names, "points" if kind == "raw" else "lines")
@@ -380,6 +420,8 @@ class RerunSink(CompleteOrDiscard):
         tracks = result.tracks
         rows[f"{CAMERA}/tracks"].add(frame, t, **_boxes(tracks.boxes), colors=track_colors(tracks.ids),
                                      labels=[str(i) for i in tracks.ids])
+        for track_id in tracks.ids.tolist():
+            self._track_frames[track_id] = self._track_frames.get(track_id, 0) + 1
         self._log_heads(frame, t, result)
         self._skeletons["raw"].add(frame, t, result.skeleton_raw)
         self._skeletons["filtered"].add(frame, t, result.skeleton)
@@ -419,9 +461,11 @@ class RerunSink(CompleteOrDiscard):
             return
         counted = ~truth.ignore
         ids = truth.tracks.ids[counted]
-        self._frame_rows[f"{CAMERA}/gt/boxes"].add(frame, t, **_boxes(truth.tracks.boxes[counted]),
-                                                   colors=np.tile(_rgba(GROUND_TRUTH_COLOR), (len(ids), 1)),
-                                                   labels=[f"gt {i}" for i in ids])
+        boxes = truth.tracks.boxes[counted]
+        green = np.tile(_rgba(GROUND_TRUTH_COLOR), (len(ids), 1))
+        self._frame_rows[f"{CAMERA}/gt/boxes"].add(frame, t, **_boxes(boxes), colors=green)
+        self._frame_rows[f"{CAMERA}/gt/labels"].add(frame, t, positions=boxes[:, :2],
+                                                    labels=[f"gt {i}" for i in ids], colors=green)
         if truth.head is not None:
             origins, vectors, rows = _arrows(truth.tracks, truth.skeleton, truth.head)
             self._frame_rows[f"{CAMERA}/gt/head"].add(frame, t, origins=origins, vectors=vectors,
@@ -480,6 +524,9 @@ class RerunSink(CompleteOrDiscard):
         if self._closed:
             return
         self.flush()
+        if self.config.curves and self._track_frames:
+            longest = sorted(self._track_frames, key=lambda i: (-self._track_frames[i], i))[:TRACK_TABS]
+            self._stream.send_blueprint(blueprint(self.config.depth, tuple(sorted(longest))))
         self._stream.flush()
         self._stream.disconnect()
         self._closed = True

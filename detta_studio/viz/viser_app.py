@@ -8,7 +8,10 @@ the temporal filters.
 * The camera image with the overlays rasterised by :func:`annotations.draw_annotations` (the same drawing
   Foxglove shows), a frame slider and a play/pause button.
 * A panel with g, h and stride per attribute: every change re-runs :func:`tuning.refilter` on the cached raw
-  observations, then updates the curves of the chosen track and the PCO / PCKh scores against ground truth.
+  observations, then updates the curves of the chosen track (x axis: seconds since the first frame) and the PCO /
+  PCKh scores against ground truth. The "raw" column scores the module's observations on the track-frames it ran
+  on, the "filtered" column every matched track-frame, as ``detta run`` / ``detta demo`` report them
+  (:func:`detta_studio.report.summary.quality_of`).
 
 One worker thread does all rendering and re-filtering (latest request wins), so slider storms never queue up.
 """
@@ -85,12 +88,17 @@ class ViewerState:
         self.has_geometry = recording.intrinsics is not None and recording.ground_plane is not None
         self._frames: OrderedDict[int, Frame] = OrderedDict()
         self._lock = threading.Lock()
+        self.seconds = (self.timestamps_ns - self.timestamps_ns[0]) / 1e9 if len(self.timestamps_ns) else np.zeros(0)
         self.sequence = None
         self.refiltered = None
+        self.raw_quality = None
         if stored is not None and (any(stored.head_raw) or any(stored.skeleton_raw)):
+            from detta_studio.report.summary import quality_of
             from detta_studio.viz.tuning import CachedSequence
 
             self.sequence = CachedSequence.from_results(stored, self.timestamps_ns)
+            quality = quality_of(stored)
+            self.raw_quality = {part: quality[part]["raw"] if quality[part] else None for part in ("head", "skeleton")}
 
     def __len__(self) -> int:
         return len(self.timestamps_ns)
@@ -249,21 +257,26 @@ class ViserApp:
         self.track_choice = gui.add_dropdown("curves of track", [str(i) for i in track_ids] or ["-"],
                                              initial_value=str(track_ids[0]) if track_ids else "-")
         self.track_choice.on_update(lambda _: self._update_curves())
-        frames = np.arange(len(state), dtype=np.float64)
+        seconds = state.seconds.astype(np.float64)
         empty = np.full(len(state), np.nan)
+        x_scale = {"x": uplot.Scale(time=False)}  # uPlot's default x axis reads numbers as epoch dates
+
+        def axes(unit: str) -> tuple:
+            return (uplot.Axis(label="time since the first frame (s)"), uplot.Axis(label=unit))
+
         self.yaw_plot = gui.add_uplot(
-            (frames, empty, empty, empty),
+            (seconds, empty, empty, empty),
             (uplot.Series(label="frame"),
              uplot.Series(label="raw", stroke=_css(RAW_COLOR), width=0, points={"show": True, "size": 3}),
              uplot.Series(label="filtered", stroke=_css(FILTERED_COLOR), width=2),
              uplot.Series(label="ground truth", stroke=_css(GROUND_TRUTH_COLOR), width=1)),
-            title="head yaw (deg)", aspect=2.0)
+            title="head yaw (deg)", scales=x_scale, axes=axes("yaw (deg)"), aspect=2.0)
         self.error_plot = gui.add_uplot(
-            (frames, empty, empty),
+            (seconds, empty, empty),
             (uplot.Series(label="frame"),
              uplot.Series(label="raw", stroke=_css(RAW_COLOR), width=0, points={"show": True, "size": 3}),
              uplot.Series(label="filtered", stroke=_css(FILTERED_COLOR), width=2)),
-            title="mean joint error vs ground truth (px)", aspect=2.0)
+            title="mean joint error vs ground truth (px)", scales=x_scale, axes=axes("px"), aspect=2.0)
 
     def _add_input(self, name: str, handle) -> None:
         self.tuning_inputs[name] = handle
@@ -322,7 +335,7 @@ class ViserApp:
 
         self.state.refiltered = refilter(self.state.sequence, tuning)
         self.recomputes += 1
-        self.metrics.content = _metrics_markdown(self.state.refiltered, self.recomputes)
+        self.metrics.content = _metrics_markdown(self.state.raw_quality, self.state.refiltered, self.recomputes)
         self._update_curves()
 
     def _update_curves(self) -> None:
@@ -331,9 +344,10 @@ class ViserApp:
         if self.state.refiltered is None or self.track_choice.value == "-":
             return
         curves = track_curves(self.state.sequence, self.state.refiltered, int(self.track_choice.value))
-        frames = np.arange(len(self.state), dtype=np.float64)
-        self.yaw_plot.data = (frames, curves["yaw_raw_deg"], curves["yaw_filtered_deg"], curves["yaw_truth_deg"])
-        self.error_plot.data = (frames, curves["joint_error_raw_px"], curves["joint_error_filtered_px"])
+        seconds = self.state.seconds.astype(np.float64)
+        self.yaw_plot.data = (seconds, curves["yaw_raw_deg"], open_at_wrap(curves["yaw_filtered_deg"]),
+                              open_at_wrap(curves["yaw_truth_deg"]))
+        self.error_plot.data = (seconds, curves["joint_error_raw_px"], curves["joint_error_filtered_px"])
 
     # -- one frame ----------------------------------------------------------------------------------------------
     def show_frame(self, index: int) -> None:
@@ -437,16 +451,27 @@ def _percent(value: float | None) -> str:
     return "–" if value is None else f"{value:.1f} %"
 
 
-def _metrics_markdown(refiltered, recomputes: int) -> str:
-    """The scores table of the panel: raw vs filtered, PCO@45° and mean angular error for heads, PCKh@0.5 and
-    mean offset for joints."""
-    lines = ["| | raw | filtered |", "|---|---|---|"]
-    raw, filtered = refiltered.scores["raw"], refiltered.scores["filtered"]
-    if raw["head"] is not None:
+def open_at_wrap(yaw_deg: np.ndarray) -> np.ndarray:
+    """A (T,) yaw curve in degrees with NaN at each sample that jumps more than 180° from the previous finite one
+    (the ±180° seam), so the plot leaves a gap there instead of a vertical line across the axis."""
+    curve = np.array(yaw_deg, dtype=np.float64)
+    finite = np.flatnonzero(np.isfinite(curve))
+    jumps = finite[1:][np.abs(np.diff(curve[finite])) > 180.0]
+    curve[jumps] = np.nan
+    return curve
+
+
+def _metrics_markdown(raw_quality: dict, refiltered, recomputes: int) -> str:
+    """The scores table of the panel: PCO@45° and mean angular error for heads, PCKh@0.5 and mean offset for
+    joints. Raw: the module's observations, on the track-frames it ran on (as the results file holds them);
+    filtered: the re-filtered estimates on every matched track-frame (predictions included)."""
+    lines = ["| | raw (analysed frames) | filtered (every frame) |", "|---|---|---|"]
+    raw, filtered = raw_quality, refiltered.scores["filtered"]
+    if raw["head"] is not None and filtered["head"] is not None:
         lines.append(f"| head PCO@45° | {_percent(raw['head']['pco'])} | {_percent(filtered['head']['pco'])} |")
         mae = [s["head"]["mae_deg"] for s in (raw, filtered)]
         lines.append("| head error | " + " | ".join("–" if v is None else f"{v:.1f}°" for v in mae) + " |")
-    if raw["skeleton"] is not None:
+    if raw["skeleton"] is not None and filtered["skeleton"] is not None:
         lines.append(f"| PCKh@0.5 | {_percent(raw['skeleton']['pckh']['mean'])} | {_percent(filtered['skeleton']['pckh']['mean'])} |")
         offset = [s["skeleton"]["offset_px"] for s in (raw, filtered)]
         lines.append("| joint offset | " + " | ".join("–" if v is None else f"{v:.1f} px" for v in offset) + " |")

@@ -114,12 +114,45 @@ def test_blueprint_lays_out_camera_and_curves(rrd):
     reader = rerun.chunk.RrdReader(rrd)
     blueprints = reader.blueprints()
     assert blueprints, "no blueprint in the file"
-    origins = set()
-    for chunk in reader.store(store=blueprints[0]).stream():
-        batch = chunk.to_record_batch()
-        if "ViewBlueprint:space_origin" in batch.schema.names:
-            origins.update(row[0] for row in batch.column(batch.schema.names.index("ViewBlueprint:space_origin")).to_pylist())
-    assert origins == {"camera/image", "curves/yaw_deg", "curves/yaw_error_deg", "curves/joints_px", "curves/joint_error_px"}
+    layouts = []
+    for store in blueprints:
+        origins = set()
+        for chunk in reader.store(store=store).stream():
+            batch = chunk.to_record_batch()
+            if "ViewBlueprint:space_origin" in batch.schema.names:
+                origins.update(row[0] for row in batch.column(batch.schema.names.index("ViewBlueprint:space_origin")).to_pylist())
+        layouts.append(origins)
+    every_track = {"camera/image", "curves/yaw_deg", "curves/yaw_error_deg", "curves/joints_px", "curves/joint_error_px"}
+    per_track = {f"curves/{quantity}/track_{i}" for quantity in ("yaw_deg", "yaw_error_deg", "joint_error_px") for i in (1, 2)}
+    assert every_track in layouts  # the first blueprint: all tracks together
+    assert every_track | per_track in layouts  # the closing one: also one tab per track
+
+
+def test_ground_truth_labels_sit_at_the_top_of_the_boxes(rrd, viz_results):
+    columns = _columns(rrd)
+    stored = read_results(Recording(viz_results))
+    labels = columns["/camera/image/gt/labels"]
+    row = labels["frame"].index(4)
+    x, y = stored.ground_truth[4].tracks.boxes[0][:2]
+    np.testing.assert_allclose(labels["Points2D:positions"][row][0], [x, y])
+    assert labels["Points2D:labels"][row][0] == "gt 1"
+    assert "Boxes2D:labels" not in columns["/camera/image/gt/boxes"]  # Rerun puts box labels (track ids) below the box
+
+
+def test_yaw_curves_leave_the_seam_open(tmp_path, viz_recording):
+    from detta_studio.types import HeadOrientation
+    from tests.viz.conftest import noisy_results
+
+    out = tmp_path / "seam.rrd"
+    yaw_deg = [170.0, 178.0, -178.0, -170.0]
+    with Recording(viz_recording) as recording, RerunSink.open(out, config=RerunConfig(flush_every=2)) as sink:
+        for result, value in zip(noisy_results(recording), yaw_deg):
+            head = HeadOrientation(result.tracks.ids[:1], np.deg2rad([value]), np.ones(1))
+            sink.write(type(result)(**{**vars(result), "head": head}))
+    filtered = _columns(out)["/curves/yaw_deg/track_1/filtered"]
+    values = [row[0] if row else None for row in filtered["Scalars:scalars"]]
+    assert np.isnan(values[filtered["frame"].index(2)])  # 178 → -178 across a flush: a gap
+    assert values[filtered["frame"].index(3)] == pytest.approx(-170.0)
 
 
 def test_depth_is_logged_in_metres_when_asked_for(viz_results, viz_recording, tmp_path):
