@@ -40,8 +40,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"studio on {folder.resolve()}", flush=True)
     print(f"open {url_of(sock)}  (Ctrl+C to stop)", flush=True)
     try:
-        server.run(sockets=[sock])
+        server.run(sockets=[sock])  # its lifespan's shutdown ends the runs and the tools (create_app)
     finally:
         sock.close()
-        app.state.studio.close()
     return 0

@@ -21,6 +21,7 @@ name and writes from another origin are refused, as in the annotation tool.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import threading
 from dataclasses import dataclass
@@ -117,9 +118,18 @@ def _not_found(error: DettaError) -> HTTPException:
 
 
 def create_app(config: StudioConfig) -> FastAPI:
+    """The studio app of ``config``. Its shutdown (the server's lifespan) cancels the runs and ends every tool it
+    started; without a lifespan (a test client used without ``with``) call ``app.state.studio.close()``."""
     state = StudioState(Path(config.folder))
     web = _web_files(Path(config.web_dir))
-    app = FastAPI(title="DetTA Studio", version="1", docs_url=None, redoc_url=None)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI):
+        # here, not after server.run(): uvicorn re-raises SIGTERM once it has shut down, which ends the process
+        yield
+        state.close()
+
+    app = FastAPI(title="DetTA Studio", version="1", docs_url=None, redoc_url=None, lifespan=lifespan)
     app.state.studio = state
     app.add_middleware(_LocalOnly, allowed_hosts=config.allowed_hosts)
 

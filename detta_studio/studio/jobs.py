@@ -150,11 +150,12 @@ class RunQueue:
         return run
 
     def close(self, timeout_s: float = 30.0) -> None:
-        """Cancels every run and waits for the worker to end."""
+        """Cancels every run and waits for the worker to end (closing twice is harmless)."""
         for run in self._runs.values():
             run.cancel.set()
-        self._pending.put(None)
-        self._worker.join(timeout_s)
+        if self._worker.is_alive():
+            self._pending.put(None)
+            self._worker.join(timeout_s)
 
     def _work(self) -> None:
         while (run := self._pending.get()) is not None:

@@ -118,9 +118,22 @@ def test_list_run_and_open_results(browser, tmp_path):
         annotator = popup_info.value
         annotator.wait_for_url(re.compile(r"http://127\.0\.0\.1:\d+/"), timeout=120_000)
         annotator.wait_for_function("document.title.includes('small.mcap')", timeout=60_000)
+        tools = page.evaluate("fetch('/api/tools').then(r => r.json())")["running"]
+        assert [t["tool"] for t in tools] == ["annotate"] and tools[0]["results"] == results_name
 
         with page.expect_popup() as report_info:
             page.locator("#report-link").click()
         report = report_info.value
         report.locator("svg.plot").first.wait_for(timeout=60_000)
     assert not [u for u in browser.blocked if "127.0.0.1" in u]
+    deadline = time.monotonic() + 20
+    while not _gone(tools[0]["pid"]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _gone(tools[0]["pid"])  # the annotation tool ended with the studio (SIGTERM)
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except OSError:
+        return True

@@ -28,9 +28,8 @@ def folder(tmp_path):
 @pytest.fixture()
 def client(folder):
     app = create_app(StudioConfig(folder))
-    with TestClient(app, base_url="http://127.0.0.1") as client:
+    with TestClient(app, base_url="http://127.0.0.1") as client:  # its lifespan ends runs and tools
         yield client
-    app.state.studio.close()
 
 
 def test_lists_recordings_with_their_results_and_annotation_progress(folder, client):
