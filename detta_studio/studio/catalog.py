@@ -96,6 +96,7 @@ class Catalog:
             raise DettaError(f"{self.folder}: no such folder")
         self._lock = threading.Lock()
         self._cache: dict[str, tuple[tuple[int, int], FileSummary]] = {}
+        self._progress: dict[str, tuple[tuple, dict | None]] = {}
         self._recordings: dict[str, FileSummary] = {}
         self._results: dict[str, FileSummary] = {}
 
@@ -106,6 +107,18 @@ class Catalog:
         if cached is None or cached[0] != key:
             cached = (key, _summarise(path))
             self._cache[path.name] = cached
+        return cached[1]
+
+    def _annotation_progress(self, recording: Path) -> dict | None:
+        """:func:`annotation_progress`, read again only when the database (or its write-ahead log) changed: opening
+        the store takes its write lock briefly, which the annotation tool should not meet every scan."""
+        db = default_db_path(recording)
+        key = tuple((f.stat().st_size, f.stat().st_mtime_ns) if f.is_file() else None
+                    for f in (db, db.with_name(db.name + "-wal")))
+        cached = self._progress.get(recording.name)
+        if cached is None or cached[0] != key:
+            cached = (key, annotation_progress(recording))
+            self._progress[recording.name] = cached
         return cached[1]
 
     def scan(self) -> list[dict]:
@@ -127,7 +140,7 @@ class Catalog:
                     "name": recording.name, "size_bytes": recording.size_bytes, "frames": recording.frames,
                     "duration_s": recording.duration_s, "fps": recording.fps, "width": recording.width,
                     "height": recording.height, "channels": recording.channels, "error": recording.error,
-                    "annotations": annotation_progress(self.folder / recording.name),
+                    "annotations": self._annotation_progress(self.folder / recording.name),
                     "results": [{"name": r.name, "size_bytes": r.size_bytes, "config": r.config} for r in results],
                 })
             return listing

@@ -87,14 +87,21 @@ def _distinct_colours(png: bytes) -> int:
     return len(np.unique(image.reshape(-1, 3), axis=0))
 
 
-def _wait_for_shown_image(page, timeout_s: float = 90.0) -> int:
+def _wait_for_shown_image(page, timeout_s: float = 300.0) -> int:
     """Distinct colours of the page once the viewer's canvas shows the camera image. Whole-page screenshots: an
-    element screenshot waits for the canvas to stop changing size, which a slow machine may never see in time."""
+    element screenshot waits for the canvas to stop changing size, which a slow machine may never see in time; a
+    page too busy ingesting data to answer a screenshot is still loading (tried again until the deadline)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
     page.locator("canvas").first.wait_for(timeout=60_000)
     deadline = time.monotonic() + timeout_s
     colours = 0
     while time.monotonic() < deadline:
-        colours = _distinct_colours(page.screenshot(timeout=30_000))
+        try:
+            png = page.screenshot(timeout=30_000)
+        except PlaywrightTimeout:
+            continue
+        colours = _distinct_colours(png)
         if colours > SHOWN_IMAGE_COLOURS:
             return colours
         time.sleep(2)
