@@ -1,6 +1,7 @@
 """The studio end to end in real headless Chromium (Debian's chromium driven by playwright; every request that does
 not go to 127.0.0.1 is aborted): list the folder, see a dropped-in recording appear, run the pipeline from the form
-with live progress, look at the run's tables and plots, open the run in the annotation tool, open its report."""
+with live progress, look at the run's tables and plots, open the run in the annotation tool, open its report,
+and cancel a run."""
 
 from __future__ import annotations
 
@@ -125,6 +126,21 @@ def test_list_run_and_open_results(browser, tmp_path):
             page.locator("#report-link").click()
         report = report_info.value
         report.locator("svg.plot").first.wait_for(timeout=60_000)
+
+        write_recording(folder / "long.mcap", frames=200, depth=False)  # a run long enough to cancel
+        long_row = page.locator('tr[data-recording="long.mcap"]')
+        long_row.wait_for(timeout=30_000)
+        long_row.locator(".run-button").click()
+        page.locator("#run-recording", has_text="long.mcap").wait_for()
+        form.locator("select[name=tracker]").select_option("gt")
+        form.locator("#start-run").click()
+        running = page.locator('#runs tr[data-state="running"]')
+        running.wait_for(timeout=120_000)
+        page.wait_for_function("Number(document.querySelector('#runs tr[data-state=\"running\"] progress')?.value) > 0",
+                               timeout=120_000)
+        running.locator("button.cancel").click()
+        page.locator('#runs tr[data-state="cancelled"]').wait_for(timeout=120_000)
+        assert not list(folder.glob("long.run-*"))  # the partial results file was discarded
     assert not [u for u in browser.blocked if "127.0.0.1" in u]
     deadline = time.monotonic() + 20
     while not _gone(tools[0]["pid"]) and time.monotonic() < deadline:

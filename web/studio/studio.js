@@ -91,17 +91,37 @@ async function showForm(recording) {
   $("#run-form-view").hidden = false;
 }
 
+function runRow(run) {
+  const options = Object.entries(run.options).map(([k, v]) => `${k} ${escape(v)}`).join(", ");
+  const active = run.state === "queued" || run.state === "running";
+  const action = active ? `<button type="button" class="cancel" data-run="${run.id}">Cancel</button>`
+    : run.state === "done" ? `<a href="#" class="results-link" data-results="${escape(run.results)}">show results</a>` : "";
+  return `<td>${run.id}</td><td>${escape(run.recording)}</td><td><small>${options}</small></td>
+    <td><progress max="${run.frames_total || 1}" value="${run.frames_done}"></progress> <span class="count">${run.frames_done}/${run.frames_total || "?"}</span></td>
+    <td class="state">${run.state}${run.error ? `: <span class="error">${escape(run.error)}</span>` : ""}</td><td>${action}</td>`;
+}
+
+// One row per run, newest first. A row whose state did not change only gets its progress updated, so its Cancel
+// button stays the same element (and stays clickable) while the run reports progress.
 function renderRuns() {
-  const rows = [...runs.values()].sort((a, b) => b.id - a.id).map((run) => {
-    const options = Object.entries(run.options).map(([k, v]) => `${k} ${escape(v)}`).join(", ");
-    const active = run.state === "queued" || run.state === "running";
-    const action = active ? `<button type="button" class="cancel" data-run="${run.id}">Cancel</button>`
-      : run.state === "done" ? `<a href="#" class="results-link" data-results="${escape(run.results)}">show results</a>` : "";
-    return `<tr data-run="${run.id}" data-state="${run.state}"><td>${run.id}</td><td>${escape(run.recording)}</td><td><small>${options}</small></td>
-      <td><progress max="${run.frames_total || 1}" value="${run.frames_done}"></progress> ${run.frames_done}/${run.frames_total || "?"}</td>
-      <td class="state">${run.state}${run.error ? `: <span class="error">${escape(run.error)}</span>` : ""}</td><td>${action}</td></tr>`;
-  });
-  $("#runs tbody").innerHTML = rows.join("");
+  const body = $("#runs tbody");
+  for (const run of [...runs.values()].sort((a, b) => a.id - b.id)) {
+    let row = body.querySelector(`tr[data-run="${run.id}"]`);
+    if (!row) {
+      row = document.createElement("tr");
+      row.dataset.run = run.id;
+      body.prepend(row);
+    }
+    if (row.dataset.state === run.state) {
+      const bar = row.querySelector("progress");
+      bar.max = run.frames_total || 1;
+      bar.value = run.frames_done;
+      row.querySelector(".count").textContent = `${run.frames_done}/${run.frames_total || "?"}`;
+    } else {
+      row.dataset.state = run.state;
+      row.innerHTML = runRow(run);
+    }
+  }
 }
 
 function watch(run) {
