@@ -37,6 +37,9 @@ COMMANDS: dict[str, str] = {
     "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
+    "studio": "detta_studio.commands.studio",
+    "report": "detta_studio.commands.report",
+    "data": "detta_studio.commands.data",
 }
 """Subcommand name → module implementing it."""
 

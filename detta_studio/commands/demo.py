@@ -49,13 +49,16 @@ def run(args: argparse.Namespace) -> int:
     results_path = out / "results.mcap"
     pipeline_demo(recording_path, out, args.detector, args.tracker, not args.no_progress)
     print(f"results: {results_path} (frames, detections, tracks, raw and filtered head and skeleton, ground truth, annotations)")
+    from detta_studio.report.html import write_report
+
+    print(f"report: {write_report(results_path, out / 'report.html')} (self-contained HTML: timing, scores, tables, plots)")
     print(f"outputs are in {out.resolve()}")
     if not args.no_serve:
         from detta_studio.viz.options import RerunOutput
         from detta_studio.viz.replay import show_in_rerun
 
         output = RerunOutput(out / "demo.rrd", serve=True, serve_port=args.serve_port, grpc_port=args.grpc_port,
-                             recording_name="detta demo")
+                             recording_name="detta demo", live=False)
         show_in_rerun(results_path, output, not args.no_progress)
     return 0
 

@@ -167,8 +167,9 @@ def run(args: argparse.Namespace) -> int:
             with McapResultsSink(args.out, recording, config.to_json()) as sink:
                 sinks = [sink] if rerun is None else [sink, rerun]
                 stats = run_pipeline(recording, config, sinks, progress=not args.no_progress, frames=frames,
-                                         workers=args.workers)
-            report = stats.to_json(config, args.recording)
+                                     workers=args.workers)
+                report = stats.to_json(config, args.recording)
+                sink.write_stats(report)
             print(format_stats(report))
             print(f"wrote {args.out}")
             if args.json:
