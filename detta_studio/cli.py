@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "track": "detta_studio.commands.track",
     "eval": "detta_studio.commands.eval",
     "sweep": "detta_studio.commands.sweep",
+    "batch": "detta_studio.commands.batch",
 }
 """Subcommand name → module implementing it."""
 

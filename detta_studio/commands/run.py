@@ -21,25 +21,32 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from detta_studio.config_cli import add_config_arguments
-    from detta_studio.filters import FilterConfig
-    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
     from detta_studio.viz.options import add_rerun_options
 
     parser.add_argument("recording", help="MCAP recording")
     parser.add_argument("--out", required=True, help="results MCAP to write")
     parser.add_argument("--json", metavar="FILE", help="write the run's timing and analysis figures (and config) as JSON")
-    parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
-    parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     parser.add_argument("--frames", type=int, nargs=2, metavar=("START", "STOP"), help="only frames START..STOP-1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_pipeline_arguments(parser)
+    add_rerun_options(parser)
+
+
+def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags that describe a :class:`PipelineConfig` (read back by :func:`pipeline_config_from_arguments`);
+    ``detta batch`` takes the same ones."""
+    from detta_studio.config_cli import add_config_arguments
+    from detta_studio.filters import FilterConfig
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
+
+    parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
+    parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     add_config_arguments(parser.add_argument_group("stages"), PipelineConfig,
                          skip=("head_options", "skeleton_options", "filter", "schedule", "detection", "tracking"))
     schedule = parser.add_argument_group("free-flight schedule")
     schedule.add_argument("--stride", type=int, help="the same stride for every module (shorthand for --head-stride N --skeleton-stride N)")
     add_config_arguments(schedule, ScheduleConfig)
     add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
-    add_rerun_options(parser)
 
 
 def module_options(args: argparse.Namespace) -> dict:

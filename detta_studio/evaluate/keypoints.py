@@ -77,6 +77,27 @@ class SkeletonAccumulator:
         self.offset_sum += np.where(measured, distance, 0.0).sum(axis=0)
         self.offset_count += measured.sum(axis=0)
 
+    def state(self) -> dict:
+        """The sums as plain JSON types (per joint: correct, counted, offset sum px, offsets counted); see
+        :meth:`from_state`. Pooling people over runs = merging their states."""
+        return {"alpha": self.alpha, "correct": self.correct.tolist(), "total": self.total.tolist(),
+                "offset_sum": self.offset_sum.tolist(), "offset_count": self.offset_count.tolist()}
+
+    @classmethod
+    def from_state(cls, state: dict) -> SkeletonAccumulator:
+        accumulator = cls(state["alpha"])
+        accumulator.merge_state(state)
+        return accumulator
+
+    def merge_state(self, state: dict) -> None:
+        """Adds the sums of another accumulator's :meth:`state` (same alpha) to these."""
+        if state["alpha"] != self.alpha:
+            raise ValueError(f"cannot pool PCKh@{state['alpha']} into PCKh@{self.alpha}")
+        self.correct += np.asarray(state["correct"], np.int64)
+        self.total += np.asarray(state["total"], np.int64)
+        self.offset_sum += np.asarray(state["offset_sum"], np.float64)
+        self.offset_count += np.asarray(state["offset_count"], np.int64)
+
     def result(self) -> dict:
         """``{"pckh": {group: %, ..., "mean": %}, "pckh_per_joint": {joint: %}, "offset_px": px,
         "offset_px_per_group": {group: px}, "n": joints}``."""
@@ -113,6 +134,23 @@ class OrientationAccumulator:
         keep = np.isfinite(truth)
         error = angular_error_rad(np.where(np.isfinite(predicted), predicted, truth + np.pi), truth)
         self.errors.append(error[keep])
+
+    def state(self) -> dict:
+        """Every error so far (rad) and the threshold, as plain JSON types; see :meth:`from_state`."""
+        errors = np.concatenate(self.errors) if self.errors else np.zeros(0)
+        return {"threshold_deg": float(np.rad2deg(self.threshold_rad)), "errors_rad": errors.tolist()}
+
+    @classmethod
+    def from_state(cls, state: dict) -> OrientationAccumulator:
+        accumulator = cls(state["threshold_deg"])
+        accumulator.merge_state(state)
+        return accumulator
+
+    def merge_state(self, state: dict) -> None:
+        """Appends the errors of another accumulator's :meth:`state` (same threshold) to these."""
+        if not np.isclose(np.deg2rad(state["threshold_deg"]), self.threshold_rad):
+            raise ValueError(f"cannot pool PCO@{state['threshold_deg']}° into PCO@{np.rad2deg(self.threshold_rad)}°")
+        self.errors.append(np.asarray(state["errors_rad"], np.float64))
 
     def result(self) -> dict:
         """``{"pco": %, "mae_deg": degrees, "n": heads}``."""

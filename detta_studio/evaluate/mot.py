@@ -196,3 +196,18 @@ def format_table(scores: dict, fields: tuple[str, ...] = ("MOTA", "MOTP", "IDF1"
         lines.append(f"{name:<{width}}{cells}")
     lines.append("MOTA, MOTP (mean IoU of matches), IDF1, HOTA, DetA, AssA, Rcll (recall), Prcn (precision) in %; match at IoU >= 0.5")
     return "\n".join(lines)
+
+
+def raw_to_json(raw: dict) -> dict:
+    """TrackEval's per-metric result dicts (the ``"raw"`` of :func:`evaluate_sequence`) as plain JSON types, to keep
+    a sequence's result on disk and :func:`combine` it later with others (:func:`raw_from_json` reads it back)."""
+    def plain(value):
+        return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
+
+    return {metric: {name: plain(value) for name, value in fields.items()} for metric, fields in raw.items()}
+
+
+def raw_from_json(data: dict) -> dict:
+    """The inverse of :func:`raw_to_json`: lists (HOTA's per-alpha fields) back to float arrays."""
+    return {metric: {name: np.asarray(value, np.float64) if isinstance(value, list) else value for name, value in fields.items()}
+            for metric, fields in data.items()}

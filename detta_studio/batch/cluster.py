@@ -1,0 +1,117 @@
+"""Ray: connecting (one code path for a new local cluster and an existing one), declared task resources, and
+waiting for tasks with a progress bar (Ctrl-C cancels what is still running).
+
+``address=None`` starts a new local cluster of ``workers`` CPUs (default: this machine's) and shuts it down at the
+end; ``"auto"`` (the cluster ``ray start`` runs on this machine), ``"HOST:PORT"`` (its GCS) or
+``"ray://HOST:PORT"`` (Ray Client) join an existing one, whose nodes must have detta-studio installed. When this
+process is already connected (a library user, a test), that connection is used as it is.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+from detta_studio.errors import DettaError
+
+
+@dataclass(frozen=True)
+class TaskResources:
+    """What each task declares to Ray's scheduler: CPUs, memory (MB), GPUs (None = a share of the cluster's GPUs
+    that lets every CPU slot run: GPUs / CPUs × ``cpus``, 0 without GPUs); ``retries``: re-runs after the worker
+    or its node died (a task that raises is not retried: the same input would fail again)."""
+
+    cpus: float = 1.0
+    memory_mb: float = 1500.0
+    gpus: float | None = None
+    retries: int = 3
+
+    def options(self, name: str) -> dict:
+        """``.options(...)`` of one task called ``name`` (shown as the worker's process title, ``ray::NAME``)."""
+        import ray
+
+        gpus = self.gpus
+        if gpus is None:
+            cluster = ray.cluster_resources()
+            gpus = cluster.get("GPU", 0.0) / max(cluster.get("CPU", 1.0), 1.0) * self.cpus
+        return {"name": name, "num_cpus": self.cpus, "memory": int(self.memory_mb * 2**20), "num_gpus": gpus,
+                "max_retries": self.retries, "retry_exceptions": False}
+
+
+@contextlib.contextmanager
+def connected(address: str | None = None, workers: int | None = None) -> Iterator[dict]:
+    """Connects to Ray for the ``with`` block; yields the cluster's resources (``{"CPU": n, ...}``)."""
+    import ray
+
+    if ray.is_initialized():
+        yield ray.cluster_resources()
+        return
+    if address and workers:
+        raise DettaError("--workers sizes a new local cluster; an existing cluster (--address) has its own size")
+    if workers is not None and workers < 1:
+        raise DettaError("--workers must be >= 1")
+    options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.ERROR}
+    try:
+        if address:
+            ray.init(address=address, **options)
+        else:
+            ray.init(address="local", num_cpus=workers or os.cpu_count(), **options)
+    except (ConnectionError, ValueError, RuntimeError) as error:
+        raise DettaError(f"ray at {address or 'a new local cluster'}: {str(error).splitlines()[0]}") from None
+    try:
+        yield ray.cluster_resources()
+    finally:
+        ray.shutdown()
+
+
+def error_line(error: BaseException) -> str:
+    """One line saying why a task failed: the task's own error (a DettaError's message as it is), or what Ray
+    reports (the worker died after its retries, the task was cancelled)."""
+    import ray.exceptions
+
+    if isinstance(error, ray.exceptions.RayTaskError):
+        cause = error.cause
+        text = str(cause) if isinstance(cause, DettaError) else f"{type(cause).__name__}: {cause}"
+    elif isinstance(error, ray.exceptions.TaskCancelledError):
+        text = "cancelled"
+    elif isinstance(error, (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)):
+        text = f"the worker died and the retries are used up ({type(error).__name__})"
+    else:
+        text = f"{type(error).__name__}: {error}"
+    lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
+    return lines[0] if lines else type(error).__name__
+
+
+def wait_all(refs: dict, on_result: Callable[[object, object, BaseException | None], None], desc: str, unit: str,
+             progress: bool = True) -> None:
+    """Waits for every task of ``refs`` (object ref → key), calling ``on_result(key, value, error)`` as each ends,
+    in the order they end (``error``: the RayError, value None). A progress bar counts finished tasks.
+
+    On Ctrl-C (KeyboardInterrupt) the unfinished tasks are cancelled (``force``: their workers are killed, as the
+    pipeline has no cancellation points), the cancellations are awaited so no worker still writes, and the
+    KeyboardInterrupt is raised again."""
+    import ray
+
+    from detta_studio.progress import progress as progress_bar
+
+    pending = list(refs)
+    with progress_bar(desc=desc, total=len(pending), unit=unit, enabled=progress) as bar:
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1, timeout=0.5)  # short waits: Ctrl-C gets through
+                for ref in done:
+                    try:
+                        value, error = ray.get(ref), None
+                    except ray.exceptions.RayError as failure:
+                        value, error = None, failure
+                    on_result(refs[ref], value, error)
+                    bar.update(1)
+        except KeyboardInterrupt:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            if pending:
+                ray.wait(pending, num_returns=len(pending), timeout=60.0)
+            raise

@@ -1,0 +1,64 @@
+"""The batch driver: one Ray task per recording, the results gathered into one report.
+
+Ray schedules the tasks by their declared resources, re-runs a task whose worker died (``TaskResources.retries``)
+and cancels on Ctrl-C; this module only submits, collects and tidies up. A recording that fails (its task raises)
+is one row with one line of error; the others carry on.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from detta_studio.batch.cluster import TaskResources, connected, error_line, wait_all
+from detta_studio.batch.report import batch_report, recording_row
+from detta_studio.batch.task import RecordingJob, finished_outputs, remove_outputs, run_recording
+
+TASK_PREFIX = "detta-batch:"
+"""Ray task names are ``detta-batch:<recording name>`` (a running task's worker shows ``ray::<name>``)."""
+
+
+def discard_unfinished(job: RecordingJob) -> None:
+    """Leaves a recording's output folder with complete, valid outputs or with nothing (empty folders removed)."""
+    folder = Path(job.out)
+    if finished_outputs(job) is None:
+        remove_outputs(folder)
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
+
+
+def run_batch(jobs: list[RecordingJob], resources: TaskResources = TaskResources(), address: str | None = None,
+              workers: int | None = None, resume: bool = False, progress: bool = True) -> dict:
+    """Runs every job as a Ray task (see :func:`~detta_studio.batch.cluster.connected` for ``address`` and
+    ``workers``) and returns :func:`~detta_studio.batch.report.batch_report`. With ``resume``, recordings with
+    valid outputs are not run again. On Ctrl-C the running tasks are cancelled, unfinished outputs removed and the
+    KeyboardInterrupt raised again."""
+    import ray
+
+    start = time.perf_counter()
+    stats_by_name: dict[str, dict] = {}
+    errors: dict[str, str] = {}
+
+    def collect(job: RecordingJob, stats: dict | None, error: BaseException | None) -> None:
+        if error is None:
+            stats_by_name[job.name] = stats
+        else:
+            errors[job.name] = error_line(error)
+            discard_unfinished(job)
+
+    with connected(address, workers) as cluster:
+        remote = ray.remote(run_recording)
+        refs = {remote.options(**resources.options(TASK_PREFIX + job.name)).remote(job, resume): job for job in jobs}
+        try:
+            wait_all(refs, collect, "detta batch", "recording", progress)
+        except KeyboardInterrupt:
+            for job in jobs:
+                if job.name not in stats_by_name:
+                    discard_unfinished(job)
+            raise
+        per_task = {key: value for key, value in resources.options("").items() if key != "name"}
+        cluster_record = {"address": address or "local", "nodes": sum(node["Alive"] for node in ray.nodes()),
+                          "resources": cluster, "per_task": per_task}
+    rows = [recording_row(job.name, job.path, stats_by_name.get(job.name), errors.get(job.name)) for job in jobs]
+    return batch_report(rows, stats_by_name, time.perf_counter() - start, cluster_record,
+                        {"evaluate": jobs[0].evaluate if jobs else False, "resume": resume})
