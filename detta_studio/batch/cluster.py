@@ -46,13 +46,13 @@ def connected(address: str | None = None, workers: int | None = None) -> Iterato
     """Connects to Ray for the ``with`` block; yields the cluster's resources (``{"CPU": n, ...}``)."""
     import ray
 
-    if ray.is_initialized():
-        yield ray.cluster_resources()
-        return
     if address and workers:
         raise DettaError("--workers sizes a new local cluster; an existing cluster (--address) has its own size")
     if workers is not None and workers < 1:
         raise DettaError("--workers must be >= 1")
+    if ray.is_initialized():
+        yield ray.cluster_resources()
+        return
     options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.ERROR}
     try:
         if address:

@@ -60,5 +60,6 @@ def run_batch(jobs: list[RecordingJob], resources: TaskResources = TaskResources
         cluster_record = {"address": address or "local", "nodes": sum(node["Alive"] for node in ray.nodes()),
                           "resources": cluster, "per_task": per_task}
     rows = [recording_row(job.name, job.path, stats_by_name.get(job.name), errors.get(job.name)) for job in jobs]
-    return batch_report(rows, stats_by_name, time.perf_counter() - start, cluster_record,
+    in_job_order = {job.name: stats_by_name[job.name] for job in jobs if job.name in stats_by_name}  # sums in one fixed order
+    return batch_report(rows, in_job_order, time.perf_counter() - start, cluster_record,
                         {"evaluate": jobs[0].evaluate if jobs else False, "resume": resume})

@@ -151,7 +151,7 @@ def item_configs(items: list[BatchItem], args: argparse.Namespace) -> dict[str, 
     manifest's options for that recording parsed over them. DettaError naming the entry for a bad option."""
     from detta_studio.commands.run import add_pipeline_arguments, pipeline_config_from_arguments
 
-    parser = _FlagParser(prog="manifest options", add_help=False)
+    parser = _FlagParser(prog="manifest options", add_help=False, allow_abbrev=False)
     add_pipeline_arguments(parser)
     configs = {}
     for item in items:

@@ -40,7 +40,8 @@ def recording_row(name: str, path: str, stats: dict | None, error: str | None) -
 
 def combined_metrics(stats_by_name: dict[str, dict]) -> dict:
     """``{"mot": combined summary or None, "attributes": {"head": {"raw", "filtered"}, "skeleton": {...}}}`` over
-    the recordings' stats (those with an evaluation)."""
+    the recordings' stats (those with an evaluation), combined in the order given (floating-point sums depend on
+    it: keep one order, e.g. the batch's, for results equal to the digit)."""
     evaluations = {name: s["evaluation"] for name, s in stats_by_name.items() if (s.get("evaluation") or {}).get("ground_truth")}
     sequences = {name: {"raw": mot.raw_from_json(e["mot"]["raw"])} for name, e in evaluations.items() if e.get("mot")}
     pooled: dict = {"head": {}, "skeleton": {}}

@@ -7,6 +7,7 @@ Examples:
   detta sweep gh --attribute wrist --out /tmp/gh-wrist.png
   detta sweep gh --attribute head --source synthetic --out /tmp/gh-head.png --json /tmp/gh-head.json
   detta sweep kalman --attribute elbow --out /tmp/kalman-elbow.png
+  detta sweep gh --attribute wrist --out /tmp/gh-wrist.png --engine ray --workers 2      (the grid's rows as Ray tasks)
 """
 
 from __future__ import annotations
@@ -36,6 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         sub.add_argument("--metric", help="pckh or offset_px (joints), pco or mae_deg (head); default pckh / pco")
         sub.add_argument("--out", required=True, help="PNG to write")
         sub.add_argument("--json", metavar="FILE", help="also write the grid as JSON")
+        sub.add_argument("--engine", default="local", choices=["local", "ray"],
+                         help="local (default): every pair at once in this process; ray: one grid row per Ray task")
+        sub.add_argument("--address", help="--engine ray: join this cluster (auto, HOST:PORT, ray://HOST:PORT; default: a new local one)")
+        sub.add_argument("--workers", type=int, help="--engine ray: CPUs of the local cluster (default: this machine's)")
         add_config_arguments(sub.add_argument_group("observation noise for --source penn (in head sizes)"), JointNoise, prefix="noise_")
         add_source_arguments(sub)
         sub.set_defaults(sweep_kind=kind)
@@ -72,7 +77,15 @@ def run(args: argparse.Namespace) -> int:
         from detta_studio.evaluate.observations import source_observations
 
         observations, _ = source_observations(args.source, source_pipeline_config(args), not args.no_progress)
-    result = sweep.filter_sweep(observations, args.attribute, args.sweep_kind, args.first, args.second, args.stride)
+    if args.engine == "ray":
+        from detta_studio.batch.sweep import ray_filter_sweep
+
+        result = ray_filter_sweep(observations, args.attribute, args.sweep_kind, args.first, args.second, args.stride,
+                                  args.address, args.workers, progress=not args.no_progress)
+    else:
+        if args.address or args.workers:
+            raise DettaError("--address and --workers go with --engine ray")
+        result = sweep.filter_sweep(observations, args.attribute, args.sweep_kind, args.first, args.second, args.stride)
     result["source"] = observations.description
     mark = _default_mark(args.sweep_kind, args.attribute)
     sweep.plot_heatmap(result, args.out, args.metric, mark)

@@ -52,6 +52,29 @@ SWEEPS: dict[str, SweepKind] = {
 """Sweep name → its two parameters and grids; what ``detta sweep NAME`` chooses from."""
 
 
+def sweep_grid(kind: str, attribute: str, first=None, second=None) -> tuple[list[float], list[float]]:
+    """The two parameters' values a sweep runs over: ``first`` and ``second`` where given, else the kind's default
+    grid for the attribute (joints in px, head yaw in rad). DettaError for an unknown kind or attribute."""
+    if kind not in SWEEPS:
+        raise DettaError(f"sweep {kind!r}: choose one of {', '.join(SWEEPS)}")
+    if attribute not in ATTRIBUTES:
+        raise DettaError(f"attribute {attribute!r}: choose one of {', '.join(ATTRIBUTES)}")
+    default_first, default_second = SWEEPS[kind].head_grid if ATTRIBUTES[attribute] is None else SWEEPS[kind].joint_grid
+    return list(default_first if first is None else first), list(default_second if second is None else second)
+
+
+def merge_sweeps(parts: list[dict]) -> dict:
+    """One sweep result from the results of :func:`filter_sweep` over consecutive slices of the first parameter's
+    values (the same second values, observations and stride): their metric rows stacked in order. Raw scores and
+    counts do not depend on the parameters, so the parts agree on them (checked)."""
+    merged = {**parts[0], "first": [v for part in parts for v in part["first"]],
+              "metrics": {name: [row for part in parts for row in part["metrics"][name]] for name in parts[0]["metrics"]}}
+    for part in parts[1:]:
+        if (part["raw"], part["count"], part["second"]) != (merged["raw"], merged["count"], merged["second"]):
+            raise ValueError("sweep parts of different observations or grids cannot be merged")
+    return merged
+
+
 def filter_sweep(observations: ObservationSet, attribute: str, kind: str = "gh", first=None, second=None, stride: int = 1,
                  max_prediction_s: float = 1.0) -> dict:
     """Scores the filter ``kind`` for every parameter pair of the grid (``first`` × ``second``, default: the
@@ -62,19 +85,13 @@ def filter_sweep(observations: ObservationSet, attribute: str, kind: str = "gh",
     between; raw then counts the frames without an observation as misses. Returns ``{"attribute", "filter",
     "parameters": [name, name], "first", "second", "metrics": {name: (F, S) list}, "raw": {name: value}, "stride"}``.
     """
-    if kind not in SWEEPS:
-        raise DettaError(f"sweep {kind!r}: choose one of {', '.join(SWEEPS)}")
-    if attribute not in ATTRIBUTES:
-        raise DettaError(f"attribute {attribute!r}: choose one of {', '.join(ATTRIBUTES)}")
+    first, second = sweep_grid(kind, attribute, first, second)
     group = ATTRIBUTES[attribute]
     if group is None and not observations.has_head:
         raise DettaError("this source has no head orientation to sweep")
     if group is not None and not observations.has_skeleton:
         raise DettaError("this source has no skeletons to sweep")
     sweep = SWEEPS[kind]
-    default_first, default_second = sweep.head_grid if group is None else sweep.joint_grid
-    first = list(default_first if first is None else first)
-    second = list(default_second if second is None else second)
     first_grid, second_grid = np.meshgrid(np.asarray(first, float), np.asarray(second, float), indexing="ij")
     pairs = first_grid.size
     joints = list(JOINT_GROUPS[group]) if group else []
