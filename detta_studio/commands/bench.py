@@ -10,6 +10,7 @@ Examples:
   detta bench tracking-scale --json /tmp/tracking-scale.json
   detta bench analysis --json /tmp/analysis.json
   detta bench viz --json /tmp/viz.json
+  detta bench batch --json /tmp/batch.json
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ BENCHMARKS: dict[str, str] = {
     "tracking-scale": "detta_studio.bench.tracking_scale",
     "analysis": "detta_studio.bench.analysis",
     "viz": "detta_studio.bench.viz",
+    "batch": "detta_studio.bench.batch",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

@@ -29,12 +29,13 @@ from detta_studio.recording.reader import Recording
 
 PROJECT = Path(__file__).resolve().parents[2]
 PIPELINE = ["--detector", "depth", "--tracker", "online", "--skeleton", "none", "--no-progress"]
-GOOD = ("seed1", "seed2", "seed3", "seed4")
+LIGHT = [*PIPELINE, "--head", "none"]  # no analysis module: the workers start faster
+GOOD = ("seed1", "seed2", "seed3")
 
 
 @pytest.fixture(scope="session")
 def synthetic_batch(tmp_path_factory) -> Path:
-    """A folder of four 2 s synthetic recordings (2 people each) and ``corrupt.mcap`` (one of them cut short)."""
+    """A folder of three 2 s synthetic recordings (2 people each) and ``corrupt.mcap`` (one of them cut short)."""
     from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
 
     folder = tmp_path_factory.mktemp("batch-inputs")
@@ -85,11 +86,11 @@ def test_batch_reports_a_corrupt_recording_and_completes_the_others(ray_cluster,
                    "--md", str(markdown)])
     assert status == 1  # a recording failed
     report = json.loads(report_path.read_text())
-    assert (report["recordings"], report["done"], report["failed"]) == (5, 4, 1)
+    assert (report["recordings"], report["done"], report["failed"]) == (4, 3, 1)
     failed = [row for row in report["rows"] if row["status"] == "failed"]
     assert [row["name"] for row in failed] == ["corrupt"]
     assert "corrupt.mcap" in failed[0]["error"] and "\n" not in failed[0]["error"]
-    names = ["seed1", "seed2-stride2", "seed3", "seed4"]
+    names = ["seed1", "seed2-stride2", "seed3"]
     assert output_files(out) == {name: [RESULTS_FILE, STATS_FILE] for name in names}  # nothing for the corrupt one
     stats = {name: json.loads((out / name / STATS_FILE).read_text()) for name in names}
     assert stats["seed2-stride2"]["config"]["schedule"]["head_stride"] == 2 and stats["seed1"]["config"]["schedule"]["head_stride"] == 1
@@ -127,7 +128,7 @@ def running_batch_workers(prefix: str = TASK_PREFIX) -> dict[int, str]:
 
 def test_a_worker_killed_mid_task_is_retried_without_partial_or_duplicate_outputs(ray_cluster, synthetic_batch, tmp_path):
     out, report_path = tmp_path / "out", tmp_path / "report.json"
-    batch = detta("batch", str(synthetic_batch / "seed*.mcap"), "--out", str(out), "--address", ray_cluster, *PIPELINE,
+    batch = detta("batch", str(synthetic_batch / "seed*.mcap"), "--out", str(out), "--address", ray_cluster, *LIGHT,
                   "--json", str(report_path))
     deadline = time.monotonic() + 120
     while not (workers := running_batch_workers()) and time.monotonic() < deadline and batch.poll() is None:
@@ -138,17 +139,19 @@ def test_a_worker_killed_mid_task_is_retried_without_partial_or_duplicate_output
     stdout, stderr = batch.communicate(timeout=300)
     assert batch.returncode == 0, stderr
     report = json.loads(report_path.read_text())
-    assert report["done"] == 4 and [row["name"] for row in report["rows"]] == list(GOOD)
+    assert report["done"] == len(GOOD) and [row["name"] for row in report["rows"]] == list(GOOD)
     assert output_files(out) == {name: [RESULTS_FILE, STATS_FILE] for name in GOOD}  # no temporary leftovers
     retried = json.loads((out / victim_recording / STATS_FILE).read_text())
     assert retried["batch"]["worker"]["pid"] != victim  # another worker did it again
-    assert finished_outputs(job_of(out, victim_recording, synthetic_batch / f"{victim_recording}.mcap")) is not None
-    assert f"{victim_recording}" in stdout and "4 done" in stdout
+    assert finished_outputs(job_of(out, victim_recording, synthetic_batch / f"{victim_recording}.mcap", head="none")) is not None
+    assert f"{victim_recording}" in stdout and f"{len(GOOD)} done" in stdout
 
 
 def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, synthetic_batch, tmp_path):
     out = tmp_path / "out"
-    flags = ["--out", str(out), "--address", ray_cluster, *PIPELINE]
+    # Each task declares both CPUs of the cluster, so the recordings run one after the other: when the first is
+    # complete, the others are not.
+    flags = ["--out", str(out), "--address", ray_cluster, "--cpus-per-task", "2", *LIGHT]
     batch = detta("batch", str(synthetic_batch / "seed*.mcap"), *flags, start_new_session=True)
     deadline = time.monotonic() + 180
     while not list(out.glob(f"*/{STATS_FILE}")) and time.monotonic() < deadline and batch.poll() is None:
@@ -160,7 +163,7 @@ def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, s
     complete = set()
     for folder in out.iterdir():
         assert not partial_outputs(folder)
-        assert finished_outputs(job_of(out, folder.name, synthetic_batch / f"{folder.name}.mcap")) is not None
+        assert finished_outputs(job_of(out, folder.name, synthetic_batch / f"{folder.name}.mcap", head="none")) is not None
         complete.add(folder.name)
     assert 1 <= len(complete) < len(GOOD), f"interrupt landed too late to test (complete: {complete})"
     kept = {name: (out / name / RESULTS_FILE).stat().st_mtime_ns for name in complete}
