@@ -18,6 +18,17 @@ TASK_PREFIX = "detta-batch:"
 """Ray task names are ``detta-batch:<recording name>`` (a running task's worker shows ``ray::<name>``)."""
 
 
+def recording_task(job: RecordingJob, resume: bool) -> dict:
+    """What each Ray task runs: :func:`run_recording`, with OpenCV's thread pool sized to the CPUs the task
+    declared (Ray sizes OpenMP's, hence torch's, the same way), so tasks sharing a node do not oversubscribe it."""
+    import cv2
+    import ray
+
+    cpus = ray.get_runtime_context().get_assigned_resources().get("CPU", 1.0)
+    cv2.setNumThreads(max(1, int(cpus)))
+    return run_recording(job, resume)
+
+
 def discard_unfinished(job: RecordingJob) -> None:
     """Leaves a recording's output folder with complete, valid outputs or with nothing (empty folders removed)."""
     folder = Path(job.out)
@@ -47,7 +58,7 @@ def run_batch(jobs: list[RecordingJob], resources: TaskResources = TaskResources
             discard_unfinished(job)
 
     with connected(address, workers) as cluster:
-        remote = ray.remote(run_recording)
+        remote = ray.remote(recording_task)
         refs = {remote.options(**resources.options(TASK_PREFIX + job.name)).remote(job, resume): job for job in jobs}
         try:
             wait_all(refs, collect, "detta batch", "recording", progress)

@@ -2,7 +2,7 @@
 
 All three in one run, each recording run by the same function (:func:`detta_studio.batch.task.run_recording`, the
 pipeline with the given flags, results MCAP and stats written): the serial loop in this process, one after the
-other; then as Ray tasks on a new local cluster of 1 worker, and of 2. Times run from the first submission to the
+other, with the thread pools of a 1-CPU task (OpenCV, torch and, by default here, ONNX Runtime at 1 thread); then as Ray tasks on a new local cluster of 1 worker, and of 2. Times run from the first submission to the
 last result (the cluster's start-up is reported on its own). ``overhead_per_task_s`` = (Ray with 1 worker −
 serial) / recordings: what Ray adds per task (scheduling, arguments, a fresh worker process and its imports),
 also put against the processing time of a 30 s recording at the measured seconds per frame. ``noop_task_s``: the
@@ -28,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per recording (default 2)")
     parser.add_argument("--people", type=int, default=2, help="people per recording (default 2)")
     add_pipeline_arguments(parser)
-    parser.set_defaults(detector="depth")  # the synthetic scene has depth; HOG alone would dominate
+    # The synthetic scene has depth (HOG alone would dominate); one ONNX Runtime thread per task, as each declares 1 CPU.
+    parser.set_defaults(detector="depth", head_options='{"threads": 1}')
 
 
 def _noop() -> None:
@@ -62,6 +63,9 @@ def _ray_run(jobs: list, workers: int) -> tuple[float, float, float]:
 def run(args: argparse.Namespace) -> dict:
     from dataclasses import replace
 
+    import cv2
+    import torch
+
     from detta_studio.batch.task import RecordingJob, run_recording
     from detta_studio.commands.run import pipeline_config_from_arguments
     from detta_studio.errors import DettaError
@@ -83,6 +87,8 @@ def run(args: argparse.Namespace) -> dict:
         def jobs(run_name: str) -> list:
             return [RecordingJob(p.stem, str(p), config, str(folder / run_name / p.stem)) for p in paths]
 
+        cv2.setNumThreads(1)  # the thread pools of a 1-CPU Ray task (see batch.driver.recording_task; OpenMP, for torch)
+        torch.set_num_threads(1)
         tick = time.perf_counter()
         frames = sum(run_recording(job)["frames"] for job in jobs("serial"))
         serial_s = time.perf_counter() - tick
