@@ -6,7 +6,8 @@ other, with the thread pools of a 1-CPU task (OpenCV, torch and, by default here
 last result (the cluster's start-up is reported on its own). ``overhead_per_task_s`` = (Ray with 1 worker −
 serial) / recordings: what Ray adds per task (scheduling, arguments, a fresh worker process and its imports),
 also put against the processing time of a 30 s recording at the measured seconds per frame. ``noop_task_s``: the
-round trip of an empty task on a warm worker.
+round trip of an empty task on a warm worker. ``processing_s``: the pipeline's own seconds summed over the
+recordings in each run (what the tasks spent inside the pipeline, the rest being start-up and scheduling).
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ def _noop() -> None:
     return None
 
 
-def _ray_run(jobs: list, workers: int) -> tuple[float, float, float]:
-    """(cluster start s, batch s, no-op task round trip s) on a new local cluster of ``workers``."""
+def _ray_run(jobs: list, workers: int) -> tuple[float, float, float, float]:
+    """(cluster start s, batch s, the tasks' summed processing s, no-op task round trip s) on a new local cluster of
+    ``workers``."""
     import ray
 
     from detta_studio.batch.cluster import connected
@@ -57,7 +59,7 @@ def _ray_run(jobs: list, workers: int) -> tuple[float, float, float]:
         for _ in range(20):
             ray.get(noop.remote())
         noop_s = (time.perf_counter() - tick) / 20
-    return started - start, seconds, noop_s
+    return started - start, seconds, report["processing_s"], noop_s
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -90,11 +92,13 @@ def run(args: argparse.Namespace) -> dict:
         cv2.setNumThreads(1)  # the thread pools of a 1-CPU Ray task (see batch.driver.recording_task; OpenMP, for torch)
         torch.set_num_threads(1)
         tick = time.perf_counter()
-        frames = sum(run_recording(job)["frames"] for job in jobs("serial"))
+        serial_stats = [run_recording(job) for job in jobs("serial")]
         serial_s = time.perf_counter() - tick
-        ray_s, start_s, noop_s = {}, {}, {}
+        frames = sum(stats["frames"] for stats in serial_stats)
+        ray_s, start_s, processing_s, noop_s = {}, {}, {"serial": sum(stats["seconds"] for stats in serial_stats)}, {}
         for workers in (1, 2):
-            start_s[str(workers)], ray_s[str(workers)], noop_s[str(workers)] = _ray_run(jobs(f"ray{workers}"), workers)
+            key = str(workers)
+            start_s[key], ray_s[key], processing_s[key], noop_s[key] = _ray_run(jobs(f"ray{workers}"), workers)
     overhead = (ray_s["1"] - serial_s) / args.recordings
     seconds_per_frame = serial_s / frames
     recording_30s = RECORDING_30S * scene.fps * seconds_per_frame
@@ -108,6 +112,7 @@ def run(args: argparse.Namespace) -> dict:
         "seconds_per_frame": seconds_per_frame,
         "recording_30s_s": recording_30s,
         "overhead_share_of_30s_recording": overhead / recording_30s,
+        "processing_s": processing_s,
         "noop_task_s": noop_s["1"],
         "cluster_start_s": start_s,
         "load_average": {"before": list(load_before), "after": list(os.getloadavg())},
@@ -125,6 +130,8 @@ def format_table(result: dict) -> str:
         f"{'serial loop':<16}{result['serial_s']:>9.1f}{'':>17}",
         f"{'ray, 1 worker':<16}{ray_s['1']:>9.1f}{result['cluster_start_s']['1']:>17.1f}",
         f"{'ray, 2 workers':<16}{ray_s['2']:>9.1f}{result['cluster_start_s']['2']:>17.1f}",
+        f"pipeline seconds summed over the recordings: serial {result['processing_s']['serial']:.1f}, 1 worker "
+        f"{result['processing_s']['1']:.1f}, 2 workers {result['processing_s']['2']:.1f}",
         f"speed-up 2 vs 1 worker: {result['speedup_2_vs_1']:.2f}x (target >= 1.7x)",
         f"overhead per task: {result['overhead_per_task_s']:.2f} s = {100 * result['overhead_share_of_30s_recording']:.1f} % of a "
         f"30 s recording's {result['recording_30s_s']:.0f} s (target <= 5 %); empty task round trip {result['noop_task_s'] * 1e3:.1f} ms",
