@@ -29,15 +29,16 @@ class TaskResources:
     gpus: float | None = None
     retries: int = 3
 
+    def on(self, cluster: dict) -> TaskResources:
+        """These resources with the GPU share decided for ``cluster`` (its ``ray.cluster_resources()``)."""
+        if self.gpus is not None:
+            return self
+        share = cluster.get("GPU", 0.0) / max(cluster.get("CPU", 1.0), 1.0) * self.cpus
+        return TaskResources(self.cpus, self.memory_mb, share, self.retries)
+
     def options(self, name: str) -> dict:
         """``.options(...)`` of one task called ``name`` (shown as the worker's process title, ``ray::NAME``)."""
-        import ray
-
-        gpus = self.gpus
-        if gpus is None:
-            cluster = ray.cluster_resources()
-            gpus = cluster.get("GPU", 0.0) / max(cluster.get("CPU", 1.0), 1.0) * self.cpus
-        return {"name": name, "num_cpus": self.cpus, "memory": int(self.memory_mb * 2**20), "num_gpus": gpus,
+        return {"name": name, "num_cpus": self.cpus, "memory": int(self.memory_mb * 2**20), "num_gpus": self.gpus or 0.0,
                 "max_retries": self.retries, "retry_exceptions": False}
 
 
@@ -58,7 +59,9 @@ def connected(address: str | None = None, workers: int | None = None) -> Iterato
         if address:
             ray.init(address=address, **options)
         else:
-            ray.init(address="local", num_cpus=workers or os.cpu_count(), **options)
+            # Ray runs its workers 15 nice levels below the driver by default; on a machine shared with other work
+            # that starves the pipeline. A local cluster's workers get the driver's priority instead.
+            ray.init(address="local", num_cpus=workers or os.cpu_count(), _system_config={"worker_niceness": 0}, **options)
     except (ConnectionError, ValueError, RuntimeError) as error:
         raise DettaError(f"ray at {address or 'a new local cluster'}: {str(error).splitlines()[0]}") from None
     try:
@@ -101,7 +104,8 @@ def wait_all(refs: dict, on_result: Callable[[object, object, BaseException | No
     with progress_bar(desc=desc, total=len(pending), unit=unit, enabled=progress) as bar:
         try:
             while pending:
-                done, pending = ray.wait(pending, num_returns=1, timeout=0.5)  # short waits: Ctrl-C gets through
+                # Whatever is ready within half a second (short waits let Ctrl-C through; one call per wait, not per task).
+                done, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
                 for ref in done:
                     try:
                         value, error = ray.get(ref), None

@@ -58,6 +58,7 @@ def run_batch(jobs: list[RecordingJob], resources: TaskResources = TaskResources
             discard_unfinished(job)
 
     with connected(address, workers) as cluster:
+        resources = resources.on(cluster)
         remote = ray.remote(recording_task)
         refs = {remote.options(**resources.options(TASK_PREFIX + job.name)).remote(job, resume): job for job in jobs}
         try:

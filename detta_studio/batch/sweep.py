@@ -31,7 +31,8 @@ def ray_filter_sweep(observations, attribute: str, kind: str = "gh", first=None,
         else:
             errors.append(f"{kind} {first[row]:g}: {error_line(error)}")
 
-    with connected(address, workers):
+    with connected(address, workers) as cluster:
+        resources = resources.on(cluster)
         shared = ray.put(observations)
         remote = ray.remote(filter_sweep)
         refs = {remote.options(**resources.options(f"detta-sweep:{kind}:{value:g}")).remote(shared, attribute, kind, [value], second, stride): row

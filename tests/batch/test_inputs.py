@@ -75,3 +75,14 @@ def test_same_names_and_inputs_inside_the_output_are_refused(recordings, tmp_pat
         find_recordings([str(recordings), str(other / "a.mcap")])
     with pytest.raises(DettaError, match="inside the output folder"):
         check_outside(find_recordings([str(recordings)]), recordings)
+
+
+def test_tasks_declare_a_gpu_share_only_where_the_cluster_has_gpus():
+    from detta_studio.batch.cluster import TaskResources
+
+    assert TaskResources(cpus=2).on({"CPU": 8.0, "GPU": 2.0}).options("x")["num_gpus"] == 0.5  # every CPU slot can run
+    assert TaskResources().on({"CPU": 2.0}).options("x")["num_gpus"] == 0.0
+    assert TaskResources(gpus=1.0).on({"CPU": 8.0, "GPU": 2.0}).options("x")["num_gpus"] == 1.0
+    options = TaskResources(cpus=1, memory_mb=1000, retries=2).on({"CPU": 2.0}).options("detta-batch:a")
+    assert options == {"name": "detta-batch:a", "num_cpus": 1, "memory": 1000 * 2**20, "num_gpus": 0.0, "max_retries": 2,
+                       "retry_exceptions": False}
