@@ -65,6 +65,11 @@ def _source_record(path: str) -> dict:
     return {"path": str(path), "size": status.st_size, "mtime_ns": status.st_mtime_ns}
 
 
+def _unchanged(recorded: dict, current: dict) -> bool:
+    """The same input file content, by size and modification time (the path may be spelt differently)."""
+    return (recorded["size"], recorded["mtime_ns"]) == (current["size"], current["mtime_ns"])
+
+
 def partial_outputs(folder: Path) -> list[Path]:
     """Temporary files left in a recording's output folder by an attempt that did not finish (the atomic writers
     of :mod:`detta_studio.files` and the MCAP writer name them ``<file>.tmp-<pid>``)."""
@@ -86,7 +91,7 @@ def finished_outputs(job: RecordingJob) -> dict | None:
         record = stats["batch"]
         results = folder / RESULTS_FILE
         valid = (record["format"] == FORMAT and record["config"] == job.config.to_json() and record["evaluate"] == job.evaluate
-                 and record["source"] == _source_record(job.path) and results.stat().st_size == record["results"]["size"]
+                 and _unchanged(record["source"], _source_record(job.path)) and results.stat().st_size == record["results"]["size"]
                  and _sha256(results) == record["results"]["sha256"])
     except (OSError, ValueError, KeyError, TypeError, DettaError):
         return None
