@@ -117,12 +117,18 @@ def test_batch_reports_a_corrupt_recording_and_completes_the_others(ray_cluster,
 
 
 def running_batch_workers(prefix: str = TASK_PREFIX) -> dict[int, str]:
-    """pid → recording name of the Ray workers now running a batch task (their process title is ray::<task name>)."""
+    """pid → recording name of the workers of this module's cluster (descendants of this process, which started it)
+    now running a batch task: their process title is ray::<task name>."""
     workers = {}
     for process in psutil.process_iter(["pid", "cmdline"]):
         command = process.info["cmdline"] or []
         if command and command[0].startswith("ray::" + prefix):
-            workers[process.info["pid"]] = command[0][len("ray::" + prefix):]
+            try:
+                ours = os.getpid() in {parent.pid for parent in process.parents()}
+            except psutil.NoSuchProcess:
+                continue
+            if ours:
+                workers[process.info["pid"]] = command[0][len("ray::" + prefix):]
     return workers
 
 
