@@ -40,6 +40,7 @@ COMMANDS: dict[str, str] = {
     "studio": "detta_studio.commands.studio",
     "report": "detta_studio.commands.report",
     "data": "detta_studio.commands.data",
+    "batch": "detta_studio.commands.batch",
 }
 """Subcommand name → module implementing it."""
 

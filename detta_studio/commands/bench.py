@@ -13,6 +13,7 @@ Examples:
   detta bench viz --json /tmp/viz.json
   detta bench realtime --json /tmp/realtime.json
   detta bench pipeline --frames 40 --json /tmp/pipeline.json
+  detta bench batch --json /tmp/batch.json
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ BENCHMARKS: dict[str, str] = {
     "viz": "detta_studio.bench.viz",
     "realtime": "detta_studio.bench.realtime",
     "pipeline": "detta_studio.bench.pipeline",
+    "batch": "detta_studio.bench.batch",
 }
 """Benchmark name → module with ``add_arguments(parser)``, ``run(args) -> dict`` and ``format_table(result) -> str``."""
 

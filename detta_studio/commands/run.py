@@ -27,17 +27,12 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from detta_studio.config_cli import add_config_arguments
-    from detta_studio.filters import FilterConfig
     from detta_studio.live.command import add_realtime_arguments
-    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
     from detta_studio.viz.options import add_rerun_options
 
     parser.add_argument("recording", help="MCAP recording (with --realtime also a video file, camera, stream URL or MCAP being written)")
     parser.add_argument("--out", required=True, help="results MCAP to write")
     parser.add_argument("--json", metavar="FILE", help="write the run's timing and analysis figures (and config) as JSON")
-    parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
-    parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     parser.add_argument("--frames", type=int, nargs=2, metavar=("START", "STOP"), help="only frames START..STOP-1")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     execution = parser.add_argument_group("execution (the results are the same either way)").add_mutually_exclusive_group()
@@ -47,6 +42,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     execution.add_argument("--workers", type=int, metavar="N",
                            help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames, "
                                 "with N threads for the analysis modules (2: head and skeleton side by side)")
+    add_pipeline_arguments(parser)
+    add_rerun_options(parser)
+    add_realtime_arguments(parser)
+
+
+def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags that describe a :class:`PipelineConfig` (read back by :func:`pipeline_config_from_arguments`);
+    ``detta batch`` takes the same ones."""
+    from detta_studio.config_cli import add_config_arguments
+    from detta_studio.filters import FilterConfig
+    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
+
+    parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
+    parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
     stages = parser.add_argument_group("stages")
     stages.add_argument("--detector", help="detector name, or names fused with NMS (e.g. hog,depth); default: from the "
                         "recording's channels: replay with public detections, depth with depth and calibration, else hog")
@@ -56,8 +65,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     schedule.add_argument("--stride", type=int, help="the same stride for every module (shorthand for --head-stride N --skeleton-stride N)")
     add_config_arguments(schedule, ScheduleConfig)
     add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
-    add_rerun_options(parser)
-    add_realtime_arguments(parser)
 
 
 def module_options(args: argparse.Namespace) -> dict:
