@@ -215,6 +215,9 @@ def test_batch_mot_scores_equal_bench_tracking(ray_cluster, shared_data, tud_rec
     assert main(["batch", str(folder), "--out", str(tmp_path / "out"), "--detector", "replay", "--tracker", "online",
                  "--head", "none", "--skeleton", "none", "--evaluate", "--no-progress", "--json", str(report_path)]) == 0
     batch = json.loads(report_path.read_text())["combined"]["mot"]
-    bench = tracking.run(argparse.Namespace(data=str(shared_data / "mot15"), gt_root=None, seqs="TUD-Campus",
-                                            trackers="online", repeats=1, no_progress=True))["combined"]["online"]
+    parser = argparse.ArgumentParser()
+    tracking.add_arguments(parser)
+    bench_args = parser.parse_args(["--data", str(shared_data / "mot15"), "--seqs", "TUD-Campus", "--trackers", "online",
+                                    "--repeats", "1", "--no-progress"])
+    bench = tracking.run(bench_args)["combined"]["online"]
     assert {key: batch[key] for key in bench if key != "fps"} == {key: value for key, value in bench.items() if key != "fps"}
