@@ -84,7 +84,7 @@ def test_schedule_config_refuses_bad_strides():
 
 
 def test_detector_and_tracker_stages_give_the_same_tracks_as_tracking_alone(tud_recording):
-    from detta_studio.track.run import track_recording
+    from detta_studio.runs.tracking import track_recording
 
     sink = Collect()
     with Recording(tud_recording) as recording:
@@ -103,7 +103,7 @@ def test_detector_and_tracker_stages_give_the_same_tracks_as_tracking_alone(tud_
 @pytest.fixture(scope="module")
 def tiny_scene(tmp_path_factory):
     """A small synthetic recording: 30 frames of 320x240, four people (three from the first frame)."""
-    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import SceneConfig, write_synthetic_recording
 
     path = tmp_path_factory.mktemp("scene") / "tiny.mcap"
     write_synthetic_recording(path, SceneConfig(seed=3, duration_s=2.0, people=4, width=320, height=240, fx=262.5, fy=262.5),

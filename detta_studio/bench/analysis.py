@@ -99,7 +99,7 @@ def _make_modules(names: list[str], threads: int) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from detta_studio.recording.sample import sample_recording
+    from detta_studio.synthetic.sample import sample_recording
 
     path = args.recording or str(sample_recording())
     frame, tracks = people_canvas(path, max(max(BATCH_SIZES), max(PEOPLE_PER_FRAME)))

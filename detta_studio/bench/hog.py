@@ -136,7 +136,7 @@ def _default_recordings(folder: Path) -> dict[str, str]:
     from detta_studio.errors import DettaError
     from detta_studio.paths import SHARED_DATA
     from detta_studio.recording.importers import import_motchallenge
-    from detta_studio.recording.sample import sample_recording
+    from detta_studio.synthetic.sample import sample_recording
 
     recordings = {"synthetic-seed0": str(sample_recording(progress=False))}
     data = SHARED_DATA

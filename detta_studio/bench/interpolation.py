@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> dict:
     from annotator.prefill import ground_truth_rows
     from detta_studio.errors import DettaError
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.sample import sample_recording
+    from detta_studio.synthetic.sample import sample_recording
 
     path = args.recording or str(sample_recording())
     with Recording(path) as recording:

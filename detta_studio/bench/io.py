@@ -43,7 +43,7 @@ def _recording_decode(path: str, prefetch: int) -> float:
 def run(args: argparse.Namespace) -> dict:
     from detta_studio.errors import DettaError
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.sample import sample_recording
+    from detta_studio.synthetic.sample import sample_recording
 
     path = args.recording or str(sample_recording())
     with Recording(path) as recording:

@@ -51,7 +51,7 @@ def _recording_setups(names: list[str], directory: Path) -> dict[str, tuple[Path
         import_any(source, path, progress=False)
         setups["TUD-Campus"] = (path, "replay")
     if "synthetic-seed0" in names:
-        from detta_studio.recording.sample import sample_recording
+        from detta_studio.synthetic.sample import sample_recording
 
         setups["synthetic-seed0"] = (sample_recording(progress=False), "depth")
     return setups

@@ -49,7 +49,7 @@ def synthetic_recording(people: int, duration_s: float, directory: Path = RECORD
     """``recordings/synthetic-seed0-people<N>-<D>s.mcap``, rendered if missing or from an older renderer."""
     from detta_studio.errors import DettaError
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
 
     path = Path(directory) / f"synthetic-seed0-people{people}-{duration_s:g}s.mcap"
     if path.is_file():

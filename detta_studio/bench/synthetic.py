@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from detta_studio.geometry import iou_matrix
-from detta_studio.recording.synthetic import SceneConfig, SyntheticScene
+from detta_studio.synthetic import SceneConfig, SyntheticScene
 
 # MediaPipe Pose landmark indices of the GT joints 2..7 (left/right shoulder, elbow, wrist: the person's own sides).
 POSE_LANDMARKS = {2: 11, 3: 12, 4: 13, 5: 14, 6: 15, 7: 16}

@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
     from detta_studio.files import atomic_output, check_outputs
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.sample import sample_recording
+    from detta_studio.synthetic.sample import sample_recording
 
     from detta_studio.errors import DettaError
 
@@ -75,8 +75,8 @@ def track_demo(recording_path: Path, out: Path, detector: str, tracker: str, pro
     from detta_studio.recording import motchallenge
     from detta_studio.recording.reader import Recording
     from detta_studio.track import TrackingConfig
-    from detta_studio.track.figure import tracking_figure
-    from detta_studio.track.run import track_recording
+    from detta_studio.runs.figure import tracking_figure
+    from detta_studio.runs.tracking import track_recording
 
     with Recording(recording_path) as recording:
         run = track_recording(recording, detector, tracker, sink=sink, progress=progress)

@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from detta_studio.errors import DettaError
     from detta_studio.files import check_outputs
-    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import SceneConfig, write_synthetic_recording
 
     check_outputs({"--out": args.out})
     if args.duration <= 0 or args.fps <= 0 or args.people < 0:

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.track import TrackingConfig
-    from detta_studio.track.run import track_recording
+    from detta_studio.runs.tracking import track_recording
 
     check_outputs({"--out": args.out, "--results": args.results}, [args.recording])
     detection_config = DetectionConfig()

@@ -92,9 +92,9 @@ def _train_head(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from detta_studio.analyze.head import build_net, export_onnx
-    from detta_studio.analyze.train_head import HeadTrainConfig, default_head_recordings, format_report, train_head
     from detta_studio.errors import DettaError
     from detta_studio.files import atomic_output
+    from detta_studio.training.head import HeadTrainConfig, default_head_recordings, format_report, train_head
 
     if args.epochs < 1 or args.batch_size < 1 or args.frame_step < 1 or not 0 <= args.val_fraction < 1:
         raise DettaError("--epochs, --batch-size and --frame-step must be >= 1, --val-fraction in [0, 1)")
@@ -114,8 +114,8 @@ def _train_head(args: argparse.Namespace) -> int:
 
 
 def _train_skeleton(args: argparse.Namespace) -> int:
-    from detta_studio.analyze.train_skeleton import SkeletonTrainConfig, train_skeleton
     from detta_studio.errors import DettaError
+    from detta_studio.training.skeleton import SkeletonTrainConfig, train_skeleton
 
     if args.epochs < 1 or args.batch_size < 1:
         raise DettaError("--epochs and --batch-size must be >= 1")

@@ -3,13 +3,15 @@
 A detector turns a :class:`~detta_studio.types.Frame` into :class:`~detta_studio.types.Detections`: person boxes
 ``x, y, w, h`` in pixels (the whole visible person, head to feet) with scores in [0, 1], so that boxes of different
 detectors can be compared and fused. ``make_detector("hog,depth", recording, config)`` runs both on every frame
-and keeps, of boxes overlapping by more than ``fusion_nms_iou``, the one with the highest score.
+and keeps, of boxes overlapping by more than ``fusion_nms_iou``, the one with the highest score. Detectors read
+their input only through :class:`DetectorInputs` (a :class:`~detta_studio.recording.reader.Recording` is one), so
+this package imports no recording code.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -17,12 +19,20 @@ from detta_studio.detect.depth_upper_body import DepthConfig, DepthUpperBodyDete
 from detta_studio.detect.hog import HogConfig, HogDetector
 from detta_studio.detect.replay import ReplayConfig, ReplayDetector
 from detta_studio.errors import DettaError
-from detta_studio.recording.tsai import recording_geometry
 from detta_studio.registry import Registry
-from detta_studio.types import Detections, Frame
+from detta_studio.types import Detections, Frame, GroundPlane, Intrinsics
 
-if TYPE_CHECKING:
-    from detta_studio.recording.reader import Recording
+
+class DetectorInputs(Protocol):
+    """What detectors read from their input besides its frames (a recording has both methods)."""
+
+    def geometry(self) -> tuple[Intrinsics, GroundPlane] | None:
+        """Camera intrinsics and ground plane for frames without their own (``hog``'s gate), or None."""
+        ...
+
+    def stored_detections(self) -> dict[int, Detections]:
+        """Detections stored with the input by 0-based frame index (``replay``); DettaError when it has none."""
+        ...
 
 
 class Detector(Protocol):
@@ -72,15 +82,15 @@ class FusedDetector:
 
 
 DETECTORS: Registry[Detector] = Registry("detector", DetectionConfig, {
-    "hog": lambda config, recording: HogDetector(config.hog, recording_geometry(recording)),
-    "depth": lambda config, recording: DepthUpperBodyDetector(config.depth),
-    "replay": lambda config, recording: ReplayDetector.from_recording(recording, config.replay),
+    "hog": lambda config, inputs: HogDetector(config.hog, inputs.geometry() if inputs is not None else None),
+    "depth": lambda config, inputs: DepthUpperBodyDetector(config.depth),
+    "replay": lambda config, inputs: ReplayDetector.from_inputs(inputs, config.replay),
 })
-"""Detector name → factory taking a :class:`DetectionConfig` and the recording (``replay`` reads its detections,
-``hog`` its calibration for frames without their own)."""
+"""Detector name → factory taking a :class:`DetectionConfig` and the :class:`DetectorInputs` or None (``replay``
+reads its stored detections, ``hog`` its calibration for frames without their own)."""
 
 
-def make_detector(spec: str, recording: Recording | None = None, config: DetectionConfig | None = None) -> Detector:
+def make_detector(spec: str, inputs: DetectorInputs | None = None, config: DetectionConfig | None = None) -> Detector:
     """A detector from a name (``hog``) or comma-separated names (``hog,depth``: fused with NMS)."""
     config = config or DetectionConfig()
     names = [name.strip() for name in spec.split(",") if name.strip()]
@@ -91,7 +101,7 @@ def make_detector(spec: str, recording: Recording | None = None, config: Detecti
         raise DettaError(f"unknown detector {', '.join(unknown)} (choose from {', '.join(DETECTORS)})")
     if len(set(names)) != len(names):
         raise DettaError(f"detector spec {spec!r} names a detector twice")
-    detectors = {name: DETECTORS.make(name, config, recording) for name in names}
+    detectors = {name: DETECTORS.make(name, config, inputs) for name in names}
     if len(detectors) == 1:
         return detectors[names[0]]
     return FusedDetector(detectors, config.fusion_nms_iou)

@@ -139,7 +139,7 @@ class HogDetector:
     def __init__(self, config: HogConfig | None = None,
                  geometry: tuple[Intrinsics, GroundPlane] | None = None) -> None:
         """``geometry``: intrinsics and ground plane for frames that carry none (e.g. from the recording's Tsai
-        calibration, :func:`detta_studio.recording.tsai.recording_geometry`)."""
+        calibration, :meth:`detta_studio.recording.reader.Recording.geometry`)."""
         self.config = config or HogConfig()
         self.geometry = geometry
         self._pool: ThreadPoolExecutor | None = None

@@ -9,11 +9,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from detta_studio.errors import DettaError
-from detta_studio.recording import channels
 from detta_studio.types import Detections, Frame
 
 if TYPE_CHECKING:
-    from detta_studio.recording.reader import Recording
+    from detta_studio.detect import DetectorInputs
 
 
 @dataclass(frozen=True)
@@ -34,14 +33,11 @@ class ReplayDetector:
         }
 
     @classmethod
-    def from_recording(cls, recording: Recording | None, config: ReplayConfig | None = None) -> ReplayDetector:
-        """Reads the recording's ``/detta/public_detections``; DettaError without a recording or that channel."""
-        if recording is None:
+    def from_inputs(cls, inputs: DetectorInputs | None, config: ReplayConfig | None = None) -> ReplayDetector:
+        """Replays ``inputs.stored_detections()``; DettaError without inputs (or, from them, without detections)."""
+        if inputs is None:
             raise DettaError("the replay detector needs a recording with /detta/public_detections")
-        if not recording.has_topic(channels.PUBLIC_DETECTIONS):
-            raise DettaError(f"{recording.path}: no {channels.PUBLIC_DETECTIONS} channel to replay "
-                             "(import a MOTChallenge folder with det/det.txt, or choose another detector)")
-        return cls(recording.detections(), config)
+        return cls(inputs.stored_detections(), config)
 
     def detect(self, frame: Frame) -> Detections:
         found = self._by_frame.get(frame.index)

@@ -1,1 +1,2 @@
-"""Evaluation against ground truth: tracking (CLEAR MOT, HOTA, IDF1), keypoints (PCKh, PCO), free-flight tables."""
+"""Evaluation against ground truth: tracking (CLEAR MOT, HOTA, IDF1), analysis runs, free-flight tables (the
+per-attribute accumulators and IoU matching are :mod:`detta_studio.metrics`)."""

@@ -19,10 +19,10 @@ import cv2
 import numpy as np
 
 from detta_studio.analyze import AnalysisModule
-from detta_studio.analyze.head_data import head_labels, person_key
+from detta_studio.training.head_data import head_labels, person_key
 from detta_studio.errors import DettaError
 from detta_studio.files import check_input_file
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, angular_error_rad
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator, angular_error_rad
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording.coco_keypoints import read_keypoint_file
 from detta_studio.recording.reader import Recording

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from detta_studio.errors import DettaError
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator
 from detta_studio.filters import FILTERS, AnalysisStep, FilterConfig, ScheduleConfig
 from detta_studio.filters.slots import TrackSlots
 from detta_studio.types import JOINT_GROUPS, JOINT_NAMES, HeadOrientation, Skeleton

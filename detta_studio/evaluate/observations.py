@@ -19,7 +19,7 @@ import numpy as np
 
 from detta_studio.errors import DettaError
 from detta_studio.evaluate.freeflight import ObservationSet
-from detta_studio.evaluate.keypoints import match_by_iou
+from detta_studio.metrics import match_by_iou
 from detta_studio.paths import RECORDINGS_DIR
 from detta_studio.recording import channels
 from detta_studio.types import JOINT_NAMES, index_of
@@ -173,7 +173,7 @@ def source_observations(source: str, config, progress: bool = True, stages=None)
 def source_recording(source: str, progress: bool = True) -> Path:
     """``synthetic`` → the sample synthetic recording (rendered if missing); anything else → that file."""
     if source == "synthetic":
-        from detta_studio.recording.sample import sample_recording
+        from detta_studio.synthetic.sample import sample_recording
 
         return sample_recording(progress=progress)
     path = Path(source)

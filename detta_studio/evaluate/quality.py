@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, match_by_iou
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator, match_by_iou
 from detta_studio.types import FrameResult, GroundTruth, HeadOrientation, Skeleton, index_of
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from detta_studio.errors import DettaError
 from detta_studio.evaluate.freeflight import ObservationSet
-from detta_studio.evaluate.keypoints import angular_error_rad, pckh_hits
+from detta_studio.metrics import angular_error_rad, pckh_hits
 from collections.abc import Callable
 from dataclasses import dataclass
 

@@ -21,7 +21,7 @@ from detta_studio.errors import DettaError
 from detta_studio.files import check_input_file
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording import channels, motchallenge
-from detta_studio.recording.reader import _jpeg_or_png_size
+from detta_studio.recording.reader import encoded_image_size
 from detta_studio.recording.writer import McapWriter
 from detta_studio.types import Detections, GroundTruth, Tracks
 
@@ -48,7 +48,7 @@ def _encoded_images(files: list[Path], progress: bool) -> Iterator[tuple[bytes, 
     size = None
     for path in progress_bar(files, desc="import", enabled=progress):
         data = path.read_bytes()
-        header_size = _jpeg_or_png_size(data)
+        header_size = encoded_image_size(data)
         if path.suffix.lower() in (".jpg", ".jpeg") and header_size is not None:
             encoded, fmt = data, "jpeg"
         else:
@@ -167,8 +167,8 @@ def import_motchallenge(
         for index, (data, fmt) in enumerate(images):
             if index >= info.length:
                 break
-            if index == 0 and _jpeg_or_png_size(data) not in (None, (info.width, info.height)):
-                width, height = _jpeg_or_png_size(data)
+            if index == 0 and encoded_image_size(data) not in (None, (info.width, info.height)):
+                width, height = encoded_image_size(data)
                 raise DettaError(f"{source}: images are {width}x{height}, seqinfo.ini says {info.width}x{info.height}")
             t = frame_time_ns(index, info.fps)
             writer.write_compressed_image(channels.COLOR, t, data, fmt)

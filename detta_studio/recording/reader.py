@@ -104,7 +104,7 @@ class RecordingInfo:
         }
 
 
-def _jpeg_or_png_size(data: bytes) -> tuple[int, int] | None:
+def encoded_image_size(data: bytes) -> tuple[int, int] | None:
     """(width, height) from a JPEG or PNG header, without decoding the image."""
     if data[:8] == b"\x89PNG\r\n\x1a\n":
         width, height = struct.unpack(">II", data[16:24])
@@ -396,7 +396,7 @@ class Recording:
         schema = self._schema_name(self.image_topic)
         message = self._first_message(self.image_topic)
         if "Compressed" in schema:
-            size = _jpeg_or_png_size(bytes(message.data[:65536]))
+            size = encoded_image_size(bytes(message.data[:65536]))
             if size is None:
                 raise DettaError(f"{self.path}: topic {self.image_topic}: first image is neither JPEG nor PNG")
         else:
@@ -638,6 +638,28 @@ class Recording:
     def detections(self, topic: str = channels.PUBLIC_DETECTIONS) -> dict[int, Detections]:
         """Detections stored on a channel, by frame index (frames without a message have none)."""
         return self.by_frame(topic, channels.decode_detections)
+
+    def stored_detections(self) -> dict[int, Detections]:
+        """The detections an import stored on ``/detta/public_detections`` (what the ``replay`` detector replays);
+        DettaError naming the file when it has none."""
+        if not self.has_topic(channels.PUBLIC_DETECTIONS):
+            raise DettaError(f"{self.path}: no {channels.PUBLIC_DETECTIONS} channel to replay "
+                             "(import a MOTChallenge folder with det/det.txt, or choose another detector)")
+        return self.detections()
+
+    def geometry(self) -> tuple[Intrinsics, GroundPlane] | None:
+        """Intrinsics and ground plane: the recording's own (calibration channel and ``camera_height_m`` /
+        ``pitch_rad`` metadata), else those of the Tsai calibration an import kept in its metadata
+        (:meth:`~detta_studio.recording.tsai.TsaiCamera.pinhole_ground`), else None."""
+        from detta_studio.recording.importers import TSAI_CALIBRATION_KEY
+        from detta_studio.recording.tsai import parse_tsai_calibration
+
+        if self.intrinsics is not None and self.ground_plane is not None:
+            return self.intrinsics, self.ground_plane
+        meta = self.metadata.get("detta.recording", {})
+        if TSAI_CALIBRATION_KEY not in meta:
+            return None
+        return parse_tsai_calibration(meta[TSAI_CALIBRATION_KEY], f"{self.path}: metadata {TSAI_CALIBRATION_KEY}").pinhole_ground()
 
     def ground_truth(self) -> dict[int, GroundTruth]:
         """Ground truth by frame index, from the ``/detta/gt/...`` channels (empty if the recording has none)."""

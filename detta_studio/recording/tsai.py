@@ -91,22 +91,6 @@ class TsaiCamera:
         return intrinsics, ground
 
 
-def recording_geometry(recording) -> tuple[Intrinsics, GroundPlane] | None:
-    """A :class:`~detta_studio.recording.reader.Recording`'s intrinsics and ground plane: its own (calibration
-    channel and ``camera_height_m`` / ``pitch_rad`` metadata), else those of the Tsai calibration an import kept in
-    its metadata (:meth:`TsaiCamera.pinhole_ground`), else None."""
-    from detta_studio.recording.importers import TSAI_CALIBRATION_KEY
-
-    if recording is None:
-        return None
-    if recording.intrinsics is not None and recording.ground_plane is not None:
-        return recording.intrinsics, recording.ground_plane
-    meta = recording.metadata.get("detta.recording", {})
-    if TSAI_CALIBRATION_KEY not in meta:
-        return None
-    return parse_tsai_calibration(meta[TSAI_CALIBRATION_KEY], f"{recording.path}: metadata {TSAI_CALIBRATION_KEY}").pinhole_ground()
-
-
 def read_tsai_calibration(path: str | os.PathLike) -> TsaiCamera:
     """Reads a PETS-style Tsai calibration XML file; raises DettaError naming the file and what is wrong."""
     try:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from detta_studio.evaluate.keypoints import angular_error_rad, match_by_iou
+from detta_studio.metrics import angular_error_rad, match_by_iou
 from detta_studio.evaluate.quality import AttributeQualitySink
 from detta_studio.pipeline import GROUND_TRUTH_TRACKER
 from detta_studio.recording.reader import Recording

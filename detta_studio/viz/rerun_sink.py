@@ -42,7 +42,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from detta_studio.evaluate.keypoints import angular_error_rad, match_by_iou
+from detta_studio.metrics import angular_error_rad, match_by_iou
 from detta_studio.files import CompleteOrDiscard, replace_atomically, temporary_beside
 from detta_studio.geometry import head_arrow_vector
 from detta_studio.recording.annotations import (

@@ -7,7 +7,7 @@ picks the tracks analysed, only their cached observations reach the filter (the 
 the filter banks follow the tracks. A results file holds observations only where the module ran, so replaying a stride needs a file written
 at a smaller one (stride 1 allows every stride).
 
-Scores (:mod:`detta_studio.evaluate.keypoints`): every counted ground-truth person matched to a track by box IoU
+Scores (:mod:`detta_studio.metrics`): every counted ground-truth person matched to a track by box IoU
 in a frame is scored in that frame; a track without an estimate there counts as a miss (PCO, PCKh).
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, match_by_iou
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator, match_by_iou
 from detta_studio.filters import ATTRIBUTES, AnalysisStep, FilterConfig, ScheduleConfig
 from detta_studio.filters.slots import TrackSlots
 from detta_studio.recording.results import StoredResults

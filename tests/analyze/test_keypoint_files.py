@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from detta_studio.errors import DettaError
-from detta_studio.evaluate.keypoints import SkeletonAccumulator
+from detta_studio.metrics import SkeletonAccumulator
 from detta_studio.recording.coco_keypoints import read_keypoint_file
 from detta_studio.types import JOINT_NAMES
 

@@ -8,7 +8,7 @@ import torch
 from detta_studio.analyze import SKELETON_MODULES, make_skeleton_module
 from detta_studio.analyze.googlenet import GoogLeNet17, heatmap_peaks
 from detta_studio.analyze.mediapipe_pose import landmarks_to_joints
-from detta_studio.analyze.train_skeleton import FLIPPED_JOINTS, SkeletonTrainConfig, train_skeleton
+from detta_studio.training.skeleton import FLIPPED_JOINTS, SkeletonTrainConfig, train_skeleton
 from detta_studio.errors import DettaError
 from detta_studio.recording.motchallenge import read_ground_truth
 from detta_studio.types import JOINT_NAMES, Frame, Tracks, TrackState

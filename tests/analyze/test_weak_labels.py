@@ -4,7 +4,7 @@ calibration."""
 import numpy as np
 import pytest
 
-from detta_studio.analyze.head_data import head_labels
+from detta_studio.training.head_data import head_labels
 from detta_studio.analyze.weak_labels import WalkingConfig, image_plane_motion, walking_headings, yaw_from_heading
 from detta_studio.errors import DettaError
 from detta_studio.recording.motchallenge import read_mot_rows

@@ -13,7 +13,7 @@ from annotator.model import Annotation, ground_truth, head_size_px
 from annotator.store import AnnotationStore, RecordingIdentity, default_db_path
 from detta_studio.cli import main
 from detta_studio.errors import DettaError
-from detta_studio.evaluate.keypoints import SkeletonAccumulator
+from detta_studio.metrics import SkeletonAccumulator
 from detta_studio.recording import channels, motchallenge
 from detta_studio.recording.reader import Recording
 from tests.annotator.recordings import FRAMES, walker_boxes, walker_joints
@@ -231,7 +231,7 @@ def test_motchallenge_ground_truth_starts_an_annotation_database_and_exports_for
 
 def test_the_synthetic_scenes_ground_truth_survives_prefill_export_and_import_gt(tmp_path):
     from annotator.prefill import ground_truth_rows
-    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import SceneConfig, write_synthetic_recording
 
     path = tmp_path / "synthetic.mcap"
     write_synthetic_recording(path, SceneConfig(seed=3, duration_s=1.0, people=4), progress=False)

@@ -200,10 +200,9 @@ def test_without_calibration_the_detector_scans_everything(tud_campus):
 
 def test_pets_calibration_gives_the_ground_plane_of_its_people(pets_recording):
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.tsai import recording_geometry
 
     with Recording(pets_recording) as recording:
-        intrinsics, ground = recording_geometry(recording)
+        intrinsics, ground = recording.geometry()
         truth = recording.ground_truth()
         detector = make_detector("hog", recording)
         boxes = np.vstack([truth[i].tracks.boxes for i in sorted(truth)[::10]])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from detta_studio.recording import synthetic
+from detta_studio import synthetic
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detta_studio.recording.synthetic.raycast import Ellipsoid, Painter, Primitive, RoundCone
+from detta_studio.synthetic.raycast import Ellipsoid, Painter, Primitive, RoundCone
 from detta_studio.types import GroundPlane
 
 

@@ -21,9 +21,9 @@ import torch
 from detta_studio.analyze.biternion import ANGLE_LOSSES, ARCHITECTURES, angle_to_biternion, kappa_nll
 from detta_studio.analyze.crops import extract_crops
 from detta_studio.analyze.head import CROP_REGIONS, WEIGHTS_FORMAT, build_net, crops_to_input
-from detta_studio.analyze.head_data import HeadLabels, LabelConfig, head_labels, person_key
+from detta_studio.training.head_data import HeadLabels, LabelConfig, head_labels, person_key
 from detta_studio.errors import DettaError
-from detta_studio.evaluate.keypoints import OrientationAccumulator
+from detta_studio.metrics import OrientationAccumulator
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording.reader import Recording
 
@@ -272,7 +272,7 @@ def default_head_recordings(video: str | None = None, progress: bool = True) -> 
     ``../shared/data/get_pets_video.sh`` fetches to); the synthetic scenes of :data:`TRAINING_SYNTHETIC_SEEDS`."""
     from detta_studio.paths import RECORDINGS_DIR, SHARED_DATA
     from detta_studio.recording.importers import import_motchallenge
-    from detta_studio.recording.sample import sample_recording
+    from detta_studio.synthetic.sample import sample_recording
 
     pets = RECORDINGS_DIR / "pets09-s2l1.mcap"
     if not pets.is_file():

@@ -8,7 +8,7 @@ import os
 import numpy as np
 
 from detta_studio.recording.reader import Recording
-from detta_studio.track.run import TrackingRun
+from detta_studio.runs.tracking import TrackingRun
 from detta_studio.types import GroundTruth
 
 

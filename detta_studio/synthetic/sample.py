@@ -13,7 +13,7 @@ def sample_recording(directory: Path = RECORDINGS_DIR, progress: bool = True, se
     rendered first if it is missing or from an older renderer."""
     from detta_studio.errors import DettaError
     from detta_studio.recording.reader import Recording
-    from detta_studio.recording.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
 
     path = Path(directory) / f"synthetic-seed{seed}.mcap"
     if path.is_file():

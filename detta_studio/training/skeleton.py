@@ -22,7 +22,7 @@ from detta_studio.analyze.crops import clip_boxes, extract_crops, padded_square
 from detta_studio.analyze.googlenet import HEATMAP_STRIDE, WEIGHTS_FORMAT, GoogLeNet17, heatmap_peaks
 from detta_studio.analyze.head import crops_to_input
 from detta_studio.errors import DettaError
-from detta_studio.evaluate.keypoints import SkeletonAccumulator
+from detta_studio.metrics import SkeletonAccumulator
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording.coco_keypoints import read_keypoint_file
 from detta_studio.types import JOINT_NAMES

@@ -27,10 +27,10 @@ Modules: :mod:`.config` (:class:`SceneConfig`), :mod:`.people` (appearance, pain
 renderer), :mod:`.scene` (rendering frames with ground truth, writing MCAP).
 """
 
-from detta_studio.recording.synthetic.config import RENDERER_VERSION, SceneConfig
-from detta_studio.recording.synthetic.motion import Glance, Motion, Stop, VisitPlan, random_plans, sample_motion
-from detta_studio.recording.synthetic.people import GESTURES, HEAD_PARTS, Appearance, Body, Part, PoseState, pose_body, random_appearance
-from detta_studio.recording.synthetic.scene import SyntheticFrame, SyntheticScene, render_synthetic_frame, write_synthetic_recording
+from detta_studio.synthetic.config import RENDERER_VERSION, SceneConfig
+from detta_studio.synthetic.motion import Glance, Motion, Stop, VisitPlan, random_plans, sample_motion
+from detta_studio.synthetic.people import GESTURES, HEAD_PARTS, Appearance, Body, Part, PoseState, pose_body, random_appearance
+from detta_studio.synthetic.scene import SyntheticFrame, SyntheticScene, render_synthetic_frame, write_synthetic_recording
 
 __all__ = [
     "GESTURES",

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from detta_studio.analyze.head import BiternionConfig, BiternionHead
-from detta_studio.analyze.train_head import HeadTrainConfig, split_persons, train_head
+from detta_studio.training.head import HeadTrainConfig, split_persons, train_head
 from detta_studio.cli import main
 from detta_studio.errors import DettaError
 from detta_studio.evaluate.analysis import evaluate_head

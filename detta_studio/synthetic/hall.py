@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from detta_studio.recording.synthetic.config import SceneConfig
+from detta_studio.synthetic.config import SceneConfig
 
 
 @dataclass(frozen=True)

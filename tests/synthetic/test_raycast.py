@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from detta_studio.recording.synthetic.raycast import Canvas, Ellipsoid, PixelRays, RoundCone, Window
+from detta_studio.synthetic.raycast import Canvas, Ellipsoid, PixelRays, RoundCone, Window
 from detta_studio.types import Intrinsics
 
 INTRINSICS = Intrinsics(525.0, 525.0, 160.0, 120.0, 320, 240)

@@ -1,5 +1,6 @@
-"""Attribute metrics against ground truth: PCKh per joint group and pixel offset for skeletons; PCO and mean
-angular error ("angular offset") for head orientation. The paper's definitions:
+"""Attribute metrics against ground truth, their accumulators and IoU matching: PCKh per joint group and pixel
+offset for skeletons; PCO and mean angular error ("angular offset") for head orientation. Low in the layers (on
+``types`` and ``geometry`` only), so viewers, training and evaluation share them. The paper's definitions:
 
 * **PCKh@alpha**: a visible ground-truth joint is correct when the prediction lies within ``alpha`` times the
   person's head segment length (``head_size_px``) of it; alpha = 0.5. A missing prediction counts as wrong.

@@ -12,11 +12,11 @@ import numpy as np
 from detta_studio.geometry import project_points, wrap_angle
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording import channels
-from detta_studio.recording.synthetic.config import RENDERER_VERSION, SceneConfig
-from detta_studio.recording.synthetic.hall import LIGHT_DIRECTION, render_background
-from detta_studio.recording.synthetic.motion import Motion, VisitPlan, random_plans, sample_motion
-from detta_studio.recording.synthetic.people import Body, camera_rotation, pose_body
-from detta_studio.recording.synthetic.raycast import EMPTY, Canvas, PixelRays, Window
+from detta_studio.synthetic.config import RENDERER_VERSION, SceneConfig
+from detta_studio.synthetic.hall import LIGHT_DIRECTION, render_background
+from detta_studio.synthetic.motion import Motion, VisitPlan, random_plans, sample_motion
+from detta_studio.synthetic.people import Body, camera_rotation, pose_body
+from detta_studio.synthetic.raycast import EMPTY, Canvas, PixelRays, Window
 from detta_studio.recording.writer import McapWriter
 from detta_studio.types import JOINT_NAMES, Frame, GroundTruth, HeadOrientation, Skeleton, Tracks, TrackState
 

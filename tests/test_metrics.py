@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator, angular_error_rad, match_by_iou
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator, angular_error_rad, match_by_iou
 
 
 def test_pckh_counts_hits_within_half_the_head_size():

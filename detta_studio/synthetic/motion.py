@@ -13,9 +13,9 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from detta_studio.geometry import wrap_angle
-from detta_studio.recording.synthetic.config import SceneConfig
-from detta_studio.recording.synthetic.hall import clear_of_obstacles
-from detta_studio.recording.synthetic.people import GESTURES, LEG_LENGTH_M, MAX_HIP_SWING_RAD, Appearance, PoseState, random_appearance
+from detta_studio.synthetic.config import SceneConfig
+from detta_studio.synthetic.hall import clear_of_obstacles
+from detta_studio.synthetic.people import GESTURES, LEG_LENGTH_M, MAX_HIP_SWING_RAD, Appearance, PoseState, random_appearance
 
 
 @dataclass(frozen=True)

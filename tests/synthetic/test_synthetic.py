@@ -6,7 +6,7 @@ import pytest
 from detta_studio.geometry import wrap_angle
 from detta_studio.recording import channels
 from detta_studio.recording.reader import Recording
-from detta_studio.recording.synthetic import (
+from detta_studio.synthetic import (
     HEAD_PARTS,
     Glance,
     Part,
