@@ -18,6 +18,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 
 BENCHMARKS: dict[str, str] = {
@@ -41,18 +42,19 @@ def add_arguments(parser: argparse.ArgumentParser, selected: str | None = None) 
     """The benchmarks' parsers; when ``selected`` names one (the word after ``bench``), only its module is imported
     and the others are listed with their summaries (``detta bench io`` need not import the torch benchmarks)."""
     from detta_studio.cli import module_summary
+    from detta_studio.commands._options import add_nested_commands
 
-    benchmarks = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
-    for name, module_name in BENCHMARKS.items():
-        if selected in BENCHMARKS and name != selected:
-            benchmarks.add_parser(name, help=module_summary(module_name))
-            continue
-        module = importlib.import_module(module_name)
-        sub = benchmarks.add_parser(name, help=(module.__doc__ or "").strip().splitlines()[0], description=(module.__doc__ or "").strip(),
-                                    formatter_class=argparse.RawDescriptionHelpFormatter)
-        module.add_arguments(sub)
-        sub.add_argument("--json", metavar="FILE", help="write the figures to this JSON file")
-        sub.set_defaults(benchmark_module=module)
+    add_nested_commands(parser, "benchmark", "BENCHMARK", {
+        name: (module_summary(module_name), functools.partial(_benchmark_arguments, module_name))
+        for name, module_name in BENCHMARKS.items()}, selected)
+
+
+def _benchmark_arguments(module_name: str, parser: argparse.ArgumentParser) -> None:
+    module = importlib.import_module(module_name)
+    parser.description = (module.__doc__ or "").strip()
+    module.add_arguments(parser)
+    parser.add_argument("--json", metavar="FILE", help="write the figures to this JSON file")
+    parser.set_defaults(benchmark_module=module)
 
 
 def run(args: argparse.Namespace) -> int:

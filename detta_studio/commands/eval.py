@@ -26,26 +26,29 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from detta_studio.analyze import DEFAULT_SKELETON_MODULE
+
+def add_arguments(parser: argparse.ArgumentParser, selected: str | None = None) -> None:
+    """The evaluations' parsers; when ``selected`` names one, only its flags are built (and their imports made)."""
+    from detta_studio.commands._options import add_nested_commands
+
+    add_nested_commands(parser, "evaluation", "WHAT", {
+        "mot": ("multi-object tracking: HOTA, CLEAR MOT (MOTA, MOTP, FP, FN, IDS, FM, MT/PT/ML), IDF1", _mot_arguments),
+        "freeflight": ("free-flight and filtering tables (PCKh, PCO, Hz per stride)", _freeflight_arguments),
+        "head": ("head orientation: PCO, mean angular error", _head_arguments),
+        "skeleton": ("skeleton: PCKh per joint group, pixel offset", _skeleton_arguments),
+    }, selected, description=(__doc__ or "").strip())
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    kinds = parser.add_subparsers(dest="evaluation", metavar="WHAT", required=True)
-    mot = kinds.add_parser("mot", help="multi-object tracking: HOTA, CLEAR MOT (MOTA, MOTP, FP, FN, IDS, FM, MT/PT/ML), IDF1",
-                           description=(__doc__ or "").strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
+def _mot_arguments(mot: argparse.ArgumentParser) -> None:
     mot.add_argument("--gt", required=True, help="gt.txt, sequence folder, folder of sequence folders, or MCAP with ground truth")
     mot.add_argument("--tracks", help="results .txt, folder of <sequence>.txt, or results MCAP (default: the --gt MCAP)")
     mot.add_argument("--drop-tracks-on-ignored", action="store_true",
                      help="also drop tracker boxes matched to ignored ground truth (MOT16+ style; default MOT15 style keeps them)")
     mot.add_argument("--json", metavar="FILE", help="write the scores to this JSON file")
     mot.set_defaults(evaluate=run_mot)
-    freeflight = kinds.add_parser("freeflight", help="free-flight and filtering tables (PCKh, PCO, Hz per stride)",
-                                  description=_FREEFLIGHT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _freeflight_arguments(freeflight)
-    freeflight.set_defaults(evaluate=run_freeflight)
 
-    head = kinds.add_parser("head", help="head orientation: PCO, mean angular error", description=(__doc__ or "").strip(),
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
+
+def _head_arguments(head: argparse.ArgumentParser) -> None:
     head.add_argument("recording", help="MCAP recording with head labels")
     head.add_argument("--module", default="biternion", help="head module (default biternion)")
     head.add_argument("--weights", help="weights from detta train head (default: the shipped ones of --arch)")
@@ -55,8 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     head.add_argument("--no-progress", action="store_true", help="no progress bars")
     head.set_defaults(evaluate=_eval_head)
 
-    skeleton = kinds.add_parser("skeleton", help="skeleton: PCKh per joint group, pixel offset",
-                                description=(__doc__ or "").strip(), formatter_class=argparse.RawDescriptionHelpFormatter)
+
+def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
+    from detta_studio.analyze import DEFAULT_SKELETON_MODULE
+
     skeleton.add_argument("source", help="MCAP recording with gt skeletons, or a COCO-style keypoint JSON")
     skeleton.add_argument("--images", help="for a keypoint JSON: the folder its image names are relative to")
     skeleton.add_argument("--module", default=DEFAULT_SKELETON_MODULE,
@@ -71,79 +76,13 @@ def run(args: argparse.Namespace) -> int:
     return args.evaluate(args)
 
 
-def _mcap_tracks(path: Path) -> tuple[dict, dict, int]:
-    """(ground truth, tracks, frames) from an MCAP: ground-truth channels and /detta/tracks."""
-    from detta_studio.errors import DettaError
-    from detta_studio.recording import channels
-    from detta_studio.recording.reader import Recording
-
-    with Recording(path) as recording:
-        truth = recording.ground_truth()
-        tracks = {}
-        if recording.has_topic(channels.TRACKS):
-            tracks = {int(m["frame"]): channels.decode_tracks(m) for m in recording.json_messages(channels.TRACKS)}
-        frames = len(recording)
-    if not truth and not tracks:
-        raise DettaError(f"{path}: neither ground truth (/detta/gt/tracks) nor tracks (/detta/tracks)")
-    return truth, tracks, frames
-
-
-def _sequences(gt: Path, tracks: Path | None) -> dict:
-    """{name: (ground truth, tracks, frames)} from the --gt and --tracks arguments."""
-    from detta_studio.errors import DettaError
-    from detta_studio.recording import motchallenge
-
-    if not gt.exists():
-        raise DettaError(f"{gt}: no such file or folder")
-    if tracks is not None and not tracks.exists():
-        raise DettaError(f"{tracks}: no such file or folder")
-    if gt.suffix == ".mcap":
-        truth, own_tracks, frames = _mcap_tracks(gt)
-        if not truth:
-            raise DettaError(f"{gt}: no ground truth (/detta/gt/tracks)")
-        if tracks is None:
-            if not own_tracks:
-                raise DettaError(f"{gt}: no /detta/tracks; pass --tracks")
-            return {gt.stem: (truth, own_tracks, frames)}
-        return {gt.stem: (truth, _track_file(tracks, gt.stem), frames)}
-    if tracks is None:
-        raise DettaError("--tracks is needed unless --gt is a results MCAP")
-    if gt.is_file():
-        return {gt.parent.name if gt.name == "gt.txt" else gt.stem: (motchallenge.read_ground_truth(gt), _track_file(tracks, gt.parent.name), None)}
-    sequences = {}
-    for folder in motchallenge.find_sequences(gt):
-        truth_path = folder / "gt" / "gt.txt"
-        if not truth_path.is_file():
-            continue
-        result = tracks / f"{folder.name}.txt" if tracks.is_dir() else tracks
-        if tracks.is_dir() and not result.is_file():
-            continue
-        info = motchallenge.read_seqinfo(folder / "seqinfo.ini")
-        sequences[folder.name] = (motchallenge.read_ground_truth(truth_path), _track_file(result, folder.name), info.length)
-    if not sequences:
-        raise DettaError(f"{gt}: no sequence with gt/gt.txt and a matching results file in {tracks}")
-    return sequences
-
-
-def _track_file(path: Path, name: str) -> dict:
-    from detta_studio.errors import DettaError
-    from detta_studio.recording import motchallenge
-
-    if path.suffix == ".mcap":
-        return _mcap_tracks(path)[1]
-    if path.is_dir():
-        path = path / f"{name}.txt"
-        if not path.is_file():
-            raise DettaError(f"{path}: no such results file")
-    return motchallenge.read_tracks(path)
-
-
 def run_mot(args: argparse.Namespace) -> int:
     from detta_studio.evaluate import mot
+    from detta_studio.evaluate.inputs import mot_sequences
     from detta_studio.files import check_outputs, write_json
 
     check_outputs({"--json": args.json}, [args.gt, args.tracks])
-    sequences = _sequences(Path(args.gt), Path(args.tracks) if args.tracks else None)
+    sequences = mot_sequences(Path(args.gt), Path(args.tracks) if args.tracks else None)
     scores = mot.evaluate(sequences, drop_tracks_on_ignored=args.drop_tracks_on_ignored)
     print(mot.format_table(scores))
     if args.json:
@@ -168,9 +107,12 @@ measured by running the analysis stage at each stride.
 
 
 def _freeflight_arguments(parser: argparse.ArgumentParser) -> None:
+    from detta_studio.commands._options import add_source_arguments
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.evaluate.freeflight import JointNoise
     from detta_studio.filters import FilterConfig
+
+    parser.description = _FREEFLIGHT_HELP
 
     parser.add_argument("--source", default="penn", help="penn, synthetic, or a recording with ground truth (default penn)")
     parser.add_argument("--split", default="test", choices=["train", "test", "all"], help="Penn Action split (default test)")
@@ -184,37 +126,13 @@ def _freeflight_arguments(parser: argparse.ArgumentParser) -> None:
     noise = parser.add_argument_group("observation noise for --source penn (in head sizes)")
     add_config_arguments(noise, JointNoise, prefix="noise_")
     add_source_arguments(parser)
-
-
-def add_source_arguments(parser: argparse.ArgumentParser) -> None:
-    """The stages that make the observations of a recording source (also used by ``detta sweep gh``)."""
-    stages = parser.add_argument_group("stages for synthetic / recording sources (observations are cached)")
-    stages.add_argument("--tracker", default="gt", help="tracker, or gt for the ground-truth tracks (default gt: analysis "
-                        "quality without tracking errors)")
-    stages.add_argument("--detector", default="hog", help="detector when --tracker is not gt (default hog)")
-    stages.add_argument("--head", default="biternion", help="head module, or none (default biternion)")
-    stages.add_argument("--skeleton", default=DEFAULT_SKELETON_MODULE,
-                        help=f"skeleton module, or none (default {DEFAULT_SKELETON_MODULE})")
-    stages.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module")
-    stages.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
-    stages.add_argument("--speed-frames", type=int, default=150, help="frames the Hz of each stride is measured on (default 150)")
-    stages.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-
-def source_pipeline_config(args: argparse.Namespace, filter_config=None):
-    """The :class:`PipelineConfig` of a recording source's stages, from :func:`add_source_arguments`' flags."""
-    from detta_studio.commands.run import module_options
-    from detta_studio.filters import FilterConfig
-    from detta_studio.pipeline import PipelineConfig
-
-    options = module_options(args)
-    return PipelineConfig(detector=args.detector, tracker=args.tracker, head=args.head, skeleton=args.skeleton,
-                          filter=filter_config or FilterConfig(), **options)
+    parser.set_defaults(evaluate=run_freeflight)
 
 
 def _recording_report(args: argparse.Namespace, predict) -> dict:
     """The free-flight report of a synthetic / recording source: quality replayed from the modules' cached
     stride-1 observations, Hz measured by running the analysis stage at each stride."""
+    from detta_studio.commands._options import source_pipeline_config
     from detta_studio.evaluate import freeflight
     from detta_studio.evaluate.observations import source_observations
     from detta_studio.evaluate.speed import freeflight_speed

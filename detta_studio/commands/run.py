@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -60,25 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_realtime_arguments(parser)
 
 
-def module_options(args: argparse.Namespace) -> dict:
-    """``{"head_options": {...}, "skeleton_options": {...}}`` from the ``--head-options`` / ``--skeleton-options``
-    JSON flags; DettaError naming the flag when one is not a JSON object."""
-    from detta_studio.errors import DettaError
-
-    options = {}
-    for name in ("head_options", "skeleton_options"):
-        flag = "--" + name.replace("_", "-")
-        try:
-            options[name] = json.loads(getattr(args, name))
-        except json.JSONDecodeError as error:
-            raise DettaError(f"{flag}: not JSON ({error})") from None
-        if not isinstance(options[name], dict):
-            raise DettaError(f"{flag}: expected a JSON object")
-    return options
-
-
 def pipeline_config_from_arguments(args: argparse.Namespace):
     """The :class:`PipelineConfig` the flags describe (``--stride`` sets both module strides)."""
+    from detta_studio.commands._options import module_options
     from detta_studio.config_cli import config_from_arguments
     from detta_studio.errors import DettaError
     from detta_studio.filters import FilterConfig

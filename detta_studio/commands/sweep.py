@@ -15,7 +15,7 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from detta_studio.commands.eval import add_source_arguments
+    from detta_studio.commands._options import add_source_arguments
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.evaluate.freeflight import JointNoise
     from detta_studio.evaluate.sweep import ATTRIBUTES, SWEEPS
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         noise = config_from_arguments(freeflight.JointNoise, args, prefix="noise_")
         observations = freeflight.penn_action_observations(SHARED_DATA / "penn_action", args.split, noise, args.clips)
     else:
-        from detta_studio.commands.eval import source_pipeline_config
+        from detta_studio.commands._options import source_pipeline_config
         from detta_studio.evaluate.observations import source_observations
 
         observations, _ = source_observations(args.source, source_pipeline_config(args), not args.no_progress)

@@ -15,10 +15,17 @@ from __future__ import annotations
 import argparse
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    models = parser.add_subparsers(dest="model", metavar="MODEL", required=True)
-    head = models.add_parser("head", help="BiternionNet head orientation from head-yaw labels in recordings",
-                             description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(parser: argparse.ArgumentParser, selected: str | None = None) -> None:
+    """The models' parsers; when ``selected`` names one, only its flags are built."""
+    from detta_studio.commands._options import add_nested_commands
+
+    add_nested_commands(parser, "model", "MODEL", {
+        "head": ("BiternionNet head orientation from head-yaw labels in recordings", _head_arguments),
+        "skeleton": ("GoogLeNet-17 joint heatmaps from COCO-style keypoint files", _skeleton_arguments),
+    }, selected, description=__doc__)
+
+
+def _head_arguments(head: argparse.ArgumentParser) -> None:
     head.add_argument("--data", action="append", metavar="REC",
                       help="MCAP recording with head labels (gt head channel, or gt tracks of walking people); "
                            "repeatable; default: the shipped weights' recipe")
@@ -41,8 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     head.add_argument("--no-progress", action="store_true", help="no progress bars")
     head.set_defaults(train=_train_head)
 
-    skeleton = models.add_parser("skeleton", help="GoogLeNet-17 joint heatmaps from COCO-style keypoint files",
-                                 description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
     skeleton.add_argument("--coco", action="append", required=True, metavar="FILE",
                           help="COCO-style keypoint JSON (COCO, PoseTrack, the annotator's export); repeatable")
     skeleton.add_argument("--images", help="folder the files' image names are relative to (default: found beside the file)")

@@ -60,9 +60,9 @@ class DepthConfig:
     max_shift_m: float = 0.1
     """Horizontal search range of the template around the ROI centre."""
     min_score: float = 0.78
-    """Template agreement needed. Chosen on the synthetic scene of seed 1 (not the demo's seed 0): there the ROIs of
-    people scored 0.6–0.97 (84 % at or above 0.78), those of anything else at most 0.76. A limit: a bare, headless
-    cylinder 0.5 m across and 1.7 m tall scores 0.79–0.80 and passes; one 0.6 m across scores 0.7."""
+    """Template agreement needed, in [0, 1]. Chosen on the synthetic scene of seed 1 (not the demo's seed 0) to keep
+    most people's ROIs and none of anything else's (the scores: BENCHMARKS.md, "Figures that were in docstrings").
+    A limit: a bare, headless cylinder of about a person's width and height agrees as well as a person and passes."""
     score_midpoint: float = 0.75
     score_scale: float = 0.025
     """Reported score = 1 / (1 + exp(−(agreement − score_midpoint) / score_scale)): 0.5 about where other objects

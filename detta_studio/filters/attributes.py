@@ -115,11 +115,10 @@ FILTERS: Registry[ConfiguredFilter] = Registry("filter", lambda: FilterConfig(),
 })
 """Filter family name → factory(:class:`FilterConfig`); what ``--filter`` chooses from.
 
-``gh`` (the default) and ``circular-gh`` differ only for head yaw. The biternion form was kept as the default: on
-the shipped BiternionNet's observations of the synthetic scene it beat the circular form on the tuning seed (5;
-averaged over strides 1, 2, 3, 5: PCO 78.2 % against 76.1 %, mean angular error 33.7° against 35.0°) and again on
-the evaluation seed (0; PCO 77.7 % against 75.8 %, 32.2° against 33.6°): ``detta eval freeflight --source
-synthetic`` reports the comparison as ``biternion_vs_circular``."""
+``gh`` (the default) and ``circular-gh`` differ only for head yaw. The biternion form is the default, chosen on the
+shipped BiternionNet's observations of the synthetic scene of the tuning seed (5) and confirmed on the evaluation
+seed (0); ``detta eval freeflight --source synthetic`` reports the comparison as ``biternion_vs_circular`` (the
+figures: BENCHMARKS.md, "Figures that were in docstrings")."""
 
 
 @dataclass(frozen=True)
@@ -169,9 +168,8 @@ class FilterConfig:
     is a special case of), ``kalman`` (:class:`KalmanNoise`), ``one_euro`` (:class:`OneEuroParameters`). For every
     family: ``head_confidence_weighted`` / ``joint_confidence_weighted``: scale each update's gain by the
     observation's confidence (for heads the weight is kappa / (kappa + ``kappa_half``); joint confidences are in
-    [0, 1] already). Off by default, as in the paper; on BiternionNet's synthetic-scene observations weighting the
-    head raises PCO by 1.5–2.5 points (``detta eval freeflight --source synthetic``, ``filtered_vs_raw``), weighting
-    mediapipe's joints lowers wrist PCKh. ``max_prediction_s``: an attribute not
+    [0, 1] already). Off by default, as in the paper (what weighting changes on the synthetic scene: BENCHMARKS.md,
+    ``detta eval freeflight --source synthetic``, ``filtered_vs_raw``). ``max_prediction_s``: an attribute not
     observed for longer is reported as unknown instead of predicted further. ``joint_frame``: ``image`` filters
     joint positions in the image (the paper); ``box`` filters their offsets from the track's box centre, so that
     between observations the joints move with the tracked box.

@@ -45,6 +45,23 @@ def test_a_benchmark_imports_only_its_own_module():
     assert shown.stderr.strip() == "['detta_studio.bench.interpolation']"
 
 
+@pytest.mark.parametrize("argv, imported", [
+    (["eval", "mot", "--help"], []),
+    (["eval", "freeflight", "--help"], ["detta_studio.evaluate.freeflight"]),
+    (["sweep", "gh", "--help"], ["detta_studio.evaluate.freeflight"]),
+    (["train", "skeleton", "--help"], []),
+])
+def test_a_nested_command_builds_only_its_own_flags(argv, imported):
+    """``detta eval mot`` builds no free-flight flags, so it imports no free-flight code (``eval freeflight`` does)."""
+    probe = (f"import sys\nfrom detta_studio.cli import main\ntry:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+             "print(sorted(m for m in sys.modules if m.startswith(('detta_studio.evaluate.', 'detta_studio.training'))),"
+             " file=sys.stderr)")
+    shown = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert [m for m in ast.literal_eval(shown.stderr.strip()) if m == "detta_studio.evaluate.freeflight"] == imported
+    assert "detta_studio.training" not in shown.stderr
+    assert f"usage: detta {' '.join(argv[:2])}" in shown.stdout
+
+
 @pytest.mark.parametrize("args, says", [
     (("run", "x.mcap", "--out", "y.mcap", "--no-such-flag"), "detta run: error: unrecognized arguments: --no-such-flag (see `detta run --help`)"),
     (("track",), "detta track: error: the following arguments are required: recording (see `detta track --help`)"),
