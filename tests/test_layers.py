@@ -173,3 +173,15 @@ def test_the_checker_sees_a_wrong_way_import(tmp_path):
     targets = [target for _, target, _ in imports_of(source, tmp_path / "detta_studio")]
     assert targets == ["detta_studio.recording", "detta_studio.viz.options", "detta_studio.bench.io"]
     assert [LAYER_OF[top_level(t)] for t in targets] == ["recording", "viz", "bench"]
+
+
+def test_commands_share_flags_through_options_only():
+    """A command module imports no other command module; what several share is in ``commands/_options.py``."""
+    for path in sorted((PACKAGE / "commands").glob("*.py")):
+        module = module_name(path)
+        for line, target, names in imports_of(path):
+            reached = [target] if target != "detta_studio.commands" else [f"{target}.{name}" for name in names]
+            for other in reached:
+                assert not other.startswith("detta_studio.commands.") or other in (module, "detta_studio.commands._options"), (
+                    f"{path.relative_to(PACKAGE.parent)}:{line}: {module} imports {other}: move what commands share "
+                    "into detta_studio/commands/_options.py")
