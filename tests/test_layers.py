@@ -20,7 +20,7 @@ LAYERS: dict[str, set[str]] = {
     "algorithms": {"detect", "track", "analyze", "filters"},
     "recording": {"recording"},
     "synthetic": {"synthetic"},
-    "pipeline": {"pipeline"},
+    "pipeline": {"pipeline", "pipeline_options"},
     "training": {"training"},
     "runs": {"runs"},
     "evaluate": {"evaluate"},

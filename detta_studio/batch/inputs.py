@@ -149,7 +149,7 @@ def _tokens(options: dict) -> list[str]:
 def item_configs(items: list[BatchItem], args: argparse.Namespace) -> dict[str, object]:
     """Each recording's :class:`~detta_studio.pipeline.PipelineConfig`: the batch's flags (``args``) with the
     manifest's options for that recording parsed over them. DettaError naming the entry for a bad option."""
-    from detta_studio.commands.run import add_pipeline_arguments, pipeline_config_from_arguments
+    from detta_studio.pipeline_options import add_pipeline_arguments, pipeline_config_from_arguments
 
     parser = _FlagParser(prog="manifest options", add_help=False, allow_abbrev=False)
     add_pipeline_arguments(parser)
@@ -174,7 +174,7 @@ def _with_default_detector(item: BatchItem, namespace: argparse.Namespace, confi
     import contextlib
     import io
 
-    from detta_studio.commands.run import with_default_detector
+    from detta_studio.pipeline_options import with_default_detector
     from detta_studio.recording.reader import Recording
 
     try:

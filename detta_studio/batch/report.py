@@ -8,7 +8,7 @@ PCO and PCKh pool every scored person of every recording (the accumulators' sums
 from __future__ import annotations
 
 from detta_studio.evaluate import mot
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator
 
 MOT_FIELDS = ("MOTA", "IDF1", "HOTA", "MOTP", "TP", "FP", "FN", "IDS", "GT")
 

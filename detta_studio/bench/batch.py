@@ -23,7 +23,7 @@ RECORDING_30S = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from detta_studio.commands.run import add_pipeline_arguments
+    from detta_studio.pipeline_options import add_pipeline_arguments
 
     parser.add_argument("--recordings", type=int, default=8, help="synthetic recordings (default 8)")
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per recording (default 2)")
@@ -69,9 +69,9 @@ def run(args: argparse.Namespace) -> dict:
     import torch
 
     from detta_studio.batch.task import RecordingJob, run_recording
-    from detta_studio.commands.run import pipeline_config_from_arguments
+    from detta_studio.pipeline_options import pipeline_config_from_arguments
     from detta_studio.errors import DettaError
-    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import SceneConfig, write_synthetic_recording
 
     if args.recordings < 1 or args.duration <= 0:
         raise DettaError("--recordings must be >= 1 and --duration > 0")

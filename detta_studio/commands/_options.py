@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Callable
 
 
@@ -46,23 +45,8 @@ def source_pipeline_config(args: argparse.Namespace, filter_config=None):
     from detta_studio.filters import FilterConfig
     from detta_studio.pipeline import PipelineConfig
 
+    from detta_studio.pipeline_options import module_options
+
     options = module_options(args)
     return PipelineConfig(detector=args.detector, tracker=args.tracker, head=args.head, skeleton=args.skeleton,
                           filter=filter_config or FilterConfig(), **options)
-
-
-def module_options(args: argparse.Namespace) -> dict:
-    """``{"head_options": {...}, "skeleton_options": {...}}`` from the ``--head-options`` / ``--skeleton-options``
-    JSON flags; DettaError naming the flag when one is not a JSON object."""
-    from detta_studio.errors import DettaError
-
-    options = {}
-    for name in ("head_options", "skeleton_options"):
-        flag = "--" + name.replace("_", "-")
-        try:
-            options[name] = json.loads(getattr(args, name))
-        except json.JSONDecodeError as error:
-            raise DettaError(f"{flag}: not JSON ({error})") from None
-        if not isinstance(options[name], dict):
-            raise DettaError(f"{flag}: expected a JSON object")
-    return options

@@ -23,7 +23,7 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from detta_studio.batch.cluster import TaskResources
-    from detta_studio.commands.run import add_pipeline_arguments
+    from detta_studio.pipeline_options import add_pipeline_arguments
 
     defaults = TaskResources()
     parser.add_argument("inputs", nargs="+", metavar="INPUT", help="folder, glob pattern, .mcap file, or manifest (.txt, .json)")

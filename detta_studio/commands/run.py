@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import sys
 from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from detta_studio.live.command import add_realtime_arguments
+    from detta_studio.pipeline_options import add_pipeline_arguments
     from detta_studio.viz.options import add_rerun_options
 
     parser.add_argument("recording", help="MCAP recording (with --realtime also a video file, camera, stream URL or MCAP being written)")
@@ -46,71 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_realtime_arguments(parser)
 
 
-def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags that describe a :class:`PipelineConfig` (read back by :func:`pipeline_config_from_arguments`);
-    ``detta batch`` takes the same ones."""
-    from detta_studio.config_cli import add_config_arguments
-    from detta_studio.filters import FilterConfig
-    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
-
-    parser.add_argument("--head-options", default="{}", metavar="JSON", help="options of the head module, e.g. '{\"backend\": \"onnx\"}'")
-    parser.add_argument("--skeleton-options", default="{}", metavar="JSON", help="options of the skeleton module")
-    stages = parser.add_argument_group("stages")
-    stages.add_argument("--detector", help="detector name, or names fused with NMS (e.g. hog,depth); default: from the "
-                        "recording's channels: replay with public detections, depth with depth and calibration, else hog")
-    add_config_arguments(stages, PipelineConfig,
-                         skip=("detector", "head_options", "skeleton_options", "filter", "schedule", "detection", "tracking"))
-    schedule = parser.add_argument_group("free-flight schedule")
-    schedule.add_argument("--stride", type=int, help="the same stride for every module (shorthand for --head-stride N --skeleton-stride N)")
-    add_config_arguments(schedule, ScheduleConfig)
-    add_config_arguments(parser.add_argument_group("temporal filter"), FilterConfig)
-
-
-def pipeline_config_from_arguments(args: argparse.Namespace):
-    """The :class:`PipelineConfig` the flags describe (``--stride`` sets both module strides)."""
-    from detta_studio.commands._options import module_options
-    from detta_studio.config_cli import config_from_arguments
-    from detta_studio.errors import DettaError
-    from detta_studio.filters import FilterConfig
-    from detta_studio.pipeline import PipelineConfig, ScheduleConfig
-
-    strides = {}
-    if args.stride is not None:
-        strides = {"head_stride": args.stride, "skeleton_stride": args.stride}
-    options = module_options(args)
-    try:
-        schedule = config_from_arguments(ScheduleConfig, args, **strides)
-        filter_config = config_from_arguments(FilterConfig, args)
-    except ValueError as error:
-        raise DettaError(str(error)) from None
-    detector = args.detector or PipelineConfig.detector  # run() replaces the default by the recording's choice
-    return config_from_arguments(PipelineConfig, args, filter=filter_config, schedule=schedule, detector=detector, **options)
-
-
-def default_detector(recording) -> tuple[str, str]:
-    """(detector name, why) for a recording when ``--detector`` is not given: ``replay`` when it holds public
-    detections, ``depth`` when it has depth images and a camera calibration, else ``hog``."""
-    from detta_studio.recording import channels
-
-    if recording.has_topic(channels.PUBLIC_DETECTIONS):
-        return "replay", f"the recording has {channels.PUBLIC_DETECTIONS}"
-    if recording.depth_topic and recording.intrinsics is not None:
-        return "depth", f"the recording has depth ({recording.depth_topic}) and a calibration"
-    return "hog", "the recording has neither public detections nor depth with a calibration"
-
-
-def with_default_detector(args: argparse.Namespace, config, recording):
-    """``config`` with the detector :func:`default_detector` chooses for ``recording`` (the choice printed), unless
-    ``--detector`` was given or the tracker takes the ground truth."""
-    from detta_studio.pipeline import GROUND_TRUTH_TRACKER
-
-    if args.detector is not None or config.tracker == GROUND_TRUTH_TRACKER:
-        return config
-    detector, why = default_detector(recording)
-    print(f"detector: {detector} ({why}; choose another with --detector)")
-    return dataclasses.replace(config, detector=detector)
-
-
 def check_frame_range(frames: tuple[int, int | None], count: int) -> None:
     """Refuses a ``--frames START STOP`` range that selects no frame of a ``count``-frame recording."""
     from detta_studio.errors import DettaError
@@ -128,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.errors import DettaError
     from detta_studio.files import check_outputs, write_json
     from detta_studio.live.command import refuse_realtime_options_without_realtime, run_realtime_command
-    from detta_studio.pipeline import GROUND_TRUTH_TRACKER, format_stats, run_pipeline
+    from detta_studio.pipeline import format_stats, run_pipeline
+    from detta_studio.pipeline_options import pipeline_config_from_arguments, with_default_detector
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
     from detta_studio.viz.options import RerunOutput

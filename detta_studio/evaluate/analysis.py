@@ -1,7 +1,7 @@
 """Scoring analysis modules on ground truth, module in isolation: the module gets the ground-truth boxes as its
 tracks (so detection and tracking errors do not enter), and its output is compared per track id.
 
-* Heads (:func:`evaluate_head`): labels from :func:`analyze.head_data.head_labels` (gt head channel or walking
+* Heads (:func:`evaluate_head`): labels from :func:`training.head_data.head_labels` (gt head channel or walking
   direction); persons the model was trained on are left out, and named in the result.
 * Skeletons (:func:`evaluate_skeleton`): a recording with ``/detta/gt/skeleton``, or a COCO-style keypoint file
   with its images (:mod:`recording.coco_keypoints`).

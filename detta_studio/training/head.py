@@ -36,7 +36,7 @@ KAPPA_LOSS_WEIGHT = 0.1
 class HeadTrainConfig:
     """Everything that determines a training run (the CLI maps 1:1 onto it).
 
-    ``recordings``: MCAP files with head labels (see :mod:`analyze.head_data`). ``architecture``: ``gcpr15`` | ``fcn``.
+    ``recordings``: MCAP files with head labels (see :mod:`training.head_data`). ``architecture``: ``gcpr15`` | ``fcn``.
     ``loss``: ``vonmises`` (fixed ``kappa``) or ``cosine``; the ``fcn`` net's κ output also gets the von Mises
     likelihood. ``val_fraction``: share of each recording's persons held out for validation.
     ``frame_step``: use every n-th frame of each recording (neighbouring frames hold nearly the same crops; more

@@ -23,7 +23,7 @@ timestamp), under these entities (``<id>`` is the track id):
 ==========================================================  ===========================================================
 
 Ground truth is assigned to tracks frame by frame by IoU matching of the boxes
-(:func:`evaluate.keypoints.match_by_iou`). Rows are buffered and sent with ``send_columns`` every
+(:func:`metrics.match_by_iou`). Rows are buffered and sent with ``send_columns`` every
 ``flush_every`` frames: one call per entity for many frames, instead of one ``log`` call per entity per frame.
 A blueprint lays out the camera view beside the curves: at first all tracks' curves in one view per quantity
 (legend hidden), and once the sink closes one tab per track (the :data:`TRACK_TABS` longest) with its own curves.

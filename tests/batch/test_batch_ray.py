@@ -36,7 +36,7 @@ GOOD = ("seed1", "seed2", "seed3")
 @pytest.fixture(scope="session")
 def synthetic_batch(tmp_path_factory) -> Path:
     """A folder of three 2 s synthetic recordings (2 people each) and ``corrupt.mcap`` (one of them cut short)."""
-    from detta_studio.recording.synthetic import SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import SceneConfig, write_synthetic_recording
 
     folder = tmp_path_factory.mktemp("batch-inputs")
     for seed, name in enumerate(GOOD, 1):

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from detta_studio.batch.inputs import check_outside, find_recordings, item_configs
-from detta_studio.commands.run import add_pipeline_arguments
+from detta_studio.pipeline_options import add_pipeline_arguments
 from detta_studio.errors import DettaError
 
 
