@@ -15,35 +15,48 @@ from __future__ import annotations
 import argparse
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+SWEEP_PARAMETERS: dict[str, tuple[str, str]] = {"gh": ("g", "h"), "kalman": ("q", "r"), "one-euro": ("min_cutoff", "beta")}
+"""Sweep name → its two parameters: :data:`detta_studio.evaluate.sweep.SWEEPS`' names, listed here so that
+``detta sweep --help`` builds its parsers without importing the sweeps (a test keeps both the same)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser, selected: str | None = None) -> None:
+    """The sweeps' parsers; when ``selected`` names one, only its flags are built (and their imports made)."""
+    from functools import partial
+
+    from detta_studio.commands._options import add_nested_commands
+
+    add_nested_commands(parser, "sweep", "SWEEP", {
+        kind: (f"{kind} filter: {first} × {second} heatmap", partial(_add_sweep_arguments, kind))
+        for kind, (first, second) in SWEEP_PARAMETERS.items()
+    }, selected, description=__doc__)
+
+
+def _add_sweep_arguments(kind: str, sub: argparse.ArgumentParser) -> None:
     from detta_studio.commands._options import add_source_arguments
     from detta_studio.config_cli import add_config_arguments
     from detta_studio.evaluate.freeflight import JointNoise
-    from detta_studio.evaluate.sweep import ATTRIBUTES, SWEEPS
+    from detta_studio.evaluate.sweep import ATTRIBUTES
 
-    sweeps = parser.add_subparsers(dest="sweep", metavar="SWEEP", required=True)
-    for kind, sweep in SWEEPS.items():
-        first, second = sweep.names
-        sub = sweeps.add_parser(kind, help=f"{kind} filter: {first} × {second} heatmap", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-        sub.add_argument("--attribute", default="wrist", choices=list(ATTRIBUTES), help="what to filter (default wrist)")
-        sub.add_argument("--source", default="penn", help="penn (default), synthetic, or a recording with ground truth")
-        sub.add_argument("--split", default="train", choices=["train", "test", "all"],
-                         help="Penn Action split (default train: choose parameters on train, report on test)")
-        sub.add_argument("--clips", type=int, help="Penn Action: at most this many clips")
-        sub.add_argument("--stride", type=int, default=1, help="free-flight stride during the sweep (default 1)")
-        sub.add_argument(f"--{first.replace('_', '-')}", dest="first", type=float, nargs="+", help=f"{first} values (default: a grid)")
-        sub.add_argument(f"--{second.replace('_', '-')}", dest="second", type=float, nargs="+", help=f"{second} values (default: a grid)")
-        sub.add_argument("--metric", help="pckh or offset_px (joints), pco or mae_deg (head); default pckh / pco")
-        sub.add_argument("--out", required=True, help="PNG to write")
-        sub.add_argument("--json", metavar="FILE", help="also write the grid as JSON")
-        sub.add_argument("--engine", default="local", choices=["local", "ray"],
-                         help="local (default): every pair at once in this process; ray: one grid row per Ray task")
-        sub.add_argument("--address", help="--engine ray: join this cluster (auto, HOST:PORT, ray://HOST:PORT; default: a new local one)")
-        sub.add_argument("--workers", type=int, help="--engine ray: CPUs of the local cluster (default: this machine's)")
-        add_config_arguments(sub.add_argument_group("observation noise for --source penn (in head sizes)"), JointNoise, prefix="noise_")
-        add_source_arguments(sub)
-        sub.set_defaults(sweep_kind=kind)
+    first, second = SWEEP_PARAMETERS[kind]
+    sub.add_argument("--attribute", default="wrist", choices=list(ATTRIBUTES), help="what to filter (default wrist)")
+    sub.add_argument("--source", default="penn", help="penn (default), synthetic, or a recording with ground truth")
+    sub.add_argument("--split", default="train", choices=["train", "test", "all"],
+                     help="Penn Action split (default train: choose parameters on train, report on test)")
+    sub.add_argument("--clips", type=int, help="Penn Action: at most this many clips")
+    sub.add_argument("--stride", type=int, default=1, help="free-flight stride during the sweep (default 1)")
+    sub.add_argument(f"--{first.replace('_', '-')}", dest="first", type=float, nargs="+", help=f"{first} values (default: a grid)")
+    sub.add_argument(f"--{second.replace('_', '-')}", dest="second", type=float, nargs="+", help=f"{second} values (default: a grid)")
+    sub.add_argument("--metric", help="pckh or offset_px (joints), pco or mae_deg (head); default pckh / pco")
+    sub.add_argument("--out", required=True, help="PNG to write")
+    sub.add_argument("--json", metavar="FILE", help="also write the grid as JSON")
+    sub.add_argument("--engine", default="local", choices=["local", "ray"],
+                     help="local (default): every pair at once in this process; ray: one grid row per Ray task")
+    sub.add_argument("--address", help="--engine ray: join this cluster (auto, HOST:PORT, ray://HOST:PORT; default: a new local one)")
+    sub.add_argument("--workers", type=int, help="--engine ray: CPUs of the local cluster (default: this machine's)")
+    add_config_arguments(sub.add_argument_group("observation noise for --source penn (in head sizes)"), JointNoise, prefix="noise_")
+    add_source_arguments(sub)
+    sub.set_defaults(sweep_kind=kind)
 
 
 def _default_mark(kind: str, attribute: str) -> tuple[float, float]:

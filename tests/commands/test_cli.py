@@ -108,3 +108,11 @@ def test_mediapipe_prints_nothing_on_stderr(capfd):
     module.close()
     assert not found.any()
     assert capfd.readouterr().err == ""
+
+
+def test_sweep_names_its_sweeps_as_the_sweeps_do():
+    """``detta sweep`` lists its sweeps without importing them: the same names and parameters as ``SWEEPS``."""
+    from detta_studio.commands.sweep import SWEEP_PARAMETERS
+    from detta_studio.evaluate.sweep import SWEEPS
+
+    assert SWEEP_PARAMETERS == {kind: sweep.names for kind, sweep in SWEEPS.items()}
