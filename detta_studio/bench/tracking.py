@@ -4,8 +4,9 @@ detections.
 For every MOTChallenge sequence with ground truth, each tracker runs on the sequence's public detections
 (``det/det.txt``) in the same process, one after the other, and is scored with :mod:`detta_studio.evaluate.mot`
 (TrackEval's HOTA, CLEAR and identity metrics). Frames per second count only the trackers' ``update`` calls (the
-detections are converted to each tracker's input type beforehand); each tracker's time is the best of
-``--repeats`` runs. The peers run with their default parameters, given only the input's frame rate.
+detections are converted to each tracker's input type beforehand), as CPU time of the calling thread with OpenCV
+held to that thread (``cv2.setNumThreads(1)``): the process's CPU clock also counted part of the video decoding
+done between updates for the trackers given frames. Each tracker's time is the best of ``--repeats`` runs. The peers run with their default parameters, given only the input's frame rate.
 Our trackers run with their defaults (one parameter set for all sequences).
 
 ``--robustness`` runs all of them on variants of the sequences instead (:mod:`detta_studio.bench.tracking_variants`:
@@ -46,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _ours(name: str) -> Callable:
-    """A runner for one of our trackers: BenchSequence → (tracks by frame, CPU seconds in ``update``)."""
+    """A runner for one of our trackers: BenchSequence → (tracks by frame, the thread's CPU seconds in ``update``)."""
     from detta_studio.track import make_tracker
 
     def run(sequence: BenchSequence) -> tuple[dict, float]:
@@ -58,9 +59,9 @@ def _ours(name: str) -> Callable:
         images = sequence.images() if sequence.images is not None else None
         for t, (detections, stamp) in enumerate(zip(sequence.detections, sequence.timestamps_ns)):
             frame = Frame(int(stamp), t, next(images)[:, :, ::-1]) if images is not None else None  # BGR → RGB
-            start = time.process_time()
+            start = time.thread_time()
             outputs[t] = tracker.update(detections, int(stamp), frame)
-            seconds += time.process_time() - start
+            seconds += time.thread_time() - start
         return outputs, seconds
 
     return run
@@ -92,9 +93,9 @@ def _peer(name: str) -> Callable:
         seconds = 0.0
         for t in range(len(inputs)):
             frame = next(images) if images is not None else None
-            start = time.process_time()
+            start = time.thread_time()
             results.append(tracker.update(inputs[t]) if frame is None else tracker.update(inputs[t], frame))
-            seconds += time.process_time() - start
+            seconds += time.thread_time() - start
         outputs = {}
         for t, result in enumerate(results):
             ids = np.asarray(result.tracker_id if result.tracker_id is not None else np.zeros(0), dtype=np.int64)
@@ -124,6 +125,9 @@ def score_trackers(sequences: list[BenchSequence], names: list[str], repeats: in
     from detta_studio.evaluate import mot
     from detta_studio.progress import progress
 
+    import cv2
+
+    cv2.setNumThreads(1)  # every tracker's OpenCV work in the timed thread (see the module docstring)
     run_tracker = runners(names)
     per_sequence: dict[str, dict[str, dict]] = {}
     raw: dict[str, dict[str, dict]] = {n: {} for n in names}

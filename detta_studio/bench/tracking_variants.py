@@ -178,7 +178,7 @@ def image_source(sequence: SourceSequence, pets_video: str | None) -> Callable[[
             return None
 
         def frames() -> Iterator[np.ndarray]:
-            capture = cv2.VideoCapture(str(video))
+            capture = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])  # no decoder thread runs during the timed updates
             try:
                 for _ in range(sequence.length):
                     ok, image = capture.read()

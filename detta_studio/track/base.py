@@ -32,6 +32,10 @@ SCORE_MEMORY = 2000
 """Number of most recent detection scores :class:`ScoreRanks` ranks against (a few seconds to minutes of video)."""
 RANK_REFRESH = 0.05
 """:class:`ScoreRanks` re-sorts its memory when this share of it arrived since the last sort."""
+HISTOGRAM_BINS = (8, 4)
+"""Hue × saturation bins of the appearance histograms (:func:`colour_histograms`)."""
+HISTOGRAM_SAMPLES = 256
+"""About this many pixels of a region, on a regular grid, make its histogram (8 per bin on average)."""
 
 
 @dataclass(frozen=True)
@@ -145,6 +149,72 @@ class Clock:
         dt = (timestamp_ns - self.last_ns) / 1e9
         self.last_ns = timestamp_ns
         return dt
+
+
+def colour_histograms(rgb: np.ndarray | None, boxes: np.ndarray) -> np.ndarray | None:
+    """(M, B) normalised hue-saturation histograms (B = 8 hue × 4 saturation bins, :data:`HISTOGRAM_BINS`; hue
+    over 0–360°, saturation (max − min)/max over 0–1) of the torso region of each box (the middle half in width,
+    20–60 % of the height, clipped to the image) of the (H, W, 3) uint8 ``rgb`` image, or None without an image.
+    Rows sum to 1 (uniform when the region is empty). One compiled pass over a grid of about
+    :data:`HISTOGRAM_SAMPLES` pixels of each region, so the cost does not grow with the image or box size."""
+    if rgb is None:
+        return None
+    return colour_histograms_compiled(*pixel_channels(rgb), np.asarray(boxes, dtype=np.float64))
+
+
+def pixel_channels(rgb: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """(image, red channel, blue channel) to read ``rgb`` (H, W, 3) from without a copy: a channel-reversed view of
+    a BGR image (as decoded) is read as the BGR image it views."""
+    return (rgb[:, :, ::-1], 2, 0) if rgb.strides[2] < 0 else (rgb, 0, 2)
+
+
+def _hue_saturation_bins() -> np.ndarray:
+    """(32768,) uint8: the histogram bin (hue bin × saturation bins + saturation bin) of every colour quantised to
+    5 bits per channel (index ``r >> 3 << 10 | g >> 3 << 5 | b >> 3``), from the cell's centre colour: hue over
+    0–360° in ``HISTOGRAM_BINS[0]`` bins, saturation (max − min)/max over 0–1 in ``HISTOGRAM_BINS[1]``."""
+    hue_bins, saturation_bins = HISTOGRAM_BINS
+    levels = np.arange(32) * 8.0 + 4.0
+    r, g, b = (channel.ravel() for channel in np.meshgrid(levels, levels, levels, indexing="ij"))
+    high, low = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
+    spread = high - low
+    safe = np.where(spread > 0, spread, 1.0)
+    hue = np.where(high == r, 60.0 * (g - b) / safe, np.where(high == g, 120.0 + 60.0 * (b - r) / safe, 240.0 + 60.0 * (r - g) / safe))
+    hue = np.where(spread > 0, np.mod(hue, 360.0), 0.0)
+    hue_bin = np.minimum((hue * hue_bins / 360.0).astype(int), hue_bins - 1)
+    saturation_bin = np.minimum((spread / high * saturation_bins).astype(int), saturation_bins - 1)
+    return (hue_bin * saturation_bins + saturation_bin).astype(np.uint8)
+
+
+HUE_SATURATION_BINS = _hue_saturation_bins()
+"""The bin of every 5-bit-per-channel colour (:func:`_hue_saturation_bins`)."""
+
+
+@numba.njit(cache=True)
+def colour_histograms_compiled(image: np.ndarray, red: int, blue: int, boxes: np.ndarray) -> np.ndarray:
+    """:func:`colour_histograms` of ``boxes`` (M, 4) ``x, y, w, h`` px in ``image`` (H, W, 3) uint8 whose channels
+    ``red``, 1, ``blue`` are R, G, B (:func:`pixel_channels`), callable from other compiled kernels: every step-th
+    pixel of a region in both directions, the step chosen for about :data:`HISTOGRAM_SAMPLES` pixels, binned through
+    :data:`HUE_SATURATION_BINS`."""
+    lookup = HUE_SATURATION_BINS
+    bins = HISTOGRAM_BINS[0] * HISTOGRAM_BINS[1]
+    height, width = image.shape[0], image.shape[1]
+    result = np.zeros((boxes.shape[0], bins))
+    for k in range(boxes.shape[0]):
+        x, y, w, h = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        x0, x1 = min(max(int(x + 0.25 * w), 0), width), min(max(int(x + 0.75 * w), 0), width)
+        y0, y1 = min(max(int(y + 0.2 * h), 0), height), min(max(int(y + 0.6 * h), 0), height)
+        step = max(1, int(np.sqrt(max(x1 - x0, 0) * max(y1 - y0, 0) / HISTOGRAM_SAMPLES)))
+        count = 0
+        for row in range(y0, y1, step):
+            for column in range(x0, x1, step):
+                colour = (np.int64(image[row, column, red]) >> 3 << 10) | (np.int64(image[row, column, 1]) >> 3 << 5) | (np.int64(image[row, column, blue]) >> 3)
+                result[k, lookup[colour]] += 1.0
+                count += 1
+        if count:
+            result[k] /= count
+        else:
+            result[k] = 1.0 / bins
+    return result
 
 
 def ground_positions(boxes: np.ndarray, frame: Frame | None) -> np.ndarray | None:

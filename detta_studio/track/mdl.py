@@ -39,7 +39,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
@@ -53,6 +52,7 @@ from detta_studio.track.base import (
     assign,
     assign_pairs,
     boxes_to_state,
+    colour_histograms,
     gate_pairs,
     ground_positions,
     new_ground_filters,
@@ -62,10 +62,6 @@ from detta_studio.track.base import (
 )
 from detta_studio.track.selection import select
 from detta_studio.types import Detections, Frame, Tracks, TrackState
-
-HISTOGRAM_BINS = (8, 4)
-"""Hue × saturation bins of the appearance histograms."""
-
 
 @dataclass(frozen=True)
 class MdlConfig:
@@ -103,26 +99,6 @@ class MdlConfig:
     """Weight of a new detection in a hypothesis' running colour histogram."""
     exact_limit: int = 12
     """Connected components of the selection problem up to this size are solved exactly."""
-
-
-def colour_histograms(rgb: np.ndarray | None, boxes: np.ndarray) -> np.ndarray | None:
-    """(M, B) normalised hue-saturation histograms of the torso region of each box (the middle half in width,
-    20–60 % of the height, clipped to the image), or None without an image. Rows sum to 1 (uniform when empty)."""
-    if rgb is None:
-        return None
-    bins = int(np.prod(HISTOGRAM_BINS))
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    height, width = hsv.shape[:2]
-    x0 = np.clip(boxes[:, 0] + 0.25 * boxes[:, 2], 0, width).astype(int)
-    x1 = np.clip(boxes[:, 0] + 0.75 * boxes[:, 2], 0, width).astype(int)
-    y0 = np.clip(boxes[:, 1] + 0.2 * boxes[:, 3], 0, height).astype(int)
-    y1 = np.clip(boxes[:, 1] + 0.6 * boxes[:, 3], 0, height).astype(int)
-    result = np.full((len(boxes), bins), 1.0 / bins)
-    for row in np.flatnonzero((x1 > x0) & (y1 > y0)):  # one OpenCV call per detection (not per track)
-        crop = hsv[y0[row] : y1[row], x0[row] : x1[row]]
-        histogram = cv2.calcHist([crop], [0, 1], None, list(HISTOGRAM_BINS), [0, 180, 0, 256]).ravel()
-        result[row] = histogram / max(histogram.sum(), 1.0)
-    return result
 
 
 def ground_motion(boxes: np.ndarray, velocity_px: np.ndarray, frame: Frame | None) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -40,14 +40,17 @@ import numpy as np
 
 from detta_studio.track import kalman
 from detta_studio.track.base import (
+    HISTOGRAM_BINS,
     Clock,
     MotionConfig,
     ScoreRanks,
     assign_pairs,
     boxes_to_state,
+    colour_histograms_compiled,
     gate_pairs_compiled,
     ground_positions,
     new_ground_filters,
+    pixel_channels,
     state_to_boxes,
     update_ground_filters,
     valid_detections,
@@ -60,7 +63,9 @@ TENTATIVE, CONFIRMED, LOST = int(TrackState.TENTATIVE), int(TrackState.CONFIRMED
 BOX = slice(0, 11)  # box filter (kalman row layout): cx, cy, w, h (px), their rates (px/s), covariance
 GROUND = slice(11, 18)  # ground filter: x, y (m), vx, vy (m/s), covariance; NaN until the first ground measurement
 LOST_S, AGE_S, AGE, ID, STATE = 18, 19, 20, 21, 22  # seconds unmatched, seconds since birth, frames since birth
-COLUMNS = 23
+APPEARANCE_S = 23  # seconds since the colour histogram was last refreshed (inf: the track has none)
+HISTOGRAM = slice(24, 24 + int(np.prod(HISTOGRAM_BINS)))  # the track's running colour histogram (sums to 1)
+COLUMNS = HISTOGRAM.stop
 
 
 @dataclass(frozen=True)
@@ -83,22 +88,37 @@ class OnlineConfig:
     """Minimum buffered IoU between a weak detection and a confirmed or lost track."""
     confirm_s: float = 0.0
     """A tentative track is confirmed when matched this many seconds or more after its birth (0: at its next match)."""
+    appearance_gate: float = 0.5
+    """Where frames are given: a track and a detection competing with others (a track with two candidate
+    detections or a detection with two candidate tracks) are not paired when the Bhattacharyya distance of their
+    colour histograms exceeds this."""
+    reid_gate: float = 0.4
+    """Where frames are given: a lost track is re-identified by a new detection in its gate whose histogram is at
+    most this Bhattacharyya distance from the track's."""
+    reid_s: float = 3.0
+    """A lost track with a colour histogram can be re-identified for this many seconds after its last detection
+    (tracks without one are deleted after ``motion.max_lost_s``)."""
+    appearance_refresh_s: float = 1.0
+    """A matched track's histogram is refreshed from its detection when it is this many seconds old."""
+    appearance_rate: float = 0.3
+    """Weight of a refreshed detection histogram in the track's running histogram."""
 
 
 @numba.njit(cache=True)
 def association_pairs(table: np.ndarray, boxes: np.ndarray, ranks: np.ndarray, gate_sigmas: float, weak_rank: float,
-                      min_rank: float, iou_gate: float, low_iou_gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The allowed pairs of step 3 (module docstring) between the tracks of ``table`` and detections ``boxes``
-    (M, 4) ranked ``ranks`` (M,): (K,) track rows, (K,) detection rows and their similarity — the buffered IoU of
-    :func:`~detta_studio.track.base.gate_pairs` (the plain IoU at margin 0, tested equal to
-    :func:`detta_studio.geometry.iou_matrix`'s), plus a bonus of ``min(N, M) + 1`` for strong pairs."""
+                      min_rank: float, iou_gate: float, low_iou_gate: float, max_lost_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The allowed pairs of step 3 (module docstring) between the tracks of ``table`` lost for at most
+    ``max_lost_s`` and detections ``boxes`` (M, 4) ranked ``ranks`` (M,): (K,) track rows, (K,) detection rows and
+    their similarity — the buffered IoU of :func:`~detta_studio.track.base.gate_pairs` (the plain IoU at margin 0,
+    tested equal to :func:`detta_studio.geometry.iou_matrix`'s), plus a bonus of ``min(N, M) + 1`` for strong pairs."""
     rows, cols, iou = gate_pairs_compiled(table[:, 0:11], boxes, gate_sigmas, min(iou_gate, low_iou_gate))
     bonus = min(table.shape[0], boxes.shape[0]) + 1.0
     kept = 0
     for k in range(rows.shape[0]):
         rank = ranks[cols[k]]
         strong = rank >= weak_rank
-        if rank < min_rank or (not strong and table[rows[k], STATE] == TENTATIVE) or iou[k] < (iou_gate if strong else low_iou_gate):
+        if (rank < min_rank or (not strong and table[rows[k], STATE] == TENTATIVE) or table[rows[k], LOST_S] > max_lost_s
+                or iou[k] < (iou_gate if strong else low_iou_gate)):
             continue
         rows[kept], cols[kept], iou[kept] = rows[k], cols[k], iou[k] + (bonus if strong else 0.0)
         kept += 1
@@ -106,8 +126,25 @@ def association_pairs(table: np.ndarray, boxes: np.ndarray, ranks: np.ndarray, g
 
 
 @numba.njit(cache=True)
-def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirm_s: float, max_lost_s: float) -> np.ndarray:
-    """Step 5's bookkeeping, in place: time lost and state of every track; returns the (N,) alive mask."""
+def predict_table(table: np.ndarray, dt: float, accel_std: float, ground_accel_std: float) -> None:
+    """Step 1, in place: both Kalman filters of every track (columns BOX and GROUND) advanced by ``dt`` seconds (box process noise
+    ``accel_std`` box heights/s², ground ``ground_accel_std`` m/s²) and the track's clocks advanced."""
+    n = table.shape[0]
+    if dt <= 0 or n == 0:
+        return
+    kalman.predict(table[:, 0:11], dt, accel_std * np.maximum(table[:, 3], 1.0))
+    kalman.predict(table[:, 11:18], dt, np.full(n, ground_accel_std))  # NaN rows (no ground filter) stay NaN
+    for i in range(n):
+        table[i, LOST_S] += dt
+        table[i, AGE_S] += dt
+        table[i, AGE] += 1.0
+        table[i, APPEARANCE_S] += dt
+
+
+@numba.njit(cache=True)
+def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirm_s: float, max_lost_s: float, reid_s: float) -> np.ndarray:
+    """Step 5's bookkeeping, in place: time lost and state of every track; returns the (N,) alive mask (a lost track
+    lives ``max_lost_s``, or ``reid_s`` when it has a colour histogram)."""
     n = table.shape[0]
     matched = np.zeros(n, np.bool_)
     for row in matched_rows:
@@ -123,8 +160,117 @@ def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirm_s: f
         else:
             if not tentative:
                 table[i, STATE] = LOST
-            alive[i] = not tentative and table[i, LOST_S] <= max_lost_s
+            lifetime = reid_s if np.isfinite(table[i, APPEARANCE_S]) else max_lost_s
+            alive[i] = not tentative and table[i, LOST_S] <= lifetime
     return alive
+
+
+@numba.njit(cache=True)
+def shown_rows(table: np.ndarray, report_lost_s: float) -> np.ndarray:
+    """Rows of the tracks to output: confirmed ones, and lost ones for ``report_lost_s`` seconds."""
+    shown = np.empty(table.shape[0], np.int64)
+    count = 0
+    for i in range(table.shape[0]):
+        if table[i, STATE] == CONFIRMED or (table[i, STATE] == LOST and table[i, LOST_S] <= report_lost_s):
+            shown[count] = i
+            count += 1
+    return shown[:count]
+
+
+class FrameHistograms:
+    """Colour histograms (:func:`~detta_studio.track.base.colour_histograms`) of one frame's detections ``boxes``
+    (M, 4), each computed only when a compiled step first needs it (most frames need none or few): ``image``,
+    ``red``, ``blue`` as :func:`~detta_studio.track.base.pixel_channels`, ``values`` (M, B) and ``known`` (M,)."""
+
+    def __init__(self, rgb: np.ndarray, boxes: np.ndarray) -> None:
+        self.image, self.red, self.blue = pixel_channels(rgb)
+        self.boxes = boxes
+        self.values = np.empty((len(boxes), HISTOGRAM.stop - HISTOGRAM.start))
+        self.known = np.zeros(len(boxes), np.bool_)
+
+    def arguments(self) -> tuple:
+        return self.image, self.red, self.blue, self.boxes, self.values, self.known
+
+
+@numba.njit(cache=True)
+def _histogram(image: np.ndarray, red: int, blue: int, boxes: np.ndarray, values: np.ndarray, known: np.ndarray,
+               detection: int) -> np.ndarray:
+    """The histogram of detection ``detection`` (FrameHistograms' arrays), computed on first use."""
+    if not known[detection]:
+        values[detection] = colour_histograms_compiled(image, red, blue, boxes[detection : detection + 1])[0]
+        known[detection] = True
+    return values[detection]
+
+
+@numba.njit(cache=True)
+def _bhattacharyya(table_row: np.ndarray, histogram: np.ndarray) -> float:
+    """Bhattacharyya distance between a track's histogram (columns HISTOGRAM of its row) and ``histogram``."""
+    coefficient = 0.0
+    for b in range(histogram.shape[0]):
+        coefficient += np.sqrt(table_row[HISTOGRAM.start + b] * histogram[b])
+    return np.sqrt(max(1.0 - coefficient, 0.0))
+
+
+@numba.njit(cache=True)
+def appearance_gate(table: np.ndarray, rows: np.ndarray, cols: np.ndarray, similarity: np.ndarray, image: np.ndarray,
+                    red: int, blue: int, boxes: np.ndarray, values: np.ndarray, known: np.ndarray,
+                    gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The candidate pairs (rows, cols, similarity) without the competing ones (a track with several candidate
+    detections or a detection with several candidate tracks) whose track has a histogram farther than ``gate``
+    (Bhattacharyya distance) from the detection's."""
+    per_track, per_detection = np.zeros(table.shape[0], np.int64), np.zeros(boxes.shape[0], np.int64)
+    for k in range(rows.shape[0]):
+        per_track[rows[k]] += 1
+        per_detection[cols[k]] += 1
+    keep = np.ones(rows.shape[0], np.bool_)
+    for k in range(rows.shape[0]):
+        competing = per_track[rows[k]] > 1 or per_detection[cols[k]] > 1
+        if competing and np.isfinite(table[rows[k], APPEARANCE_S]):
+            histogram = _histogram(image, red, blue, boxes, values, known, cols[k])
+            keep[k] = _bhattacharyya(table[rows[k]], histogram) <= gate
+    return rows[keep], cols[keep], similarity[keep]
+
+
+@numba.njit(cache=True)
+def reidentification_pairs(table: np.ndarray, matched_rows: np.ndarray, free: np.ndarray, image: np.ndarray, red: int,
+                           blue: int, boxes: np.ndarray, values: np.ndarray, known: np.ndarray, gate_sigmas: float,
+                           iou_gate: float, reid_gate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate re-identifications (see :meth:`OnlineTracker._reidentify`): (K,) track rows, (K,) detection rows
+    and similarity ``2 − distance`` of the unmatched non-tentative tracks with a histogram and the ``free`` (M,)
+    detections within their buffered-IoU gate whose histograms are at most ``reid_gate`` apart."""
+    matched = np.zeros(table.shape[0], np.bool_)
+    for row in matched_rows:
+        matched[row] = True
+    tracks = np.flatnonzero(~matched & (table[:, STATE] != TENTATIVE) & np.isfinite(table[:, APPEARANCE_S]))
+    detections = np.flatnonzero(free)
+    if tracks.shape[0] == 0 or detections.shape[0] == 0:
+        return tracks[:0], detections[:0], np.zeros(0)
+    rows, cols, _ = gate_pairs_compiled(table[tracks, 0:11], boxes[detections], gate_sigmas, iou_gate)
+    similarity = np.empty(rows.shape[0])
+    kept = 0
+    for k in range(rows.shape[0]):
+        track, detection = tracks[rows[k]], detections[cols[k]]
+        distance = _bhattacharyya(table[track], _histogram(image, red, blue, boxes, values, known, detection))
+        if distance <= reid_gate:
+            rows[kept], cols[kept], similarity[kept] = track, detection, 2.0 - distance
+            kept += 1
+    return rows[:kept], cols[:kept], similarity[:kept]
+
+
+@numba.njit(cache=True)
+def refresh_appearance(table: np.ndarray, track_rows: np.ndarray, det_rows: np.ndarray, image: np.ndarray, red: int,
+                       blue: int, boxes: np.ndarray, values: np.ndarray, known: np.ndarray, refresh_s: float,
+                       rate: float) -> None:
+    """In place: matched tracks whose histogram is ``refresh_s`` old (or missing) blend in their detection's with
+    weight ``rate`` (a missing one is replaced)."""
+    for k in range(track_rows.shape[0]):
+        row = table[track_rows[k]]
+        if row[APPEARANCE_S] >= refresh_s:
+            histogram = _histogram(image, red, blue, boxes, values, known, det_rows[k])
+            weight = 1.0 if np.isinf(row[APPEARANCE_S]) else rate
+            for b in range(histogram.shape[0]):
+                row[HISTOGRAM.start + b] = (1.0 - weight) * row[HISTOGRAM.start + b] + weight * histogram[b]
+            row[APPEARANCE_S] = 0.0
 
 
 class OnlineTracker:
@@ -147,45 +293,67 @@ class OnlineTracker:
         return len(self._table)
 
     def update(self, detections: Detections, timestamp_ns: int, frame: Frame | None = None) -> Tracks:
-        """Tracks one frame: ``detections`` at ``timestamp_ns``; ``frame`` (optional) gives camera geometry."""
+        """Tracks one frame: ``detections`` at ``timestamp_ns``; ``frame`` (optional) gives the image (appearance)
+        and camera geometry."""
+        cfg = self.config
         dt = self._clock.step(timestamp_ns)
         boxes, scores = valid_detections(detections)
         ranks = self._ranks(scores)
-        self._predict(dt)
-        track_rows, det_rows = self._associate(boxes, ranks)
+        predict_table(self._table, dt, cfg.motion.accel_std, cfg.motion.ground_accel_std_mps2)
+        histograms = FrameHistograms(frame.rgb, boxes) if frame is not None and frame.rgb is not None else None
+        track_rows, det_rows = self._associate(boxes, ranks, histograms, dt)
+        starts = ranks >= cfg.start_rank
+        if histograms is not None:
+            track_rows, det_rows = self._reidentify(starts, track_rows, det_rows, histograms)
         ground_xy = ground_positions(boxes, frame)
-        self._correct(track_rows, boxes[det_rows], None if ground_xy is None else ground_xy[det_rows])
-        starts = ranks >= self.config.start_rank
+        self._correct(track_rows, det_rows, boxes, None if ground_xy is None else ground_xy[det_rows], histograms)
         starts[det_rows] = False
         if starts.any():
-            self._start(boxes[starts], ranks[starts] >= self.config.confirmed_start_rank, None if ground_xy is None else ground_xy[starts])
+            self._start(boxes[starts], ranks[starts] >= cfg.confirmed_start_rank, None if ground_xy is None else ground_xy[starts])
         return self._output(ground_xy is not None)
 
-    def _predict(self, dt: float) -> None:
-        """Step 1."""
-        motion = self.config.motion
-        table = self._table
-        if dt > 0 and len(table):
-            kalman.predict(table[:, BOX], dt, motion.accel_std * np.maximum(table[:, 3], 1.0))
-            table[:, LOST_S : AGE + 1] += (dt, dt, 1.0)
-            if np.isfinite(table[:, GROUND.start]).any():
-                kalman.predict(table[:, GROUND], dt, np.full(len(table), motion.ground_accel_std_mps2))
-
-    def _associate(self, boxes: np.ndarray, ranks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Steps 3–4: matched (track rows, detection rows)."""
+    def _associate(self, boxes: np.ndarray, ranks: np.ndarray, histograms: FrameHistograms | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Steps 3–4: matched (track rows, detection rows), ``dt`` seconds after the previous frame; tracks lost for
+        longer than ``max_lost_s`` before this frame only take part in re-identification. With frames, competing
+        pairs (a track with several candidate detections, a detection with several candidate tracks) whose colour
+        histograms differ by more than ``appearance_gate`` are not allowed (:func:`appearance_gate`)."""
         cfg = self.config
         pairs = association_pairs(self._table, boxes, ranks, cfg.motion.gate_sigmas, cfg.weak_rank, cfg.min_rank,
-                                  cfg.motion.iou_gate, cfg.low_iou_gate)
+                                  cfg.motion.iou_gate, cfg.low_iou_gate, cfg.motion.max_lost_s + dt)
+        if histograms is not None and len(pairs[0]) > 1:
+            pairs = appearance_gate(self._table, *pairs, *histograms.arguments(), cfg.appearance_gate)
         return assign_pairs(*pairs, len(self._table), len(boxes))
 
-    def _correct(self, track_rows: np.ndarray, boxes: np.ndarray, ground_xy: np.ndarray | None) -> None:
-        """Step 5: Kalman correction with the matched boxes (and their ground positions), life cycles, deletion."""
+    def _reidentify(self, starts: np.ndarray, track_rows: np.ndarray, det_rows: np.ndarray,
+                    histograms: FrameHistograms) -> tuple[np.ndarray, np.ndarray]:
+        """Re-identification: unmatched detections that would start a track (``starts`` (M,) bool) are first
+        offered to the unmatched lost or confirmed tracks that have a colour histogram, within the same buffered-IoU
+        gate (wide after a long gap: it grows with the prediction's uncertainty) and at most ``reid_gate``
+        Bhattacharyya distance apart; the closest in appearance win (optimal assignment). Returns the matched
+        (track rows, detection rows) with the re-identified pairs appended."""
+        cfg = self.config
+        free = starts.copy()
+        free[det_rows] = False
+        rows, cols, similarity = reidentification_pairs(self._table, track_rows, free, *histograms.arguments(),
+                                                        cfg.motion.gate_sigmas, cfg.motion.iou_gate, cfg.reid_gate)
+        if not len(rows):
+            return track_rows, det_rows
+        rows, cols = assign_pairs(rows, cols, similarity, len(self._table), len(free))
+        return np.concatenate([track_rows, rows]), np.concatenate([det_rows, cols])
+
+    def _correct(self, track_rows: np.ndarray, det_rows: np.ndarray, boxes: np.ndarray, ground_xy: np.ndarray | None,
+                 histograms: FrameHistograms | None) -> None:
+        """Step 5: Kalman correction of tracks ``track_rows`` with detections ``det_rows`` of ``boxes`` (and their
+        ground positions ``ground_xy``), appearance refresh (:func:`refresh_appearance`), life cycles, deletion."""
         cfg = self.config
         table = self._table
-        kalman.update(table[:, BOX], track_rows, boxes_to_state(boxes), cfg.motion.meas_std * boxes[:, 3])
+        matched = boxes[det_rows]
+        kalman.update(table[:, BOX], track_rows, boxes_to_state(matched), cfg.motion.meas_std * matched[:, 3])
         if ground_xy is not None:
             update_ground_filters(table[:, GROUND], track_rows, ground_xy, cfg.motion)  # a view: in place
-        alive = advance_life_cycle(table, track_rows, cfg.confirm_s, cfg.motion.max_lost_s)
+        if histograms is not None:
+            refresh_appearance(table, track_rows, det_rows, *histograms.arguments(), cfg.appearance_refresh_s, cfg.appearance_rate)
+        alive = advance_life_cycle(table, track_rows, cfg.confirm_s, cfg.motion.max_lost_s, cfg.reid_s)
         if not alive.all():
             self._table = table[alive]
 
@@ -202,14 +370,12 @@ class OnlineTracker:
         rows[:, GROUND] = np.nan if ground_xy is None else new_ground_filters(ground_xy, motion)
         rows[:, ID] = np.arange(self._next_id, self._next_id + m)
         rows[:, STATE] = np.where(confirmed, CONFIRMED, TENTATIVE)
+        rows[:, APPEARANCE_S] = np.inf
         self._next_id += m
         return rows
 
     def _output(self, with_ground: bool) -> Tracks:
-        table = self._table
-        state = table[:, STATE]
-        shown = (state == CONFIRMED) | ((state == LOST) & (table[:, LOST_S] <= self.config.motion.report_lost_s))
-        rows = table[shown]
+        rows = self._table[shown_rows(self._table, self.config.motion.report_lost_s)]
         ground_xy = ground_velocity = None
         if with_ground:
             ground_xy, ground_velocity = rows[:, GROUND.start : GROUND.start + 2], rows[:, GROUND.start + 2 : GROUND.start + 4]

@@ -74,7 +74,7 @@ def test_association_similarity_uses_the_project_iou():
     table[:, 22] = TENTATIVE + 1  # confirmed
     boxes = np.column_stack([rng.uniform(20, 150, (9, 2)), rng.uniform(20, 80, (9, 2))])
     ranks = np.full(9, 0.99)
-    rows, cols, values = association_pairs(table, boxes, ranks, 0.0, 0.7, 0.3, 0.0001, 0.5)  # no buffer: plain IoU
+    rows, cols, values = association_pairs(table, boxes, ranks, 0.0, 0.7, 0.3, 0.0001, 0.5, 1.0)  # no buffer: plain IoU
     similarity = np.zeros((6, 9))
     similarity[rows, cols] = values
     predicted = np.column_stack([table[:, 0:2] - table[:, 2:4] / 2, table[:, 2:4]])
