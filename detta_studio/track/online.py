@@ -13,11 +13,21 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
    weak_rank``) only continue a confirmed or lost track, at IoU >= ``low_iou_gate`` (ByteTrack's idea: weak
    detections never start a track). Strong pairs carry a bonus larger than any sum of IoUs, so one optimal
    assignment first matches as many strong pairs as possible and gives weak detections only to the tracks left
-   over;
+   over. Where frames are given (appearance), competing pairs — a track with several candidate detections or a
+   detection with several candidate tracks — whose colour histograms (torso hue × saturation,
+   :func:`~detta_studio.track.base.colour_histograms`) are more than ``appearance_gate`` apart in Bhattacharyya
+   distance are not allowed; histograms are computed only for such pairs and for the steps below, never for every
+   detection;
 4. the assignment maximising the summed similarity (the project's Hungarian solver, per group of conflicting
    pairs: :func:`detta_studio.track.base.assign_pairs`);
-5. Kalman correction of matched tracks; unmatched tentative tracks die; unmatched confirmed tracks become LOST
-   (bridging: the box is the prediction) and die after ``max_lost_s`` seconds without a detection;
+   With frames, re-identification: unmatched detections that would start a track (step 6) are first offered to
+   the unmatched confirmed or lost tracks that have a histogram, within the same buffered-IoU gate (wide after a
+   long gap) and at most ``reid_gate`` apart in appearance (optimal assignment on the distance);
+5. Kalman correction of matched tracks; a matched track's running histogram takes in its detection's when it is
+   ``appearance_refresh_s`` old (so about once a second per track); unmatched tentative tracks die; unmatched
+   confirmed tracks become LOST (bridging: the box is the prediction) and die after ``max_lost_s`` seconds without
+   a detection — ``reid_s`` seconds when they have a histogram, but after ``max_lost_s`` they are only matched by
+   re-identification;
 6. unmatched detections with r >= ``confirmed_start_rank`` start confirmed tracks; those with ``start_rank <= r <
    confirmed_start_rank`` start tentative tracks, confirmed when matched again ``confirm_s`` seconds or more after
    their birth (0: at their next match), dropped when unmatched before.
@@ -26,7 +36,7 @@ Output: CONFIRMED tracks matched in this frame, and LOST tracks for the first ``
 gap. Ground-plane position and velocity come from a second Kalman filter on the boxes' foot points when the frame
 has intrinsics and a ground plane.
 
-All per-track quantities live in one (N, 23) float64 table (columns below): dropping or adding tracks is one array
+All per-track quantities, the histogram included, live in one (N, 56) float64 table (columns below): dropping or adding tracks is one array
 operation, and the per-frame steps are a fixed number of array operations and compiled (numba) kernels over the
 whole table, whatever N.
 """
