@@ -3,12 +3,13 @@
 Run with the Python of a venv holding the installed wheel, from a directory outside the checkout: checks that
 ``annotator`` and ``detta_studio`` are imported from that venv (not from the checkout), writes a one-second
 synthetic recording with the installed ``detta``, starts ``detta annotate`` on a free loopback port and fetches
-its page, every JS module the page loads and the API docs. Exits non-zero with the reason on the first failure.
+its page, every JS module the page loads and the API docs; then runs ``detta demo`` there. Exits non-zero with the reason on the first failure.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import re
 import subprocess
 import sys
@@ -56,6 +57,14 @@ def main() -> int:
     finally:
         server.terminate()
         server.wait(10)
+    home = Path("home").resolve()  # the demo renders its sample recording into ~/.cache/detta/recordings
+    subprocess.run([detta, "demo", "--out", "demo", "--no-serve", "--no-progress"], check=True,
+                   env={**os.environ, "HOME": str(home), "XDG_CACHE_HOME": str(home / ".cache")})
+    written = sorted(path.name for path in Path("demo").iterdir())
+    for name in ("results.mcap", "report.html", "tracking.json"):
+        assert name in written, f"detta demo wrote no {name} (it wrote {written})"
+    assert (home / ".cache" / "detta" / "recordings" / "synthetic-seed0.mcap").is_file(), "no sample recording in the cache"
+    print(f"wheel check: detta demo wrote {', '.join(written)}")
     return 0
 
 
