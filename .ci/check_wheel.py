@@ -30,6 +30,9 @@ def main() -> int:
     for name in ("annotator", "detta_studio"):
         origin = Path(importlib.util.find_spec(name).origin).resolve()
         assert prefix in origin.parents, f"{name} is imported from {origin}, not from the installed wheel in {prefix}"
+    from detta_studio.paths import RECORDINGS_DIR
+
+    assert prefix not in RECORDINGS_DIR.resolve().parents, f"generated recordings would go into the venv: {RECORDINGS_DIR}"
     web = Path(importlib.util.find_spec("annotator").origin).parent / "web"
     assert (web / "index.html").is_file() and not web.is_symlink(), f"{web}: the wheel holds no copy of web/"
 

@@ -17,7 +17,7 @@ DEFAULT_PORT = 8700
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("folder", nargs="?", help="folder of MCAP recordings (default: the project's recordings/)")
+    parser.add_argument("folder", nargs="?", help="folder of MCAP recordings (default: the checkout's recordings/; for a wheel install ~/.cache/detta/recordings)")
     parser.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port on 127.0.0.1 (default {DEFAULT_PORT}; 0 = any free port)")
 
 
@@ -34,6 +34,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise DettaError(f"--port {args.port}: expected 0..65535")
     folder = Path(args.folder) if args.folder else RECORDINGS_DIR
+    if not args.folder:
+        RECORDINGS_DIR.mkdir(parents=True, exist_ok=True)  # a wheel install's first run: the folder is new
     app = create_app(StudioConfig(folder))
     sock = listen("127.0.0.1", args.port)
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, lifespan="on"))
