@@ -62,6 +62,7 @@ def _runner(name: str):
 def run(args: argparse.Namespace) -> dict:
     import warnings
 
+    from detta_studio.bench.tracking_variants import BenchSequence
     from detta_studio.errors import DettaError
 
     try:
@@ -75,13 +76,14 @@ def run(args: argparse.Namespace) -> dict:
     breakdown: dict[str, dict[str, float]] = {}
     for people in sizes:
         detections = synthetic_crowd(people, args.frames, args.seed)
-        by_frame = dict(enumerate(detections))
+        timestamps_ns = np.round(np.arange(args.frames) * 1e9 / FPS).astype(np.int64)
+        crowd = BenchSequence(f"crowd-{people}", FPS, timestamps_ns, detections, ground_truth={})
         row: dict[str, float] = {}
         for name in names:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                _, warm = _runner(name)(dict(list(by_frame.items())[: args.warmup]), FPS, args.warmup)
-                _, total = _runner(name)(by_frame, FPS, args.frames)
+                _runner(name)(crowd.first_frames(args.warmup))
+                _, total = _runner(name)(crowd)
             row[name] = 1e3 * total / args.frames  # ms per frame (the warm-up run compiled and cached everything)
         rows[str(people)] = row
         if "online" in names:
