@@ -143,8 +143,11 @@ class BlazePoseSkeleton:
         else:
             from ai_edge_litert.interpreter import Interpreter
 
-            self._interpreter = Interpreter(model_path=str(model), num_threads=config.threads)
-            self._interpreter.allocate_tensors()
+            from detta_studio.quiet import native_stderr_silenced
+
+            with native_stderr_silenced():  # TFLite prints "INFO: Created TensorFlow Lite XNNPACK delegate"
+                self._interpreter = Interpreter(model_path=str(model), num_threads=config.threads)
+                self._interpreter.allocate_tensors()
             self._input_index = self._interpreter.get_input_details()[0]["index"]
             self._output_index = {detail["name"]: detail["index"] for detail in self._interpreter.get_output_details()}
 

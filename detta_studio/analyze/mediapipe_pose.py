@@ -108,6 +108,7 @@ class MediapipeSkeleton:
         self.config = config
         self.cost = AnalysisCost()
         self.last_skipped: dict[int, str] = {}
+        self._landmarks_started = False
         with native_stderr_silenced():  # the graph's start-up prints TFLite / absl lines from its own threads
             self._pose = mp_pose.Pose(static_image_mode=True, model_complexity=1,
                                       min_detection_confidence=config.min_detection_confidence)
@@ -121,7 +122,12 @@ class MediapipeSkeleton:
         landmarks = np.zeros((len(crops), 33, 2))
         visibility = np.zeros((len(crops), 33))
         for k, crop in enumerate(crops):  # BlazePose takes one person per image
-            result = self._pose.process(crop)
+            if self._landmarks_started:
+                result = self._pose.process(crop)
+            else:  # the first pose found opens the landmark calculators, which print a warning line then
+                with native_stderr_silenced():
+                    result = self._pose.process(crop)
+                self._landmarks_started = result.pose_landmarks is not None
             if result.pose_landmarks is None:
                 continue
             found[k] = True

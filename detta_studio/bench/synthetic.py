@@ -59,11 +59,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     import mediapipe as mp  # imported late: slow, and prints a harmless protobuf warning
 
+    from detta_studio.quiet import native_stderr_silenced
+
     config = SceneConfig(seed=args.seed)
     scene = SyntheticScene(config)
     hog = cv2.HOGDescriptor()
     hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
-    pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1, min_detection_confidence=0.3)
+    with native_stderr_silenced():  # the graph's start-up prints TFLite / absl lines from its own threads
+        pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1, min_detection_confidence=0.3)
+        pose.process(np.zeros((256, 256, 3), np.uint8))  # waits until every calculator has opened (and printed)
+    landmarks_started = False  # the first pose found opens the landmark calculators, which print a warning line
     people = found_raw = found_shrunk = with_pose = 0
     hog_detections = 0
     # Per joint: (error px, error px forgiving a left/right swap, the person's head size px).
@@ -90,7 +95,12 @@ def run(args: argparse.Namespace) -> dict:
             found_shrunk += int(np.sum(iou_matrix(boxes[eligible], shrink_hog_boxes(detections)).max(axis=1) > 0.5))
         for row in eligible:
             crop, x0, y0, scale = square_crop(rgb, boxes[row])
-            result = pose.process(crop)
+            if landmarks_started:
+                result = pose.process(crop)
+            else:
+                with native_stderr_silenced():
+                    result = pose.process(crop)
+                landmarks_started = result.pose_landmarks is not None
             if result.pose_landmarks is None:
                 continue
             with_pose += 1
