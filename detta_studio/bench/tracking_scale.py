@@ -96,14 +96,15 @@ def run(args: argparse.Namespace) -> dict:
     }
 
 
-STEPS = ("_predict", "_associate", "_correct", "_start", "_output")
+STEPS = ("_associate", "_correct", "_start", "_output")
 """The online tracker's steps (methods of OnlineTracker), in the order ``update`` runs them."""
 
 
 def _online_breakdown(detections: list, warmup: int) -> dict[str, float]:
     """Share (%) of the online tracker's CPU time per step: each step method of one tracker instance is wrapped
     with a timer (the instrumentation costs about a microsecond per call; "other" is ``update``'s own work —
-    timestamps, dropping invalid boxes, the ground-plane projection)."""
+    the prediction (one compiled kernel over the track table), timestamps, score ranks, dropping invalid boxes, the
+    ground-plane projection)."""
     from detta_studio.track import make_tracker
 
     tracker = make_tracker("online")
@@ -132,7 +133,7 @@ def _online_breakdown(detections: list, warmup: int) -> dict[str, float]:
     return shares
 
 
-LABELS = {"_predict": "predict", "_associate": "pairs+Hungarian", "_correct": "correct+life", "_start": "new tracks",
+LABELS = {"_associate": "pairs+Hungarian", "_correct": "correct+life", "_start": "new tracks",
           "_output": "output record"}
 
 
