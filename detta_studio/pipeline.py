@@ -158,8 +158,23 @@ def _coefficient_of_variation(values: list[float]) -> float | None:
     return float(array.std() / array.mean()) if len(array) and array.mean() > 0 else None
 
 
-def build_stages(config: PipelineConfig, recording) -> Stages:
-    """Builds the detector, tracker and analysis modules named in ``config`` (None where switched off)."""
+PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}, "blazepose": {"parallel_passes": 2}}
+"""Module name → the options a pipelined run with the modules side by side (``workers`` >= 2) gives it unless the
+run's own options set them: one ONNX Runtime intra-op thread for the head module (serial: the library's default,
+one per core), so that it and the skeleton module do not oversubscribe two cores; ``blazepose`` runs its passes
+two at once (serial: one after the other). The results are the same as serial's (a test compares the streams)."""
+
+
+def module_options(name: str, options: dict, workers: int | None) -> dict:
+    """The options of module ``name`` in a run: ``options``, over :data:`PIPELINED_MODULE_OPTIONS` in a pipelined
+    run with two or more module threads."""
+    pipelined = PIPELINED_MODULE_OPTIONS.get(name, {}) if workers is not None and workers >= 2 else {}
+    return pipelined | options
+
+
+def build_stages(config: PipelineConfig, recording, workers: int | None = None) -> Stages:
+    """Builds the detector, tracker and analysis modules named in ``config`` (None where switched off), with the
+    module options of a run with ``workers`` (see :func:`run_pipeline`; :func:`module_options`)."""
     detector = tracker = head = skeleton = None
     if config.tracker != GROUND_TRUTH_TRACKER:
         from detta_studio.detect import make_detector
@@ -170,11 +185,11 @@ def build_stages(config: PipelineConfig, recording) -> Stages:
     if config.head != NO_MODULE:
         from detta_studio.analyze import make_head_module
 
-        head = make_head_module(config.head, config.head_options)
+        head = make_head_module(config.head, module_options(config.head, config.head_options, workers))
     if config.skeleton != NO_MODULE:
         from detta_studio.analyze import make_skeleton_module
 
-        skeleton = make_skeleton_module(config.skeleton, config.skeleton_options)
+        skeleton = make_skeleton_module(config.skeleton, module_options(config.skeleton, config.skeleton_options, workers))
     return Stages(detector, tracker, head, skeleton)
 
 
@@ -354,7 +369,7 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
 
     if workers is not None and workers < 1:
         raise DettaError(f"workers: expected >= 1 (or serial), got {workers}")
-    stages = stages or build_stages(config, recording)
+    stages = stages or build_stages(config, recording, workers)
     if stages.tracker is not None:
         stages.tracker.reset()  # prebuilt stages may have run before: start from no tracks
     if source is not None and workers is not None:

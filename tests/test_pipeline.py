@@ -180,9 +180,9 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
                             schedule=ScheduleConfig(head_stride=2, skeleton_stride=3, adaptive=True))
     streams, stats = {}, {}
     with Recording(tiny_scene) as recording:
-        stages = build_stages(config, recording)
         for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
             sink = Collect()
+            stages = build_stages(config, recording, workers)  # pipelined: one intra-op thread, passes side by side
             with McapResultsSink(tmp_path / f"{name}.mcap", recording, config.to_json()) as results:
                 stats[name] = run_pipeline(recording, config, [sink, results], progress=False, stages=stages, workers=workers)
             streams[name] = sink.results

@@ -3,8 +3,8 @@
 Two recordings: TUD-Campus (MOTChallenge, imported into a temporary MCAP; its public detections replayed, the
 ``online`` tracker) and the synthetic scene of seed 0 (the depth detector, ``online``). For each stride (both
 modules at that stride) the serial run (:func:`~detta_studio.pipeline.run_pipeline` with ``workers=None``) and the
-pipelined one (``workers=--workers``) alternate on the same frames with the same stage instances, after one
-warm-up run; the best of ``--rounds`` counts. Sinks: the results MCAP (with annotated images), as ``detta run``.
+pipelined one (``workers=--workers``) alternate on the same frames, each mode with stage instances of its own (built
+as ``detta run`` builds them: :func:`~detta_studio.pipeline.build_stages`), after one warm-up run of each; the best of ``--rounds`` counts. Sinks: the results MCAP (with annotated images), as ``detta run``.
 
 Per stride: ``serial_hz`` and ``pipelined_hz`` (frames / wall seconds, end to end), ``latency_ms_p50`` /
 ``latency_ms_p95`` (pipelined: from the start of a frame's reading to the end of its sinks), ``stages_ms`` (serial:
@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from detta_studio.analyze import DEFAULT_SKELETON_MODULE
+
 STRIDES = (1, 2, 3, 5)
 
 
@@ -30,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rounds", type=int, default=1, help="rounds of serial + pipelined per stride; the best counts (default 1)")
     parser.add_argument("--workers", type=int, default=2, help="analysis-module threads of the pipelined run (default 2)")
     parser.add_argument("--head", default="biternion", help="head module (default biternion; none = off)")
-    parser.add_argument("--skeleton", default="mediapipe", help="skeleton module (default mediapipe; none = off)")
+    parser.add_argument("--skeleton", default=DEFAULT_SKELETON_MODULE,
+                        help=f"skeleton module (default {DEFAULT_SKELETON_MODULE}; none = off)")
     parser.add_argument("--recordings", nargs="+", default=["TUD-Campus", "synthetic-seed0"],
                         choices=["TUD-Campus", "synthetic-seed0"], help="which recordings (default both)")
 
@@ -69,21 +72,24 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
     cores: dict[str, dict] = {}
     with Recording(path) as recording:
         frames = (0, args.frames)
-        stages = build_stages(base, recording)
+        modes = {"serial": None, "pipelined": args.workers}
+        stages = {mode: build_stages(base, recording, workers) for mode, workers in modes.items()}
 
-        def run(config: PipelineConfig, workers: int | None) -> dict:
+        def run(config: PipelineConfig, mode: str) -> dict:
             cpu_start = time.process_time()
             with McapResultsSink(results_dir / "results.mcap", recording, config.to_json()) as sink:
-                stats = run_pipeline(recording, config, [sink], progress=False, stages=stages, frames=frames, workers=workers)
+                stats = run_pipeline(recording, config, [sink], progress=False, stages=stages[mode], frames=frames,
+                                     workers=modes[mode])
             return stats.to_json() | {"cores_used": (time.process_time() - cpu_start) / stats.wall_s if stats.wall_s else None}
 
-        run(base, None)  # warm-up: the modules' first calls load and compile
+        for mode in modes:
+            run(base, mode)  # warm-up: the modules' first calls load and compile
         for stride in args.strides:
             config = replace(base, schedule=ScheduleConfig.every(stride))
             best: dict[str, dict] = {}
             for _ in range(max(1, args.rounds)):
-                for mode, workers in (("serial", None), ("pipelined", args.workers)):
-                    report = run(config, workers)
+                for mode in modes:
+                    report = run(config, mode)
                     if mode not in best or (report["hz"] or 0) > (best[mode]["hz"] or 0):
                         best[mode] = report
             serial, pipelined = best["serial"], best["pipelined"]
