@@ -166,4 +166,4 @@ def black_outside(batch: CropBatch, boxes: np.ndarray, margin: float) -> np.ndar
     rows = (np.arange(height) + 0.5)[None, :]
     keep_x = (columns >= low[:, :1]) & (columns <= high[:, :1])  # (K, W)
     keep_y = (rows >= low[:, 1:]) & (rows <= high[:, 1:])  # (K, H)
-    return np.where((keep_y[:, :, None] & keep_x[:, None, :])[..., None], batch.crops, 0).astype(np.uint8)
+    return batch.crops * (keep_y[:, :, None] & keep_x[:, None, :])[..., None]  # uint8 × bool stays uint8
