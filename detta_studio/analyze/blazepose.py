@@ -20,8 +20,9 @@ the ``mediapipe`` module's own code (:func:`mediapipe_pose.landmarks_to_skeleton
 Backends (``backend``): ``onnx`` (default) converts the TFLite model to ONNX in memory when the module is made
 (:mod:`detta_studio.analyze.tflite_onnx`), keeping only the landmark, pose-score and
 heatmap outputs (BlazePose's segmentation mask and world landmarks are not computed), and runs the crops of a call
-in batched ONNX Runtime passes (``max_batch``), one after the other or ``parallel_passes`` at once; ``litert`` runs the unchanged TFLite model with all its outputs in
-the LiteRT interpreter (``ai-edge-litert``, XNNPACK), one crop per invocation.
+in batched ONNX Runtime passes (``max_batch``), one after the other or ``parallel_passes`` at once; ``litert``
+runs the unchanged TFLite model with all its outputs in the LiteRT interpreter (``ai-edge-litert``, XNNPACK), one
+crop per invocation.
 """
 
 from __future__ import annotations
