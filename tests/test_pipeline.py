@@ -198,6 +198,16 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
         assert len(stats[name].latency_s) == 30
 
 
+def test_a_pipelined_run_gives_its_modules_one_thread_each_unless_told_otherwise():
+    from detta_studio.pipeline import module_options
+
+    assert module_options("biternion", {}, None) == {} and module_options("biternion", {}, 1) == {}
+    assert module_options("biternion", {}, 2) == {"threads": 1}
+    assert module_options("biternion", {"threads": 2}, 2) == {"threads": 2}  # the run's own options win
+    assert module_options("blazepose", {"max_batch": 2}, 2) == {"parallel_passes": 2, "max_batch": 2}
+    assert module_options("mediapipe", {}, 2) == {}
+
+
 class FailingSink:
     """A sink that raises (or interrupts the main thread, like Ctrl-C) at one frame."""
 

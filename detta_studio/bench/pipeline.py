@@ -4,7 +4,8 @@ Two recordings: TUD-Campus (MOTChallenge, imported into a temporary MCAP; its pu
 ``online`` tracker) and the synthetic scene of seed 0 (the depth detector, ``online``). For each stride (both
 modules at that stride) the serial run (:func:`~detta_studio.pipeline.run_pipeline` with ``workers=None``) and the
 pipelined one (``workers=--workers``) alternate on the same frames, each mode with stage instances of its own (built
-as ``detta run`` builds them: :func:`~detta_studio.pipeline.build_stages`), after one warm-up run of each; the best of ``--rounds`` counts. Sinks: the results MCAP (with annotated images), as ``detta run``.
+as ``detta run`` builds them: :func:`~detta_studio.pipeline.build_stages`), after one warm-up run of each; the best
+of ``--rounds`` counts. Sinks: the results MCAP (with annotated images), as ``detta run``.
 
 Per stride: ``serial_hz`` and ``pipelined_hz`` (frames / wall seconds, end to end), ``latency_ms_p50`` /
 ``latency_ms_p95`` (pipelined: from the start of a frame's reading to the end of its sinks), ``stages_ms`` (serial:
