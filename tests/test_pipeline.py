@@ -180,9 +180,9 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
                             schedule=ScheduleConfig(head_stride=2, skeleton_stride=3, adaptive=True))
     streams, stats = {}, {}
     with Recording(tiny_scene) as recording:
-        stages = build_stages(config, recording)
         for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
             sink = Collect()
+            stages = build_stages(config, recording, workers)  # pipelined: one intra-op thread, passes side by side
             with McapResultsSink(tmp_path / f"{name}.mcap", recording, config.to_json()) as results:
                 stats[name] = run_pipeline(recording, config, [sink, results], progress=False, stages=stages, workers=workers)
             streams[name] = sink.results
@@ -196,6 +196,16 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
         assert stats[name].analysed == stats["serial"].analysed
         assert _records(tmp_path / f"{name}.mcap") == _records(tmp_path / "serial.mcap")
         assert len(stats[name].latency_s) == 30
+
+
+def test_a_pipelined_run_gives_its_modules_one_thread_each_unless_told_otherwise():
+    from detta_studio.pipeline import module_options
+
+    assert module_options("biternion", {}, None) == {} and module_options("biternion", {}, 1) == {}
+    assert module_options("biternion", {}, 2) == {"threads": 1}
+    assert module_options("biternion", {"threads": 2}, 2) == {"threads": 2}  # the run's own options win
+    assert module_options("blazepose", {"max_batch": 2}, 2) == {"parallel_passes": 2, "max_batch": 2}
+    assert module_options("mediapipe", {}, 2) == {}
 
 
 class FailingSink:
