@@ -22,7 +22,7 @@ from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from detta_studio.errors import DettaError
 from detta_studio.recording import channels
 from detta_studio.recording.annotations import ground_truth_annotations, result_annotations
-from detta_studio.recording.writer import _file_descriptor_set, _timestamp
+from detta_studio.recording.writer import file_descriptor_set, set_timestamp
 from detta_studio.types import FrameResult
 
 JPEG_QUALITY = 85
@@ -76,7 +76,7 @@ class FoxgloveServerSink:
 
         def protobuf(topic: str, message_class) -> foxglove.Channel:
             schema = foxglove.Schema(name=message_class.DESCRIPTOR.full_name, encoding="protobuf",
-                                     data=_file_descriptor_set(message_class))
+                                     data=file_descriptor_set(message_class))
             return foxglove.Channel(topic, schema=schema, message_encoding="protobuf", context=self._context)
 
         self._image = protobuf(channels.COLOR, CompressedImage)
@@ -98,7 +98,7 @@ class FoxgloveServerSink:
             ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(result.frame.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
             if ok:
                 message = CompressedImage(frame_id="camera", data=jpeg.tobytes(), format="jpeg")
-                _timestamp(message, t)
+                set_timestamp(message, t)
                 self._image.log(message.SerializeToString(), log_time=t)
                 sent = True
         if watched(channels.ANNOTATIONS):

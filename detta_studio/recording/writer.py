@@ -28,7 +28,7 @@ from detta_studio.recording import channels
 from detta_studio.types import Intrinsics
 
 
-def _file_descriptor_set(message_class: type[ProtobufMessage]) -> bytes:
+def file_descriptor_set(message_class: type[ProtobufMessage]) -> bytes:
     """The serialised FileDescriptorSet of a protobuf message type and all the files it imports."""
     files = FileDescriptorSet()
     seen: set[str] = set()
@@ -45,7 +45,8 @@ def _file_descriptor_set(message_class: type[ProtobufMessage]) -> bytes:
     return files.SerializeToString()
 
 
-def _timestamp(message: ProtobufMessage, timestamp_ns: int) -> None:
+def set_timestamp(message: ProtobufMessage, timestamp_ns: int) -> None:
+    """Sets a foxglove message's ``timestamp`` field (seconds + nanoseconds) from ``timestamp_ns``."""
     message.timestamp.seconds, message.timestamp.nanos = divmod(int(timestamp_ns), 1_000_000_000)
 
 
@@ -80,7 +81,7 @@ class McapWriter(CompleteOrDiscard):
             name = message_class.DESCRIPTOR.full_name
             if name not in self._schemas:
                 self._schemas[name] = self._writer.register_schema(
-                    name=name, encoding=SchemaEncoding.Protobuf, data=_file_descriptor_set(message_class)
+                    name=name, encoding=SchemaEncoding.Protobuf, data=file_descriptor_set(message_class)
                 )
             self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.Protobuf, self._schemas[name], metadata or {})
         return self._channels[topic]
@@ -128,7 +129,7 @@ class McapWriter(CompleteOrDiscard):
     def write_compressed_image(self, topic: str, timestamp_ns: int, data: bytes, fmt: str = "jpeg", frame_id: str = "camera") -> None:
         """Writes already-encoded image bytes as ``foxglove.CompressedImage``."""
         message = CompressedImage(frame_id=frame_id, data=data, format=fmt)
-        _timestamp(message, timestamp_ns)
+        set_timestamp(message, timestamp_ns)
         self.write_protobuf(topic, timestamp_ns, message)
 
     def write_rgb(self, topic: str, timestamp_ns: int, rgb: np.ndarray, quality: int = 90, frame_id: str = "camera") -> None:
@@ -152,7 +153,7 @@ class McapWriter(CompleteOrDiscard):
         message = RawImage(
             frame_id=frame_id, width=width, height=height, encoding=encoding, step=width * pixels.itemsize, data=pixels.tobytes()
         )
-        _timestamp(message, timestamp_ns)
+        set_timestamp(message, timestamp_ns)
         # The encoding in the channel's metadata lets readers classify the topic from the summary alone.
         channel = self._protobuf_channel(topic, RawImage, {"encoding": encoding})
         self._add(channel, timestamp_ns, message.SerializeToString())
@@ -171,7 +172,7 @@ class McapWriter(CompleteOrDiscard):
             R=np.eye(3).ravel().tolist(),
             P=projection.ravel().tolist(),
         )
-        _timestamp(message, timestamp_ns)
+        set_timestamp(message, timestamp_ns)
         self.write_protobuf(topic, timestamp_ns, message)
 
     def write_annotations(self, topic: str, timestamp_ns: int, annotations: ImageAnnotations) -> None:

@@ -22,8 +22,9 @@ if TYPE_CHECKING:
 
 DEFAULT_SERVE_PORT = 9090
 DEFAULT_GRPC_PORT = 9876
-LIVE_FLUSH_FRAMES = 15
-"""Frames buffered before a served viewer gets them (about a second of video)."""
+LIVE_FLUSH_S = 0.05
+"""A served viewer gets the buffered frames once this many seconds have passed since the last send: every frame
+at up to 20 fps, so it lags a frame's results by at most about one frame period (< 100 ms above 10 fps)."""
 
 
 def add_rerun_options(parser: argparse.ArgumentParser) -> None:
@@ -84,7 +85,7 @@ class RerunOutput:
             self.announce(f"Rerun web viewer: {self.viewer.url}")
         config = RerunConfig(depth=self.depth)
         if self.viewer is not None:
-            config = replace(config, flush_every=LIVE_FLUSH_FRAMES)
+            config = replace(config, flush_interval_s=LIVE_FLUSH_S)
         try:
             self._sink = RerunSink.open(self.rrd, self.viewer.grpc_url if self.viewer else None, config, self.recording_name)
         except BaseException:

@@ -28,6 +28,7 @@ A blueprint lays out the camera view beside the curves.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
@@ -82,7 +83,8 @@ class RerunConfig:
     """What the Rerun sink logs. ``jpeg_quality``: of the logged images (1-100). ``depth``: log depth images too
     (large). ``curves``: log the per-track time series. ``flush_every``: frames buffered before they are sent
     (fewer, larger sends are faster: each entity costs a call per send; a live viewer wants a small value for
-    latency), and at most ``max_buffered_mb`` of images. ``min_iou``: box overlap for assigning ground truth to a
+    latency), and at most ``max_buffered_mb`` of images; ``flush_interval_s``: also send once this many seconds (wall
+    clock) have passed since the last send (None = no time limit; a live viewer's lag). ``min_iou``: box overlap for assigning ground truth to a
     track."""
 
     jpeg_quality: int = 85
@@ -90,6 +92,7 @@ class RerunConfig:
     curves: bool = True
     flush_every: int = 300
     max_buffered_mb: float = 64.0
+    flush_interval_s: float | None = None
     min_iou: float = 0.5
 
 
@@ -316,6 +319,7 @@ class RerunSink(CompleteOrDiscard):
         self._closed = False
         self._pending = 0
         self._pending_bytes = 0
+        self._last_flush_s = time.monotonic()
         stream.log("/", annotation_context(), static=True)
         for entity, archetype, style in STATIC_STYLES:
             stream.log(entity, archetype.from_fields(**style), static=True)
@@ -368,7 +372,8 @@ class RerunSink(CompleteOrDiscard):
 
     # -- one frame ----------------------------------------------------------------------------------------------
     def write(self, result: FrameResult) -> None:
-        """Buffers one frame's image, overlays and curve points; sends the buffers every ``flush_every`` frames."""
+        """Buffers one frame's image, overlays and curve points; sends the buffers every ``flush_every`` frames (or
+        after ``flush_interval_s``)."""
         frame, t = result.frame.index, result.frame.timestamp_ns
         rows = self._frame_rows
         self._log_image(result)
@@ -385,7 +390,9 @@ class RerunSink(CompleteOrDiscard):
         if self.config.curves:
             self._log_curves(frame, t, result)
         self._pending += 1
-        if self._pending >= self.config.flush_every or self._pending_bytes >= 1e6 * self.config.max_buffered_mb:
+        interval = self.config.flush_interval_s
+        if (self._pending >= self.config.flush_every or self._pending_bytes >= 1e6 * self.config.max_buffered_mb
+                or (interval is not None and time.monotonic() - self._last_flush_s >= interval)):
             self.flush()
 
     def _log_image(self, result: FrameResult) -> None:
@@ -472,6 +479,7 @@ class RerunSink(CompleteOrDiscard):
         for series in self._series.values():
             series.send(self._stream)
         self._pending = self._pending_bytes = 0
+        self._last_flush_s = time.monotonic()
 
     def close(self) -> None:
         """Sends what is buffered, finishes the stream and moves the ``.rrd`` file into place."""

@@ -9,13 +9,14 @@ import subprocess
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from detta_studio.live.realtime import RealtimeConfig, run_realtime
 from detta_studio.live.sources import RecordingSource
 from detta_studio.pipeline import PipelineConfig
 from detta_studio.recording.reader import Recording
-from detta_studio.viz.options import LIVE_FLUSH_FRAMES
+from detta_studio.viz.options import LIVE_FLUSH_S
 from detta_studio.viz.ports import free_port, wait_until_listening
 from detta_studio.viz.rerun_sink import RerunConfig, RerunSink
 from detta_studio.viz.rerun_viewer import analytics_off_environment, rerun_binary
@@ -38,7 +39,7 @@ def test_the_served_rerun_sink_streams_during_the_run(small_scene: Path, tmp_pat
                                 env=analytics_off_environment(tmp_path / "config"))
     try:
         assert wait_until_listening(port, 30, lambda: receiver.poll() is None)
-        sink = RerunSink.open(None, f"rerun+http://127.0.0.1:{port}/proxy", replace(RerunConfig(), flush_every=LIVE_FLUSH_FRAMES))
+        sink = RerunSink.open(None, f"rerun+http://127.0.0.1:{port}/proxy", replace(RerunConfig(), flush_interval_s=LIVE_FLUSH_S))
         sizes = _FileSizes(saved)
         config = PipelineConfig(tracker="gt", head="none", skeleton="none")
         with Recording(small_scene) as recording:
@@ -53,9 +54,11 @@ def test_the_served_rerun_sink_streams_during_the_run(small_scene: Path, tmp_pat
         finally:
             receiver.kill()
     frames = live.to_json()["frames"]
-    assert frames > LIVE_FLUSH_FRAMES + 2
-    # Frames are sent every LIVE_FLUSH_FRAMES frames: the receiver's file grows while the run still goes.
-    assert max(sizes.sizes[:-1]) > sizes.sizes[0]
+    assert frames > 10
+    # Frames are sent at least every LIVE_FLUSH_S (every frame at the scene's rate): the receiver's file grows while
+    # the run still goes, on most frames, not once a second.
+    growths = int((np.diff(sizes.sizes[:-1]) > 0).sum())
+    assert growths >= frames // 3
     assert saved.stat().st_size >= before_close > 0
     printed = subprocess.run([str(rerun_binary()), "rrd", "print", str(saved)], capture_output=True, text=True, timeout=60,
                              env=analytics_off_environment(tmp_path / "config"))
