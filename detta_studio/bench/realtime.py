@@ -12,6 +12,13 @@ more track-frames than the deadline scheduler did (a fixed stride analyses every
 can be longer than the effective one; when even that costs more, the longest stride, and the counts say so). Both runs' analysed track-frames per module (``analysed``,
 ``fixed_stride_quality.analysed``) show the costs side by side.
 
+The real-time figures depend on the machine's load; the **equal-cost comparison** (``equal_cost``) does not: on
+the synthetic scene, with the ground-truth tracks and with the online tracker, the modules' stride-1 observations
+are cached and replayed (:mod:`detta_studio.live.replay`) with fixed modelled costs (:data:`MODELLED_COSTS`), and
+per fixed stride 2, 3, 5 the deadline scheduler is given, frame by frame, the modelled time the fixed stride spent
+(``quality`` beside ``fixed_stride_quality``: only the choice of tracks differs) and, as a real-time run has it,
+one budget for every frame costing no more in total (``constant_budget_quality``).
+
 Recordings: ``synthetic`` — the synthetic scene, seed 0, with ``--people`` people at a time (default 12, rendered
 into ``recordings/`` on first use; the demo's own seed-0 scene has 6), depth detector + online tracker;
 ``tud-campus`` — MOTChallenge TUD-Campus imported from the shared data into a temporary file, its public
@@ -32,6 +39,8 @@ import numpy as np
 from detta_studio.paths import RECORDINGS_DIR, SHARED_DATA
 
 BUDGETS_MS = (66.0, 33.0)
+EQUAL_COST_STRIDES = (2, 3, 5)
+EQUAL_COST_TRACKERS = ("gt", "online")
 RECORDINGS = ("synthetic", "tud-campus")
 SYNTHETIC_PEOPLE = 12
 
@@ -43,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, help="seconds of the synthetic scene (default 20)")
     parser.add_argument("--data", default=str(SHARED_DATA / "mot15"), help="MOTChallenge 2015 folder holding TUD-Campus")
     parser.add_argument("--no-fixed", action="store_true", help="skip the fixed-stride runs")
+    parser.add_argument("--no-equal-cost", action="store_true", help="skip the equal-cost replay over cached observations")
 
 
 def synthetic_recording(people: int, duration_s: float, directory: Path = RECORDINGS_DIR) -> Path:
@@ -146,11 +156,49 @@ def stride_costing_at_most(frames: list[tuple[np.ndarray, np.ndarray]], analyses
     return low
 
 
+def modelled_costs():
+    """The fixed module costs of the equal-cost replay: the head 2 ms per call + 1 ms per crop, the skeleton 27 ms
+    per crop (about what ``detta bench analysis`` measured for ``head.onnx`` and ``skeleton.blazepose`` at batch 1;
+    each module is planned on its own budget, so only the ratio of per-call to per-crop cost matters)."""
+    from detta_studio.live.deadline import CostModel
+
+    return {"head": CostModel(0.002, 0.001), "skeleton": CostModel(0.0, 0.027)}
+
+
+def equal_cost_rows(path: Path, people: int) -> list[dict]:
+    """The equal-cost comparison on the synthetic recording ``path``, per tracker of :data:`EQUAL_COST_TRACKERS`
+    and stride of :data:`EQUAL_COST_STRIDES` (the stride-1 observations are cached under ``recordings/cache``)."""
+    from detta_studio.evaluate.observations import recording_observations
+    from detta_studio.live.replay import confirmed_mask, equal_cost_comparison
+
+    rows = []
+    for tracker in EQUAL_COST_TRACKERS:
+        observations, results, _ = recording_observations(path, replace(_config("synthetic"), tracker=tracker), progress=False)
+        eligible = confirmed_mask(results, observations)
+        by_stride: dict[int, dict] = {}
+        for cell in equal_cost_comparison(observations, eligible, modelled_costs(), EQUAL_COST_STRIDES):
+            row = by_stride.setdefault(cell["stride"], {
+                "recording": "synthetic", "people_max": people, "tracks": tracker, "stride": cell["stride"],
+                "quality": {}, "fixed_stride_quality": {}, "constant_budget_quality": {}, "analyses": {}, "cost_ms": {},
+                "constant_budget_ms": {}})
+            key = "pco" if cell["module"] == "head" else "pckh_mean"
+            row["quality"][key] = cell["deadline"]["quality"]
+            row["fixed_stride_quality"][key] = cell["fixed"]["quality"]
+            row["constant_budget_quality"][key] = cell["deadline_constant"]["quality"]
+            row["analyses"][cell["module"]] = {"deadline": cell["deadline"]["analyses"], "fixed": cell["fixed"]["analyses"],
+                                               "constant_budget": cell["deadline_constant"]["analyses"]}
+            row["cost_ms"][cell["module"]] = {"deadline": cell["deadline"]["cost_ms"], "fixed": cell["fixed"]["cost_ms"],
+                                              "constant_budget": cell["deadline_constant"]["cost_ms"]}
+            row["constant_budget_ms"][cell["module"]] = cell["deadline_constant"]["budget_ms"]
+        rows.extend(by_stride.values())
+    return rows
+
+
 def _config(name: str):
     from detta_studio.pipeline import PipelineConfig
 
     detector = "depth" if name == "synthetic" else "replay"
-    return PipelineConfig(detector=detector, tracker="online", head="biternion", skeleton="mediapipe")
+    return PipelineConfig(detector=detector, tracker="online", head="biternion")
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -164,7 +212,7 @@ def run(args: argparse.Namespace) -> dict:
     unknown = sorted(set(names) - set(RECORDINGS))
     if unknown:
         raise DettaError(f"--recordings: unknown {', '.join(unknown)} (choose from {', '.join(RECORDINGS)})")
-    runs = []
+    runs, equal_cost = [], []
     with tempfile.TemporaryDirectory(prefix="detta-bench-realtime-") as temporary:
         folder = Path(temporary)
         for name in names:
@@ -180,6 +228,8 @@ def run(args: argparse.Namespace) -> dict:
             with Recording(path) as recording:
                 stages = build_stages(config, recording)
                 people = max((len(truth.tracks) for truth in recording.ground_truth().values()), default=0)
+            if name == "synthetic" and not args.no_equal_cost:
+                equal_cost = equal_cost_rows(path, people)
             tracks = confirmed_tracks(path, config, stages)
             for budget in budgets:
                 report = realtime_run(path, config, budget, stages, folder)
@@ -207,7 +257,9 @@ def run(args: argparse.Namespace) -> dict:
                     "fixed_stride_quality": None if args.no_fixed else fixed_run(path, config, strides, stages),
                 }
                 runs.append(row)
-    return {"machine": f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}", "runs": runs}
+    return {"machine": f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}", "runs": runs,
+            "equal_cost": equal_cost,
+            "modelled_costs_ms": {module: cost.to_json() for module, cost in modelled_costs().items()}}
 
 
 def format_table(result: dict) -> str:
@@ -225,5 +277,17 @@ def format_table(result: dict) -> str:
                      f"{number(latency['p50']):>6} {number(latency['p95']):>6} {number(latency['max']):>6} {row['dropped_frames']:>4} "
                      f"{number(stride['head'], 2) + '/' + number(stride['skeleton'], 1):>11} {number(quality['pco']):>5} "
                      f"{number(quality['pckh_mean']):>5} {fixed_text:>9} {number(fixed_quality['pco']):>5} {number(fixed_quality['pckh_mean']):>5}")
+    if result.get("equal_cost"):
+        lines += ["", "equal modelled cost, replayed over cached stride-1 observations (quality %; deadline = the fixed "
+                  "stride's cost frame by frame; constant = one budget per frame, no more in total)",
+                  f"{'tracks':<7} {'stride':>6} {'PCO fixed':>9} {'deadline':>8} {'constant':>8} {'PCKh fixed':>10} "
+                  f"{'deadline':>8} {'constant':>8} {'analyses h/s fixed':>18} {'deadline':>9} {'constant':>9}"]
+        for row in result["equal_cost"]:
+            fixed, deadline, constant = row["fixed_stride_quality"], row["quality"], row["constant_budget_quality"]
+            counts = {kind: "/".join(str(row["analyses"][m][kind]) for m in ("head", "skeleton") if m in row["analyses"])
+                      for kind in ("fixed", "deadline", "constant_budget")}
+            lines.append(f"{row['tracks']:<7} {row['stride']:>6} {number(fixed.get('pco')):>9} {number(deadline.get('pco')):>8} "
+                         f"{number(constant.get('pco')):>8} {number(fixed.get('pckh_mean')):>10} {number(deadline.get('pckh_mean')):>8} "
+                         f"{number(constant.get('pckh_mean')):>8} {counts['fixed']:>18} {counts['deadline']:>9} {counts['constant_budget']:>9}")
     lines.append(f"machine: {result['machine']}")
     return "\n".join(lines)

@@ -10,11 +10,18 @@ rest. Under load the strides rise; when there is room they fall back to 1.
 Priority, per module and track (the first rule wins, ties go to the lower track id):
 
 1. a **new** track (never analysed by this module) goes first;
-2. then the largest **expected drift** per second of compute: ``frames since the track's last analysis ×
-   clip(motion rate / reference rate, 0.5, 2) / cost per crop``. The motion rate is the filter's observed rate of
-   change (the adaptive scheduler's measure: a fast-turning head or fast-moving joints drift fastest while
-   predicted; taken as the reference rate until the module has analysed the track twice), so stale, fast-moving
-   tracks come first, and a track not analysed for long always comes back.
+2. then the largest **expected drift** per second of compute: ``frames since the track's last analysis × motion
+   factor / cost per crop``, so stale tracks come first and a track not analysed for long always comes back (with
+   equal factors this is round robin: every track analysed every k-th frame, as a staggered fixed stride does).
+
+The **motion factor** of a module in :data:`MOTION_MODULES` (the head) is the track's motion relative to the other
+live tracks: ``clip(m / median of m over the live tracks, 0.5, 2)``, where m is an exponential average (weight
+:data:`MOTION_SMOOTHING`) of the rate of change its filter observed (a single rate between two noisy observations
+is mostly noise; the average over a few analyses, compared with the other tracks', says who turns more than the
+rest), 1 until the track has been analysed :data:`MOTION_MIN_ANALYSES` times. Other modules' factor is 1: the
+skeleton's joint speed in the image is mostly the person walking, which its filter predicts, so it does not say
+where the prediction drifts (in the equal-cost replay of ``detta bench realtime`` on the seed-1 scene, which the
+bench does not report, a motion factor on the skeleton lost up to 4 points of PCKh against round robin).
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
 per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
@@ -40,7 +47,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from detta_studio.filters.scheduler import ADAPTIVE_RANGE
 from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
 
 SMOOTHING = 0.2
@@ -48,6 +54,21 @@ SMOOTHING = 0.2
 
 RESERVE_DEVIATIONS = 3.0
 """The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
+
+MOTION_MODULES = ("head",)
+"""Modules whose tracks are ordered by their motion relative to the other tracks too (see the module docstring)."""
+
+MOTION_RANGE = (0.5, 2.0)
+"""Bounds of the motion factor: a track turning fastest is analysed up to twice as often as a typical one."""
+
+MOTION_SMOOTHING = 0.3
+"""Weight of the newest observed rate in a track's averaged motion."""
+
+MOTION_MIN_ANALYSES = 3
+"""Analyses of a track before its averaged motion counts (a rate needs two observations, an average a few)."""
+
+ROUNDING_S = 1e-12
+"""Slack on the budget comparison: a plan costing the budget exactly, summed in another order, still fits."""
 
 STALE_FRAMES = 15
 """A module that has analysed nothing for this many frames has a stale cost estimate: it decays from then on."""
@@ -124,12 +145,13 @@ class _Average:
 class _ModuleState:
     name: str
     cost: CostModel
-    reference_rate: float
+    uses_motion: bool
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
     analyses: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) analyses of the track so far
     rate: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) last given motion rate, NaN = none
+    motion: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) averaged motion rate, NaN = none yet
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
     idle_frames: int = 0  # frames in a row in which the module analysed nothing
@@ -139,16 +161,14 @@ class _ModuleState:
 
 class DeadlinePlanner:
     """Plans all modules' analyses per frame within a time budget. ``modules``: module names in the order the
-    pipeline calls them; ``reference_rates``: per module the motion rate (units of the ``motion_rate`` its
-    scheduler is given) that counts as normal speed; ``costs``: initial cost models (default: unknown = 0, so the
-    first frames analyse everything and measure). ``clock``: seconds, the same clock the deadlines use."""
+    pipeline calls them; ``costs``: initial cost models (default: unknown = 0, so the first frames analyse
+    everything and measure); ``clock``: seconds, the same clock the deadlines use; ``motion_modules``: modules
+    ordered by relative motion too (default :data:`MOTION_MODULES`)."""
 
-    def __init__(self, modules: Sequence[str], reference_rates: dict[str, float] | None = None,
-                 costs: dict[str, CostModel] | None = None, clock: Callable[[], float] = time.perf_counter) -> None:
-        reference_rates = reference_rates or {}
+    def __init__(self, modules: Sequence[str], costs: dict[str, CostModel] | None = None,
+                 clock: Callable[[], float] = time.perf_counter, motion_modules: Sequence[str] = MOTION_MODULES) -> None:
         costs = costs or {}
-        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel(), float(reference_rates.get(name, 1.0)))
-                        for name in modules}
+        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel(), name in motion_modules) for name in modules}
         self.clock = clock
         self.slots = TrackSlots()
         self.slots.subscribe(self._apply)
@@ -225,7 +245,12 @@ class DeadlinePlanner:
         eligible = np.ones(len(track_ids), bool) if eligible is None else np.asarray(eligible, bool)
         self.slots.sync(track_ids)
         slots = self.slots.slots
-        state.rate[slots] = np.nan if motion_rate is None else np.asarray(motion_rate, np.float64)
+        given = np.full(len(slots), np.nan) if motion_rate is None else np.asarray(motion_rate, np.float64)
+        fresh = np.isfinite(given) & (given != state.rate[slots])  # the filter observed the track again
+        averaged = state.motion[slots]
+        state.motion[slots] = np.where(fresh, np.where(np.isfinite(averaged), averaged + MOTION_SMOOTHING * (given - averaged), given),
+                                       averaged)
+        state.rate[slots] = given
         if not self._planned:
             self._plan(track_ids, eligible)  # the other modules are taken to have the same tracks eligible
         elif state.plan is None or len(state.plan) != len(track_ids):
@@ -263,9 +288,7 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            rate = np.where(state.analyses[slots[rows]] >= 2, state.rate[slots[rows]], np.nan)  # a rate needs 2 analyses
-            factor = np.clip(np.nan_to_num(rate / state.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
-            drift = (self.frame - last) * factor / max(state.cost.per_crop_s, 1e-6)
+            drift = (self.frame - last) * self._motion_factor(state, slots[rows]) / max(state.cost.per_crop_s, 1e-6)
             for row, is_new, value in zip(rows.tolist(), new.tolist(), drift.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
@@ -273,12 +296,24 @@ class DeadlinePlanner:
             name, row = candidates[index]
             state = self.modules[name]
             cost = state.cost.per_crop_s + (0.0 if state.plan.any() else state.cost.per_call_s)
-            if spent + cost <= available:
+            if spent + cost <= available + ROUNDING_S:
                 state.plan[row] = True
                 state.planned_cost_s += cost
                 spent += cost
         self._planned_total_s = spent
         self._planned = True
+
+    @staticmethod
+    def _motion_factor(state: _ModuleState, slots: np.ndarray) -> np.ndarray:
+        """(n,) the motion factor of the tracks in ``slots`` (see the module docstring)."""
+        if not state.uses_motion:
+            return np.ones(len(slots))
+        motion = np.where(state.analyses[slots] >= MOTION_MIN_ANALYSES, state.motion[slots], np.nan)
+        known = np.isfinite(motion)
+        typical = float(np.median(motion[known])) if known.any() else 0.0
+        if typical <= 0:
+            return np.ones(len(slots))
+        return np.clip(np.where(known, motion / typical, 1.0), *MOTION_RANGE)
 
     def _apply(self, change: SlotChange) -> None:
         for state in self.modules.values():
@@ -286,10 +321,12 @@ class DeadlinePlanner:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
                 state.analyses = reindex_rows(state.analyses, change.source, fill=0)
                 state.rate = reindex_rows(state.rate, change.source, fill=np.nan)
+                state.motion = reindex_rows(state.motion, change.source, fill=np.nan)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
             state.analyses[reset] = 0
             state.rate[reset] = np.nan
+            state.motion[reset] = np.nan
 
 
 class DeadlineScheduler:

@@ -263,14 +263,13 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
     :class:`RealtimeStats`). A stall, a disconnect or Ctrl-C end the run normally (``stopped_by`` says which); bad
     input from the source (e.g. a frame of another size) ends it too, with the one line in ``refused`` (the caller
     closes its outputs, then reports it as an error). ``planner``: a prebuilt deadline planner (default: a new one
-    with the configured reference rates)."""
+    on the modules the stages have)."""
     from detta_studio.pipeline import build_stages, run_pipeline
 
     clock = time.perf_counter
     stages = stages or build_stages(config, recording)
     modules = [name for name, module in (("head", stages.head), ("skeleton", stages.skeleton)) if module is not None]
-    rates = {"head": config.schedule.head_reference_rate, "skeleton": config.schedule.skeleton_reference_rate}
-    planner = planner or DeadlinePlanner(modules, rates, clock=clock)
+    planner = planner or DeadlinePlanner(modules, clock=clock)
     stats = RealtimeStats(describe(source))
     queue = FrameQueue(realtime.queue_frames)
     arrivals: dict[int, float] = {}

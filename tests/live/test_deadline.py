@@ -12,7 +12,7 @@ SKELETON = CostModel(per_call_s=0.0, per_crop_s=0.020)
 
 
 def planner() -> DeadlinePlanner:
-    return DeadlinePlanner(["head", "skeleton"], {"head": 0.5, "skeleton": 0.2},
+    return DeadlinePlanner(["head", "skeleton"],
                            {"head": CostModel(HEAD.per_call_s, HEAD.per_crop_s), "skeleton": CostModel(SKELETON.per_call_s, SKELETON.per_crop_s)})
 
 
@@ -80,13 +80,40 @@ def test_choices_are_deterministic_given_the_costs() -> None:
     assert all(np.array_equal(x[m], y[m]) for x, y in zip(a, b) for m in ("head", "skeleton"))
 
 
-def test_fast_moving_tracks_are_analysed_more_often() -> None:
+def single(module: str, cost: CostModel) -> DeadlinePlanner:
+    return DeadlinePlanner([module], {module: CostModel(cost.per_call_s, cost.per_crop_s)})
+
+
+def counts_of(plan: DeadlinePlanner, module: str, ids: np.ndarray, budget: float, rates: np.ndarray, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(per-track analyses after a 10-frame start, the (frames - 10, N) choices) of one module's planner."""
+    scheduler = plan.scheduler(module)
+    choices = []
+    for _ in range(frames):
+        plan.begin_frame(budget_s=budget)
+        choices.append(scheduler.select(ids, rates))
+    steady = np.array(choices[10:])
+    return steady.sum(axis=0), steady
+
+
+def test_fast_turning_heads_are_analysed_more_often_relative_to_the_other_tracks() -> None:
     ids = np.arange(6)
-    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # skeleton reference rate 0.2: factors 2 and 0.5
-    choices = run_frames(planner(), ids, [0.040] * 120, rates)
-    counts = np.array([choice["skeleton"] for choice in choices[10:]]).sum(axis=0)
-    assert counts[:3].min() > 2 * counts[3:].max() - 2
-    assert counts[3:].min() > 0  # still tracks are not starved
+    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # median 0.225: factors 1.78 and 0.5 (clipped)
+    budget = HEAD.predict(3)  # 3 of the 6 heads a frame
+    counts, _ = counts_of(single("head", HEAD), "head", ids, budget, rates, 130)
+    assert counts[:3].min() >= 2 * counts[3:].max() - 2
+    assert counts[3:].min() > 0  # still heads are not starved
+    # Relative motion: the same rates ten times larger (another unit, or noisier observations) choose the same.
+    scaled, _ = counts_of(single("head", HEAD), "head", ids, budget, 10 * rates, 130)
+    assert np.array_equal(scaled, counts)
+
+
+def test_skeletons_go_round_robin_whatever_their_joint_speed() -> None:
+    ids = np.arange(6)
+    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])
+    counts, steady = counts_of(single("skeleton", SKELETON), "skeleton", ids, SKELETON.predict(3), rates, 130)
+    assert counts.max() - counts.min() <= 1
+    for track in range(6):  # evenly spread: every track every other frame, none bunched
+        assert np.diff(np.flatnonzero(steady[:, track])).tolist() == [2] * (counts[track] - 1)
 
 
 def test_ineligible_tracks_are_never_analysed_and_new_tracks_jump_the_queue() -> None:

@@ -1,0 +1,61 @@
+"""The equal-cost replay: the deadline scheduler and a fixed stride over the same observations and modelled costs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detta_studio.evaluate.freeflight import ObservationSet
+from detta_studio.live.deadline import CostModel
+from detta_studio.live.replay import deadline_at_cost, equal_cost_comparison, replay_deadline, replay_fixed
+
+HEAD = CostModel(per_call_s=0.002, per_crop_s=0.001)
+FPS = 15.0
+
+
+def turning_heads(frames: int = 150, still: int = 4, turning: int = 4, noise_rad: float = 0.1, seed: int = 0) -> ObservationSet:
+    """``still`` people looking one way and ``turning`` people turning their heads to and fro (±1.5 rad at 0.5 Hz),
+    all present throughout; the head module sees the truth + Gaussian noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / FPS
+    people = still + turning
+    truth = np.tile(rng.uniform(-np.pi, np.pi, people), (frames, 1))
+    phases = rng.uniform(0, 2 * np.pi, turning)
+    truth[:, still:] += 1.5 * np.sin(2 * np.pi * 0.5 * t[:, None] + phases)
+    truth = np.angle(np.exp(1j * truth))
+    raw = truth + rng.normal(0.0, noise_rad, truth.shape)
+    return ObservationSet(timestamps_s=t, alive=np.ones((frames, people), bool), description={"source": "test"},
+                          truth_yaw=truth, raw_yaw=raw, raw_kappa=np.full(truth.shape, 10.0))
+
+
+def test_the_deadline_scheduler_at_the_fixed_strides_cost_turns_to_the_turning_heads() -> None:
+    observations = turning_heads()
+    eligible = observations.alive
+    fixed = replay_fixed(observations, eligible, "head", 4, HEAD)
+    deadline = replay_deadline(observations, eligible, "head", fixed.frame_costs_s, HEAD)
+    # The same modelled time in every frame, so the same number of analyses; only the choice differs.
+    assert all(d <= f + 1e-12 for d, f in zip(deadline.frame_costs_s, fixed.frame_costs_s))
+    assert deadline.analyses == fixed.analyses
+    # Fixed stride 4 samples the turning heads as rarely as the still ones; the deadline scheduler, ordering by
+    # motion relative to the other tracks, re-analyses the turning ones more often and is right more often.
+    assert deadline.quality > fixed.quality + 3.0
+
+
+def test_a_constant_budget_costs_no_more_than_the_fixed_stride() -> None:
+    observations = turning_heads(frames=90)
+    fixed = replay_fixed(observations, observations.alive, "head", 3, HEAD)
+    budget_s, deadline = deadline_at_cost(observations, observations.alive, "head", fixed.cost_s, HEAD)
+    assert deadline.cost_s <= fixed.cost_s + 1e-12
+    # The largest such budget: one crop more a frame would cost more than the fixed stride.
+    assert replay_deadline(observations, observations.alive, "head", budget_s + HEAD.per_crop_s, HEAD).cost_s > fixed.cost_s
+    assert HEAD.predict(2) <= budget_s < HEAD.predict(3)  # 8 heads at stride 3: between 2 and 3 a frame
+
+
+def test_ineligible_tracks_are_never_analysed_by_either() -> None:
+    observations = turning_heads(frames=60)
+    eligible = observations.alive.copy()
+    eligible[:, :2] = False  # e.g. tentative tracks
+    rows = equal_cost_comparison(observations, eligible, {"head": HEAD}, strides=(2,), constant=False)
+    (row,) = rows
+    assert row["fixed"]["analyses"] == row["deadline"]["analyses"] <= 6 * 60
+    assert row["fixed"]["effective_stride"] == pytest.approx(2.0, abs=0.1)
