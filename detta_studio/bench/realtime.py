@@ -14,7 +14,7 @@ can be longer than the effective one; when even that costs more, the longest str
 
 The real-time figures depend on the machine's load; the **equal-cost comparison** (``equal_cost``) does not: on
 the synthetic scene, with the ground-truth tracks and with the online tracker, the modules' stride-1 observations
-are cached and replayed (:mod:`detta_studio.live.replay`) with fixed modelled costs (:data:`MODELLED_COSTS`), and
+are cached and replayed (:mod:`detta_studio.live.replay`) with fixed modelled costs (:func:`modelled_costs`), and
 per fixed stride 2, 3, 5 the deadline scheduler is given, frame by frame, the modelled time the fixed stride spent
 (``quality`` beside ``fixed_stride_quality``: only the choice of tracks differs) and, as a real-time run has it,
 one budget for every frame costing no more in total (``constant_budget_quality``).
