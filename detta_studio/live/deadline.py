@@ -10,26 +10,22 @@ rest. Under load the strides rise; when there is room they fall back to 1.
 Priority, per module and track (the first rule wins, ties go to the lower track id):
 
 1. a **new** track (never analysed by this module) goes first;
-2. then the largest **expected drift** per second of compute: ``frames since the track's last analysis × motion
-   factor / cost per crop``, so stale tracks come first and a track not analysed for long always comes back (with
-   equal factors this is round robin: every track analysed every k-th frame, as a staggered fixed stride does).
+2. then the largest **staleness** per second of compute: ``frames since the track's last analysis / cost per
+   crop``, so a track not analysed for long always comes back. Within a module this is round robin: each track is
+   analysed every k-th frame, k following the budget, as a staggered fixed stride does.
 
-The **motion factor** of a module in :data:`MOTION_MODULES` (the head) is the track's motion relative to the other
-live tracks: ``clip(m / median of m over the live tracks, 0.5, 2)``, where m is an exponential average (weight
-:data:`MOTION_SMOOTHING`) of the rate of change its filter observed (a single rate between two noisy observations
-is mostly noise; the average over a few analyses, compared with the other tracks', says who turns more than the
-rest), 1 until the track has been analysed :data:`MOTION_MIN_ANALYSES` times. Other modules' factor is 1: the
-skeleton's joint speed in the image is mostly the person walking, which its filter predicts, so it does not say
-where the prediction drifts (in the equal-cost replay of ``detta bench realtime`` on the seed-1 scene, which the
-bench does not report, a motion factor on the skeleton lost up to 4 points of PCKh against round robin).
+Tracks are not ordered by their motion: the rate of change a filter observes between two noisy observations is
+mostly noise at the strides that matter (a head module's error of about 0.3 rad over 0.2 s reads as 2 rad/s), and
+in the equal-cost replay of ``detta bench realtime`` on the seed-1 and seed-2 scenes, which the bench does not
+report, ordering by it (the last rate against a reference, or an average of the rates against the other tracks')
+did worse than round robin in total, for the head and more so for the skeleton (up to 4 points of PCKh).
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
 per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
 analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load spike) has its cost estimate decayed
 until it fits again, and is then measured afresh: a stale estimate costs one over-budget frame now and then
 instead of switching the module off for good. The plan is made
-for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame (the later modules'
-motion rates are the ones they gave in the previous frame). Given the costs and budgets the choices are
+for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs and budgets the choices are
 deterministic.
 
 Use: one planner per run, one :meth:`DeadlinePlanner.scheduler` per module (the call shape of
@@ -54,18 +50,6 @@ SMOOTHING = 0.2
 
 RESERVE_DEVIATIONS = 3.0
 """The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
-
-MOTION_MODULES = ("head",)
-"""Modules whose tracks are ordered by their motion relative to the other tracks too (see the module docstring)."""
-
-MOTION_RANGE = (0.5, 2.0)
-"""Bounds of the motion factor: a track turning fastest is analysed up to twice as often as a typical one."""
-
-MOTION_SMOOTHING = 0.3
-"""Weight of the newest observed rate in a track's averaged motion."""
-
-MOTION_MIN_ANALYSES = 3
-"""Analyses of a track before its averaged motion counts (a rate needs two observations, an average a few)."""
 
 ROUNDING_S = 1e-12
 """Slack on the budget comparison: a plan costing the budget exactly, summed in another order, still fits."""
@@ -145,13 +129,9 @@ class _Average:
 class _ModuleState:
     name: str
     cost: CostModel
-    uses_motion: bool
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
-    analyses: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) analyses of the track so far
-    rate: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) last given motion rate, NaN = none
-    motion: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) averaged motion rate, NaN = none yet
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
     idle_frames: int = 0  # frames in a row in which the module analysed nothing
@@ -162,13 +142,12 @@ class _ModuleState:
 class DeadlinePlanner:
     """Plans all modules' analyses per frame within a time budget. ``modules``: module names in the order the
     pipeline calls them; ``costs``: initial cost models (default: unknown = 0, so the first frames analyse
-    everything and measure); ``clock``: seconds, the same clock the deadlines use; ``motion_modules``: modules
-    ordered by relative motion too (default :data:`MOTION_MODULES`)."""
+    everything and measure); ``clock``: seconds, the same clock the deadlines use."""
 
     def __init__(self, modules: Sequence[str], costs: dict[str, CostModel] | None = None,
-                 clock: Callable[[], float] = time.perf_counter, motion_modules: Sequence[str] = MOTION_MODULES) -> None:
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         costs = costs or {}
-        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel(), name in motion_modules) for name in modules}
+        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel()) for name in modules}
         self.clock = clock
         self.slots = TrackSlots()
         self.slots.subscribe(self._apply)
@@ -239,25 +218,18 @@ class DeadlinePlanner:
         return report
 
     # -- planning ---------------------------------------------------------------------------------------------------
-    def _select(self, module: str, track_ids: np.ndarray, motion_rate: np.ndarray | None, eligible: np.ndarray | None) -> np.ndarray:
+    def _select(self, module: str, track_ids: np.ndarray, eligible: np.ndarray | None) -> np.ndarray:
         state = self.modules[module]
         track_ids = np.asarray(track_ids, np.int64).reshape(-1)
         eligible = np.ones(len(track_ids), bool) if eligible is None else np.asarray(eligible, bool)
         self.slots.sync(track_ids)
         slots = self.slots.slots
-        given = np.full(len(slots), np.nan) if motion_rate is None else np.asarray(motion_rate, np.float64)
-        fresh = np.isfinite(given) & (given != state.rate[slots])  # the filter observed the track again
-        averaged = state.motion[slots]
-        state.motion[slots] = np.where(fresh, np.where(np.isfinite(averaged), averaged + MOTION_SMOOTHING * (given - averaged), given),
-                                       averaged)
-        state.rate[slots] = given
         if not self._planned:
             self._plan(track_ids, eligible)  # the other modules are taken to have the same tracks eligible
         elif state.plan is None or len(state.plan) != len(track_ids):
             self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
-        state.analyses[slots[due]] += 1
         state.idle_frames = 0 if due.any() else state.idle_frames + 1
         state.analysed += int(due.sum())
         state.eligible += int(eligible.sum())
@@ -288,8 +260,8 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            drift = (self.frame - last) * self._motion_factor(state, slots[rows]) / max(state.cost.per_crop_s, 1e-6)
-            for row, is_new, value in zip(rows.tolist(), new.tolist(), drift.tolist()):
+            staleness = (self.frame - last) / max(state.cost.per_crop_s, 1e-6)
+            for row, is_new, value in zip(rows.tolist(), new.tolist(), staleness.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
         for index in sorted(range(len(keys)), key=keys.__getitem__):
@@ -303,44 +275,26 @@ class DeadlinePlanner:
         self._planned_total_s = spent
         self._planned = True
 
-    @staticmethod
-    def _motion_factor(state: _ModuleState, slots: np.ndarray) -> np.ndarray:
-        """(n,) the motion factor of the tracks in ``slots`` (see the module docstring)."""
-        if not state.uses_motion:
-            return np.ones(len(slots))
-        motion = np.where(state.analyses[slots] >= MOTION_MIN_ANALYSES, state.motion[slots], np.nan)
-        known = np.isfinite(motion)
-        typical = float(np.median(motion[known])) if known.any() else 0.0
-        if typical <= 0:
-            return np.ones(len(slots))
-        return np.clip(np.where(known, motion / typical, 1.0), *MOTION_RANGE)
-
     def _apply(self, change: SlotChange) -> None:
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
-                state.analyses = reindex_rows(state.analyses, change.source, fill=0)
-                state.rate = reindex_rows(state.rate, change.source, fill=np.nan)
-                state.motion = reindex_rows(state.motion, change.source, fill=np.nan)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
-            state.analyses[reset] = 0
-            state.rate[reset] = np.nan
-            state.motion[reset] = np.nan
 
 
 class DeadlineScheduler:
     """One module's view of a :class:`DeadlinePlanner`, with the call shape of
     :class:`~detta_studio.filters.FreeFlightScheduler` (one :meth:`select` per frame, after the planner's
-    :meth:`~DeadlinePlanner.begin_frame`). ``adaptive`` is True: the pipeline passes the filter's motion rates."""
+    :meth:`~DeadlinePlanner.begin_frame`). ``adaptive`` is False: it reads no motion rates."""
 
-    adaptive = True
+    adaptive = False
 
     def __init__(self, planner: DeadlinePlanner, module: str) -> None:
         self.planner = planner
         self.module = module
 
     def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None, eligible: np.ndarray | None = None) -> np.ndarray:
-        """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate`` (N,) their observed
-        motion (None = the reference rate), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
-        return self.planner._select(self.module, track_ids, motion_rate, eligible)
+        """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate``: not read (the call
+        shape of :class:`~detta_studio.filters.FreeFlightScheduler`), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
+        return self.planner._select(self.module, track_ids, eligible)

@@ -72,30 +72,23 @@ class ReplayResult:
 def replay_module(observations: ObservationSet, eligible: np.ndarray, module: str, scheduler, cost: CostModel,
                   filter_config: FilterConfig = FilterConfig(), begin_frame: Callable[[], None] | None = None,
                   slots: TrackSlots | None = None) -> ReplayResult:
-    """Replays one module (``"head"`` or ``"skeleton"``) with ``scheduler`` (``select(ids, motion_rate,
-    eligible)``; its ``adaptive`` attribute says whether it reads motion rates) over ``observations``;
+    """Replays one module (``"head"`` or ``"skeleton"``) with ``scheduler`` (``select(ids, None, eligible)``: one
+    that reads no motion rates) over ``observations``;
     ``eligible`` (F, P) bool: tracks that may be analysed; ``cost``: the modelled cost of each frame's call;
     ``begin_frame``: called before each frame's ``select`` (a deadline planner's frame start); ``slots``: the
     slot table the scheduler uses (default: a new one)."""
     slots = TrackSlots() if slots is None else slots
-    motion = bool(getattr(scheduler, "adaptive", False))
-    filtered = (HeadFilter if module == "head" else SkeletonFilter)(filter_config, motion, slots)
+    filtered = (HeadFilter if module == "head" else SkeletonFilter)(filter_config, False, slots)
     score = OrientationAccumulator() if module == "head" else SkeletonAccumulator()
     analyses, track_frames, frame_costs = 0, 0, []
     for frame in range(observations.frames):
         ids = np.flatnonzero(observations.alive[frame])
         t_ns = int(round(observations.timestamps_s[frame] * 1e9))
         boxes = None if observations.boxes_px is None else observations.boxes_px[frame, ids]
-        slots.sync(ids)
-        rate = None
-        if motion:
-            rate = filtered.motion_rate(ids)
-            if module == "skeleton" and boxes is not None:
-                rate = rate / np.maximum(np.nan_to_num(boxes[:, 3], nan=1.0), 1.0)  # box heights/s, as the pipeline
         if begin_frame is not None:
             begin_frame()
         frame_eligible = eligible[frame, ids]
-        due = ids[scheduler.select(ids, rate, frame_eligible)]
+        due = ids[scheduler.select(ids, None, frame_eligible)]
         analyses += len(due)
         frame_costs.append(cost.predict(len(due)))
         track_frames += int(frame_eligible.sum())

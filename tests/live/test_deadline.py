@@ -95,25 +95,34 @@ def counts_of(plan: DeadlinePlanner, module: str, ids: np.ndarray, budget: float
     return steady.sum(axis=0), steady
 
 
-def test_fast_turning_heads_are_analysed_more_often_relative_to_the_other_tracks() -> None:
+def test_round_robin_whatever_the_motion_rates() -> None:
     ids = np.arange(6)
-    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # median 0.225: factors 1.78 and 0.5 (clipped)
-    budget = HEAD.predict(3)  # 3 of the 6 heads a frame
-    counts, _ = counts_of(single("head", HEAD), "head", ids, budget, rates, 130)
-    assert counts[:3].min() >= 2 * counts[3:].max() - 2
-    assert counts[3:].min() > 0  # still heads are not starved
-    # Relative motion: the same rates ten times larger (another unit, or noisier observations) choose the same.
-    scaled, _ = counts_of(single("head", HEAD), "head", ids, budget, 10 * rates, 130)
-    assert np.array_equal(scaled, counts)
+    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # read by no rule: the choices are those without rates
+    for module, cost in (("head", HEAD), ("skeleton", SKELETON)):
+        counts, steady = counts_of(single(module, cost), module, ids, cost.predict(3), rates, 130)
+        _, without = counts_of(single(module, cost), module, ids, cost.predict(3), None, 130)
+        assert np.array_equal(steady, without)
+        for track in range(6):  # evenly spread: every track every other frame, none bunched
+            assert np.diff(np.flatnonzero(steady[:, track])).tolist() == [2] * (counts[track] - 1)
 
 
-def test_skeletons_go_round_robin_whatever_their_joint_speed() -> None:
-    ids = np.arange(6)
-    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])
-    counts, steady = counts_of(single("skeleton", SKELETON), "skeleton", ids, SKELETON.predict(3), rates, 130)
-    assert counts.max() - counts.min() <= 1
-    for track in range(6):  # evenly spread: every track every other frame, none bunched
-        assert np.diff(np.flatnonzero(steady[:, track])).tolist() == [2] * (counts[track] - 1)
+def test_a_burst_of_new_tracks_is_taken_first_then_spread_evenly() -> None:
+    plan = single("skeleton", SKELETON)
+    scheduler = plan.scheduler("skeleton")
+    old, chosen = np.arange(4), []
+    for frame in range(40):
+        ids = old if frame < 20 else np.arange(12)  # eight tracks are born at frame 20
+        plan.begin_frame(budget_s=SKELETON.predict(3))
+        due = scheduler.select(ids)
+        chosen.append(np.isin(np.arange(12), ids[due]))
+    chosen = np.array(chosen)
+    # The eight new tracks first (three a frame: frames 20, 21 and two in 22), before any old one comes back.
+    assert chosen[20, 4:7].all() and chosen[21, 7:10].all() and chosen[22, 10:12].all()
+    assert not chosen[20:22, :4].any()
+    # Then every track every 4th frame (12 tracks, 3 a frame): no bunching after the burst.
+    for track in range(12):
+        gaps = np.diff(np.flatnonzero(chosen[24:, track]))
+        assert gaps.tolist() == [4] * len(gaps)
 
 
 def test_ineligible_tracks_are_never_analysed_and_new_tracks_jump_the_queue() -> None:
