@@ -28,6 +28,7 @@ import platform
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -50,6 +51,9 @@ from detta_studio.types import (
 WIDTH, HEIGHT, FPS = 640, 480, 15.0
 JOINT_OFFSETS = np.array([[0.5, 0.08], [0.5, 0.18], [0.3, 0.22], [0.7, 0.22], [0.25, 0.38], [0.75, 0.38], [0.22, 0.52], [0.78, 0.52]])
 """Joint positions as fractions of the box (x of width, y of height)."""
+
+if TYPE_CHECKING:
+    from detta_studio.viz.rerun_sink import RerunConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -234,18 +238,19 @@ WEB_VIEW_TIMEOUT_S = 420.0
 """Longest wait for the Rerun page to show the image (reported as infinite beyond)."""
 
 
-def _time_rerun_web_view(results: list[FrameResult], flush_every: int) -> tuple[float, float]:
-    """(seconds to log ``results`` to a served Rerun web viewer in batches of ``flush_every`` frames, seconds from
-    opening the viewer page in headless Chromium until it shows the camera image)."""
+def _time_rerun_web_view(results: list[FrameResult], sending: RerunConfig) -> tuple[float, float]:
+    """(seconds to log ``results`` to a served Rerun web viewer, sent as ``sending`` says — its ``flush_every`` /
+    ``flush_interval_s`` —, seconds from opening the viewer page in headless Chromium until it shows the camera
+    image)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
     from playwright.sync_api import sync_playwright
 
-    from detta_studio.viz.rerun_sink import RerunConfig, RerunSink
+    from detta_studio.viz.rerun_sink import RerunSink
     from detta_studio.viz.rerun_viewer import RerunWebViewer
 
     with RerunWebViewer(0, 0) as viewer:
         start = time.perf_counter()
-        with RerunSink.open(None, viewer.grpc_url, RerunConfig(flush_every=flush_every)) as sink:
+        with RerunSink.open(None, viewer.grpc_url, sending) as sink:
             for result in results:
                 sink.write(result)
         log_s = time.perf_counter() - start
@@ -311,12 +316,14 @@ def run(args: argparse.Namespace) -> dict:
         scrub_fps, scrub_browser_fps, scrubbed = _time_scrubber(recording_path, results_path, not args.no_browser)
     web = {}
     if not args.no_browser and CHROMIUM.is_file():
-        from detta_studio.viz.options import LIVE_FLUSH_FRAMES
+        from detta_studio.viz.options import LIVE_FLUSH_S
+        from detta_studio.viz.rerun_sink import RerunConfig
 
         served = generated_results(args.web_frames, args.people, seed=2)
-        for name, flush_every in (("live", LIVE_FLUSH_FRAMES), ("replay", args.web_frames)):
-            log_s, view_s = _time_rerun_web_view(served, flush_every)
-            web[name] = {"flush_every_frames": flush_every, "log_seconds": log_s, "first_full_view_seconds": view_s}
+        for name, sending in (("live", RerunConfig(flush_interval_s=LIVE_FLUSH_S)), ("replay", RerunConfig(flush_every=args.web_frames))):
+            log_s, view_s = _time_rerun_web_view(served, sending)
+            web[name] = {"sent": f"every {LIVE_FLUSH_S * 1e3:.0f} ms" if name == "live" else f"{args.web_frames} at a time",
+                         "log_seconds": log_s, "first_full_view_seconds": view_s}
     return {
         "frames": args.frames,
         "people": args.people,
@@ -353,7 +360,7 @@ def format_table(result: dict) -> str:
         f"viser scrubber over {result['scrubber_frames']} frames with depth: {result['scrubber_frames_per_s']:.1f} frames/s "
         "without a browser" + ("" if result["scrubber_with_browser_frames_per_s"] is None else
                                f", {result['scrubber_with_browser_frames_per_s']:.1f} frames/s with headless Chromium connected"),
-        *(f"Rerun web viewer, {result['rerun_web_frames']} frames sent {w['flush_every_frames']} at a time ({name}): logged in "
+        *(f"Rerun web viewer, {result['rerun_web_frames']} frames sent {w['sent']} ({name}): logged in "
           f"{w['log_seconds']:.1f} s, page to first full view {w['first_full_view_seconds']:.1f} s"
           for name, w in result.get("rerun_web_view", {}).items()),
     ])

@@ -10,19 +10,22 @@ rest. Under load the strides rise; when there is room they fall back to 1.
 Priority, per module and track (the first rule wins, ties go to the lower track id):
 
 1. a **new** track (never analysed by this module) goes first;
-2. then the largest **expected drift** per second of compute: ``frames since the track's last analysis ×
-   clip(motion rate / reference rate, 0.5, 2) / cost per crop``. The motion rate is the filter's observed rate of
-   change (the adaptive scheduler's measure: a fast-turning head or fast-moving joints drift fastest while
-   predicted; taken as the reference rate until the module has analysed the track twice), so stale, fast-moving
-   tracks come first, and a track not analysed for long always comes back.
+2. then the largest **staleness** per second of compute: ``frames since the track's last analysis / cost per
+   crop``, so a track not analysed for long always comes back. Within a module this is round robin: each track is
+   analysed every k-th frame, k following the budget, as a staggered fixed stride does.
+
+Tracks are not ordered by their motion: the rate of change a filter observes between two noisy observations is
+mostly noise at the strides that matter (a head module's error of about 0.3 rad over 0.2 s reads as 2 rad/s), and
+in the equal-cost replay of ``detta bench realtime`` on the seed-1 and seed-2 scenes, which the bench does not
+report, ordering by it (the last rate against a reference, or an average of the rates against the other tracks')
+did worse than round robin in total, for the head and more so for the skeleton (up to 4 points of PCKh).
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
 per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
 analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load spike) has its cost estimate decayed
 until it fits again, and is then measured afresh: a stale estimate costs one over-budget frame now and then
 instead of switching the module off for good. The plan is made
-for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame (the later modules'
-motion rates are the ones they gave in the previous frame). Given the costs and budgets the choices are
+for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs and budgets the choices are
 deterministic.
 
 Use: one planner per run, one :meth:`DeadlinePlanner.scheduler` per module (the call shape of
@@ -40,7 +43,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from detta_studio.filters.scheduler import ADAPTIVE_RANGE
 from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
 
 SMOOTHING = 0.2
@@ -48,6 +50,9 @@ SMOOTHING = 0.2
 
 RESERVE_DEVIATIONS = 3.0
 """The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
+
+ROUNDING_S = 1e-12
+"""Slack on the budget comparison: a plan costing the budget exactly, summed in another order, still fits."""
 
 STALE_FRAMES = 15
 """A module that has analysed nothing for this many frames has a stale cost estimate: it decays from then on."""
@@ -124,12 +129,9 @@ class _Average:
 class _ModuleState:
     name: str
     cost: CostModel
-    reference_rate: float
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
-    analyses: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) analyses of the track so far
-    rate: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) last given motion rate, NaN = none
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
     idle_frames: int = 0  # frames in a row in which the module analysed nothing
@@ -139,16 +141,13 @@ class _ModuleState:
 
 class DeadlinePlanner:
     """Plans all modules' analyses per frame within a time budget. ``modules``: module names in the order the
-    pipeline calls them; ``reference_rates``: per module the motion rate (units of the ``motion_rate`` its
-    scheduler is given) that counts as normal speed; ``costs``: initial cost models (default: unknown = 0, so the
-    first frames analyse everything and measure). ``clock``: seconds, the same clock the deadlines use."""
+    pipeline calls them; ``costs``: initial cost models (default: unknown = 0, so the first frames analyse
+    everything and measure); ``clock``: seconds, the same clock the deadlines use."""
 
-    def __init__(self, modules: Sequence[str], reference_rates: dict[str, float] | None = None,
-                 costs: dict[str, CostModel] | None = None, clock: Callable[[], float] = time.perf_counter) -> None:
-        reference_rates = reference_rates or {}
+    def __init__(self, modules: Sequence[str], costs: dict[str, CostModel] | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         costs = costs or {}
-        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel(), float(reference_rates.get(name, 1.0)))
-                        for name in modules}
+        self.modules = {name: _ModuleState(name, costs.get(name) or CostModel()) for name in modules}
         self.clock = clock
         self.slots = TrackSlots()
         self.slots.subscribe(self._apply)
@@ -219,20 +218,18 @@ class DeadlinePlanner:
         return report
 
     # -- planning ---------------------------------------------------------------------------------------------------
-    def _select(self, module: str, track_ids: np.ndarray, motion_rate: np.ndarray | None, eligible: np.ndarray | None) -> np.ndarray:
+    def _select(self, module: str, track_ids: np.ndarray, eligible: np.ndarray | None) -> np.ndarray:
         state = self.modules[module]
         track_ids = np.asarray(track_ids, np.int64).reshape(-1)
         eligible = np.ones(len(track_ids), bool) if eligible is None else np.asarray(eligible, bool)
         self.slots.sync(track_ids)
         slots = self.slots.slots
-        state.rate[slots] = np.nan if motion_rate is None else np.asarray(motion_rate, np.float64)
         if not self._planned:
             self._plan(track_ids, eligible)  # the other modules are taken to have the same tracks eligible
         elif state.plan is None or len(state.plan) != len(track_ids):
             self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
-        state.analyses[slots[due]] += 1
         state.idle_frames = 0 if due.any() else state.idle_frames + 1
         state.analysed += int(due.sum())
         state.eligible += int(eligible.sum())
@@ -263,17 +260,15 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            rate = np.where(state.analyses[slots[rows]] >= 2, state.rate[slots[rows]], np.nan)  # a rate needs 2 analyses
-            factor = np.clip(np.nan_to_num(rate / state.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
-            drift = (self.frame - last) * factor / max(state.cost.per_crop_s, 1e-6)
-            for row, is_new, value in zip(rows.tolist(), new.tolist(), drift.tolist()):
+            staleness = (self.frame - last) / max(state.cost.per_crop_s, 1e-6)
+            for row, is_new, value in zip(rows.tolist(), new.tolist(), staleness.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
         for index in sorted(range(len(keys)), key=keys.__getitem__):
             name, row = candidates[index]
             state = self.modules[name]
             cost = state.cost.per_crop_s + (0.0 if state.plan.any() else state.cost.per_call_s)
-            if spent + cost <= available:
+            if spent + cost <= available + ROUNDING_S:
                 state.plan[row] = True
                 state.planned_cost_s += cost
                 spent += cost
@@ -284,26 +279,22 @@ class DeadlinePlanner:
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
-                state.analyses = reindex_rows(state.analyses, change.source, fill=0)
-                state.rate = reindex_rows(state.rate, change.source, fill=np.nan)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
-            state.analyses[reset] = 0
-            state.rate[reset] = np.nan
 
 
 class DeadlineScheduler:
     """One module's view of a :class:`DeadlinePlanner`, with the call shape of
     :class:`~detta_studio.filters.FreeFlightScheduler` (one :meth:`select` per frame, after the planner's
-    :meth:`~DeadlinePlanner.begin_frame`). ``uses_motion`` is True: the pipeline passes the filter's motion rates."""
+    :meth:`~DeadlinePlanner.begin_frame`). ``uses_motion`` is False: it reads no motion rates."""
 
-    uses_motion = True
+    uses_motion = False
 
     def __init__(self, planner: DeadlinePlanner, module: str) -> None:
         self.planner = planner
         self.module = module
 
     def select(self, track_ids: np.ndarray, motion_rate: np.ndarray | None = None, eligible: np.ndarray | None = None) -> np.ndarray:
-        """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate`` (N,) their observed
-        motion (None = the reference rate), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
-        return self.planner._select(self.module, track_ids, motion_rate, eligible)
+        """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate``: not read (the call
+        shape of :class:`~detta_studio.filters.FreeFlightScheduler`), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
+        return self.planner._select(self.module, track_ids, eligible)

@@ -22,8 +22,9 @@ if TYPE_CHECKING:
 
 DEFAULT_SERVE_PORT = 9090
 DEFAULT_GRPC_PORT = 9876
-LIVE_FLUSH_FRAMES = 15
-"""Frames buffered before a served viewer gets them (about a second of video)."""
+LIVE_FLUSH_S = 0.05
+"""A served viewer gets the buffered frames once this many seconds have passed since the last send: every frame
+at up to 20 fps, so it lags a frame's results by at most about one frame period (< 100 ms above 10 fps)."""
 
 
 def add_rerun_options(parser: argparse.ArgumentParser) -> None:
@@ -49,7 +50,7 @@ class RerunOutput:
     Inside the ``with`` block, :meth:`write` logs one :class:`FrameResult`. On a normal exit the recording is
     completed, and with ``serve`` the viewer keeps serving until Ctrl-C or SIGTERM, then stops (its process
     is ended either way). On an exception nothing is written and the viewer stops. ``live``: a served viewer gets
-    frames every :data:`LIVE_FLUSH_FRAMES` as they come (a pipeline run); otherwise it gets them in one batch at the
+    frames as they come, at most :data:`LIVE_FLUSH_S` after each (a pipeline run); otherwise it gets them in one batch at the
     end (a replay of a file: far fewer, larger messages, and the viewer fills much sooner, see BENCHMARKS.md).
     """
 
@@ -88,7 +89,7 @@ class RerunOutput:
             self.announce(f"Rerun web viewer: {self.viewer.url}")
         config = RerunConfig(depth=self.depth)
         if self.viewer is not None and self.live:
-            config = replace(config, flush_every=LIVE_FLUSH_FRAMES)
+            config = replace(config, flush_interval_s=LIVE_FLUSH_S)
         try:
             self._sink = RerunSink.open(self.rrd, self.viewer.grpc_url if self.viewer else None, config, self.recording_name)
         except BaseException:

@@ -12,7 +12,7 @@ SKELETON = CostModel(per_call_s=0.0, per_crop_s=0.020)
 
 
 def planner() -> DeadlinePlanner:
-    return DeadlinePlanner(["head", "skeleton"], {"head": 0.5, "skeleton": 0.2},
+    return DeadlinePlanner(["head", "skeleton"],
                            {"head": CostModel(HEAD.per_call_s, HEAD.per_crop_s), "skeleton": CostModel(SKELETON.per_call_s, SKELETON.per_crop_s)})
 
 
@@ -80,13 +80,49 @@ def test_choices_are_deterministic_given_the_costs() -> None:
     assert all(np.array_equal(x[m], y[m]) for x, y in zip(a, b) for m in ("head", "skeleton"))
 
 
-def test_fast_moving_tracks_are_analysed_more_often() -> None:
+def single(module: str, cost: CostModel) -> DeadlinePlanner:
+    return DeadlinePlanner([module], {module: CostModel(cost.per_call_s, cost.per_crop_s)})
+
+
+def counts_of(plan: DeadlinePlanner, module: str, ids: np.ndarray, budget: float, rates: np.ndarray, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(per-track analyses after a 10-frame start, the (frames - 10, N) choices) of one module's planner."""
+    scheduler = plan.scheduler(module)
+    choices = []
+    for _ in range(frames):
+        plan.begin_frame(budget_s=budget)
+        choices.append(scheduler.select(ids, rates))
+    steady = np.array(choices[10:])
+    return steady.sum(axis=0), steady
+
+
+def test_round_robin_whatever_the_motion_rates() -> None:
     ids = np.arange(6)
-    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # skeleton reference rate 0.2: factors 2 and 0.5
-    choices = run_frames(planner(), ids, [0.040] * 120, rates)
-    counts = np.array([choice["skeleton"] for choice in choices[10:]]).sum(axis=0)
-    assert counts[:3].min() > 2 * counts[3:].max() - 2
-    assert counts[3:].min() > 0  # still tracks are not starved
+    rates = np.array([0.4, 0.4, 0.4, 0.05, 0.05, 0.05])  # read by no rule: the choices are those without rates
+    for module, cost in (("head", HEAD), ("skeleton", SKELETON)):
+        counts, steady = counts_of(single(module, cost), module, ids, cost.predict(3), rates, 130)
+        _, without = counts_of(single(module, cost), module, ids, cost.predict(3), None, 130)
+        assert np.array_equal(steady, without)
+        for track in range(6):  # evenly spread: every track every other frame, none bunched
+            assert np.diff(np.flatnonzero(steady[:, track])).tolist() == [2] * (counts[track] - 1)
+
+
+def test_a_burst_of_new_tracks_is_taken_first_then_spread_evenly() -> None:
+    plan = single("skeleton", SKELETON)
+    scheduler = plan.scheduler("skeleton")
+    old, chosen = np.arange(4), []
+    for frame in range(40):
+        ids = old if frame < 20 else np.arange(12)  # eight tracks are born at frame 20
+        plan.begin_frame(budget_s=SKELETON.predict(3))
+        due = scheduler.select(ids)
+        chosen.append(np.isin(np.arange(12), ids[due]))
+    chosen = np.array(chosen)
+    # The eight new tracks first (three a frame: frames 20, 21 and two in 22), before any old one comes back.
+    assert chosen[20, 4:7].all() and chosen[21, 7:10].all() and chosen[22, 10:12].all()
+    assert not chosen[20:22, :4].any()
+    # Then every track every 4th frame (12 tracks, 3 a frame): no bunching after the burst.
+    for track in range(12):
+        gaps = np.diff(np.flatnonzero(chosen[24:, track]))
+        assert gaps.tolist() == [4] * len(gaps)
 
 
 def test_ineligible_tracks_are_never_analysed_and_new_tracks_jump_the_queue() -> None:
