@@ -53,12 +53,9 @@ MAY_IMPORT: dict[str, set[str]] = {
 }
 """Layer → the other layers its modules may import (a layer may always import itself)."""
 
-PRIVATE_IMPORTS_PENDING = {
-    ("detta_studio.live.foxglove_sink", "detta_studio.recording.writer._file_descriptor_set"),
-    ("detta_studio.live.foxglove_sink", "detta_studio.recording.writer._timestamp"),
-}
-"""Imports of another module's private names still in the code (the writer's helpers are being made public on the
-``live2`` branch); each entry must still occur, so the list only shrinks."""
+PRIVATE_IMPORTS_PENDING: set[tuple[str, str]] = set()
+"""Imports of another module's private names still in the code, (importing module, name); each entry must still
+occur, so the list only shrinks (empty: none is left)."""
 
 
 def module_name(path: Path, package: Path = PACKAGE) -> str:

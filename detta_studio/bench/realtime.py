@@ -57,20 +57,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def synthetic_recording(people: int, duration_s: float, directory: Path = RECORDINGS_DIR) -> Path:
     """``recordings/synthetic-seed0-people<N>-<D>s.mcap``, rendered if missing or from an older renderer."""
-    from detta_studio.errors import DettaError
-    from detta_studio.recording.reader import Recording
-    from detta_studio.synthetic import RENDERER_VERSION, SceneConfig, write_synthetic_recording
+    from detta_studio.synthetic import SceneConfig
+    from detta_studio.synthetic.sample import rendered_recording
 
     path = Path(directory) / f"synthetic-seed0-people{people}-{duration_s:g}s.mcap"
-    if path.is_file():
-        try:
-            with Recording(path) as recording:
-                if recording.metadata.get("detta.recording", {}).get("renderer_version") == str(RENDERER_VERSION):
-                    return path
-        except DettaError:
-            pass
-    write_synthetic_recording(path, SceneConfig(seed=0, people=people, duration_s=duration_s), progress=False)
-    return path
+    return rendered_recording(path, SceneConfig(seed=0, people=people, duration_s=duration_s), progress=False)
 
 
 def _quality(quality: dict) -> dict:

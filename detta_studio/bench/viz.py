@@ -48,12 +48,12 @@ from detta_studio.types import (
     TrackState,
 )
 
+if TYPE_CHECKING:
+    from detta_studio.viz.rerun_sink import RerunConfig
+
 WIDTH, HEIGHT, FPS = 640, 480, 15.0
 JOINT_OFFSETS = np.array([[0.5, 0.08], [0.5, 0.18], [0.3, 0.22], [0.7, 0.22], [0.25, 0.38], [0.75, 0.38], [0.22, 0.52], [0.78, 0.52]])
 """Joint positions as fractions of the box (x of width, y of height)."""
-
-if TYPE_CHECKING:
-    from detta_studio.viz.rerun_sink import RerunConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detta_studio.evaluate.freeflight import ObservationSet
-from detta_studio.evaluate.keypoints import OrientationAccumulator, SkeletonAccumulator
+from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator
 from detta_studio.filters import FilterConfig, FreeFlightScheduler, HeadFilter, SkeletonFilter
 from detta_studio.filters.slots import TrackSlots
 from detta_studio.live.deadline import CostModel, DeadlinePlanner
