@@ -201,12 +201,14 @@ def test_ray_sweep_equals_the_local_sweep(ray_cluster, shared_data, tmp_path):
     assert len(local["first"]) == 11 and distributed == local
 
 
-def test_batch_mot_scores_equal_bench_tracking(ray_cluster, shared_data, tud_recording, tmp_path):
-    """TUD-Campus imported, public detections replayed, online tracker: the batch's combined MOT row equals
-    ``detta bench tracking``'s combined row for the same sequence, every field."""
-    import argparse
-
-    from detta_studio.bench import tracking
+def test_batch_mot_scores_equal_detta_track(ray_cluster, tud_recording, tmp_path):
+    """TUD-Campus imported, public detections replayed, online tracker: the batch's combined MOT row equals, every
+    field, the scores of the same tracker over the same recording's frames scored the TrackEval way (what
+    ``detta track`` prints). Not ``detta bench tracking``'s row: that bench gives the trackers no frames, while a
+    pipeline run does, and ``online`` uses their colour histograms (README, Detection and tracking)."""
+    from detta_studio.evaluate import mot
+    from detta_studio.recording.reader import Recording
+    from detta_studio.runs.tracking import track_recording
 
     folder = tmp_path / "in"
     folder.mkdir()
@@ -215,9 +217,8 @@ def test_batch_mot_scores_equal_bench_tracking(ray_cluster, shared_data, tud_rec
     assert main(["batch", str(folder), "--out", str(tmp_path / "out"), "--detector", "replay", "--tracker", "online",
                  "--head", "none", "--skeleton", "none", "--evaluate", "--no-progress", "--json", str(report_path)]) == 0
     batch = json.loads(report_path.read_text())["combined"]["mot"]
-    parser = argparse.ArgumentParser()
-    tracking.add_arguments(parser)
-    bench_args = parser.parse_args(["--data", str(shared_data / "mot15"), "--seqs", "TUD-Campus", "--trackers", "online",
-                                    "--repeats", "1", "--no-progress"])
-    bench = tracking.run(bench_args)["combined"]["online"]
-    assert {key: batch[key] for key in bench if key != "fps"} == {key: value for key, value in bench.items() if key != "fps"}
+    with Recording(tud_recording) as recording:
+        run = track_recording(recording, "replay", "online", progress=False)
+        reference = mot.evaluate({"TUD-Campus": (recording.ground_truth(), run.tracks, len(recording))})["combined"]
+    assert {key: batch[key] for key in reference if key in batch} == {key: reference[key] for key in reference if key in batch}
+    assert {"MOTA", "IDF1", "HOTA", "IDS"} <= batch.keys() & reference.keys()
