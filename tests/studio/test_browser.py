@@ -138,7 +138,9 @@ def test_list_run_and_open_results(browser, tmp_path):
         running.wait_for(timeout=120_000)
         page.wait_for_function("Number(document.querySelector('#runs tr[data-state=\"running\"] progress')?.value) > 0",
                                timeout=120_000)
-        running.locator("button.cancel").click()
+        # dispatched rather than clicked: on a loaded machine the row's progress updates can keep playwright's
+        # "stable" check from ever passing; the page's delegated handler sees the same bubbling click
+        running.locator("button.cancel").dispatch_event("click")
         page.locator('#runs tr[data-state="cancelled"]').wait_for(timeout=120_000)
         assert not list(folder.glob("long.run-*"))  # the partial results file was discarded
     assert not [u for u in browser.blocked if "127.0.0.1" in u]
