@@ -160,7 +160,7 @@ def create_app(config: StudioConfig) -> FastAPI:
 
     @app.get("/api/choices")
     def choices() -> dict:
-        from detta_studio.analyze import HEAD_MODULES, SKELETON_MODULES
+        from detta_studio.analyze import DEFAULT_SKELETON_MODULE, HEAD_MODULES, SKELETON_MODULES
         from detta_studio.detect import DETECTORS
         from detta_studio.filters.attributes import FILTERS
         from detta_studio.pipeline import GROUND_TRUTH_TRACKER, NO_MODULE
@@ -168,6 +168,7 @@ def create_app(config: StudioConfig) -> FastAPI:
 
         return {"detector": list(DETECTORS), "tracker": [*TRACKERS, GROUND_TRUTH_TRACKER],
                 "head": [*HEAD_MODULES, NO_MODULE], "skeleton": [*SKELETON_MODULES, NO_MODULE], "filter": list(FILTERS),
+                "default_skeleton": DEFAULT_SKELETON_MODULE,
                 "default_detector": {r["name"]: default_detector(r["channels"]) for r in state.catalog.scan()}}
 
     @app.post("/api/runs", status_code=201)

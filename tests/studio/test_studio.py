@@ -121,3 +121,11 @@ def test_results_names_never_collide(tmp_path):
     (tmp_path / "scene.run-20261223-220005.mcap").touch()
     assert results_name(recording, now=now) == "scene.run-20261223-220005-2.mcap"
     assert results_name(recording, {"scene.run-20261223-220005-2.mcap"}, now) == "scene.run-20261223-220005-3.mcap"
+
+
+def test_the_run_form_offers_the_pipelines_defaults(client):
+    from detta_studio.analyze import DEFAULT_SKELETON_MODULE
+
+    choices = client.get("/api/choices").json()
+    assert choices["default_skeleton"] == DEFAULT_SKELETON_MODULE and DEFAULT_SKELETON_MODULE in choices["skeleton"]
+    assert choices["default_detector"]["small.mcap"] in choices["detector"]

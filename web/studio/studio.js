@@ -85,7 +85,7 @@ async function showForm(recording) {
   fillSelect(form.detector, choices.detector, choices.default_detector[recording] || "hog");
   fillSelect(form.tracker, choices.tracker, "online");
   fillSelect(form.head, choices.head, "biternion");
-  fillSelect(form.skeleton, choices.skeleton, "mediapipe");
+  fillSelect(form.skeleton, choices.skeleton, choices.default_skeleton);
   fillSelect(form.filter, choices.filter, "gh");
   $("#run-recording").textContent = recording;
   $("#run-form-view").hidden = false;
