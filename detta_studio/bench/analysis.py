@@ -72,10 +72,6 @@ def people_canvas(path: str, count: int) -> tuple[Frame, Tracks]:
     return Frame(0, 0, canvas), tracks
 
 
-def _subset(tracks: Tracks, n: int) -> Tracks:
-    return Tracks(tracks.ids[:n], tracks.boxes[:n], tracks.age[:n], tracks.state[:n])
-
-
 def _make_modules(names: list[str], threads: int) -> dict:
     from detta_studio.analyze import make_head_module, make_skeleton_module
     from detta_studio.errors import DettaError
@@ -104,10 +100,10 @@ def run(args: argparse.Namespace) -> dict:
     path = args.recording or str(sample_recording())
     frame, tracks = people_canvas(path, max(max(BATCH_SIZES), max(PEOPLE_PER_FRAME)))
     modules = _make_modules([m.strip() for m in args.modules.split(",") if m.strip()], args.threads)
-    crops = {name: {b: module.crops(frame, _subset(tracks, b)).crops for b in BATCH_SIZES} for name, module in modules.items()}
+    crops = {name: {b: module.crops(frame, tracks.take(np.arange(b))).crops for b in BATCH_SIZES} for name, module in modules.items()}
     for name, module in modules.items():  # warm-up: first calls allocate and pick kernels
         module.predict_crops(crops[name][1])
-        module.analyze(frame, _subset(tracks, 1))
+        module.analyze(frame, tracks.take(np.arange(1)))
     best_batch = {name: {b: np.inf for b in BATCH_SIZES} for name in modules}
     best_frame = {name: {n: np.inf for n in PEOPLE_PER_FRAME} for name in modules}
     for _ in range(max(1, args.repeats)):
@@ -118,7 +114,7 @@ def run(args: argparse.Namespace) -> dict:
                 best_batch[name][b] = min(best_batch[name][b], time.perf_counter() - start)
             for n in PEOPLE_PER_FRAME:
                 start = time.perf_counter()
-                module.analyze(frame, _subset(tracks, n))
+                module.analyze(frame, tracks.take(np.arange(n)))
                 best_frame[name][n] = min(best_frame[name][n], time.perf_counter() - start)
     import torch
 
