@@ -15,34 +15,18 @@ from pathlib import Path
 
 import pytest
 
+from tests.browser import loopback_context
 from tests.viz.conftest import write_recording
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-LOCAL = ("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:", "about:blank")
 
 
 @pytest.fixture()
 def browser(tmp_path) -> Iterator:
     """A fresh Chromium context (own profile) whose non-loopback requests are aborted and recorded."""
-    if not CHROMIUM.is_file():
-        pytest.skip(f"{CHROMIUM} is absent (apt-get install chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            str(tmp_path / "profile"), executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS,
-            viewport={"width": 1400, "height": 900})
-        context.blocked = []
-        context.route("**/*", lambda route: route.continue_() if route.request.url.startswith(LOCAL)
-                      else (context.blocked.append(route.request.url), route.abort()))
-        try:
-            yield context
-        finally:
-            context.close()
+    with loopback_context(tmp_path / "profile", 1400, 900) as context:
+        yield context
 
 
 @contextlib.contextmanager

@@ -18,13 +18,10 @@ import numpy as np
 import pytest
 
 from detta_studio.viz.ports import free_port
+from tests.browser import loopback_context
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-LOCAL = ("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")
 SHOWN_IMAGE_COLOURS = 10_000
 """Distinct colours above which the viewer's canvas shows a camera image (its UI alone has about a thousand)."""
 
@@ -32,23 +29,10 @@ SHOWN_IMAGE_COLOURS = 10_000
 @pytest.fixture()
 def browser_page(tmp_path) -> Iterator:
     """A fresh Chromium page (own profile folder) whose non-loopback requests are aborted."""
-    if not CHROMIUM.is_file():
-        pytest.skip(f"{CHROMIUM} is absent (apt-get install chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            str(tmp_path / "profile"), executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS,
-            viewport={"width": 1280, "height": 800})
-        blocked: list[str] = []
-        context.route("**/*", lambda route: route.continue_() if route.request.url.startswith(LOCAL)
-                      else (blocked.append(route.request.url), route.abort()))
+    with loopback_context(tmp_path / "profile", 1280, 800) as context:
         page = context.new_page()
-        page.blocked = blocked
-        try:
-            yield page
-        finally:
-            context.close()
+        page.blocked = context.blocked
+        yield page
 
 
 @contextlib.contextmanager
