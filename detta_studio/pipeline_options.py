@@ -50,15 +50,27 @@ def pipeline_config_from_arguments(args: argparse.Namespace):
 
 
 def default_detector(recording) -> tuple[str, str]:
-    """(detector name, why) for a recording when ``--detector`` is not given: ``replay`` when it holds public
-    detections, ``depth`` when it has depth images and a camera calibration, else ``hog``."""
+    """(detector name, why) for a recording when ``--detector`` is not given (:func:`detector_for_channels`)."""
     from detta_studio.recording import channels
 
-    if recording.has_topic(channels.PUBLIC_DETECTIONS):
-        return "replay", f"the recording has {channels.PUBLIC_DETECTIONS}"
-    if recording.depth_topic and recording.intrinsics is not None:
-        return "depth", f"the recording has depth ({recording.depth_topic}) and a calibration"
-    return "hog", "the recording has neither public detections nor depth with a calibration"
+    public = recording.has_topic(channels.PUBLIC_DETECTIONS)
+    calibration = recording.intrinsics is not None
+    detector = detector_for_channels(public_detections=public, depth=recording.depth_topic is not None,
+                                     calibration=calibration)
+    why = {"replay": f"the recording has {channels.PUBLIC_DETECTIONS}",
+           "depth": f"the recording has depth ({recording.depth_topic}) and a calibration",
+           "hog": "the recording has neither public detections nor depth with a calibration"}[detector]
+    return detector, why
+
+
+def detector_for_channels(*, public_detections: bool, depth: bool, calibration: bool) -> str:
+    """The default detector for what a recording holds: ``replay`` when it has public detections, ``depth`` when it
+    has depth images and a camera calibration, else ``hog``."""
+    if public_detections:
+        return "replay"
+    if depth and calibration:
+        return "depth"
+    return "hog"
 
 
 def with_default_detector(args: argparse.Namespace, config, recording):

@@ -76,14 +76,12 @@ class OpenRequest(BaseModel):
     results: str | None = Field(None, max_length=500)
 
 
-def default_detector(channels: dict[str, bool]) -> str:
-    """The detector a recording's channels suggest: replay its public detections, else depth when it has depth
-    and calibration, else HOG."""
-    if channels.get("public_detections"):
-        return "replay"
-    if channels.get("depth") and channels.get("calibration"):
-        return "depth"
-    return "hog"
+def _default_detector(channels: dict[str, bool]) -> str:
+    """The detector ``detta run`` would choose for a catalog entry's channels."""
+    from detta_studio.pipeline_options import detector_for_channels
+
+    return detector_for_channels(public_detections=bool(channels.get("public_detections")),
+                                 depth=bool(channels.get("depth")), calibration=bool(channels.get("calibration")))
 
 
 class StudioState:
@@ -169,7 +167,7 @@ def create_app(config: StudioConfig) -> FastAPI:
         return {"detector": list(DETECTORS), "tracker": [*TRACKERS, GROUND_TRUTH_TRACKER],
                 "head": [*HEAD_MODULES, NO_MODULE], "skeleton": [*SKELETON_MODULES, NO_MODULE], "filter": list(FILTERS),
                 "default_skeleton": DEFAULT_SKELETON_MODULE,
-                "default_detector": {r["name"]: default_detector(r["channels"]) for r in state.catalog.scan()}}
+                "default_detector": {r["name"]: _default_detector(r["channels"]) for r in state.catalog.scan()}}
 
     @app.post("/api/runs", status_code=201)
     def submit(request: RunRequest) -> dict:

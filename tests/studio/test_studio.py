@@ -11,7 +11,8 @@ from fastapi.testclient import TestClient
 from annotator.model import Annotation
 from annotator.store import AnnotationStore, RecordingIdentity, default_db_path
 from detta_studio.recording.reader import Recording
-from detta_studio.studio.app import StudioConfig, create_app, default_detector
+from detta_studio.pipeline_options import detector_for_channels
+from detta_studio.studio.app import StudioConfig, create_app
 from detta_studio.studio.jobs import RunOptions, RunQueue
 from tests.viz.conftest import write_recording, write_results
 
@@ -81,9 +82,9 @@ def test_bad_run_options_get_422_naming_the_problem(client):
 
 
 def test_default_detector_follows_the_channels():
-    assert default_detector({"public_detections": True, "depth": True, "calibration": True}) == "replay"
-    assert default_detector({"depth": True, "calibration": True}) == "depth"
-    assert default_detector({"depth": True}) == "hog"
+    assert detector_for_channels(public_detections=True, depth=True, calibration=True) == "replay"
+    assert detector_for_channels(public_detections=False, depth=True, calibration=True) == "depth"
+    assert detector_for_channels(public_detections=False, depth=True, calibration=False) == "hog"
 
 
 def test_a_cancelled_run_leaves_no_file(tmp_path):
