@@ -54,8 +54,23 @@ says what is wrong. Set before any command imports those libraries (a value the 
 class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line naming the command, plus where to read its help."""
 
+    def parse_known_args(self, args=None, namespace=None):
+        self._words = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
     def error(self, message: str):
+        unknown = self._unknown_flags()
+        if unknown and message.startswith("the following arguments are required"):
+            message = f"unrecognized arguments: {' '.join(unknown)}"  # the mistyped flag, not its consequence
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+    def _unknown_flags(self) -> list[str]:
+        """The words of the parsed command line that look like flags this parser does not know (before ``--``)."""
+        words = getattr(self, "_words", [])
+        words = words[:words.index("--")] if "--" in words else words
+        return [word for word in words
+                if word.startswith("-") and not self._negative_number_matcher.match(word)
+                and not any(known.startswith(word.split("=", 1)[0]) for known in self._option_string_actions)]
 
 
 def module_summary(module_name: str) -> str:

@@ -64,6 +64,8 @@ def test_a_nested_command_builds_only_its_own_flags(argv, imported):
 
 @pytest.mark.parametrize("args, says", [
     (("run", "x.mcap", "--out", "y.mcap", "--no-such-flag"), "detta run: error: unrecognized arguments: --no-such-flag (see `detta run --help`)"),
+    (("run", "--nope"), "detta run: error: unrecognized arguments: --nope (see `detta run --help`)"),
+    (("run", "--stride=2"), "detta run: error: the following arguments are required: recording, --out"),
     (("track",), "detta track: error: the following arguments are required: recording (see `detta track --help`)"),
     (("export", "x.mcap", "--format", "gif", "--out", "y"), "argument --format: invalid choice: 'gif'"),
 ])
