@@ -3,8 +3,8 @@
 ``full`` is the detector as it was before the ground-plane scan: OpenCV's multi-scale scan over the whole image
 (gated by the ground plane only where the frames carry their own geometry, as the synthetic scene's do).
 ``ground`` is today's ``hog`` as ``make_detector("hog", recording)`` builds it: with the frame's geometry, else the
-recording's Tsai calibration (PETS09-S2L1), only the levels and rows where a 1.4–2.1 m person can stand are
-scanned. Both run on the same frames, alternating frame by frame; recall and precision count one-to-one matches
+recording's Tsai calibration (PETS09-S2L1), only the rows where a 1.4–2.1 m person can stand are scanned, on
+every other level of the full scan's pyramid (``HogConfig.ground_scale_step``). Both run on the same frames, alternating frame by frame; recall and precision count one-to-one matches
 (IoU ≥ 0.5) against the ground-truth people (not ignored, at least half visible).
 
 Default recordings: the synthetic sample (seed 0) and PETS09-S2L1, imported into a temporary folder from
@@ -34,8 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--upscale", type=float, default=1.0,
                         help="both detectors enlarge the image by this factor first (HogConfig.upscale; default 1)")
     parser.add_argument("--height-tolerance", type=float, default=HogConfig.height_tolerance,
-                        help="the ground-plane gate's factor on 1.4-2.1 m (HogConfig.height_tolerance; default √2, "
+                        help="the ground-plane gate's factor on 1.4-2.1 m (HogConfig.height_tolerance; default 1.2, "
                              "1 = the strict range)")
+    parser.add_argument("--ground-step", type=float, default=HogConfig.ground_scale_step,
+                        help="the ground scan's pyramid step (HogConfig.ground_scale_step; default 1.05², "
+                             "1.05 = every level, as the full scan)")
 
 
 def _matches(truth: np.ndarray, boxes: np.ndarray) -> int:
@@ -80,8 +83,8 @@ def pixel_share(costs: list[dict], image_hw: tuple[int, int], scale_step: float)
     return sum(level["feature_rows"] * level["level_hw"][1] for level in costs) / full
 
 
-def bench_recording(path: str, frames: int, upscale: float = 1.0,
-                    height_tolerance: float = HogConfig.height_tolerance) -> dict:
+def bench_recording(path: str, frames: int, upscale: float = 1.0, height_tolerance: float = HogConfig.height_tolerance,
+                    ground_step: float = HogConfig.ground_scale_step) -> dict:
     """Frames/s, recall and precision of both detectors on ``frames`` frames of one recording, and the ground scan's
     per-level cost on the first of them."""
     from detta_studio.detect import DetectionConfig, make_detector
@@ -97,7 +100,7 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0,
         picks = [indices[k] for k in np.unique(np.linspace(0, len(indices) - 1, frames).astype(int))]
         detectors = {"full": HogDetector(HogConfig(ground_scan=False, upscale=upscale, height_tolerance=height_tolerance)),
                      "ground": make_detector("hog", recording, DetectionConfig(
-                         hog=HogConfig(upscale=upscale, height_tolerance=height_tolerance)))}
+                         hog=HogConfig(upscale=upscale, height_tolerance=height_tolerance, ground_scale_step=ground_step)))}
         seconds = dict.fromkeys(DETECTORS, 0.0)
         found, detected = dict.fromkeys(DETECTORS, 0), dict.fromkeys(DETECTORS, 0)
         people = 0
@@ -157,19 +160,21 @@ def run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory(prefix="detta-bench-hog-") as folder:
         recordings = ({Path(p).stem: p for p in args.recordings} if args.recordings
                       else _default_recordings(Path(folder)))
-        results = {name: bench_recording(path, max(1, args.frames), args.upscale, args.height_tolerance)
+        results = {name: bench_recording(path, max(1, args.frames), args.upscale, args.height_tolerance, args.ground_step)
                    for name, path in recordings.items()}
     return {
         "recordings": results,
         "upscale": args.upscale,
         "height_tolerance": args.height_tolerance,
+        "ground_scale_step": args.ground_step,
         "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, OpenCV {cv2.__version__}, "
                    f"Python {platform.python_version()}",
     }
 
 
 def format_table(result: dict) -> str:
-    lines = [f"image upscale {result['upscale']:g}, ground-plane gate 1.4-2.1 m within a factor {result['height_tolerance']:.3g}",
+    lines = [f"image upscale {result['upscale']:g}, ground-plane gate 1.4-2.1 m within a factor {result['height_tolerance']:.3g}, "
+             f"ground scan pyramid step {result['ground_scale_step']:.4g}",
              f"{'recording':<18}{'detector':<10}{'frames/s':>10}{'ms/frame':>10}{'recall':>9}{'precision':>11}{'levels':>8}"]
     for name, figures in result["recordings"].items():
         for detector in DETECTORS:

@@ -9,9 +9,11 @@ foot row and pixel height fix how tall a person standing there would be
 (:func:`detta_studio.geometry.standing_heights_m`; with no camera roll this depends on the row alone); a level is
 scanned only over the band of rows where that height lies in range — widened by ``height_tolerance``, since HOG
 gives every person one box size per level (:func:`gate_heights_m`) — and a level without such rows not at all.
-The geometry is the frame's, else the recording's
-Tsai calibration's (``make_detector`` passes it; PETS09-S2L1 keeps one). Every box is then gated by the same rule (boxes whose height disagrees with their foot point are rejected), so the
-ground-plane scan keeps the boxes the full scan with gating keeps, at a fraction of the work.
+The ground-plane scan steps through the pyramid twice as coarsely (``ground_scale_step`` = 1.05²: every other
+level). The geometry is the frame's, else the recording's Tsai calibration's (``make_detector`` passes it;
+PETS09-S2L1 keeps one). Every box is then gated by the same rule (boxes whose height disagrees with their foot point
+are rejected), so with ``ground_scale_step`` = ``scale_step`` the ground-plane scan keeps exactly the boxes the full
+scan with gating keeps, at a fraction of the work.
 
 The 64×128 detection window holds a person about 96 px tall with margins, so the reported box is the window
 shrunk to the person (:data:`PERSON_IN_WINDOW`). Scores are the SVM margin m mapped to (0, 1) by
@@ -58,7 +60,11 @@ class HogConfig:
     win_stride_px: int = 8
     """Step of the sliding window, px (8 or 4; 4 finds more, at about twice the time)."""
     scale_step: float = 1.05
-    """Ratio between consecutive pyramid scales."""
+    """Ratio between consecutive pyramid scales of the full scan (OpenCV's ``detectMultiScale``)."""
+    ground_scale_step: float = 1.05 ** 2
+    """Ratio between consecutive pyramid scales of the ground-plane scan: every other level of the full scan's
+    pyramid (chosen on ``detta bench hog``'s frames, see BENCHMARKS.md; ``scale_step`` scans every level, the boxes
+    and scores of the full scan with gating)."""
     upscale: float = 1.0
     """Resize the image by this factor before detecting (> 1 finds people smaller than 96 px, slower)."""
     min_score: float = 0.5
@@ -71,13 +77,14 @@ class HogConfig:
     """With gating and the frame's geometry: scan only the levels and rows where such a person can stand."""
     min_height_m: float = 1.4
     max_height_m: float = 2.1
-    height_tolerance: float = math.sqrt(2.0)
+    height_tolerance: float = 1.2
     """A box passes as a ``min_height_m``–``max_height_m`` person when the height it implies lies within this factor
     of that range (:func:`gate_heights_m`). HOG reports one box size per pyramid level, the window shrunk by a fixed
-    fraction (:data:`PERSON_IN_WINDOW`), whatever the size of the person it fired on; a box of its own aspect still
-    matches a person (IoU ≥ 0.5) who is up to √2 taller or shorter, so √2 rejects only boxes that cannot be such a
-    person's detection (chosen on that matching rule, not on data)."""
-
+    fraction (:data:`PERSON_IN_WINDOW`), whatever the size of the person it fired on, so the implied heights of true
+    detections spread past the range: by up to one ``ground_scale_step`` between levels, and upwards where people are
+    smaller than the smallest level's box. 1.2 was chosen on ``detta bench hog``'s frames as the smallest of 1.1,
+    1.15, 1.2, 1.25, 1.3, √2 that keeps the full scan's recall on both of its recordings, with one step of margin, and
+    checked on other frames of them (BENCHMARKS.md)."""
 
 def gate_heights_m(config: HogConfig) -> tuple[float, float]:
     """The implied standing heights, m, lowest and highest, of the boxes the ground-plane gate and scan keep:
@@ -112,14 +119,16 @@ def window_rows(level_height: int, stride: int) -> np.ndarray:
 def scan_plan(image_hw: tuple[int, int], config: HogConfig, intrinsics: Intrinsics | None = None,
               ground: GroundPlane | None = None) -> list[ScanLevel]:
     """The levels and rows a scan of an image of (height, width) px (the detector's input, i.e. after ``upscale``)
-    covers. Without ``intrinsics`` and ``ground``: every level, every row. With them: only the rows whose window's
+    covers. Without ``intrinsics`` and ``ground``: every level (``scale_step``), every row. With them: of the levels
+    ``ground_scale_step`` apart, only the rows whose window's
     person box, mapped back to the frame (÷ ``upscale``), would be ``min_height_m``–``max_height_m`` tall standing at
     its foot point (within :func:`gate_heights_m`); levels without such rows are left out."""
     plan = []
     low_m, high_m = gate_heights_m(config)
-    for scale in pyramid_scales(image_hw, config.scale_step):
+    gated = intrinsics is not None and ground is not None
+    for scale in pyramid_scales(image_hw, config.ground_scale_step if gated else config.scale_step):
         rows = window_rows(round(image_hw[0] / scale), config.win_stride_px)
-        if intrinsics is not None and ground is not None:
+        if gated:
             _, top, _, height = PERSON_IN_WINDOW
             window_h = WINDOW_WH[1] * scale / config.upscale
             boxes = np.column_stack([np.full(len(rows), intrinsics.cx), rows * scale / config.upscale + top * window_h,

@@ -53,7 +53,7 @@ def test_ground_gating_keeps_only_plausible_heights(tud_campus):
         assert not ((unchecked >= low_m) & (unchecked <= high_m)).all()  # the ungated detector keeps what this rejects
         # Gating only removes boxes, though one it removes may have suppressed (NMS) a neighbour that now shows.
         assert (iou_matrix(gated.boxes, ungated.boxes).max(axis=1) > 0.5).all()
-    assert hog.gate_heights_m(HogConfig()) == pytest.approx((1.4 / 2 ** 0.5, 2.1 * 2 ** 0.5))
+    assert hog.gate_heights_m(HogConfig()) == pytest.approx((1.4 / 1.2, 2.1 * 1.2))
 
 
 def test_depth_detector_finds_the_visible_people():
@@ -162,8 +162,10 @@ def test_ground_scan_covers_exactly_the_rows_and_scales_where_a_person_can_stand
     assert all((level.first_row, level.last_row) == (-8, round(480 / level.scale) + 8 - 128 - (round(480 / level.scale) + 16 - 128) % 8)
                for level in full)
     planned = {level.scale: level for level in plan}
-    assert 0 < len(plan) <= len(scales)
-    for scale in scales:
+    coarse = hog.pyramid_scales((480, 640), config.ground_scale_step)  # every other level of the full scan's
+    assert len(coarse) == 14 and np.allclose(coarse, scales[::2])
+    assert 0 < len(plan) <= len(coarse)
+    for scale in coarse:
         rows = hog.window_rows(round(480 / scale), config.win_stride_px)
         low_m, high_m = 1.4 / config.height_tolerance, 2.1 * config.height_tolerance
         standing = [row for row in rows if _stands(_window_box(row, scale, intrinsics), intrinsics, ground, low_m, high_m)]
@@ -179,7 +181,8 @@ def test_ground_scan_covers_exactly_the_rows_and_scales_where_a_person_can_stand
 def test_ground_scan_finds_what_the_full_scan_with_gating_finds(tud_campus):
     frame = tud_frame(tud_campus, 0)
     level = Frame(frame.timestamp_ns, 0, frame.rgb, None, Intrinsics(500.0, 500.0, 320.0, 200.0, 640, 480), GroundPlane(1.6, 0.0))
-    ground = make_detector("hog")
+    # At the full scan's pyramid step (every level), the ground scan keeps exactly the full scan's gated boxes.
+    ground = make_detector("hog", None, DetectionConfig(hog=HogConfig(ground_scale_step=HogConfig.scale_step)))
     full = make_detector("hog", None, DetectionConfig(hog=HogConfig(ground_scan=False)))
     scanned, reference = ground.detect(level), full.detect(level)
     assert ground.last_plan is not None and full.last_plan is None
@@ -187,6 +190,26 @@ def test_ground_scan_finds_what_the_full_scan_with_gating_finds(tud_campus):
     assert (iou_matrix(scanned.boxes, reference.boxes).max(axis=1) > 0.99).all()
     # Scores agree; windows reaching past the image border see this detector's reflected border, not OpenCV's own.
     assert np.allclose(np.sort(scanned.scores), np.sort(reference.scores), atol=0.01)
+
+
+def test_default_ground_scan_finds_the_people_the_full_scan_finds_on_pets(pets_recording):
+    """The default ground scan (every other level, gate 1.2) against OpenCV's full scan on calibrated real frames:
+    at least as many ground-truth people matched (one-to-one, IoU >= 0.5), on fewer levels."""
+    from detta_studio.bench.hog import _matches
+    from detta_studio.recording.reader import Recording
+
+    with Recording(pets_recording) as recording:
+        truth = recording.ground_truth()
+        ground = make_detector("hog", recording)
+        full = make_detector("hog", None, DetectionConfig(hog=HogConfig(ground_scan=False)))
+        found = {"ground": 0, "full": 0}
+        for index in sorted(truth)[::120]:
+            frame, gt = recording.frame(index), truth[index]
+            wanted = gt.tracks.boxes[(gt.visibility >= 0.5) & ~gt.ignore]
+            for name, detector in (("ground", ground), ("full", full)):
+                found[name] += _matches(wanted, detector.detect(frame).boxes)
+            assert 0 < len(ground.last_plan) < len(hog.pyramid_scales((576, 768), HogConfig.scale_step)) / 2
+    assert found["ground"] >= found["full"] > 0, found
 
 
 def test_without_calibration_the_detector_scans_everything(tud_campus):
