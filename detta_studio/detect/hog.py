@@ -155,6 +155,7 @@ class HogDetector:
         self._hog = cv2.HOGDescriptor()
         self._hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
         self.last_plan: list[ScanLevel] | None = None
+        self._plans: dict[tuple, list[ScanLevel]] = {}
 
     def scan_level(self, gray: np.ndarray, level: ScanLevel) -> tuple[np.ndarray, np.ndarray]:
         """Windows (N, 4) x, y, w, h in ``gray``'s px and SVM margins (N,) of one level's planned rows (``gray``: the
@@ -216,7 +217,10 @@ class HogDetector:
             intrinsics, ground = self.geometry
         geometry = cfg.ground_gating and intrinsics is not None and ground is not None
         if geometry and cfg.ground_scan:
-            self.last_plan = scan_plan(gray.shape[:2], cfg, intrinsics, ground)
+            key = (gray.shape[:2], intrinsics, ground)  # a recording's frames mostly share one geometry
+            if key not in self._plans:
+                self._plans = {key: scan_plan(gray.shape[:2], cfg, intrinsics, ground)}
+            self.last_plan = self._plans[key]
             windows, margins = self._scan(gray, self.last_plan)
         else:
             self.last_plan = None
