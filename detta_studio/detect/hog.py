@@ -22,7 +22,6 @@ shrunk to the person (:data:`PERSON_IN_WINDOW`). Scores are the SVM margin m map
 
 from __future__ import annotations
 
-import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
