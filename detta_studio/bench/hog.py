@@ -85,8 +85,9 @@ def pixel_share(costs: list[dict], image_hw: tuple[int, int], scale_step: float)
 
 def bench_recording(path: str, frames: int, upscale: float = 1.0, height_tolerance: float = HogConfig.height_tolerance,
                     ground_step: float = HogConfig.ground_scale_step) -> dict:
-    """Frames/s, recall and precision of both detectors on ``frames`` frames of one recording, and the ground scan's
-    per-level cost on the first of them."""
+    """Frames/s (wall clock), CPU ms per frame (this process's, all its threads: on a shared machine the steadier
+    measure of work), recall and precision of both detectors on ``frames`` frames of one recording, and the ground
+    scan's per-level cost on the first of them."""
     from detta_studio.detect import DetectionConfig, make_detector
     from detta_studio.detect.hog import HogDetector
     from detta_studio.errors import DettaError
@@ -101,7 +102,7 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0, height_toleran
         detectors = {"full": HogDetector(HogConfig(ground_scan=False, upscale=upscale, height_tolerance=height_tolerance)),
                      "ground": make_detector("hog", recording, DetectionConfig(
                          hog=HogConfig(upscale=upscale, height_tolerance=height_tolerance, ground_scale_step=ground_step)))}
-        seconds = dict.fromkeys(DETECTORS, 0.0)
+        seconds, cpu_seconds = dict.fromkeys(DETECTORS, 0.0), dict.fromkeys(DETECTORS, 0.0)
         found, detected = dict.fromkeys(DETECTORS, 0), dict.fromkeys(DETECTORS, 0)
         people = 0
         levels = []
@@ -111,9 +112,10 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0, height_toleran
             wanted = gt.tracks.boxes[(gt.visibility >= 0.5) & ~gt.ignore]
             people += len(wanted)
             for name, detector in detectors.items():
-                start = time.perf_counter()
+                start, cpu_start = time.perf_counter(), time.process_time()
                 result = detector.detect(frame)
                 seconds[name] += time.perf_counter() - start
+                cpu_seconds[name] += time.process_time() - cpu_start  # this process's threads only
                 found[name] += _matches(wanted, result.boxes)
                 detected[name] += len(result)
             plan = detectors["ground"].last_plan
@@ -125,11 +127,13 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0, height_toleran
         "ground_levels": levels[0], "geometry": levels[0] is not None,
         "detectors": {name: {"frames_per_s": len(picks) / seconds[name],
                              "ms_per_frame": 1000 * seconds[name] / len(picks),
+                             "cpu_ms_per_frame": 1000 * cpu_seconds[name] / len(picks),
                              "recall": found[name] / people if people else None,
                              "precision": found[name] / detected[name] if detected[name] else None,
                              "detections": detected[name]}
                       for name in DETECTORS},
         "speedup": seconds["full"] / seconds["ground"],
+        "cpu_ratio": cpu_seconds["full"] / cpu_seconds["ground"],
         "ground_level_costs": costs,
         "ground_pixel_share": pixel_share(costs, scanned_hw, HogConfig().scale_step) if costs else None,
     }
@@ -182,7 +186,7 @@ def format_table(result: dict) -> str:
             levels = figures["ground_levels"] if detector == "ground" and figures["geometry"] else "all"
             lines.append(f"{name:<18}{detector:<10}{own['frames_per_s']:>10.2f}{own['ms_per_frame']:>10.1f}"
                          f"{100 * (own['recall'] or 0):>8.1f}%{100 * (own['precision'] or 0):>10.1f}%{levels!s:>8}")
-        lines.append(f"{'':<18}ground / full: {figures['speedup']:.2f}x frames/s "
+        lines.append(f"{'':<18}ground / full: {figures['speedup']:.2f}x frames/s, {figures['cpu_ratio']:.2f}x less CPU time "
                      f"({figures['frames']} frames, {figures['people']} people)")
         costs = figures["ground_level_costs"]
         if costs:
