@@ -79,11 +79,12 @@ class HogConfig:
     height_tolerance: float = 1.2
     """A box passes as a ``min_height_m``–``max_height_m`` person when the height it implies lies within this factor
     of that range (:func:`gate_heights_m`). HOG reports one box size per pyramid level, the window shrunk by a fixed
-    fraction (:data:`PERSON_IN_WINDOW`), whatever the size of the person it fired on, so the implied heights of true
-    detections spread past the range: by up to one ``ground_scale_step`` between levels, and upwards where people are
-    smaller than the smallest level's box. 1.2 was chosen on ``detta bench hog``'s frames as the smallest of 1.1,
-    1.15, 1.2, 1.25, 1.3, √2 that keeps the full scan's recall on both of its recordings, with one step of margin, and
-    checked on other frames of them (BENCHMARKS.md)."""
+    fraction (:data:`PERSON_IN_WINDOW`), whatever the size of the person it fired on, so the heights true detections
+    imply spread past the range: where a person falls between two scanned levels, and upwards where people are
+    smaller than the smallest level's box. Of 1.1, 1.15, 1.2, 1.25, 1.3 and √2, the smallest that keeps the full
+    scan's recall on both of ``detta bench hog``'s recordings is 1.15; 1.2 adds one step of margin (chosen on those
+    frames, checked on other frames of them; BENCHMARKS.md)."""
+
 
 def gate_heights_m(config: HogConfig) -> tuple[float, float]:
     """The implied standing heights, m, lowest and highest, of the boxes the ground-plane gate and scan keep:
