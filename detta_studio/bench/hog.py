@@ -3,8 +3,8 @@
 ``full`` is the detector as it was before the ground-plane scan: OpenCV's multi-scale scan over the whole image
 (gated by the ground plane only where the frames carry their own geometry, as the synthetic scene's do).
 ``ground`` is today's ``hog`` as ``make_detector("hog", recording)`` builds it: with the frame's geometry, else the
-recording's Tsai calibration (PETS09-S2L1), only the levels and rows where a 1.4–2.1 m person can stand are
-scanned. Both run on the same frames, alternating frame by frame; recall and precision count one-to-one matches
+recording's Tsai calibration (PETS09-S2L1), only the rows where a 1.4–2.1 m person can stand are scanned, on
+every other level of the full scan's pyramid (``HogConfig.ground_scale_step``). Both run on the same frames, alternating frame by frame; recall and precision count one-to-one matches
 (IoU ≥ 0.5) against the ground-truth people (not ignored, at least half visible).
 
 Default recordings: the synthetic sample (seed 0) and PETS09-S2L1, imported into a temporary folder from
@@ -34,8 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--upscale", type=float, default=1.0,
                         help="both detectors enlarge the image by this factor first (HogConfig.upscale; default 1)")
     parser.add_argument("--height-tolerance", type=float, default=HogConfig.height_tolerance,
-                        help="the ground-plane gate's factor on 1.4-2.1 m (HogConfig.height_tolerance; default √2, "
+                        help="the ground-plane gate's factor on 1.4-2.1 m (HogConfig.height_tolerance; default 1.2, "
                              "1 = the strict range)")
+    parser.add_argument("--ground-step", type=float, default=HogConfig.ground_scale_step,
+                        help="the ground scan's pyramid step (HogConfig.ground_scale_step; default 1.05², "
+                             "1.05 = every level, as the full scan)")
 
 
 def _matches(truth: np.ndarray, boxes: np.ndarray) -> int:
@@ -80,10 +83,11 @@ def pixel_share(costs: list[dict], image_hw: tuple[int, int], scale_step: float)
     return sum(level["feature_rows"] * level["level_hw"][1] for level in costs) / full
 
 
-def bench_recording(path: str, frames: int, upscale: float = 1.0,
-                    height_tolerance: float = HogConfig.height_tolerance) -> dict:
-    """Frames/s, recall and precision of both detectors on ``frames`` frames of one recording, and the ground scan's
-    per-level cost on the first of them."""
+def bench_recording(path: str, frames: int, upscale: float = 1.0, height_tolerance: float = HogConfig.height_tolerance,
+                    ground_step: float = HogConfig.ground_scale_step) -> dict:
+    """Frames/s (wall clock), CPU ms per frame (this process's, all its threads: on a shared machine the steadier
+    measure of work), recall and precision of both detectors on ``frames`` frames of one recording, and the ground
+    scan's per-level cost on the first of them."""
     from detta_studio.detect import DetectionConfig, make_detector
     from detta_studio.detect.hog import HogDetector
     from detta_studio.errors import DettaError
@@ -97,8 +101,8 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0,
         picks = [indices[k] for k in np.unique(np.linspace(0, len(indices) - 1, frames).astype(int))]
         detectors = {"full": HogDetector(HogConfig(ground_scan=False, upscale=upscale, height_tolerance=height_tolerance)),
                      "ground": make_detector("hog", recording, DetectionConfig(
-                         hog=HogConfig(upscale=upscale, height_tolerance=height_tolerance)))}
-        seconds = dict.fromkeys(DETECTORS, 0.0)
+                         hog=HogConfig(upscale=upscale, height_tolerance=height_tolerance, ground_scale_step=ground_step)))}
+        seconds, cpu_seconds = dict.fromkeys(DETECTORS, 0.0), dict.fromkeys(DETECTORS, 0.0)
         found, detected = dict.fromkeys(DETECTORS, 0), dict.fromkeys(DETECTORS, 0)
         people = 0
         levels = []
@@ -108,9 +112,10 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0,
             wanted = gt.tracks.boxes[(gt.visibility >= 0.5) & ~gt.ignore]
             people += len(wanted)
             for name, detector in detectors.items():
-                start = time.perf_counter()
+                start, cpu_start = time.perf_counter(), time.process_time()
                 result = detector.detect(frame)
                 seconds[name] += time.perf_counter() - start
+                cpu_seconds[name] += time.process_time() - cpu_start  # this process's threads only
                 found[name] += _matches(wanted, result.boxes)
                 detected[name] += len(result)
             plan = detectors["ground"].last_plan
@@ -122,11 +127,13 @@ def bench_recording(path: str, frames: int, upscale: float = 1.0,
         "ground_levels": levels[0], "geometry": levels[0] is not None,
         "detectors": {name: {"frames_per_s": len(picks) / seconds[name],
                              "ms_per_frame": 1000 * seconds[name] / len(picks),
+                             "cpu_ms_per_frame": 1000 * cpu_seconds[name] / len(picks),
                              "recall": found[name] / people if people else None,
                              "precision": found[name] / detected[name] if detected[name] else None,
                              "detections": detected[name]}
                       for name in DETECTORS},
         "speedup": seconds["full"] / seconds["ground"],
+        "cpu_ratio": cpu_seconds["full"] / cpu_seconds["ground"],
         "ground_level_costs": costs,
         "ground_pixel_share": pixel_share(costs, scanned_hw, HogConfig().scale_step) if costs else None,
     }
@@ -157,19 +164,21 @@ def run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory(prefix="detta-bench-hog-") as folder:
         recordings = ({Path(p).stem: p for p in args.recordings} if args.recordings
                       else _default_recordings(Path(folder)))
-        results = {name: bench_recording(path, max(1, args.frames), args.upscale, args.height_tolerance)
+        results = {name: bench_recording(path, max(1, args.frames), args.upscale, args.height_tolerance, args.ground_step)
                    for name, path in recordings.items()}
     return {
         "recordings": results,
         "upscale": args.upscale,
         "height_tolerance": args.height_tolerance,
+        "ground_scale_step": args.ground_step,
         "machine": f"{platform.machine()}, {cv2.getNumThreads()} OpenCV threads, OpenCV {cv2.__version__}, "
                    f"Python {platform.python_version()}",
     }
 
 
 def format_table(result: dict) -> str:
-    lines = [f"image upscale {result['upscale']:g}, ground-plane gate 1.4-2.1 m within a factor {result['height_tolerance']:.3g}",
+    lines = [f"image upscale {result['upscale']:g}, ground-plane gate 1.4-2.1 m within a factor {result['height_tolerance']:.3g}, "
+             f"ground scan pyramid step {result['ground_scale_step']:.4g}",
              f"{'recording':<18}{'detector':<10}{'frames/s':>10}{'ms/frame':>10}{'recall':>9}{'precision':>11}{'levels':>8}"]
     for name, figures in result["recordings"].items():
         for detector in DETECTORS:
@@ -177,7 +186,7 @@ def format_table(result: dict) -> str:
             levels = figures["ground_levels"] if detector == "ground" and figures["geometry"] else "all"
             lines.append(f"{name:<18}{detector:<10}{own['frames_per_s']:>10.2f}{own['ms_per_frame']:>10.1f}"
                          f"{100 * (own['recall'] or 0):>8.1f}%{100 * (own['precision'] or 0):>10.1f}%{levels!s:>8}")
-        lines.append(f"{'':<18}ground / full: {figures['speedup']:.2f}x frames/s "
+        lines.append(f"{'':<18}ground / full: {figures['speedup']:.2f}x frames/s, {figures['cpu_ratio']:.2f}x less CPU time "
                      f"({figures['frames']} frames, {figures['people']} people)")
         costs = figures["ground_level_costs"]
         if costs:
