@@ -18,7 +18,9 @@ Field by field (README, section "Annotation files", says the same for readers of
   whose diagonal × 0.6 is ``head_size_px`` (PoseTrack's PCKh rule).
 * ``json`` — ``{"format": "detta.annotations", "format_version": 1, "recording": {...}, "joint_names": [...],
   "annotations": [{"frame", "timestamp_ns", "track_id", "box", "head_yaw_deg", "joints", "ignore", "keyframe",
-  "source"}]}``: everything the annotation store holds, ``joints`` as 8 × ``[x, y, v]`` or null.
+  "source"}]}``: everything the annotation store holds, ``joints`` as 8 × ``[x, y, v]`` or null. ``recording``
+  names the recording (``name``, ``frames``, ``width``, ``height``, ``fps`` and its ``content_id``); a file whose
+  content id is not the recording's is refused.
 """
 
 from __future__ import annotations
@@ -50,8 +52,9 @@ _POSETRACK_HEAD_RULE = 0.6  # PoseTrack / MPII: head size = 0.6 × the head box'
 
 @dataclass(frozen=True)
 class RecordingFacts:
-    """What the files say about their recording: name, frames, image size (px), frame rate, frame times (ns), and
-    the frames' image files (relative paths) where they were written out, else None."""
+    """What the files say about their recording: name, frames, image size (px), frame rate, frame times (ns), the
+    frames' image files (relative paths) where they were written out, else None, and the recording's content id
+    (:attr:`Recording.content_id`; "" where unknown)."""
 
     name: str
     frames: int
@@ -60,11 +63,13 @@ class RecordingFacts:
     fps: float
     timestamps_ns: np.ndarray
     image_names: tuple[str, ...] | None = None
+    content_id: str = ""
 
     @classmethod
     def of(cls, recording: Recording) -> RecordingFacts:
         info = recording.info
-        return cls(recording.path.name, info.frame_count, info.width, info.height, info.fps, recording.timestamps_ns)
+        return cls(recording.path.name, info.frame_count, info.width, info.height, info.fps, recording.timestamps_ns,
+                   content_id=recording.content_id)
 
     @property
     def stem(self) -> str:
@@ -170,7 +175,8 @@ def json_document(rows: list[Annotation], facts: RecordingFacts) -> dict:
     return {
         "format": JSON_FORMAT,
         "format_version": JSON_FORMAT_VERSION,
-        "recording": {"name": facts.name, "frames": facts.frames, "width": facts.width, "height": facts.height, "fps": facts.fps},
+        "recording": {"name": facts.name, "frames": facts.frames, "width": facts.width, "height": facts.height, "fps": facts.fps,
+                      **({"content_id": facts.content_id} if facts.content_id else {})},
         "joint_names": list(JOINT_NAMES),
         "conventions": {
             "frame": "0-based frame index", "box": "x, y, w, h in pixels (top-left corner, size)",
@@ -304,6 +310,9 @@ def read_json(path: Path, facts: RecordingFacts) -> list[Annotation]:
     for name, expected in (("width", facts.width), ("height", facts.height)):
         if name in recording and recording[name] != expected:
             raise DettaError(f"{path}: recording.{name}: {recording[name]}, but the recording's images are {facts.width}x{facts.height}")
+    if recording.get("content_id") and facts.content_id and recording["content_id"] != facts.content_id:
+        raise DettaError(f"{path}: recording.content_id: {recording['content_id']}, but the recording's is {facts.content_id} "
+                         "(annotations of another recording)")
     if not isinstance(document.get("annotations"), list):
         raise DettaError(f"{path}: annotations: missing or not a list")
     rows = []
@@ -374,6 +383,25 @@ def import_rows(path: str | os.PathLike, facts: RecordingFacts, fmt: str | None 
         raise DettaError(f"format {fmt!r}: expected one of {', '.join(IMPORTERS)}")
     check_input_file(path, "annotation file")
     return checked(IMPORTERS[fmt](path, facts), facts.width, facts.height, facts.frames, str(path))
+
+
+def is_database(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a SQLite file (an annotation database) rather than an annotation file."""
+    with open(path, "rb") as stream:
+        return stream.read(16) == b"SQLite format 3\x00"
+
+
+def read_annotations(recording: Recording, path: str | os.PathLike, fmt: str = "auto") -> list[Annotation]:
+    """The rows of ``recording``'s annotations in ``path``: an annotation database (``fmt`` ``db``) or a file (one of
+    :data:`IMPORTERS`); ``auto`` = from the content. Refuses (:class:`DettaError`) a database or ``json`` file made
+    for another recording, and rows that do not fit it."""
+    from annotator.store import AnnotationStore, RecordingIdentity
+
+    path = check_input_file(path, "annotation file or database")
+    if fmt == "db" or (fmt == "auto" and is_database(path)):
+        with AnnotationStore(path, RecordingIdentity.of(recording)) as store:
+            return store.all()
+    return import_rows(path, RecordingFacts.of(recording), None if fmt == "auto" else fmt)
 
 
 # -- the MCAP's ground-truth channels -----------------------------------------------------------------------------

@@ -10,7 +10,8 @@
   angular error (the paper's "offset") on a recording with head labels (gt head channel, or walking direction from
   gt tracks); persons the model was trained on are left out and named.
   detta eval skeleton: PCKh@0.5 per joint group (head/neck, shoulders, elbows, wrists) and mean pixel offset, on a
-  recording with gt skeletons or a COCO/PoseTrack keypoint file with its images.
+  recording with gt skeletons, a recording with --annotations made for it (a `detta annotate` database or a
+  `detta export` file), or a COCO/PoseTrack keypoint file with its images.
 Examples:
   detta eval mot --gt ../shared/data/reference/motmetrics_TUD/TUD-Campus/gt.txt --tracks ../shared/data/reference/motmetrics_TUD/TUD-Campus/test.txt
   detta eval mot --gt ../shared/data/mot15 --tracks /tmp/results/ --json /tmp/scores.json
@@ -19,6 +20,7 @@ Examples:
   detta eval freeflight --source synthetic --json /tmp/ff-synthetic.json
   detta eval head recordings/synthetic-seed0.mcap --json /tmp/head.json
   detta eval skeleton ../shared/data/posetrack18_sample/annotations/test_posetrack18_val.json --json /tmp/skeleton.json
+  detta eval skeleton /tmp/tud.mcap --annotations detta_studio/evaluate/annotated/tud-campus.skeletons.json --module mediapipe
 """
 
 from __future__ import annotations
@@ -64,6 +66,9 @@ def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
 
     skeleton.add_argument("source", help="MCAP recording with gt skeletons, or a COCO-style keypoint JSON")
     skeleton.add_argument("--images", help="for a keypoint JSON: the folder its image names are relative to")
+    skeleton.add_argument("--annotations", metavar="FILE",
+                          help="for a recording: its skeleton ground truth from an annotation database (detta annotate) "
+                               "or file (detta export), instead of its /detta/gt/skeleton channel")
     skeleton.add_argument("--module", default=DEFAULT_SKELETON_MODULE,
                           help=f"skeleton module: blazepose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
     skeleton.add_argument("--weights", help="googlenet: weights from detta train skeleton")
@@ -222,13 +227,14 @@ def _eval_skeleton(args: argparse.Namespace) -> int:
     from detta_studio.files import check_input_file, check_outputs
 
     source = check_input_file(args.source, "recording or keypoint file")
-    check_outputs({"--json": args.json}, [source, args.images, args.weights])
+    check_outputs({"--json": args.json}, [source, args.images, args.weights, args.annotations])
     options = {"weights": args.weights} if args.weights else {}
     module = make_skeleton_module(args.module, options)
     trained_files = {Path(f).resolve() for f in getattr(module, "training", {}).get("config", {}).get("files", [])}
-    if Path(args.source).resolve() in trained_files:
-        raise DettaError(f"{args.source}: the model was trained on this file; evaluate on another one")
-    result = evaluate_skeleton(module, args.source, args.images, progress=not args.no_progress)
+    for scored in (args.source, args.annotations):
+        if scored and Path(scored).resolve() in trained_files:
+            raise DettaError(f"{scored}: the model was trained on this file; evaluate on another one")
+    result = evaluate_skeleton(module, args.source, args.images, progress=not args.no_progress, annotations=args.annotations)
     result["module"] = {"name": args.module, **options}
     groups = result["pckh"]
     print(f"{result['source']}: {result['people']} people in {result['frames']} frames; the module found no pose for {result['skipped']}")

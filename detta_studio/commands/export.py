@@ -5,6 +5,7 @@ Examples:
   detta export /tmp/tud.mcap --format mot --out /tmp/tud-gt.txt
   detta export /tmp/tud.mcap --db /tmp/tud.sqlite --format coco --out /tmp/tud-coco.json
   detta export /tmp/tud.mcap --format coco --with-images --out /tmp/tud-coco/annotations.json
+  detta export /tmp/tud.mcap --format json --skeletons-only --out /tmp/tud.skeletons.json
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--with-images", action="store_true",
                         help="coco/posetrack: also write the frames beside --out as <recording>/NNNNNN.jpg, where the "
                              "file's image names point (what COCO tools and `detta eval skeleton` open)")
+    parser.add_argument("--skeletons-only", action="store_true",
+                        help="only the rows with joints (a skeleton ground truth for `detta eval skeleton --annotations`)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,6 +44,10 @@ def run(args: argparse.Namespace) -> int:
         check_outputs({"--out": args.out}, [recording.path, db])
         with AnnotationStore(db, RecordingIdentity.of(recording)) as store:
             rows = store.all()
+        if args.skeletons_only:
+            rows = [r for r in rows if r.joints is not None]
+            if not rows:
+                raise DettaError(f"{db}: --skeletons-only: no row has joints")
         facts = RecordingFacts.of(recording)
         if args.with_images:
             if args.format not in ("coco", "posetrack"):

@@ -29,13 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     target.add_argument("--db", help="add GT's rows to this annotation database")
 
 
-def _is_sqlite(path) -> bool:
-    with open(path, "rb") as stream:
-        return stream.read(16) == b"SQLite format 3\x00"
-
-
 def run(args: argparse.Namespace) -> int:
-    from annotator.formats import RecordingFacts, import_rows, write_ground_truth
+    from annotator.formats import is_database, read_annotations, write_ground_truth
     from annotator.store import AnnotationStore, RecordingIdentity
     from detta_studio.files import check_input_file, check_outputs
     from detta_studio.recording.reader import Recording
@@ -44,14 +39,8 @@ def run(args: argparse.Namespace) -> int:
     check_outputs({"--out": args.out, "--db": args.db}, [args.recording, gt])
     with Recording(args.recording) as recording:
         identity = RecordingIdentity.of(recording)
-        fmt = args.format
-        if fmt == "auto" and _is_sqlite(gt):
-            fmt = "db"
-        if fmt == "db":
-            with AnnotationStore(gt, identity) as source:
-                rows = source.all()
-        else:
-            rows = import_rows(gt, RecordingFacts.of(recording), None if fmt == "auto" else fmt)
+        fmt = "db" if args.format == "auto" and is_database(gt) else args.format
+        rows = read_annotations(recording, gt, fmt)
         tracks = len({r.track_id for r in rows})
         if args.out:
             config = {"command": "import-gt", "recording": str(recording.path), "gt": str(gt), "format": fmt}

@@ -3,8 +3,9 @@ tracks (so detection and tracking errors do not enter), and its output is compar
 
 * Heads (:func:`evaluate_head`): labels from :func:`training.head_data.head_labels` (gt head channel or walking
   direction); persons the model was trained on are left out, and named in the result.
-* Skeletons (:func:`evaluate_skeleton`): a recording with ``/detta/gt/skeleton``, or a COCO-style keypoint file
-  with its images (:mod:`recording.coco_keypoints`).
+* Skeletons (:func:`evaluate_skeleton`): a recording with ``/detta/gt/skeleton``, a recording with annotations made
+  for it (an annotation database of ``detta annotate`` or a file of ``detta export``, e.g. the shipped subsets in
+  :data:`ANNOTATED_DIR`), or a COCO-style keypoint file with its images (:mod:`recording.coco_keypoints`).
 
 A track the module skipped (crop unusable, no pose found) counts as a miss: error 180° for heads, no joint
 predicted for skeletons.
@@ -82,6 +83,28 @@ def evaluate_head(module: AnalysisModule, path: str | os.PathLike, trained_perso
         }
 
 
+ANNOTATED_DIR = Path(__file__).with_name("annotated")
+"""Skeleton ground truth shipped with the project: ``detta export --format json --skeletons-only`` files of real
+recordings annotated in ``detta annotate`` (their README says how they were made)."""
+
+
+def _annotated_frames(source: Path, annotations: str | os.PathLike, progress: bool):
+    """Yields (Frame, GroundTruth with a skeleton) for the frames of recording ``source`` where ``annotations`` (a
+    database or file made for it) label joints; boxes and ignore flags are the annotation rows'."""
+    from annotator.formats import read_annotations
+    from annotator.model import ground_truth
+
+    with Recording(source) as recording:
+        rows_by_frame: dict[int, list] = {}
+        for row in read_annotations(recording, annotations):
+            rows_by_frame.setdefault(row.frame, []).append(row)
+        frames = sorted(f for f, rows in rows_by_frame.items() if any(r.joints is not None for r in rows))
+        if not frames:
+            raise DettaError(f"{annotations}: no row has joints (no skeleton ground truth for {source})")
+        for index in progress_bar(frames, desc="eval skeleton", unit="frame", enabled=progress):
+            yield recording.frame(index), ground_truth(rows_by_frame[index])
+
+
 def _skeleton_frames(source: Path, images: str | None, progress: bool):
     """Yields (Frame, GroundTruth with a skeleton) from a recording or a keypoint file."""
     if source.suffix.lower() == ".json":
@@ -112,13 +135,17 @@ def _skeleton_rows(truth: GroundTruth) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def evaluate_skeleton(module: AnalysisModule, source: str | os.PathLike, images: str | None = None,
-                      progress: bool = True) -> dict:
-    """PCKh@0.5 per joint group and mean, and mean pixel offset, of a skeleton module on ``source`` (a recording
-    with gt skeletons or a COCO-style keypoint JSON with images)."""
+                      progress: bool = True, annotations: str | os.PathLike | None = None) -> dict:
+    """PCKh@0.5 per joint group and mean, and mean pixel offset, of a skeleton module on ``source``: a recording
+    with gt skeletons, a recording with ``annotations`` (annotation database or file made for it), or a COCO-style
+    keypoint JSON with images."""
     source = check_input_file(source, "recording or keypoint file")
+    if annotations is not None and source.suffix.lower() == ".json":
+        raise DettaError(f"{source}: --annotations needs the recording they were made for, not a keypoint file")
     accumulator = SkeletonAccumulator()
     people = skipped = frames = 0
-    for frame, truth in _skeleton_frames(source, images, progress):
+    labelled = _annotated_frames(source, annotations, progress) if annotations is not None else _skeleton_frames(source, images, progress)
+    for frame, truth in labelled:
         rows, ids, boxes = _skeleton_rows(truth)
         if len(rows) == 0:
             continue
@@ -138,4 +165,5 @@ def evaluate_skeleton(module: AnalysisModule, source: str | os.PathLike, images:
                         else np.full(len(rows), np.nan))
     if frames == 0:
         raise DettaError(f"{source}: no annotated skeletons to score")
-    return {**accumulator.result(), "people": people, "skipped": skipped, "frames": frames, "source": str(source)}
+    return {**accumulator.result(), "people": people, "skipped": skipped, "frames": frames, "source": str(source),
+            **({"annotations": str(annotations)} if annotations is not None else {})}

@@ -266,3 +266,40 @@ def test_the_synthetic_scenes_ground_truth_survives_prefill_export_and_import_gt
                 assert got.head_size_px[mine] == pytest.approx(expected.head_size_px[k], rel=0.05)
                 compared += 1
     assert compared > 20
+
+
+def test_skeletons_only_export_scores_like_the_recording_with_the_same_ground_truth(tmp_path, recording_path):
+    """`detta eval skeleton REC --annotations F` (F from `detta export --skeletons-only`) scores the same people and
+    joints as `detta eval skeleton` on the copy of REC that `detta import-gt` writes from the same database."""
+    with Recording(recording_path) as recording:
+        identity = RecordingIdentity.of(recording)
+    db = tmp_path / "walkers.sqlite"
+    with AnnotationStore(db, identity) as store:
+        store.add(sample_rows(), "test", "sample")
+    subset = tmp_path / "walkers.skeletons.json"
+    assert main(["export", str(recording_path), "--db", str(db), "--format", "json", "--skeletons-only", "--out", str(subset)]) == 0
+    document = json.loads(subset.read_text())
+    with_joints = [r for r in sample_rows() if r.joints is not None]
+    assert len(document["annotations"]) == len(with_joints) and all(a["joints"] for a in document["annotations"])
+    assert document["recording"]["content_id"] == identity.content_id
+    with_gt = tmp_path / "with-gt.mcap"
+    assert main(["import-gt", str(recording_path), str(db), "--out", str(with_gt)]) == 0
+    results = {}
+    for name, command in {"annotations": [str(recording_path), "--annotations", str(subset)], "channel": [str(with_gt)]}.items():
+        out = tmp_path / f"{name}.json"
+        assert main(["eval", "skeleton", *command, "--module", "mediapipe", "--no-progress", "--json", str(out)]) == 0
+        results[name] = json.loads(out.read_text())
+    scored = [r for r in with_joints if not r.ignore]
+    assert results["annotations"]["people"] == results["channel"]["people"] == len(scored)
+    assert results["annotations"]["n"] == results["channel"]["n"] == sum(v == 2 for r in scored for _, _, v in r.joints)
+    assert results["annotations"]["pckh"] == results["channel"]["pckh"]
+
+
+def test_a_json_file_of_another_recording_is_refused(tmp_path, facts):
+    document = json.loads(EXPORTERS["json"](sample_rows(), facts))
+    assert document["recording"]["content_id"] == facts.content_id != ""
+    document["recording"]["content_id"] = "0" * 32
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(document))
+    with pytest.raises(DettaError, match="recording.content_id: 0{32}, but the recording's is .* another recording"):
+        import_rows(other, facts)
