@@ -64,7 +64,7 @@ def _head_arguments(head: argparse.ArgumentParser) -> None:
 def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
     from detta_studio.analyze import DEFAULT_SKELETON_MODULE
 
-    skeleton.add_argument("source", help="MCAP recording with gt skeletons, or a COCO-style keypoint JSON")
+    skeleton.add_argument("source", help="MCAP recording (with gt skeletons, or with --annotations), or a COCO-style keypoint JSON")
     skeleton.add_argument("--images", help="for a keypoint JSON: the folder its image names are relative to")
     skeleton.add_argument("--annotations", metavar="FILE",
                           help="for a recording: its skeleton ground truth from an annotation database (detta annotate) "
