@@ -151,6 +151,11 @@ landmark model run directly on the crops, batched, see :class:`blazepose.BlazePo
 paper's heatmap net, needs weights from ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
 
 
+THREADED_MODULES = frozenset({"biternion", "blazepose", "googlenet"})
+"""The modules whose options take ``threads``: the intra-op threads of their inference backend (ONNX Runtime,
+LiteRT or torch). ``mediapipe`` has no such option (its graph sizes its own)."""
+
+
 DEFAULT_SKELETON_MODULE = "blazepose"
 """The skeleton module of runs, evaluations and benchmarks unless told otherwise (README: why this one)."""
 

@@ -5,6 +5,11 @@ waiting for tasks with a progress bar (Ctrl-C cancels what is still running).
 end; ``"auto"`` (the cluster ``ray start`` runs on this machine), ``"HOST:PORT"`` (its GCS) or
 ``"ray://HOST:PORT"`` (Ray Client) join an existing one, whose nodes must have detta-studio installed. When this
 process is already connected (a library user, a test), that connection is used as it is.
+
+Ray's token authentication (Ray 2.60 turns it on for every local cluster ``ray.init()`` starts, creating
+``~/.ray/auth_token``, and for ``ray start --head`` when a token exists): ``auto`` finds
+``~/.ray/auth_token`` itself; an explicit address (``HOST:PORT``, ``ray://``, or ``RAY_ADDRESS``) needs
+``RAY_AUTH_MODE=token`` and the token (``RAY_AUTH_TOKEN``, ``RAY_AUTH_TOKEN_PATH`` or ``~/.ray/auth_token``).
 """
 
 from __future__ import annotations
@@ -29,6 +34,11 @@ class TaskResources:
     gpus: float | None = None
     retries: int = 3
 
+    @property
+    def threads(self) -> int:
+        """The threads each of a task's thread pools may use: its whole declared CPUs (at least 1)."""
+        return max(1, int(self.cpus))
+
     def on(self, cluster: dict) -> TaskResources:
         """These resources with the GPU share decided for ``cluster`` (its ``ray.cluster_resources()``)."""
         if self.gpus is not None:
@@ -40,6 +50,26 @@ class TaskResources:
         """``.options(...)`` of one task called ``name`` (shown as the worker's process title, ``ray::NAME``)."""
         return {"name": name, "num_cpus": self.cpus, "memory": int(self.memory_mb * 2**20), "num_gpus": self.gpus or 0.0,
                 "max_retries": self.retries, "retry_exceptions": False}
+
+
+CLIENT_ATTEMPTS = 3
+"""Connection attempts to a ``ray://`` address. Ray Client's server starts a process per client, and that start
+fails now and then (Ray issue 63202, open in 2.60: a fork racing gRPC's threads; "Initialization failure from
+server"); a new attempt starts a new one."""
+
+
+def _join(address: str, options: dict) -> None:
+    """``ray.init`` on an existing cluster, with :data:`CLIENT_ATTEMPTS` for a Ray Client address."""
+    import ray
+
+    attempts = CLIENT_ATTEMPTS if address.startswith("ray://") else 1
+    for attempt in range(1, attempts + 1):
+        try:
+            ray.init(address=address, **options)
+            return
+        except ConnectionAbortedError:  # the server's process for this client did not start (Ray disconnected)
+            if attempt == attempts:
+                raise
 
 
 @contextlib.contextmanager
@@ -57,13 +87,17 @@ def connected(address: str | None = None, workers: int | None = None) -> Iterato
     options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.ERROR}
     try:
         if address:
-            ray.init(address=address, **options)
+            _join(address, options)
         else:
             # Ray runs its workers 15 nice levels below the driver by default; on a machine shared with other work
             # that starves the pipeline. A local cluster's workers get the driver's priority instead.
             ray.init(address="local", num_cpus=workers or os.cpu_count(), _system_config={"worker_niceness": 0}, **options)
     except (ConnectionError, ValueError, RuntimeError) as error:
-        raise DettaError(f"ray at {address or 'a new local cluster'}: {str(error).splitlines()[0]}") from None
+        hint = ""
+        if address and address != "auto" and "RAY_AUTH_MODE" not in os.environ:
+            hint = " (a cluster with token authentication needs RAY_AUTH_MODE=token and its token, see README)"
+        lines = [line.strip() for line in str(error).splitlines() if line.strip()][:2]  # e.g. "...from server:" + why
+        raise DettaError(f"ray at {address or 'a new local cluster'}: {' '.join(lines)}{hint}") from None
     try:
         yield ray.cluster_resources()
     finally:

@@ -7,6 +7,7 @@ is one row with one line of error; the others carry on.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -18,14 +19,28 @@ TASK_PREFIX = "detta-batch:"
 """Ray task names are ``detta-batch:<recording name>`` (a running task's worker shows ``ray::<name>``)."""
 
 
-def recording_task(job: RecordingJob, resume: bool) -> dict:
-    """What each Ray task runs: :func:`run_recording`, with OpenCV's thread pool sized to the CPUs the task
-    declared (Ray sizes OpenMP's, hence torch's, the same way), so tasks sharing a node do not oversubscribe it."""
-    import cv2
-    import ray
+def with_task_threads(config, threads: int):
+    """``config`` (a PipelineConfig) with ``threads`` in the options of its analysis modules that take one
+    (:data:`~detta_studio.analyze.THREADED_MODULES`) unless they set it: the inference backends of a task use the
+    CPUs it declared and no more. The thread count is part of the config, hence of the outputs' record."""
+    from detta_studio.analyze import THREADED_MODULES
 
-    cpus = ray.get_runtime_context().get_assigned_resources().get("CPU", 1.0)
-    cv2.setNumThreads(max(1, int(cpus)))
+    options = {}
+    for attribute in ("head", "skeleton"):
+        key = f"{attribute}_options"
+        if getattr(config, attribute) in THREADED_MODULES and "threads" not in getattr(config, key):
+            options[key] = {**getattr(config, key), "threads": threads}
+    return dataclasses.replace(config, **options)
+
+
+def recording_task(job: RecordingJob, resume: bool, threads: int) -> dict:
+    """What each Ray task runs: :func:`run_recording`, with OpenCV's thread pool sized to the task's ``threads``
+    (its declared CPUs). The modules' inference threads are in the job's config (:func:`with_task_threads`); Ray
+    sets ``OMP_NUM_THREADS`` (OpenMP, hence torch and OpenBLAS) to the declared CPUs itself. So tasks sharing a
+    node do not oversubscribe it."""
+    import cv2
+
+    cv2.setNumThreads(threads)
     return run_recording(job, resume)
 
 
@@ -57,10 +72,12 @@ def run_batch(jobs: list[RecordingJob], resources: TaskResources = TaskResources
             errors[job.name] = error_line(error)
             discard_unfinished(job)
 
+    jobs = [dataclasses.replace(job, config=with_task_threads(job.config, resources.threads)) for job in jobs]
     with connected(address, workers) as cluster:
         resources = resources.on(cluster)
         remote = ray.remote(recording_task)
-        refs = {remote.options(**resources.options(TASK_PREFIX + job.name)).remote(job, resume): job for job in jobs}
+        refs = {remote.options(**resources.options(TASK_PREFIX + job.name)).remote(job, resume, resources.threads): job
+                for job in jobs}
         try:
             wait_all(refs, collect, "detta batch", "recording", progress)
         except KeyboardInterrupt:

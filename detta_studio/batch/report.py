@@ -15,7 +15,8 @@ MOT_FIELDS = ("MOTA", "IDF1", "HOTA", "MOTP", "TP", "FP", "FN", "IDS", "GT")
 
 def recording_row(name: str, path: str, stats: dict | None, error: str | None) -> dict:
     """One recording's row: ``status`` done / skipped (valid earlier outputs, ``--resume``) / failed (``error``,
-    one line); frames, processing seconds and Hz; its MOT summary and filtered PCO / mean PCKh when evaluated."""
+    one line); frames, processing seconds and Hz; the task's wall and CPU seconds (``task_s``, ``cpu_s``: reading,
+    pipeline, evaluation and outputs); its MOT summary and filtered PCO / mean PCKh when evaluated."""
     if stats is None:
         return {"name": name, "path": path, "status": "failed", "error": error}
     evaluation = stats.get("evaluation") or {}
@@ -30,6 +31,8 @@ def recording_row(name: str, path: str, stats: dict | None, error: str | None) -
         "frames": stats["frames"],
         "seconds": stats["seconds"],
         "hz": stats["hz"],
+        "task_s": stats["batch"]["usage"]["wall_s"],
+        "cpu_s": stats["batch"]["usage"]["cpu_s"],
         "ground_truth": evaluation.get("ground_truth"),
         "mot": None if motion is None else {k: motion[k] for k in MOT_FIELDS},
         "pco": head.get("pco"),
@@ -62,14 +65,18 @@ def combined_metrics(stats_by_name: dict[str, dict]) -> dict:
 
 
 def batch_report(rows: list[dict], stats_by_name: dict[str, dict], wall_s: float, cluster: dict, config: dict) -> dict:
-    """The whole report (what ``--json`` writes)."""
+    """The whole report (what ``--json`` writes). ``processing_s`` (the pipeline's), ``task_s`` and ``cpu_s`` (the
+    tasks' wall and CPU seconds) are summed over the recordings run, not the skipped ones."""
     counts = {status: sum(r["status"] == status for r in rows) for status in ("done", "skipped", "failed")}
     finished = [r for r in rows if r["status"] != "failed"]
+    done = [r for r in rows if r["status"] == "done"]
     return {
         "recordings": len(rows),
         **counts,
         "frames": sum(r["frames"] for r in finished),
-        "processing_s": sum(r["seconds"] for r in finished if r["status"] == "done"),
+        "processing_s": sum(r["seconds"] for r in done),
+        "task_s": sum(r["task_s"] for r in done),
+        "cpu_s": sum(r["cpu_s"] for r in done),
         "wall_s": wall_s,
         "cluster": cluster,
         "rows": rows,
@@ -114,6 +121,9 @@ def format_table(report: dict) -> str:
     lines = ["  ".join(cell.ljust(w) if i < 2 else cell.rjust(w) for i, (cell, w) in enumerate(zip(row, widths))) for row in table]
     lines += [f"failed {r['name']}: {r['error']}" for r in report["rows"] if r["status"] == "failed"]
     lines.append(NOTE)
+    if report["task_s"] > 0:
+        lines.append(f"the tasks' CPU time / wall time: {report['cpu_s'] / report['task_s']:.2f} "
+                     f"(each task declares {report['cluster']['per_task']['num_cpus']:g} CPU)")
     lines.append(f"{report['recordings']} recordings: {report['done']} done, {report['skipped']} skipped (valid outputs), "
                  f"{report['failed']} failed; {report['frames']} frames; {report['wall_s']:.1f} s wall")
     return "\n".join(lines)

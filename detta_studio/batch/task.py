@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import socket
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from detta_studio.errors import DettaError
 
 RESULTS_FILE = "results.mcap"
 STATS_FILE = "stats.json"
-FORMAT = 1
+FORMAT = 2
 """Version of the ``batch`` record in ``stats.json``; outputs of another version are not valid for ``--resume``."""
 
 
@@ -119,7 +120,9 @@ def _evaluation(truth: dict, tracks: TracksCollector | None, quality, frames: in
 
 def run_recording(job: RecordingJob, resume: bool = False) -> dict:
     """Runs one recording (or, with ``resume``, returns its valid earlier outputs' stats with ``"skipped": True``).
-    Returns the ``stats.json`` content. Raises DettaError for a missing or unreadable recording."""
+    Returns the ``stats.json`` content; its ``batch.usage`` gives the run's wall time and this process's CPU time
+    (user + system, every thread) in seconds, from the start to just before ``stats.json`` is written. Raises
+    DettaError for a missing or unreadable recording."""
     from detta_studio.evaluate.quality import AttributeQualitySink
     from detta_studio.files import write_json
     from detta_studio.pipeline import GROUND_TRUTH_TRACKER, run_pipeline
@@ -130,6 +133,7 @@ def run_recording(job: RecordingJob, resume: bool = False) -> dict:
         stored = finished_outputs(job)
         if stored is not None:
             return {**stored, "skipped": True}
+    started_s, started_cpu = time.perf_counter(), os.times()
     folder = Path(job.out)
     folder.mkdir(parents=True, exist_ok=True)
     remove_outputs(folder)
@@ -161,5 +165,8 @@ def run_recording(job: RecordingJob, resume: bool = False) -> dict:
         "results": {"file": RESULTS_FILE, "size": results.stat().st_size, "sha256": _sha256(results)},
         "worker": {"host": socket.gethostname(), "pid": os.getpid()},
     }
+    ended_cpu = os.times()
+    report["batch"]["usage"] = {"wall_s": time.perf_counter() - started_s,
+                                "cpu_s": ended_cpu.user - started_cpu.user + ended_cpu.system - started_cpu.system}
     write_json(folder / STATS_FILE, report)
     return {**report, "skipped": False}

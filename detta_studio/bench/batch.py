@@ -1,13 +1,22 @@
 """Batch throughput: the same short synthetic recordings through a serial loop, then Ray with 1 and 2 workers.
 
-All three in one run, each recording run by the same function (:func:`detta_studio.batch.task.run_recording`, the
-pipeline with the given flags, results MCAP and stats written): the serial loop in this process, one after the
-other, with the thread pools of a 1-CPU task (OpenCV, torch and, by default here, ONNX Runtime at 1 thread); then as Ray tasks on a new local cluster of 1 worker, and of 2. Times run from the first submission to the
-last result (the cluster's start-up is reported on its own). ``overhead_per_task_s`` = (Ray with 1 worker −
-serial) / recordings: what Ray adds per task (scheduling, arguments, a fresh worker process and its imports),
-also put against the processing time of a 30 s recording at the measured seconds per frame. ``noop_task_s``: the
-round trip of an empty task on a warm worker. ``processing_s``: the pipeline's own seconds summed over the
-recordings in each run (what the tasks spent inside the pipeline, the rest being start-up and scheduling).
+All in one run, each recording run by the same function (:func:`detta_studio.batch.task.run_recording`: the
+pipeline with the given flags — by default the pipeline's own modules — results MCAP and stats written) with the
+same configuration: that of a task declaring 1 CPU (:func:`~detta_studio.batch.driver.with_task_threads`: one
+inference thread per module; OpenCV and torch at 1 thread).
+
+* **serial**: a loop in this process, after one untimed recording (imports, first sessions).
+* **Ray, N workers** (N = 1, 2), each on a new local cluster (its start-up timed on its own, ``cluster_start_s``):
+  first the batch on the cluster's fresh workers (``ray_cold``: what ``detta batch`` costs once the cluster is up,
+  every worker starting and importing torch, ONNX Runtime and the modules), then the same batch again on the now
+  warm workers (``ray``: the throughput, from the first submission to the last result). ``worker_start_s`` =
+  cold − warm.
+* ``overhead_per_task_s``: the median round trip, on a warm worker of the 1-worker cluster, of a task that takes a
+  real job and returns a real recording's stats (what Ray adds to each recording's task: scheduling, arguments,
+  result), put against the processing time of a 30 s recording at the serial loop's seconds per frame;
+  ``overhead_from_wall_s`` = (Ray 1 worker, warm − serial) / recordings, the same read off the wall times (noisy).
+* ``cpu``: per run, the tasks' CPU time / wall time (``mean``: summed, ``max``: the highest task's): at most about
+  the declared 1 CPU when a task keeps to its threads. ``processing_s``: the pipeline's own seconds summed.
 """
 
 from __future__ import annotations
@@ -15,11 +24,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 RECORDING_30S = 30.0
+ROUND_TRIPS = 20
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,37 +40,48 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per recording (default 2)")
     parser.add_argument("--people", type=int, default=2, help="people per recording (default 2)")
     add_pipeline_arguments(parser)
-    # The synthetic scene has depth (HOG alone would dominate); one ONNX Runtime thread per task, as each declares 1 CPU.
-    parser.set_defaults(detector="depth", head_options='{"threads": 1}')
+    parser.set_defaults(detector="depth")  # what `detta run` picks for the synthetic scene (depth and a calibration)
 
 
-def _noop() -> None:
-    return None
+def _echo(job, stats: dict) -> dict:
+    """An empty task with a recording task's traffic: a job in, a recording's stats out."""
+    return stats
 
 
-def _ray_run(jobs: list, workers: int) -> tuple[float, float, float, float]:
-    """(cluster start s, batch s, the tasks' summed processing s, no-op task round trip s) on a new local cluster of
-    ``workers``."""
+def _cpu(report: dict) -> dict:
+    """The tasks' CPU time / wall time: summed over the run's tasks, and the highest single task's."""
+    rows = [row for row in report["rows"] if row["status"] == "done"]
+    return {"mean": report["cpu_s"] / report["task_s"], "max": max(row["cpu_s"] / row["task_s"] for row in rows)}
+
+
+def _ray_runs(jobs, workers: int, stats: dict) -> dict:
+    """On a new local cluster of ``workers``: its start-up, the batch on fresh and then on warm workers, and (1
+    worker) the round trip of :func:`_echo` on a warm worker."""
     import ray
 
-    from detta_studio.batch.cluster import connected
+    from detta_studio.batch.cluster import TaskResources, connected
     from detta_studio.batch.driver import run_batch
     from detta_studio.errors import DettaError
 
     start = time.perf_counter()
     with connected(workers=workers):
         started = time.perf_counter()
-        report = run_batch(jobs, progress=False)
-        seconds = time.perf_counter() - started
-        if report["failed"]:
-            raise DettaError(f"bench batch: {report['failed']} recordings failed on Ray")
-        noop = ray.remote(_noop)
-        ray.get([noop.remote() for _ in range(workers)])  # warm
-        tick = time.perf_counter()
-        for _ in range(20):
-            ray.get(noop.remote())
-        noop_s = (time.perf_counter() - tick) / 20
-    return started - start, seconds, report["processing_s"], noop_s
+        reports = {}
+        for state in ("cold", "warm"):
+            reports[state] = run_batch(jobs(f"ray{workers}-{state}"), progress=False)
+            if reports[state]["failed"]:
+                raise DettaError(f"bench batch: {reports[state]['failed']} recordings failed on Ray ({state} workers)")
+        echo = ray.remote(_echo).options(**TaskResources().options("detta-bench:echo"))
+        job = jobs("echo")[0]
+        ray.get([echo.remote(job, stats) for _ in range(3)])  # the function exported to the workers
+        round_trips = []
+        for _ in range(ROUND_TRIPS):
+            tick = time.perf_counter()
+            ray.get(echo.remote(job, stats))
+            round_trips.append(time.perf_counter() - tick)
+    pids = {state: {row["worker"]["pid"] for row in report["rows"]} for state, report in reports.items()}
+    return {"cluster_start_s": started - start, "cold": reports["cold"], "warm": reports["warm"],
+            "round_trip_s": statistics.median(round_trips), "warm_workers_reused": pids["warm"] <= pids["cold"]}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -68,14 +90,17 @@ def run(args: argparse.Namespace) -> dict:
     import cv2
     import torch
 
+    from detta_studio.batch.cluster import TaskResources
+    from detta_studio.batch.driver import with_task_threads
     from detta_studio.batch.task import RecordingJob, run_recording
-    from detta_studio.pipeline_options import pipeline_config_from_arguments
     from detta_studio.errors import DettaError
+    from detta_studio.pipeline_options import pipeline_config_from_arguments
     from detta_studio.synthetic import SceneConfig, write_synthetic_recording
 
     if args.recordings < 1 or args.duration <= 0:
         raise DettaError("--recordings must be >= 1 and --duration > 0")
     config = pipeline_config_from_arguments(args)
+    threads = TaskResources().threads  # a task's declared CPUs: 1
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="detta-bench-batch-") as folder:
         folder = Path(folder)
@@ -86,54 +111,78 @@ def run(args: argparse.Namespace) -> dict:
             write_synthetic_recording(path, replace(scene, seed=seed), progress=False)
             paths.append(path)
 
-        def jobs(run_name: str) -> list:
-            return [RecordingJob(p.stem, str(p), config, str(folder / run_name / p.stem)) for p in paths]
+        def jobs(run_name: str, task_config=config) -> list:
+            return [RecordingJob(p.stem, str(p), task_config, str(folder / run_name / p.stem)) for p in paths]
 
-        cv2.setNumThreads(1)  # the thread pools of a 1-CPU Ray task (see batch.driver.recording_task; OpenMP, for torch)
-        torch.set_num_threads(1)
+        # The serial loop as a 1-CPU task runs (batch.driver.recording_task; Ray sets OMP_NUM_THREADS for torch).
+        cv2.setNumThreads(threads)
+        torch.set_num_threads(threads)
+        serial_config = with_task_threads(config, threads)
+        run_recording(jobs("serial-warm-up", serial_config)[0])
         tick = time.perf_counter()
-        serial_stats = [run_recording(job) for job in jobs("serial")]
+        serial_stats = [run_recording(job) for job in jobs("serial", serial_config)]
         serial_s = time.perf_counter() - tick
-        frames = sum(stats["frames"] for stats in serial_stats)
-        ray_s, start_s, processing_s, noop_s = {}, {}, {"serial": sum(stats["seconds"] for stats in serial_stats)}, {}
-        for workers in (1, 2):
-            key = str(workers)
-            start_s[key], ray_s[key], processing_s[key], noop_s[key] = _ray_run(jobs(f"ray{workers}"), workers)
-    overhead = (ray_s["1"] - serial_s) / args.recordings
+        serial_cpu = [stats["batch"]["usage"] for stats in serial_stats]
+        runs = {str(workers): _ray_runs(jobs, workers, serial_stats[0]) for workers in (1, 2)}
+    frames = sum(stats["frames"] for stats in serial_stats)
+    warm = {key: run["warm"]["wall_s"] for key, run in runs.items()}
+    cold = {key: run["cold"]["wall_s"] for key, run in runs.items()}
+    overhead = runs["1"]["round_trip_s"]
     seconds_per_frame = serial_s / frames
     recording_30s = RECORDING_30S * scene.fps * seconds_per_frame
     return {
         "serial_s": serial_s,
-        "ray": ray_s,
-        "speedup_2_vs_1": ray_s["1"] / ray_s["2"],
+        "ray": warm,
+        "speedup_2_vs_1": warm["1"] / warm["2"],
         "overhead_per_task_s": overhead,
+        "ray_cold": cold,
+        "speedup_2_vs_1_cold": cold["1"] / cold["2"],
+        "worker_start_s": {key: cold[key] - warm[key] for key in runs},
+        "cluster_start_s": {key: run["cluster_start_s"] for key, run in runs.items()},
+        "overhead_from_wall_s": (warm["1"] - serial_s) / args.recordings,
         "recordings": args.recordings,
         "frames": frames,
         "seconds_per_frame": seconds_per_frame,
         "recording_30s_s": recording_30s,
         "overhead_share_of_30s_recording": overhead / recording_30s,
-        "processing_s": processing_s,
-        "noop_task_s": noop_s["1"],
-        "cluster_start_s": start_s,
+        "processing_s": {"serial": sum(stats["seconds"] for stats in serial_stats),
+                         **{key: run["warm"]["processing_s"] for key, run in runs.items()}},
+        "cpu": {"serial": {"mean": sum(u["cpu_s"] for u in serial_cpu) / sum(u["wall_s"] for u in serial_cpu),
+                           "max": max(u["cpu_s"] / u["wall_s"] for u in serial_cpu)},
+                **{key: _cpu(run["warm"]) for key, run in runs.items()},
+                **{f"{key}_cold": _cpu(run["cold"]) for key, run in runs.items()}},
+        "warm_workers_reused": {key: run["warm_workers_reused"] for key, run in runs.items()},
         "load_average": {"before": list(load_before), "after": list(os.getloadavg())},
-        "config": config.to_json(),
+        "config": serial_config.to_json(),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}",
     }
 
 
 def format_table(result: dict) -> str:
-    ray_s = result["ray"]
+    def cpu(key: str) -> str:
+        return f"{result['cpu'][key]['mean']:.2f} / {result['cpu'][key]['max']:.2f}"
+
     before, after = result["load_average"]["before"][0], result["load_average"]["after"][0]
-    return "\n".join([
+    processing = result["processing_s"]
+    lines = [
         f"{result['recordings']} recordings, {result['frames']} frames ({result['seconds_per_frame'] * 1e3:.0f} ms/frame serial)",
-        f"{'run':<16}{'seconds':>9}{'cluster start s':>17}",
-        f"{'serial loop':<16}{result['serial_s']:>9.1f}{'':>17}",
-        f"{'ray, 1 worker':<16}{ray_s['1']:>9.1f}{result['cluster_start_s']['1']:>17.1f}",
-        f"{'ray, 2 workers':<16}{ray_s['2']:>9.1f}{result['cluster_start_s']['2']:>17.1f}",
-        f"pipeline seconds summed over the recordings: serial {result['processing_s']['serial']:.1f}, 1 worker "
-        f"{result['processing_s']['1']:.1f}, 2 workers {result['processing_s']['2']:.1f}",
-        f"speed-up 2 vs 1 worker: {result['speedup_2_vs_1']:.2f}x (target >= 1.7x)",
-        f"overhead per task: {result['overhead_per_task_s']:.2f} s = {100 * result['overhead_share_of_30s_recording']:.1f} % of a "
-        f"30 s recording's {result['recording_30s_s']:.0f} s (target <= 5 %); empty task round trip {result['noop_task_s'] * 1e3:.1f} ms",
+        f"{'run':<16}{'new workers s':>15}{'warm workers s':>16}{'pipeline s':>12}{'CPU/wall mean / max':>21}",
+        f"{'serial loop':<16}{'':>15}{result['serial_s']:>16.1f}{processing['serial']:>12.1f}{cpu('serial'):>21}",
+    ]
+    for key in ("1", "2"):
+        name = f"ray, {key} worker" + ("s" if key != "1" else "")
+        lines.append(f"{name:<16}{result['ray_cold'][key]:>15.1f}{result['ray'][key]:>16.1f}{processing[key]:>12.1f}{cpu(key):>21}")
+    lines += [
+        "pipeline s: the pipeline's own seconds summed over the recordings (warm runs); CPU/wall: the tasks' CPU "
+        "time / wall time (each declares 1 CPU)",
+        f"speed-up 2 vs 1 worker: {result['speedup_2_vs_1']:.2f}x warm (target >= 1.7x), "
+        f"{result['speedup_2_vs_1_cold']:.2f}x on new workers",
+        f"overhead per task (round trip of an empty task with a recording's job and stats, warm worker): "
+        f"{result['overhead_per_task_s'] * 1e3:.1f} ms = {100 * result['overhead_share_of_30s_recording']:.3f} % of a 30 s "
+        f"recording's {result['recording_30s_s']:.0f} s (target <= 5 %); from the wall times: "
+        f"{result['overhead_from_wall_s']:.2f} s",
+        f"start-up: cluster {result['cluster_start_s']['1']:.1f} / {result['cluster_start_s']['2']:.1f} s, new workers "
+        f"{result['worker_start_s']['1']:.1f} / {result['worker_start_s']['2']:.1f} s (1 / 2 workers, once per batch)",
         f"load average (1 min) {before:.1f} before, {after:.1f} after, on {result['machine']}",
-    ])
+    ]
+    return "\n".join(lines)

@@ -8,18 +8,22 @@ with SIGINT and resumed.
 
 import json
 import os
+import secrets
 import shutil
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import psutil
 import pytest
 
 from detta_studio.batch.cluster import connected
-from detta_studio.batch.driver import TASK_PREFIX
+from detta_studio.batch.driver import TASK_PREFIX, with_task_threads
 from detta_studio.batch.task import RESULTS_FILE, STATS_FILE, RecordingJob, finished_outputs, partial_outputs
 from detta_studio.cli import main
 from detta_studio.evaluate import mot
@@ -57,22 +61,27 @@ def ray_cluster() -> str:
         yield ray.get_runtime_context().gcs_address
 
 
-def detta(*argv: str, **popen) -> subprocess.Popen:
-    """``python -m detta_studio ARGV`` from this checkout, as a subprocess."""
-    env = {**os.environ, "PYTHONPATH": str(PROJECT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    return subprocess.Popen([sys.executable, "-m", "detta_studio", *argv], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **popen)
+def with_project_path(env: dict) -> dict:
+    """``env`` with this checkout first on PYTHONPATH."""
+    return {**env, "PYTHONPATH": str(PROJECT) + os.pathsep + env.get("PYTHONPATH", "")}
+
+
+def detta(*argv: str, env: dict | None = None, **popen) -> subprocess.Popen:
+    """``python -m detta_studio ARGV`` from this checkout, as a subprocess (``env``: default this process's)."""
+    return subprocess.Popen([sys.executable, "-m", "detta_studio", *argv], env=with_project_path(env or dict(os.environ)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
 
 
 def output_files(out: Path) -> dict[str, list[str]]:
     return {folder.name: sorted(p.name for p in folder.iterdir()) for folder in sorted(out.iterdir()) if folder.is_dir()}
 
 
-def job_of(out: Path, name: str, recording: Path, evaluate: bool = False, **flags) -> RecordingJob:
-    """The job ``detta batch`` makes for one recording with PIPELINE's flags (and ``--evaluate``)."""
+def job_of(out: Path, name: str, recording: Path, evaluate: bool = False, cpus: int = 1, **flags) -> RecordingJob:
+    """The job ``detta batch`` runs for one recording with PIPELINE's flags (and ``--evaluate``), as a task of
+    ``cpus`` CPUs."""
     from detta_studio.pipeline import PipelineConfig
 
-    config = PipelineConfig(detector="depth", tracker="online", skeleton="none", **flags)
+    config = with_task_threads(PipelineConfig(detector="depth", tracker="online", skeleton="none", **flags), cpus)
     return RecordingJob(name, str(recording), config, str(out / name), evaluate)
 
 
@@ -94,6 +103,10 @@ def test_batch_reports_a_corrupt_recording_and_completes_the_others(ray_cluster,
     assert output_files(out) == {name: [RESULTS_FILE, STATS_FILE] for name in names}  # nothing for the corrupt one
     stats = {name: json.loads((out / name / STATS_FILE).read_text()) for name in names}
     assert stats["seed2-stride2"]["config"]["schedule"]["head_stride"] == 2 and stats["seed1"]["config"]["schedule"]["head_stride"] == 1
+    assert all(s["config"]["head_options"] == {"threads": 1} for s in stats.values())  # the task's 1 declared CPU
+    for row in report["rows"][:3]:  # each task's own clocks, CPU time within the task's time and the threads' share
+        assert 0 < row["seconds"] < row["task_s"] and 0 < row["cpu_s"] < 1.5 * row["task_s"]
+    assert report["cpu_s"] == pytest.approx(sum(row["cpu_s"] for row in report["rows"][:3]))
     for name in names:
         flags = {"schedule": ScheduleConfig(head_stride=2, skeleton_stride=2)} if name == "seed2-stride2" else {}
         assert finished_outputs(job_of(out, name, synthetic_batch / f"{name.split('-')[0]}.mcap", True, **flags)) is not None
@@ -189,6 +202,71 @@ def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, s
     assert main(["batch", str(synthetic_batch / "seed*.mcap"), *flags, "--resume", "--json", str(report_path)]) == 0
     report = json.loads(report_path.read_text())
     assert [row["name"] for row in report["rows"] if row["status"] == "done"] == [damaged]
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@dataclass
+class HeadNode:
+    """A Ray head node ``ray start --head --block`` runs (``process``); ``env``: what a driver on this machine
+    needs to join it (its temp folder, where ``auto`` finds it, and its authentication token)."""
+
+    process: subprocess.Popen
+    env: dict
+    client_port: int
+
+
+HEAD_RESOURCE = "detta_test_head"
+"""A custom resource only the head node has: a batch that reports it ran on that cluster, not on a new local one."""
+
+
+@pytest.fixture(scope="module")
+def head_node() -> HeadNode:
+    """A head node of 2 CPUs with a Ray Client server, as a user's ``ray start --head`` (token authentication with
+    a token of its own, its own temp folder, workers at this process's priority); stopped at the end."""
+    temp = Path(tempfile.mkdtemp(prefix="ray-head-", dir="/tmp"))  # short: Ray's socket paths must stay < 108 characters
+    env = {key: value for key, value in os.environ.items() if key != "RAY_ADDRESS"}
+    env |= {"RAY_TMPDIR": str(temp), "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(16),
+            "RAY_USAGE_STATS_ENABLED": "0"}
+    client_port = free_port()
+    command = [str(Path(sys.executable).with_name("ray")), "start", "--head", "--block", "--port", str(free_port()),
+               "--ray-client-server-port", str(client_port), "--num-cpus", "2", "--resources", json.dumps({HEAD_RESOURCE: 1}),
+               "--include-dashboard", "false", "--disable-usage-stats"]
+    log = open(temp / "head.log", "w")
+    process = subprocess.Popen(command, env=with_project_path(env | {"RAY_worker_niceness": "0"}), stdout=log,
+                               stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (temp / "ray" / "ray_current_cluster").is_file() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert process.poll() is None and (temp / "ray" / "ray_current_cluster").is_file(), (temp / "head.log").read_text()
+        yield HeadNode(process, env, client_port)
+    finally:
+        process.terminate()  # ray start --block stops the node's processes on SIGTERM
+        process.wait(timeout=120)
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_batch_joins_a_running_cluster_with_auto_and_with_ray_client(head_node, synthetic_batch, tmp_path):
+    """``--address auto`` (found through the head's temp folder, as on the head's machine) and ``--address
+    ray://127.0.0.1:PORT`` (Ray Client), both at once: each batch runs on the head's cluster."""
+    addresses = {"auto": "auto", "client": f"ray://127.0.0.1:{head_node.client_port}"}
+    batches = {name: detta("batch", str(synthetic_batch / "seed1.mcap"), "--out", str(tmp_path / name), "--address", address,
+                           *LIGHT, "--json", str(tmp_path / f"{name}.json"), env=head_node.env)
+               for name, address in addresses.items()}
+    for name, batch in batches.items():
+        _, stderr = batch.communicate(timeout=600)
+        assert batch.returncode == 0, f"{name}: {stderr}"
+        report = json.loads((tmp_path / f"{name}.json").read_text())
+        assert report["cluster"]["address"] == addresses[name] and report["cluster"]["nodes"] == 1
+        assert report["cluster"]["resources"][HEAD_RESOURCE] == 1 and report["cluster"]["resources"]["CPU"] == 2
+        assert report["done"] == 1 and output_files(tmp_path / name) == {"seed1": [RESULTS_FILE, STATS_FILE]}
+        assert finished_outputs(job_of(tmp_path / name, "seed1", synthetic_batch / "seed1.mcap", head="none")) is not None
 
 
 def test_ray_sweep_equals_the_local_sweep(ray_cluster, shared_data, tmp_path):

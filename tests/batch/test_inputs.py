@@ -86,3 +86,29 @@ def test_tasks_declare_a_gpu_share_only_where_the_cluster_has_gpus():
     options = TaskResources(cpus=1, memory_mb=1000, retries=2).on({"CPU": 2.0}).options("detta-batch:a")
     assert options == {"name": "detta-batch:a", "num_cpus": 1, "memory": 1000 * 2**20, "num_gpus": 0.0, "max_retries": 2,
                        "retry_exceptions": False}
+
+
+def test_tasks_give_their_modules_the_threads_of_their_declared_cpus():
+    from detta_studio.batch.cluster import TaskResources
+    from detta_studio.batch.driver import with_task_threads
+    from detta_studio.pipeline import PipelineConfig
+
+    assert [TaskResources(cpus=c).threads for c in (0.5, 1, 1.5, 2)] == [1, 1, 1, 2]
+    config = with_task_threads(PipelineConfig(head_options={"backend": "torch"}), 2)
+    assert config.head_options == {"backend": "torch", "threads": 2} and config.skeleton_options == {"threads": 2}
+    kept = with_task_threads(PipelineConfig(head_options={"threads": 3}, skeleton="mediapipe"), 1)
+    assert kept.head_options == {"threads": 3} and kept.skeleton_options == {}  # set by the user; no such option
+    assert with_task_threads(PipelineConfig(head="none", skeleton="none"), 2) == PipelineConfig(head="none", skeleton="none")
+
+
+def test_the_threaded_modules_are_those_whose_options_take_threads():
+    from detta_studio.analyze import HEAD_MODULES, SKELETON_MODULES, THREADED_MODULES
+    from detta_studio.analyze.blazepose import BlazePoseConfig
+    from detta_studio.analyze.googlenet import GoogLeNetConfig
+    from detta_studio.analyze.head import BiternionConfig
+    from detta_studio.analyze.mediapipe_pose import MediapipeConfig
+
+    configs = {"biternion": BiternionConfig, "blazepose": BlazePoseConfig, "googlenet": GoogLeNetConfig,
+               "mediapipe": MediapipeConfig}
+    assert set(HEAD_MODULES) | set(SKELETON_MODULES) == set(configs)  # a new module: say here whether it takes threads
+    assert {name for name, config in configs.items() if "threads" in config.__dataclass_fields__} == THREADED_MODULES
