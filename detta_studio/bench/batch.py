@@ -15,8 +15,10 @@ inference thread per module; OpenCV and torch at 1 thread).
   real job and returns a real recording's stats (what Ray adds to each recording's task: scheduling, arguments,
   result), put against the processing time of a 30 s recording at the serial loop's seconds per frame;
   ``overhead_from_wall_s`` = (Ray 1 worker, warm − serial) / recordings, the same read off the wall times (noisy).
-* ``cpu``: per run, the tasks' CPU time / wall time (``mean``: summed, ``max``: the highest task's): at most about
-  the declared 1 CPU when a task keeps to its threads. ``processing_s``: the pipeline's own seconds summed.
+* ``cpu``: per run, the tasks' CPU seconds summed (``seconds``: the same work should cost the same in every run,
+  whatever the load; more with 2 workers would mean they get in each other's way) and their CPU time / wall time
+  (``mean``: summed, ``max``: the highest task's): at most about the declared 1 CPU when a task keeps to its
+  threads. ``processing_s``: the pipeline's own seconds summed.
 """
 
 from __future__ import annotations
@@ -49,9 +51,11 @@ def _echo(job, stats: dict) -> dict:
 
 
 def _cpu(report: dict) -> dict:
-    """The tasks' CPU time / wall time: summed over the run's tasks, and the highest single task's."""
+    """The tasks' CPU seconds summed (``seconds``), and their CPU time / wall time: summed over the run's tasks
+    (``mean``) and the highest single task's (``max``)."""
     rows = [row for row in report["rows"] if row["status"] == "done"]
-    return {"mean": report["cpu_s"] / report["task_s"], "max": max(row["cpu_s"] / row["task_s"] for row in rows)}
+    return {"seconds": report["cpu_s"], "mean": report["cpu_s"] / report["task_s"],
+            "max": max(row["cpu_s"] / row["task_s"] for row in rows)}
 
 
 def _ray_runs(jobs, workers: int, stats: dict) -> dict:
@@ -147,7 +151,8 @@ def run(args: argparse.Namespace) -> dict:
         "overhead_share_of_30s_recording": overhead / recording_30s,
         "processing_s": {"serial": sum(stats["seconds"] for stats in serial_stats),
                          **{key: run["warm"]["processing_s"] for key, run in runs.items()}},
-        "cpu": {"serial": {"mean": sum(u["cpu_s"] for u in serial_cpu) / sum(u["wall_s"] for u in serial_cpu),
+        "cpu": {"serial": {"seconds": sum(u["cpu_s"] for u in serial_cpu),
+                           "mean": sum(u["cpu_s"] for u in serial_cpu) / sum(u["wall_s"] for u in serial_cpu),
                            "max": max(u["cpu_s"] / u["wall_s"] for u in serial_cpu)},
                 **{key: _cpu(run["warm"]) for key, run in runs.items()},
                 **{f"{key}_cold": _cpu(run["cold"]) for key, run in runs.items()}},
@@ -160,21 +165,21 @@ def run(args: argparse.Namespace) -> dict:
 
 def format_table(result: dict) -> str:
     def cpu(key: str) -> str:
-        return f"{result['cpu'][key]['mean']:.2f} / {result['cpu'][key]['max']:.2f}"
+        return f"{result['cpu'][key]['seconds']:>7.1f}{result['cpu'][key]['mean']:>14.2f} / {result['cpu'][key]['max']:.2f}"
 
     before, after = result["load_average"]["before"][0], result["load_average"]["after"][0]
     processing = result["processing_s"]
     lines = [
         f"{result['recordings']} recordings, {result['frames']} frames ({result['seconds_per_frame'] * 1e3:.0f} ms/frame serial)",
-        f"{'run':<16}{'new workers s':>15}{'warm workers s':>16}{'pipeline s':>12}{'CPU/wall mean / max':>21}",
-        f"{'serial loop':<16}{'':>15}{result['serial_s']:>16.1f}{processing['serial']:>12.1f}{cpu('serial'):>21}",
+        f"{'run':<16}{'new workers s':>15}{'warm workers s':>16}{'pipeline s':>12}{'CPU s':>7}{'CPU/wall mean / max':>21}",
+        f"{'serial loop':<16}{'':>15}{result['serial_s']:>16.1f}{processing['serial']:>12.1f}{cpu('serial')}",
     ]
     for key in ("1", "2"):
         name = f"ray, {key} worker" + ("s" if key != "1" else "")
-        lines.append(f"{name:<16}{result['ray_cold'][key]:>15.1f}{result['ray'][key]:>16.1f}{processing[key]:>12.1f}{cpu(key):>21}")
+        lines.append(f"{name:<16}{result['ray_cold'][key]:>15.1f}{result['ray'][key]:>16.1f}{processing[key]:>12.1f}{cpu(key)}")
     lines += [
-        "pipeline s: the pipeline's own seconds summed over the recordings (warm runs); CPU/wall: the tasks' CPU "
-        "time / wall time (each declares 1 CPU)",
+        "pipeline s: the pipeline's own seconds summed over the recordings (warm runs); CPU s: the tasks' CPU seconds "
+        "summed; CPU/wall: the tasks' CPU time / wall time (each declares 1 CPU)",
         f"speed-up 2 vs 1 worker: {result['speedup_2_vs_1']:.2f}x warm (target >= 1.7x), "
         f"{result['speedup_2_vs_1_cold']:.2f}x on new workers",
         f"overhead per task (round trip of an empty task with a recording's job and stats, warm worker): "
