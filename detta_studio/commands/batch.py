@@ -5,7 +5,8 @@ list of paths or {"path", "name", "options": {detta run flags without dashes}}).
 OUT/<name>/: results.mcap and stats.json (detta run's stats, the evaluation, and what --resume checks: the config
 and the results file's size and SHA-256). One Ray task per recording, with declared CPUs and memory (and a GPU
 share where the cluster has GPUs); a task whose worker dies is re-run (--retries), a recording that fails is
-reported in one line and the others complete. Ctrl-C cancels the tasks and leaves only complete outputs.
+reported in one line and the others complete. Ctrl-C cancels the tasks and leaves only complete outputs. Each task's
+analysis modules run as many inference threads as it declares CPUs (--cpus-per-task).
 --evaluate scores each recording with ground truth: MOT (TrackEval's HOTA, CLEAR, IDF1), PCO and PCKh of the
 filtered head and skeleton; the COMBINED row sums the MOT counts over recordings (TrackEval's way) and pools
 PCO/PCKh over people. By default a local Ray cluster is started (--workers N CPUs); --address joins a running one.
@@ -36,7 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     cluster = parser.add_argument_group("Ray cluster")
     cluster.add_argument("--address", help="join a running cluster: auto, HOST:PORT or ray://HOST:PORT (default: start a local one)")
     cluster.add_argument("--workers", type=int, help="CPUs of the local cluster (default: this machine's)")
-    cluster.add_argument("--cpus-per-task", type=float, default=defaults.cpus, help=f"CPUs each recording's task declares (default {defaults.cpus:g})")
+    cluster.add_argument("--cpus-per-task", type=float, default=defaults.cpus, help=f"CPUs each recording's task declares (default {defaults.cpus:g}); its modules' inference threads "
+                         "and OpenCV's follow unless --head-options / --skeleton-options set threads")
     cluster.add_argument("--memory-per-task", type=float, default=defaults.memory_mb, metavar="MB",
                          help=f"memory each task declares, MB (default {defaults.memory_mb:g})")
     cluster.add_argument("--gpus-per-task", type=float, help="GPUs each task declares (default: the cluster's GPUs / CPUs share, 0 without GPUs)")
