@@ -123,7 +123,7 @@ def format_table(report: dict) -> str:
     lines.append(NOTE)
     if report["task_s"] > 0:
         lines.append(f"the tasks' CPU time / wall time: {report['cpu_s'] / report['task_s']:.2f} "
-                     f"(each task declares {report['cluster']['per_task']['num_cpus']:g} CPU)")
+                     f"(CPUs declared per task: {report['cluster']['per_task']['num_cpus']:g})")
     lines.append(f"{report['recordings']} recordings: {report['done']} done, {report['skipped']} skipped (valid outputs), "
                  f"{report['failed']} failed; {report['frames']} frames; {report['wall_s']:.1f} s wall")
     return "\n".join(lines)
