@@ -15,6 +15,9 @@ inference thread per module; OpenCV and torch at 1 thread).
   real job and returns a real recording's stats (what Ray adds to each recording's task: scheduling, arguments,
   result), put against the processing time of a 30 s recording at the serial loop's seconds per frame;
   ``overhead_from_wall_s`` = (Ray 1 worker, warm − serial) / recordings, the same read off the wall times (noisy).
+* ``session_share_2_vs_1``: the CPU seconds two busy processes of this session get in 3 s against one (2.0 on an
+  idle machine): this kernel shares CPU between sessions (autogroup), so under other sessions' load it caps what
+  two workers can gain over one, whatever Ray does. Measured before the Ray runs.
 * ``cpu``: per run, the tasks' CPU seconds summed (``seconds``: the same work should cost the same in every run,
   whatever the load; more with 2 workers would mean they get in each other's way) and their CPU time / wall time
   (``mean``: summed, ``max``: the highest task's): at most about the declared 1 CPU when a task keeps to its
@@ -33,6 +36,7 @@ from pathlib import Path
 
 RECORDING_30S = 30.0
 ROUND_TRIPS = 20
+SHARE_PROBE_S = 3.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +52,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _echo(job, stats: dict) -> dict:
     """An empty task with a recording task's traffic: a job in, a recording's stats out."""
     return stats
+
+
+def _spin(seconds: float, results) -> None:
+    """Busy for ``seconds`` of wall time; puts the CPU seconds it got meanwhile into ``results``."""
+    start, end = os.times(), time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+    usage = os.times()
+    results.put(usage.user - start.user + usage.system - start.system)
+
+
+def _session_share(processes: int) -> float:
+    """CPU seconds that ``processes`` busy processes of this session get together in :data:`SHARE_PROBE_S`."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    results = context.Queue()
+    spinners = [context.Process(target=_spin, args=(SHARE_PROBE_S, results)) for _ in range(processes)]
+    for spinner in spinners:
+        spinner.start()
+    total = sum(results.get() for _ in spinners)
+    for spinner in spinners:
+        spinner.join()
+    return total
 
 
 def _cpu(report: dict) -> dict:
@@ -127,6 +155,7 @@ def run(args: argparse.Namespace) -> dict:
         serial_stats = [run_recording(job) for job in jobs("serial", serial_config)]
         serial_s = time.perf_counter() - tick
         serial_cpu = [stats["batch"]["usage"] for stats in serial_stats]
+        session_share = _session_share(2) / _session_share(1)
         runs = {str(workers): _ray_runs(jobs, workers, serial_stats[0]) for workers in (1, 2)}
     frames = sum(stats["frames"] for stats in serial_stats)
     warm = {key: run["warm"]["wall_s"] for key, run in runs.items()}
@@ -156,6 +185,7 @@ def run(args: argparse.Namespace) -> dict:
                            "max": max(u["cpu_s"] / u["wall_s"] for u in serial_cpu)},
                 **{key: _cpu(run["warm"]) for key, run in runs.items()},
                 **{f"{key}_cold": _cpu(run["cold"]) for key, run in runs.items()}},
+        "session_share_2_vs_1": session_share,
         "warm_workers_reused": {key: run["warm_workers_reused"] for key, run in runs.items()},
         "load_average": {"before": list(load_before), "after": list(os.getloadavg())},
         "config": serial_config.to_json(),
@@ -181,7 +211,8 @@ def format_table(result: dict) -> str:
         "pipeline s: the pipeline's own seconds summed over the recordings (warm runs); CPU s: the tasks' CPU seconds "
         "summed; CPU/wall: the tasks' CPU time / wall time (each declares 1 CPU)",
         f"speed-up 2 vs 1 worker: {result['speedup_2_vs_1']:.2f}x warm (target >= 1.7x), "
-        f"{result['speedup_2_vs_1_cold']:.2f}x on new workers",
+        f"{result['speedup_2_vs_1_cold']:.2f}x on new workers; the CPU this session gets with 2 busy processes "
+        f"against 1: {result['session_share_2_vs_1']:.2f}x",
         f"overhead per task (round trip of an empty task with a recording's job and stats, warm worker): "
         f"{result['overhead_per_task_s'] * 1e3:.1f} ms = {100 * result['overhead_share_of_30s_recording']:.3f} % of a 30 s "
         f"recording's {result['recording_30s_s']:.0f} s (target <= 5 %); from the wall times: "
