@@ -19,6 +19,10 @@ per fixed stride 2, 3, 5 the deadline scheduler is given, frame by frame, the mo
 (``quality`` beside ``fixed_stride_quality``: only the choice of tracks differs) and, as a real-time run has it,
 one budget for every frame costing no more in total (``constant_budget_quality``).
 
+``--repeats N`` runs each real-time replay N times (rows with ``repeat`` 0…N−1): one run's drops and latency
+depend on what else the machine did meanwhile, so each row notes the 1-minute load average before and after it
+(``load_average_1min``).
+
 Recordings: ``synthetic`` — the synthetic scene, seed 0, with ``--people`` people at a time (default 12, rendered
 into ``recordings/`` on first use; the demo's own seed-0 scene has 6), depth detector + online tracker;
 ``tud-campus`` — MOTChallenge TUD-Campus imported from the shared data into a temporary file, its public
@@ -28,7 +32,9 @@ detections (``replay``) + online tracker (ground truth has boxes only: no head o
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
+import os
 import platform
 import tempfile
 from dataclasses import replace
@@ -51,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--people", type=int, default=SYNTHETIC_PEOPLE, help=f"people at a time in the synthetic scene (default {SYNTHETIC_PEOPLE})")
     parser.add_argument("--duration", type=float, default=20.0, help="seconds of the synthetic scene (default 20)")
     parser.add_argument("--data", default=str(SHARED_DATA / "mot15"), help="MOTChallenge 2015 folder holding TUD-Campus")
+    parser.add_argument("--repeats", type=int, default=1, help="real-time runs per recording and budget (default 1)")
     parser.add_argument("--no-fixed", action="store_true", help="skip the fixed-stride runs")
     parser.add_argument("--no-equal-cost", action="store_true", help="skip the equal-cost replay over cached observations")
 
@@ -199,6 +206,8 @@ def run(args: argparse.Namespace) -> dict:
     from detta_studio.recording.reader import Recording
 
     budgets = [float(b) for b in args.budgets.split(",") if b.strip()]
+    if args.repeats < 1:
+        raise DettaError("--repeats: at least 1")
     names = [n.strip() for n in args.recordings.split(",") if n.strip()]
     unknown = sorted(set(names) - set(RECORDINGS))
     if unknown:
@@ -222,7 +231,8 @@ def run(args: argparse.Namespace) -> dict:
             if name == "synthetic" and not args.no_equal_cost:
                 equal_cost = equal_cost_rows(path, people)
             tracks = confirmed_tracks(path, config, stages)
-            for budget in budgets:
+            for budget, repeat in itertools.product(budgets, range(args.repeats)):
+                load_before = os.getloadavg()[0]
                 report = realtime_run(path, config, budget, stages, folder)
                 scheduler = report["scheduler"]
                 strides = {module: stride_costing_at_most(tracks, scheduler[module]["analysed"],
@@ -232,6 +242,8 @@ def run(args: argparse.Namespace) -> dict:
                     "recording": name,
                     "people_max": people,
                     "budget_ms": budget,
+                    "repeat": repeat,
+                    "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
                     "target_hz": report["target_hz"],
                     "achieved_hz": report["achieved_hz"],
                     "latency_ms": report["latency_ms"],
@@ -257,14 +269,14 @@ def format_table(result: dict) -> str:
     def number(value, digits: int = 1) -> str:
         return "–" if value is None else f"{value:.{digits}f}"
 
-    header = (f"{'recording':<11} {'budget':>6} {'target':>6} {'Hz':>5} {'p50':>6} {'p95':>6} {'max':>6} {'drop':>4} "
+    header = (f"{'recording':<11} {'budget':>6} {'load':>5} {'target':>6} {'Hz':>5} {'p50':>6} {'p95':>6} {'max':>6} {'drop':>4} "
               f"{'stride h/s':>11} {'PCO':>5} {'PCKh':>5} {'fixed h/s':>9} {'PCO':>5} {'PCKh':>5}")
     lines = ["real-time replay (latency ms; quality %: filtered head PCO@45°, mean PCKh@0.5; fixed = strides costing no more)", header]
     for row in result["runs"]:
         latency, stride, fixed = row["latency_ms"], row["effective_stride"], row["fixed_strides"]
         quality, fixed_quality = row["quality"], row["fixed_stride_quality"] or {"pco": None, "pckh_mean": None}
         fixed_text = f"{fixed['head'] or '–'}/{fixed['skeleton'] or '–'}"
-        lines.append(f"{row['recording']:<11} {row['budget_ms']:>6g} {number(row['target_hz']):>6} {number(row['achieved_hz']):>5} "
+        lines.append(f"{row['recording']:<11} {row['budget_ms']:>6g} {number(row['load_average_1min']['before']):>5} {number(row['target_hz']):>6} {number(row['achieved_hz']):>5} "
                      f"{number(latency['p50']):>6} {number(latency['p95']):>6} {number(latency['max']):>6} {row['dropped_frames']:>4} "
                      f"{number(stride['head'], 2) + '/' + number(stride['skeleton'], 1):>11} {number(quality['pco']):>5} "
                      f"{number(quality['pckh_mean']):>5} {fixed_text:>9} {number(fixed_quality['pco']):>5} {number(fixed_quality['pckh_mean']):>5}")

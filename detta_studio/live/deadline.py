@@ -62,6 +62,25 @@ STALE_DECAY = 0.97
 again (about 40 frames later at a 3.4× overestimate) and measured afresh."""
 
 
+def observation_uncertainty(observation) -> tuple[np.ndarray, np.ndarray]:
+    """(track ids (M,), uncertainty (M,) in [0, 1]) of a module's raw observations: for a
+    :class:`~detta_studio.types.HeadOrientation`, the von Mises circular variance ``1 − I1(κ)/I0(κ)`` of its
+    concentration κ (1 where the yaw is not finite); for a :class:`~detta_studio.types.Skeleton`,
+    ``1 − mean over the 8 joints of confidence · visible``. Both come from the module's own output: no constant is
+    fitted."""
+    from scipy.special import i0e, i1e
+
+    from detta_studio.types import HeadOrientation
+
+    if isinstance(observation, HeadOrientation):
+        kappa = np.clip(np.nan_to_num(observation.confidence, nan=0.0), 0.0, None)
+        uncertainty = 1.0 - i1e(kappa) / i0e(kappa)
+        uncertainty[~np.isfinite(observation.yaw_rad)] = 1.0
+    else:
+        uncertainty = 1.0 - np.where(observation.visible, observation.confidence, 0.0).mean(axis=1)
+    return observation.track_ids, np.clip(uncertainty, 0.0, 1.0)
+
+
 @dataclass
 class CostModel:
     """Predicted seconds of one module call on ``n`` crops: ``per_call_s + n · per_crop_s`` (0 for n = 0).
@@ -132,6 +151,8 @@ class _ModuleState:
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
+    uncertainty: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))  # (S,) of the last analysis, 0..1
+    due_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # this frame's analysed track ids
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
     idle_frames: int = 0  # frames in a row in which the module analysed nothing
@@ -217,6 +238,18 @@ class DeadlinePlanner:
                             "analysed": state.analysed, "eligible": state.eligible, "cost": state.cost.to_json()}
         return report
 
+    def observe(self, module: str, observation) -> None:
+        """The observations ``module`` made of this frame's analysed tracks (its raw
+        :class:`~detta_studio.types.HeadOrientation` or :class:`~detta_studio.types.Skeleton`, None = nothing
+        found): each analysed track's uncertainty (:func:`observation_uncertainty`; 1 where the module found
+        nothing) weighs its staleness from now on."""
+        state = self.modules[module]
+        if observation is None or not len(observation) or not len(state.due_ids):
+            return
+        ids, uncertainty = observation_uncertainty(observation)
+        analysed = np.isin(ids, state.due_ids)
+        state.uncertainty[self.slots.slots_of(ids[analysed])] = uncertainty[analysed]
+
     # -- planning ---------------------------------------------------------------------------------------------------
     def _select(self, module: str, track_ids: np.ndarray, eligible: np.ndarray | None) -> np.ndarray:
         state = self.modules[module]
@@ -230,6 +263,8 @@ class DeadlinePlanner:
             self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
+        state.uncertainty[slots[due]] = 1.0  # until the module's observation says otherwise (see observe)
+        state.due_ids = track_ids[due]
         state.idle_frames = 0 if due.any() else state.idle_frames + 1
         state.analysed += int(due.sum())
         state.eligible += int(eligible.sum())
@@ -260,7 +295,7 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            staleness = (self.frame - last) / max(state.cost.per_crop_s, 1e-6)
+            staleness = (self.frame - last) * state.uncertainty[slots[rows]] / max(state.cost.per_crop_s, 1e-6)
             for row, is_new, value in zip(rows.tolist(), new.tolist(), staleness.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
@@ -279,8 +314,10 @@ class DeadlinePlanner:
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
+                state.uncertainty = reindex_rows(state.uncertainty, change.source, fill=1.0)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
+            state.uncertainty[reset] = 1.0
 
 
 class DeadlineScheduler:
@@ -298,3 +335,8 @@ class DeadlineScheduler:
         """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate``: not read (the call
         shape of :class:`~detta_studio.filters.FreeFlightScheduler`), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
         return self.planner._select(self.module, track_ids, eligible)
+
+    def observe(self, observation) -> None:
+        """What the module observed of the tracks this frame's :meth:`select` chose (see
+        :meth:`DeadlinePlanner.observe`)."""
+        self.planner.observe(self.module, observation)

@@ -12,13 +12,16 @@
 * a **latency sink**, the last sink, stamps when each frame's results have left every other sink.
 
 Before the clock starts, every stage runs a few times on the first frame (:func:`warm_up`: compilation, first-call
-set-up). Ctrl-C (SIGINT) or SIGTERM stops the run after the frame in progress: the outputs are closed normally (a valid
+set-up), the garbage collector's survivors are frozen (``gc.freeze``: the models, the recording's index and its
+ground truth are never scanned again, so a full collection during the run takes milliseconds, not a frame or more),
+and the reader thread, the source's clock, starts only when the pipeline, set up, asks for its first frame. Ctrl-C (SIGINT) or SIGTERM stops the run after the frame in progress: the outputs are closed normally (a valid
 results MCAP up to the last frame); a second Ctrl-C interrupts at once. A live source that stalls
 (``stall_timeout_s`` without a frame) or disconnects ends the run the same way, with one line saying so.
 """
 
 from __future__ import annotations
 
+import gc
 import itertools
 import signal
 import threading
@@ -157,7 +160,8 @@ def results_sink(path, recording, config):
 
 
 class _LatencySink:
-    """The last sink: a frame's results have left when it is called."""
+    """The last sink: a frame's results have left when it is called. It also tells the deadline planner what the
+    modules observed of the tracks they analysed (the uncertainty that weighs each track's priority)."""
 
     def __init__(self, planner: DeadlinePlanner, stats: RealtimeStats, arrivals: dict[int, float], clock) -> None:
         self.planner, self.stats, self.arrivals, self.clock = planner, stats, arrivals, clock
@@ -166,6 +170,9 @@ class _LatencySink:
         now = self.clock()
         arrival = self.arrivals.pop(result.frame.index)
         self.planner.end_frame(now)
+        for name, observation in (("head", result.head_raw), ("skeleton", result.skeleton_raw)):
+            if name in self.planner.modules:
+                self.planner.observe(name, observation)
         self.stats.latencies_s.append(now - arrival)
         self.stats.arrivals_s.append(arrival)
         self.stats.finished_s.append(now)
@@ -276,6 +283,7 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
     budget: list[float] = []  # resolved at the first frame (a followed file tells its rate only then)
 
     def frames(stop: _Stop) -> Iterator[Frame]:
+        reader.start()  # the source's clock starts when the pipeline, set up, asks for its first frame
         while not stop.event.is_set():
             item = queue.get(realtime.stall_timeout_s)
             if item is None:
@@ -312,14 +320,17 @@ def run_realtime(source, config, realtime: RealtimeConfig = RealtimeConfig(), si
         announce(f"real time: running on {source.name} (Ctrl-C stops after the frame in progress)")
         reader = threading.Thread(target=_read_frames, args=(itertools.chain([first], source_frames), source, queue, stop.event, clock),
                                   name="detta-source", daemon=True)
-        reader.start()
+        gc.collect()
+        gc.freeze()  # what exists now (models, the recording's index, ground truth) is never scanned again
         try:
             pipeline_stats = run_pipeline(recording, config, [*sinks, _LatencySink(planner, stats, arrivals, clock)],
                                           progress=False, stages=stages, source=guarded(stop),
                                           schedulers=lambda attribute, slots: planner.scheduler(attribute))
         finally:
+            gc.unfreeze()
             stop.event.set()
-            reader.join(timeout=1.0)
+            if reader.is_alive():
+                reader.join(timeout=1.0)
             if not reader.is_alive():
                 source.close()  # a reader still blocked inside the source is left to end with the process
     if stop.signal is not None:

@@ -71,12 +71,13 @@ class ReplayResult:
 
 def replay_module(observations: ObservationSet, eligible: np.ndarray, module: str, scheduler, cost: CostModel,
                   filter_config: FilterConfig = FilterConfig(), begin_frame: Callable[[], None] | None = None,
-                  slots: TrackSlots | None = None) -> ReplayResult:
+                  slots: TrackSlots | None = None, observe: Callable[[object], None] | None = None) -> ReplayResult:
     """Replays one module (``"head"`` or ``"skeleton"``) with ``scheduler`` (``select(ids, None, eligible)``: one
     that reads no motion rates) over ``observations``;
     ``eligible`` (F, P) bool: tracks that may be analysed; ``cost``: the modelled cost of each frame's call;
     ``begin_frame``: called before each frame's ``select`` (a deadline planner's frame start); ``slots``: the
-    slot table the scheduler uses (default: a new one)."""
+    slot table the scheduler uses (default: a new one); ``observe``: given each frame's observations of the
+    chosen tracks (a deadline scheduler's :meth:`~detta_studio.live.deadline.DeadlineScheduler.observe`)."""
     slots = TrackSlots() if slots is None else slots
     filtered = (HeadFilter if module == "head" else SkeletonFilter)(filter_config, False, slots)
     score = OrientationAccumulator() if module == "head" else SkeletonAccumulator()
@@ -94,7 +95,10 @@ def replay_module(observations: ObservationSet, eligible: np.ndarray, module: st
         track_frames += int(frame_eligible.sum())
         if module == "head":
             seen = due[np.isfinite(observations.raw_yaw[frame, due])]  # the module found no head elsewhere
-            estimate = filtered.step(ids, t_ns, HeadOrientation(seen, observations.raw_yaw[frame, seen], observations.raw_kappa[frame, seen]))
+            observed = HeadOrientation(seen, observations.raw_yaw[frame, seen], observations.raw_kappa[frame, seen])
+            if observe is not None:
+                observe(observed)
+            estimate = filtered.step(ids, t_ns, observed)
             yaw = np.full(observations.tracks, np.nan)
             yaw[estimate.track_ids] = estimate.yaw_rad
             scored = ids[np.isfinite(observations.truth_yaw[frame, ids])]
@@ -102,6 +106,8 @@ def replay_module(observations: ObservationSet, eligible: np.ndarray, module: st
         else:
             observed = Skeleton(due, observations.raw_joints[frame, due], observations.raw_confidence[frame, due],
                                 observations.raw_visible[frame, due])
+            if observe is not None:
+                observe(observed)
             estimate = filtered.step(ids, t_ns, observed, boxes)
             joints = np.full((observations.tracks, *observations.raw_joints.shape[2:]), np.nan)
             valid = np.zeros(observations.raw_visible.shape[1:], bool)
@@ -126,8 +132,10 @@ def replay_deadline(observations: ObservationSet, eligible: np.ndarray, module: 
     one value for every frame, or one per frame."""
     planner = DeadlinePlanner([module], {module: CostModel(cost.per_call_s, cost.per_crop_s)})
     budgets = iter(np.broadcast_to(np.asarray(budget_s, np.float64), (observations.frames,)).tolist())
-    return replay_module(observations, eligible, module, planner.scheduler(module), cost, filter_config,
-                         begin_frame=lambda: planner.begin_frame(budget_s=next(budgets)), slots=planner.slots)
+    scheduler = planner.scheduler(module)
+    return replay_module(observations, eligible, module, scheduler, cost, filter_config,
+                         begin_frame=lambda: planner.begin_frame(budget_s=next(budgets)), slots=planner.slots,
+                         observe=scheduler.observe)
 
 
 def deadline_at_cost(observations: ObservationSet, eligible: np.ndarray, module: str, target_cost_s: float, cost: CostModel,

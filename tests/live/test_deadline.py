@@ -180,3 +180,48 @@ def test_a_module_priced_out_by_a_load_spike_is_tried_again_and_measured_afresh(
     assert first == 51 and sum(chosen[:first]) == 0
     # Measured afresh at 20 ms: from then on 3 crops a frame fit.
     assert chosen[first + 1:first + 10] == [3] * 9
+
+
+def test_observation_uncertainty_comes_from_the_modules_own_confidence() -> None:
+    from detta_studio.live.deadline import observation_uncertainty
+    from detta_studio.types import HeadOrientation, Skeleton
+
+    ids, uncertainty = observation_uncertainty(HeadOrientation(np.array([4, 5, 6, 7]), np.array([0.1, 0.2, np.nan, 0.3]),
+                                                               np.array([0.0, 1.0, 8.0, 50.0])))
+    assert ids.tolist() == [4, 5, 6, 7]
+    assert uncertainty[0] == pytest.approx(1.0)  # kappa 0: a uniform distribution
+    assert uncertainty[1] == pytest.approx(1 - 0.4464, abs=1e-3)  # 1 − I1(1)/I0(1)
+    assert uncertainty[2] == 1.0  # no head found
+    assert 0 < uncertainty[3] < 0.011  # 1 − A(κ) ≈ 1/(2κ) for large κ
+    joints = np.zeros((3, 8, 2))
+    confidence = np.array([np.ones(8), np.full(8, 0.5), np.ones(8)])
+    visible = np.array([np.ones(8, bool), np.ones(8, bool), np.zeros(8, bool)])
+    _, uncertainty = observation_uncertainty(Skeleton(np.arange(3), joints, confidence, visible))
+    assert uncertainty.tolist() == pytest.approx([0.0, 0.5, 1.0])
+
+
+def test_uncertain_observations_are_analysed_sooner_and_none_is_starved() -> None:
+    from detta_studio.types import HeadOrientation
+
+    plan = single("head", HEAD)
+    scheduler = plan.scheduler("head")
+    ids = np.arange(6)
+    kappa = np.array([8.0, 8.0, 8.0, 1.0, 1.0, 1.0])  # the last three heads are hard to read
+    chosen = []
+    for _ in range(150):
+        plan.begin_frame(budget_s=HEAD.predict(2))
+        due = scheduler.select(ids)
+        scheduler.observe(HeadOrientation(ids[due], np.zeros(int(due.sum())), kappa[due]))
+        chosen.append(due)
+    steady = np.array(chosen[10:])
+    counts = steady.sum(axis=0)
+    assert counts.sum() == 2 * len(steady)  # the budget is spent
+    assert counts[3:].min() > 3 * counts[:3].max()  # the uncertain heads far more often
+    assert counts[:3].min() > 0 and all(np.diff(np.flatnonzero(steady[:, t])).max() <= 20 for t in range(3))
+    # The same observations with the same costs: the same choices.
+    again = single("head", HEAD)
+    repeat = again.scheduler("head")
+    for due in chosen:
+        again.begin_frame(budget_s=HEAD.predict(2))
+        assert np.array_equal(repeat.select(ids), due)
+        repeat.observe(HeadOrientation(ids[due], np.zeros(int(due.sum())), kappa[due]))
