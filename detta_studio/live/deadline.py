@@ -10,27 +10,36 @@ rest. Under load the strides rise; when there is room they fall back to 1.
 Priority, per module and track (the first rule wins, ties go to the lower track id):
 
 1. a **new** track (never analysed by this module) goes first;
-2. then the largest **staleness** per second of compute: ``frames since the track's last analysis / cost per
-   crop``, so a track not analysed for long always comes back. Within a module this is round robin: each track is
-   analysed every k-th frame, k following the budget, as a staggered fixed stride does.
+2. then the largest **weighted staleness** per second of compute: ``frames since the track's last analysis ×
+   weight / cost per crop``, so a track not analysed for long always comes back. For the skeleton the weight is 1:
+   within the module this is round robin, each track analysed every k-th frame, k following the budget, as a
+   staggered fixed stride does. For the head (:data:`RESIDUAL_WEIGHTED`) the weight is
+   ``(1 + r / mean r) / 2`` (:func:`residual_weight`), r being the angle the filter's estimate was still off the
+   head's last observation after folding it in (:func:`analysis_residual`): with the head filter's gain g = 0.5
+   half of each innovation stays, so a head the filter keeps missing (turning, or after an outlier) comes back
+   sooner and a steady one later. The weights average 1 over a frame's tracks and have no fitted constant.
 
-Tracks are not ordered by their motion: the rate of change a filter observes between two noisy observations is
-mostly noise at the strides that matter (a head module's error of about 0.3 rad over 0.2 s reads as 2 rad/s), and
-in the equal-cost replay of ``detta bench realtime`` on the seed-1 and seed-2 scenes, which the bench does not
-report, ordering by it (the last rate against a reference, or an average of the rates against the other tracks')
-did worse than round robin in total, for the head and more so for the skeleton (up to 4 points of PCKh).
+The weighting was chosen on the equal-cost replay of ``detta bench realtime`` on the synthetic scenes of seeds 1
+and 2 (12 people, 20 s; ground-truth and online tracks, strides 2, 3, 5), never on seed 0, which the bench
+reports: there it gained 12 points of PCO in total over the 12 head cells (−0.3 at worst); the same weight on the
+skeleton (its filter's g = 0.9 leaves a tenth of an innovation: mostly noise) lost 21 points of PCKh in total, and
+weighting by the modules' own confidence (the head's von Mises κ, the joints' confidences) lost more on both
+(re-analysing a head or body that is hard to see mostly sees it as badly again). Ordering by the motion the
+filters observed did worse than round robin in earlier replays on the same two scenes (between two noisy
+observations that rate is mostly noise).
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
 per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
 analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load spike) has its cost estimate decayed
 until it fits again, and is then measured afresh: a stale estimate costs one over-budget frame now and then
 instead of switching the module off for good. The plan is made
-for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs and budgets the choices are
-deterministic.
+for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs, the
+budgets and the observations the choices are deterministic.
 
 Use: one planner per run, one :meth:`DeadlinePlanner.scheduler` per module (the call shape of
 :class:`~detta_studio.filters.FreeFlightScheduler`), and per frame :meth:`DeadlinePlanner.begin_frame` with the
-frame's deadline (or an explicit analysis budget) before the modules' ``select`` calls, and
+frame's deadline (or an explicit analysis budget) before the modules' ``select`` calls,
+:meth:`DeadlinePlanner.observe` with what each module observed and its filter's estimates, and
 :meth:`DeadlinePlanner.end_frame` when the frame's results have left (to learn the time the rest of the frame
 takes after the analysis is planned).
 """
@@ -44,6 +53,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
+
+RESIDUAL_WEIGHTED = ("head",)
+"""The modules whose tracks' staleness is weighted by the filter's residual after their last analysis (see the
+module docstring: the skeleton's filter keeps too little of an innovation for its residual to be more than noise)."""
 
 SMOOTHING = 0.2
 """Weight of the newest sample in every exponential average of this module (costs, the frame's reserve)."""
@@ -62,23 +75,26 @@ STALE_DECAY = 0.97
 again (about 40 frames later at a 3.4× overestimate) and measured afresh."""
 
 
-def observation_uncertainty(observation) -> tuple[np.ndarray, np.ndarray]:
-    """(track ids (M,), uncertainty (M,) in [0, 1]) of a module's raw observations: for a
-    :class:`~detta_studio.types.HeadOrientation`, the von Mises circular variance ``1 − I1(κ)/I0(κ)`` of its
-    concentration κ (1 where the yaw is not finite); for a :class:`~detta_studio.types.Skeleton`,
-    ``1 − mean over the 8 joints of confidence · visible``. Both come from the module's own output: no constant is
-    fitted."""
-    from scipy.special import i0e, i1e
+def analysis_residual(observation, estimate) -> tuple[np.ndarray, np.ndarray]:
+    """(track ids (M,), residual (M,) rad, NaN where unknown) of the heads in ``observation`` (a
+    :class:`~detta_studio.types.HeadOrientation` of raw yaws): the angle between each observed yaw and the filter's
+    estimate after folding it in (``estimate``, a HeadOrientation holding those tracks)."""
+    order = np.argsort(estimate.track_ids)
+    rows = order[np.minimum(np.searchsorted(estimate.track_ids, observation.track_ids, sorter=order), len(order) - 1)]
+    found = estimate.track_ids[rows] == observation.track_ids
+    residual = np.abs(np.angle(np.exp(1j * (observation.yaw_rad - estimate.yaw_rad[rows]))))
+    return observation.track_ids, np.where(found & np.isfinite(residual), residual, np.nan)
 
-    from detta_studio.types import HeadOrientation
 
-    if isinstance(observation, HeadOrientation):
-        kappa = np.clip(np.nan_to_num(observation.confidence, nan=0.0), 0.0, None)
-        uncertainty = 1.0 - i1e(kappa) / i0e(kappa)
-        uncertainty[~np.isfinite(observation.yaw_rad)] = 1.0
-    else:
-        uncertainty = 1.0 - np.where(observation.visible, observation.confidence, 0.0).mean(axis=1)
-    return observation.track_ids, np.clip(uncertainty, 0.0, 1.0)
+def residual_weight(residual: np.ndarray) -> np.ndarray:
+    """(N,) weight of each of N tracks' staleness from its residual: ``(1 + residual / mean residual) / 2``, 1
+    where unknown (the weights' mean is 1, so a weighted module competes with the others as before). Scale-free: no
+    constant is fitted."""
+    known = np.isfinite(residual)
+    mean = residual[known].mean() if known.any() else 0.0
+    if mean <= 0:
+        return np.ones(len(residual))
+    return 0.5 + 0.5 * np.where(known, residual, mean) / mean
 
 
 @dataclass
@@ -151,7 +167,7 @@ class _ModuleState:
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
-    uncertainty: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))  # (S,) of the last analysis, 0..1
+    residual: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))  # (S,) after the last analysis, NaN = unknown
     due_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # this frame's analysed track ids
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
@@ -238,17 +254,17 @@ class DeadlinePlanner:
                             "analysed": state.analysed, "eligible": state.eligible, "cost": state.cost.to_json()}
         return report
 
-    def observe(self, module: str, observation) -> None:
-        """The observations ``module`` made of this frame's analysed tracks (its raw
-        :class:`~detta_studio.types.HeadOrientation` or :class:`~detta_studio.types.Skeleton`, None = nothing
-        found): each analysed track's uncertainty (:func:`observation_uncertainty`; 1 where the module found
-        nothing) weighs its staleness from now on."""
+    def observe(self, module: str, observation, estimate) -> None:
+        """What ``module`` observed of this frame's analysed tracks (its raw observations) and the filter's
+        estimates after folding them in (None = none): for a module of :data:`RESIDUAL_WEIGHTED` (the head: both
+        :class:`~detta_studio.types.HeadOrientation`), each analysed track's residual (:func:`analysis_residual`)
+        weighs its staleness from now on; for the others this does nothing."""
         state = self.modules[module]
-        if observation is None or not len(observation) or not len(state.due_ids):
+        if module not in RESIDUAL_WEIGHTED or observation is None or estimate is None or not len(observation) or not len(state.due_ids):
             return
-        ids, uncertainty = observation_uncertainty(observation)
+        ids, residual = analysis_residual(observation, estimate)
         analysed = np.isin(ids, state.due_ids)
-        state.uncertainty[self.slots.slots_of(ids[analysed])] = uncertainty[analysed]
+        state.residual[self.slots.slots_of(ids[analysed])] = residual[analysed]
 
     # -- planning ---------------------------------------------------------------------------------------------------
     def _select(self, module: str, track_ids: np.ndarray, eligible: np.ndarray | None) -> np.ndarray:
@@ -263,7 +279,7 @@ class DeadlinePlanner:
             self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
-        state.uncertainty[slots[due]] = 1.0  # until the module's observation says otherwise (see observe)
+        state.residual[slots[due]] = np.nan  # until the module's observation says otherwise (see observe)
         state.due_ids = track_ids[due]
         state.idle_frames = 0 if due.any() else state.idle_frames + 1
         state.analysed += int(due.sum())
@@ -295,7 +311,7 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            staleness = (self.frame - last) * state.uncertainty[slots[rows]] / max(state.cost.per_crop_s, 1e-6)
+            staleness = (self.frame - last) * residual_weight(state.residual[slots[rows]]) / max(state.cost.per_crop_s, 1e-6)
             for row, is_new, value in zip(rows.tolist(), new.tolist(), staleness.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
@@ -314,10 +330,10 @@ class DeadlinePlanner:
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
-                state.uncertainty = reindex_rows(state.uncertainty, change.source, fill=1.0)
+                state.residual = reindex_rows(state.residual, change.source, fill=np.nan)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
-            state.uncertainty[reset] = 1.0
+            state.residual[reset] = np.nan
 
 
 class DeadlineScheduler:
@@ -336,7 +352,7 @@ class DeadlineScheduler:
         shape of :class:`~detta_studio.filters.FreeFlightScheduler`), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
         return self.planner._select(self.module, track_ids, eligible)
 
-    def observe(self, observation) -> None:
-        """What the module observed of the tracks this frame's :meth:`select` chose (see
-        :meth:`DeadlinePlanner.observe`)."""
-        self.planner.observe(self.module, observation)
+    def observe(self, observation, estimate) -> None:
+        """What the module observed of the tracks this frame's :meth:`select` chose and the filter's estimates
+        after it (see :meth:`DeadlinePlanner.observe`)."""
+        self.planner.observe(self.module, observation, estimate)

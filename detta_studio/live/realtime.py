@@ -161,7 +161,8 @@ def results_sink(path, recording, config):
 
 class _LatencySink:
     """The last sink: a frame's results have left when it is called. It also tells the deadline planner what the
-    modules observed of the tracks they analysed (the uncertainty that weighs each track's priority)."""
+    modules observed of the tracks they analysed and the filters' estimates after it (the residual that weighs
+    each head's priority)."""
 
     def __init__(self, planner: DeadlinePlanner, stats: RealtimeStats, arrivals: dict[int, float], clock) -> None:
         self.planner, self.stats, self.arrivals, self.clock = planner, stats, arrivals, clock
@@ -170,9 +171,9 @@ class _LatencySink:
         now = self.clock()
         arrival = self.arrivals.pop(result.frame.index)
         self.planner.end_frame(now)
-        for name, observation in (("head", result.head_raw), ("skeleton", result.skeleton_raw)):
+        for name, observation, estimate in (("head", result.head_raw, result.head), ("skeleton", result.skeleton_raw, result.skeleton)):
             if name in self.planner.modules:
-                self.planner.observe(name, observation)
+                self.planner.observe(name, observation, estimate)
         self.stats.latencies_s.append(now - arrival)
         self.stats.arrivals_s.append(arrival)
         self.stats.finished_s.append(now)

@@ -71,7 +71,7 @@ class ReplayResult:
 
 def replay_module(observations: ObservationSet, eligible: np.ndarray, module: str, scheduler, cost: CostModel,
                   filter_config: FilterConfig = FilterConfig(), begin_frame: Callable[[], None] | None = None,
-                  slots: TrackSlots | None = None, observe: Callable[[object], None] | None = None) -> ReplayResult:
+                  slots: TrackSlots | None = None, observe: Callable[[object, object], None] | None = None) -> ReplayResult:
     """Replays one module (``"head"`` or ``"skeleton"``) with ``scheduler`` (``select(ids, None, eligible)``: one
     that reads no motion rates) over ``observations``;
     ``eligible`` (F, P) bool: tracks that may be analysed; ``cost``: the modelled cost of each frame's call;
@@ -96,9 +96,9 @@ def replay_module(observations: ObservationSet, eligible: np.ndarray, module: st
         if module == "head":
             seen = due[np.isfinite(observations.raw_yaw[frame, due])]  # the module found no head elsewhere
             observed = HeadOrientation(seen, observations.raw_yaw[frame, seen], observations.raw_kappa[frame, seen])
-            if observe is not None:
-                observe(observed)
             estimate = filtered.step(ids, t_ns, observed)
+            if observe is not None:
+                observe(observed, estimate)
             yaw = np.full(observations.tracks, np.nan)
             yaw[estimate.track_ids] = estimate.yaw_rad
             scored = ids[np.isfinite(observations.truth_yaw[frame, ids])]
@@ -106,9 +106,9 @@ def replay_module(observations: ObservationSet, eligible: np.ndarray, module: st
         else:
             observed = Skeleton(due, observations.raw_joints[frame, due], observations.raw_confidence[frame, due],
                                 observations.raw_visible[frame, due])
-            if observe is not None:
-                observe(observed)
             estimate = filtered.step(ids, t_ns, observed, boxes)
+            if observe is not None:
+                observe(observed, estimate)
             joints = np.full((observations.tracks, *observations.raw_joints.shape[2:]), np.nan)
             valid = np.zeros(observations.raw_visible.shape[1:], bool)
             joints[estimate.track_ids], valid[estimate.track_ids] = estimate.joints_px, estimate.visible

@@ -182,46 +182,59 @@ def test_a_module_priced_out_by_a_load_spike_is_tried_again_and_measured_afresh(
     assert chosen[first + 1:first + 10] == [3] * 9
 
 
-def test_observation_uncertainty_comes_from_the_modules_own_confidence() -> None:
-    from detta_studio.live.deadline import observation_uncertainty
-    from detta_studio.types import HeadOrientation, Skeleton
 
-    ids, uncertainty = observation_uncertainty(HeadOrientation(np.array([4, 5, 6, 7]), np.array([0.1, 0.2, np.nan, 0.3]),
-                                                               np.array([0.0, 1.0, 8.0, 50.0])))
-    assert ids.tolist() == [4, 5, 6, 7]
-    assert uncertainty[0] == pytest.approx(1.0)  # kappa 0: a uniform distribution
-    assert uncertainty[1] == pytest.approx(1 - 0.4464, abs=1e-3)  # 1 − I1(1)/I0(1)
-    assert uncertainty[2] == 1.0  # no head found
-    assert 0 < uncertainty[3] < 0.011  # 1 − A(κ) ≈ 1/(2κ) for large κ
-    joints = np.zeros((3, 8, 2))
-    confidence = np.array([np.ones(8), np.full(8, 0.5), np.ones(8)])
-    visible = np.array([np.ones(8, bool), np.ones(8, bool), np.zeros(8, bool)])
-    _, uncertainty = observation_uncertainty(Skeleton(np.arange(3), joints, confidence, visible))
-    assert uncertainty.tolist() == pytest.approx([0.0, 0.5, 1.0])
+def test_the_head_residual_is_the_angle_the_filter_left_between_observation_and_estimate() -> None:
+    from detta_studio.live.deadline import analysis_residual, residual_weight
+    from detta_studio.types import HeadOrientation
+
+    observed = HeadOrientation(np.array([7, 3]), np.array([3.0, 0.5]), np.ones(2))
+    estimate = HeadOrientation(np.array([3, 5, 7]), np.array([0.25, 1.0, -3.0]), np.ones(3))
+    ids, residual = analysis_residual(observed, estimate)
+    assert ids.tolist() == [7, 3]
+    assert residual == pytest.approx([2 * np.pi - 6.0, 0.25])  # across ±π: the short way round
+    weights = residual_weight(np.array([0.1, 0.3, np.nan, 0.2]))
+    assert weights == pytest.approx([0.75, 1.25, 1.0, 1.0])  # (1 + r / mean) / 2, unknown = 1
+    assert residual_weight(np.array([np.nan, np.nan])).tolist() == [1.0, 1.0]
 
 
-def test_uncertain_observations_are_analysed_sooner_and_none_is_starved() -> None:
+def test_heads_the_filter_is_far_from_come_back_sooner_and_none_is_starved() -> None:
     from detta_studio.types import HeadOrientation
 
     plan = single("head", HEAD)
     scheduler = plan.scheduler("head")
     ids = np.arange(6)
-    kappa = np.array([8.0, 8.0, 8.0, 1.0, 1.0, 1.0])  # the last three heads are hard to read
+    residual = np.array([0.05, 0.05, 0.05, 0.6, 0.6, 0.6])  # the last three heads keep surprising the filter
     chosen = []
     for _ in range(150):
         plan.begin_frame(budget_s=HEAD.predict(2))
         due = scheduler.select(ids)
-        scheduler.observe(HeadOrientation(ids[due], np.zeros(int(due.sum())), kappa[due]))
+        observed = HeadOrientation(ids[due], residual[due], np.ones(int(due.sum())))
+        scheduler.observe(observed, HeadOrientation(ids, np.zeros(6), np.ones(6)))
         chosen.append(due)
     steady = np.array(chosen[10:])
     counts = steady.sum(axis=0)
     assert counts.sum() == 2 * len(steady)  # the budget is spent
-    assert counts[3:].min() > 3 * counts[:3].max()  # the uncertain heads far more often
-    assert counts[:3].min() > 0 and all(np.diff(np.flatnonzero(steady[:, t])).max() <= 20 for t in range(3))
+    assert counts[3:].min() > 1.5 * counts[:3].max()  # the surprising heads more often
+    assert all(np.diff(np.flatnonzero(steady[:, t])).max() <= 8 for t in range(3))  # the others still come back
     # The same observations with the same costs: the same choices.
     again = single("head", HEAD)
     repeat = again.scheduler("head")
     for due in chosen:
         again.begin_frame(budget_s=HEAD.predict(2))
         assert np.array_equal(repeat.select(ids), due)
-        repeat.observe(HeadOrientation(ids[due], np.zeros(int(due.sum())), kappa[due]))
+        repeat.observe(HeadOrientation(ids[due], residual[due], np.ones(int(due.sum()))), HeadOrientation(ids, np.zeros(6), np.ones(6)))
+
+
+def test_the_skeletons_stay_round_robin_whatever_was_observed() -> None:
+    from detta_studio.types import Skeleton
+
+    ids = np.arange(6)
+    plan, plain = single("skeleton", SKELETON), single("skeleton", SKELETON)
+    observing, not_observing = plan.scheduler("skeleton"), plain.scheduler("skeleton")
+    for frame in range(40):
+        plan.begin_frame(budget_s=SKELETON.predict(2))
+        plain.begin_frame(budget_s=SKELETON.predict(2))
+        due = observing.select(ids)
+        assert np.array_equal(due, not_observing.select(ids))
+        joints = np.full((int(due.sum()), 8, 2), float(frame))
+        observing.observe(Skeleton(ids[due], joints, np.ones((len(joints), 8)), np.ones((len(joints), 8), bool)), None)

@@ -28,7 +28,7 @@ def turning_heads(frames: int = 150, still: int = 4, turning: int = 4, noise_rad
                           truth_yaw=truth, raw_yaw=raw, raw_kappa=np.full(truth.shape, 10.0))
 
 
-def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_spreads_as_evenly() -> None:
+def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_does_better() -> None:
     observations = turning_heads()
     eligible = observations.alive
     fixed = replay_fixed(observations, eligible, "head", 4, HEAD)
@@ -36,9 +36,10 @@ def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_spreads
     # The same modelled time in every frame, so the same number of analyses; only the choice differs.
     assert all(d <= f + 1e-12 for d, f in zip(deadline.frame_costs_s, fixed.frame_costs_s))
     assert deadline.analyses == fixed.analyses
-    # Round robin at 2 heads a frame: each of the 8 every 4th frame, as stride 4 (an ordering that bunched
-    # analyses, e.g. the same heads again and again, would leave the turning ones unobserved and lose).
-    assert deadline.quality == pytest.approx(fixed.quality, abs=1.5)
+    # 2 heads a frame: the turning heads, which the filter's estimate keeps missing (its residual), come back
+    # sooner than every 4th frame, the still ones later; an ordering that bunched analyses on the same heads
+    # regardless (lowest ids first) would leave the turning ones unobserved and lose.
+    assert deadline.quality > fixed.quality + 2
     bunched = replay_module(observations, eligible, "head", LowestIdsFirst(fixed), HEAD)
     assert bunched.analyses == fixed.analyses and bunched.quality < fixed.quality - 5
 
