@@ -64,6 +64,15 @@ SMOOTHING = 0.2
 RESERVE_DEVIATIONS = 3.0
 """The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
 
+OVER_BUDGET_SHARE = 0.025
+"""The share of frames that may miss their deadline: half of what a 95th-percentile latency within the budget
+allows. Each late frame adds (1 − this) × :data:`MARGIN_STEP_S` to the reserve, each frame on time takes this ×
+the step off (down to 0): the reserve settles where this share of frames are late, whatever makes them late (a
+load spike, the detector, the sinks), which a mean + deviations of the measured rest alone does not ensure."""
+
+MARGIN_STEP_S = 0.002
+"""Step of that margin, s: a late frame makes room for about 2 ms more from the next frame on."""
+
 ROUNDING_S = 1e-12
 """Slack on the budget comparison: a plan costing the budget exactly, summed in another order, still fits."""
 
@@ -195,6 +204,7 @@ class DeadlinePlanner:
         self._plan_started_s: float | None = None
         self._planned_total_s = 0.0
         self.reserve = _Average()  # seconds the frame takes beyond the planned analyses, after planning
+        self.margin_s = 0.0  # more reserve while frames are late more often than OVER_BUDGET_SHARE
         self.budgets_s: list[float] = []  # per frame: the analysis budget the plan had
 
     def scheduler(self, module: str) -> DeadlineScheduler:
@@ -230,19 +240,25 @@ class DeadlinePlanner:
         self._planned = False
 
     def end_frame(self, now_s: float | None = None) -> None:
-        """The frame's results have left: learns how long the frame took beyond its planned analyses."""
+        """The frame's results have left: learns how long the frame took beyond its planned analyses and, with a
+        deadline, whether it was met (the :data:`OVER_BUDGET_SHARE` margin)."""
         if self._plan_started_s is None:
             return
         now_s = self.clock() if now_s is None else now_s
         self.reserve.add(max(now_s - self._plan_started_s - self._planned_total_s, 0.0))
+        if self._deadline_s is not None:
+            over = 1.0 if now_s > self._deadline_s else 0.0
+            self.margin_s = max(self.margin_s + MARGIN_STEP_S * (over - OVER_BUDGET_SHARE), 0.0)
         self._plan_started_s = None
 
     @property
     def reserve_s(self) -> float:
-        """Seconds kept free for the rest of the frame after the analyses (the filters, sinks and misprediction)."""
+        """Seconds kept free for the rest of the frame after the analyses (the filters, sinks and misprediction):
+        mean + :data:`RESERVE_DEVIATIONS` mean deviations of what that took, + the margin that keeps late frames
+        to :data:`OVER_BUDGET_SHARE`."""
         if self.reserve.mean is None:
-            return 0.0
-        return self.reserve.mean + RESERVE_DEVIATIONS * self.reserve.deviation
+            return self.margin_s
+        return self.reserve.mean + RESERVE_DEVIATIONS * self.reserve.deviation + self.margin_s
 
     def report(self) -> dict:
         """Per module: ``share`` of eligible track-frames analysed, ``effective_stride`` (1 / share),

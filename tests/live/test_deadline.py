@@ -155,12 +155,39 @@ def test_deadline_mode_reads_the_clock_and_keeps_a_reserve() -> None:
     ids = np.arange(10)
     plan.begin_frame(deadline_s=100.035)
     assert scheduler.select(ids).sum() == 3  # 35 ms left, nothing known about the rest of the frame
-    now[0] += 0.040  # the frame took 30 ms of analyses + 10 ms more
+    now[0] += 0.040  # the frame took 30 ms of analyses + 10 ms more: 5 ms late
     plan.end_frame()
-    assert plan.reserve_s == pytest.approx(0.010)
+    margin = 0.002 * (1 - 0.025)  # a late frame widens the margin by one step
+    assert plan.reserve_s == pytest.approx(0.010 + margin)
     plan.begin_frame(deadline_s=now[0] + 0.035)
-    assert scheduler.select(ids).sum() == 2  # 35 ms − 10 ms reserve
-    assert plan.budgets_s == pytest.approx([0.035, 0.025])
+    assert scheduler.select(ids).sum() == 2  # 35 ms − 12 ms reserve
+    assert plan.budgets_s == pytest.approx([0.035, 0.025 - margin])
+
+
+def late_share(frames: int = 3000) -> float:
+    """The share of late frames after the first 1000 of a noisy run: 50 heads at 1 ms each, a 60 ms deadline, and
+    beyond the analyses 10 ms, with 30 ms more in one frame of five."""
+    now = [0.0]
+    plan = DeadlinePlanner(["head"], costs={"head": CostModel(0.0, 0.001)}, clock=lambda: now[0])
+    scheduler = plan.scheduler("head")
+    ids, late = np.arange(50), []
+    rng = np.random.default_rng(0)
+    for _ in range(frames):
+        deadline = now[0] + 0.060
+        plan.begin_frame(deadline_s=deadline)
+        now[0] += 0.001 * scheduler.select(ids).sum() + 0.010 + (0.030 if rng.random() < 0.2 else 0.0)
+        late.append(now[0] > deadline)
+        plan.end_frame()
+        now[0] += 0.010
+    return float(np.mean(late[1000:]))
+
+
+def test_the_margin_settles_where_the_allowed_share_of_frames_is_late(monkeypatch: pytest.MonkeyPatch) -> None:
+    from detta_studio.live import deadline
+
+    assert 0.01 < late_share() < 0.04  # about OVER_BUDGET_SHARE
+    monkeypatch.setattr(deadline, "MARGIN_STEP_S", 0.0)
+    assert late_share() > 0.05  # the mean + deviations of the rest alone: more than a p95 within the budget allows
 
 
 def test_a_module_priced_out_by_a_load_spike_is_tried_again_and_measured_afresh() -> None:
