@@ -21,7 +21,8 @@ Priority, per module and track (the first rule wins, ties go to the lower track 
 
 The weighting was chosen on the equal-cost replay of ``detta bench realtime`` on the synthetic scenes of seeds 1
 and 2 (12 people, 20 s; ground-truth and online tracks, strides 2, 3, 5), never on seed 0, which the bench
-reports: there it gained 12 points of PCO in total over the 12 head cells (−0.3 at worst); the same weight on the
+reports. On seeds 1 and 2 it gained 12 points of PCO in total over the 12 head cells (−0.3 at worst; on the
+held-out seed 0 that did not carry over: −4.8 in total over 6 cells, round robin −1.7; BENCHMARKS.md); the same weight on the
 skeleton (its filter's g = 0.9 leaves a tenth of an innovation: mostly noise) lost 21 points of PCKh in total, and
 weighting by the modules' own confidence (the head's von Mises κ, the joints' confidences) lost more on both
 (re-analysing a head or body that is hard to see mostly sees it as badly again). Ordering by the motion the

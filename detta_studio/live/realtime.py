@@ -14,7 +14,8 @@
 Before the clock starts, every stage runs a few times on the first frame (:func:`warm_up`: compilation, first-call
 set-up), the garbage collector's survivors are frozen (``gc.freeze``: the models, the recording's index and its
 ground truth are never scanned again, so a full collection during the run takes milliseconds, not a frame or more),
-and the reader thread, the source's clock, starts only when the pipeline, set up, asks for its first frame. Ctrl-C (SIGINT) or SIGTERM stops the run after the frame in progress: the outputs are closed normally (a valid
+and the reader thread, the source's clock, starts only when the pipeline, set up, asks for its first frame.
+Ctrl-C (SIGINT) or SIGTERM stops the run after the frame in progress: the outputs are closed normally (a valid
 results MCAP up to the last frame); a second Ctrl-C interrupts at once. A live source that stalls
 (``stall_timeout_s`` without a frame) or disconnects ends the run the same way, with one line saying so.
 """

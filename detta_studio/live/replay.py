@@ -77,7 +77,8 @@ def replay_module(observations: ObservationSet, eligible: np.ndarray, module: st
     ``eligible`` (F, P) bool: tracks that may be analysed; ``cost``: the modelled cost of each frame's call;
     ``begin_frame``: called before each frame's ``select`` (a deadline planner's frame start); ``slots``: the
     slot table the scheduler uses (default: a new one); ``observe``: given each frame's observations of the
-    chosen tracks (a deadline scheduler's :meth:`~detta_studio.live.deadline.DeadlineScheduler.observe`)."""
+    chosen tracks and the filter's estimates after them (a deadline scheduler's
+    :meth:`~detta_studio.live.deadline.DeadlineScheduler.observe`)."""
     slots = TrackSlots() if slots is None else slots
     filtered = (HeadFilter if module == "head" else SkeletonFilter)(filter_config, False, slots)
     score = OrientationAccumulator() if module == "head" else SkeletonAccumulator()
