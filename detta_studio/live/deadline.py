@@ -10,27 +10,37 @@ rest. Under load the strides rise; when there is room they fall back to 1.
 Priority, per module and track (the first rule wins, ties go to the lower track id):
 
 1. a **new** track (never analysed by this module) goes first;
-2. then the largest **staleness** per second of compute: ``frames since the track's last analysis / cost per
-   crop``, so a track not analysed for long always comes back. Within a module this is round robin: each track is
-   analysed every k-th frame, k following the budget, as a staggered fixed stride does.
+2. then the largest **weighted staleness** per second of compute: ``frames since the track's last analysis ×
+   weight / cost per crop``, so a track not analysed for long always comes back. For the skeleton the weight is 1:
+   within the module this is round robin, each track analysed every k-th frame, k following the budget, as a
+   staggered fixed stride does. For the head (:data:`RESIDUAL_WEIGHTED`) the weight is
+   ``(1 + r / mean r) / 2`` (:func:`residual_weight`), r being the angle the filter's estimate was still off the
+   head's last observation after folding it in (:func:`analysis_residual`): with the head filter's gain g = 0.5
+   half of each innovation stays, so a head the filter keeps missing (turning, or after an outlier) comes back
+   sooner and a steady one later. The weights average 1 over a frame's tracks and have no fitted constant.
 
-Tracks are not ordered by their motion: the rate of change a filter observes between two noisy observations is
-mostly noise at the strides that matter (a head module's error of about 0.3 rad over 0.2 s reads as 2 rad/s), and
-in the equal-cost replay of ``detta bench realtime`` on the seed-1 and seed-2 scenes, which the bench does not
-report, ordering by it (the last rate against a reference, or an average of the rates against the other tracks')
-did worse than round robin in total, for the head and more so for the skeleton (up to 4 points of PCKh).
+The weighting was chosen on the equal-cost replay of ``detta bench realtime`` on the synthetic scenes of seeds 1
+and 2 (12 people, 20 s; ground-truth and online tracks, strides 2, 3, 5), never on seed 0, which the bench
+reports. On seeds 1 and 2 it gained 12 points of PCO in total over the 12 head cells (−0.3 at worst; on the
+held-out seed 0 that did not carry over: −4.8 in total over 6 cells, round robin −1.7; BENCHMARKS.md); the same weight on the
+skeleton (its filter's g = 0.9 leaves a tenth of an innovation: mostly noise) lost 21 points of PCKh in total, and
+weighting by the modules' own confidence (the head's von Mises κ, the joints' confidences) lost more on both
+(re-analysing a head or body that is hard to see mostly sees it as badly again). Ordering by the motion the
+filters observed did worse than round robin in earlier replays on the same two scenes (between two noisy
+observations that rate is mostly noise).
 
 Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
 per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
 analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load spike) has its cost estimate decayed
 until it fits again, and is then measured afresh: a stale estimate costs one over-budget frame now and then
 instead of switching the module off for good. The plan is made
-for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs and budgets the choices are
-deterministic.
+for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs, the
+budgets and the observations the choices are deterministic.
 
 Use: one planner per run, one :meth:`DeadlinePlanner.scheduler` per module (the call shape of
 :class:`~detta_studio.filters.FreeFlightScheduler`), and per frame :meth:`DeadlinePlanner.begin_frame` with the
-frame's deadline (or an explicit analysis budget) before the modules' ``select`` calls, and
+frame's deadline (or an explicit analysis budget) before the modules' ``select`` calls,
+:meth:`DeadlinePlanner.observe` with what each module observed and its filter's estimates, and
 :meth:`DeadlinePlanner.end_frame` when the frame's results have left (to learn the time the rest of the frame
 takes after the analysis is planned).
 """
@@ -45,11 +55,24 @@ import numpy as np
 
 from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
 
+RESIDUAL_WEIGHTED = ("head",)
+"""The modules whose tracks' staleness is weighted by the filter's residual after their last analysis (see the
+module docstring: the skeleton's filter keeps too little of an innovation for its residual to be more than noise)."""
+
 SMOOTHING = 0.2
 """Weight of the newest sample in every exponential average of this module (costs, the frame's reserve)."""
 
 RESERVE_DEVIATIONS = 3.0
 """The reserve kept for the rest of the frame: mean + this many mean absolute deviations of the measured rest."""
+
+OVER_BUDGET_SHARE = 0.025
+"""The share of frames that may miss their deadline: half of what a 95th-percentile latency within the budget
+allows. Each late frame adds (1 − this) × :data:`MARGIN_STEP_S` to the reserve, each frame on time takes this ×
+the step off (down to 0): the reserve settles where this share of frames are late, whatever makes them late (a
+load spike, the detector, the sinks), which a mean + deviations of the measured rest alone does not ensure."""
+
+MARGIN_STEP_S = 0.002
+"""Step of that margin, s: a late frame makes room for about 2 ms more from the next frame on."""
 
 ROUNDING_S = 1e-12
 """Slack on the budget comparison: a plan costing the budget exactly, summed in another order, still fits."""
@@ -60,6 +83,28 @@ STALE_FRAMES = 15
 STALE_DECAY = 0.97
 """Per frame, a stale estimate is multiplied by this: a module that a load spike priced out of the budget is tried
 again (about 40 frames later at a 3.4× overestimate) and measured afresh."""
+
+
+def analysis_residual(observation, estimate) -> tuple[np.ndarray, np.ndarray]:
+    """(track ids (M,), residual (M,) rad, NaN where unknown) of the heads in ``observation`` (a
+    :class:`~detta_studio.types.HeadOrientation` of raw yaws): the angle between each observed yaw and the filter's
+    estimate after folding it in (``estimate``, a HeadOrientation holding those tracks)."""
+    order = np.argsort(estimate.track_ids)
+    rows = order[np.minimum(np.searchsorted(estimate.track_ids, observation.track_ids, sorter=order), len(order) - 1)]
+    found = estimate.track_ids[rows] == observation.track_ids
+    residual = np.abs(np.angle(np.exp(1j * (observation.yaw_rad - estimate.yaw_rad[rows]))))
+    return observation.track_ids, np.where(found & np.isfinite(residual), residual, np.nan)
+
+
+def residual_weight(residual: np.ndarray) -> np.ndarray:
+    """(N,) weight of each of N tracks' staleness from its residual: ``(1 + residual / mean residual) / 2``, 1
+    where unknown (the weights' mean is 1, so a weighted module competes with the others as before). Scale-free: no
+    constant is fitted."""
+    known = np.isfinite(residual)
+    mean = residual[known].mean() if known.any() else 0.0
+    if mean <= 0:
+        return np.ones(len(residual))
+    return 0.5 + 0.5 * np.where(known, residual, mean) / mean
 
 
 @dataclass
@@ -132,6 +177,8 @@ class _ModuleState:
     source: object | None = None  # the module's AnalysisCost record, polled each frame
     seen_calls: int = 0
     last_analysed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) frame, -1 = never
+    residual: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))  # (S,) after the last analysis, NaN = unknown
+    due_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # this frame's analysed track ids
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
     planned_cost_s: float = 0.0
     idle_frames: int = 0  # frames in a row in which the module analysed nothing
@@ -158,6 +205,7 @@ class DeadlinePlanner:
         self._plan_started_s: float | None = None
         self._planned_total_s = 0.0
         self.reserve = _Average()  # seconds the frame takes beyond the planned analyses, after planning
+        self.margin_s = 0.0  # more reserve while frames are late more often than OVER_BUDGET_SHARE
         self.budgets_s: list[float] = []  # per frame: the analysis budget the plan had
 
     def scheduler(self, module: str) -> DeadlineScheduler:
@@ -193,19 +241,25 @@ class DeadlinePlanner:
         self._planned = False
 
     def end_frame(self, now_s: float | None = None) -> None:
-        """The frame's results have left: learns how long the frame took beyond its planned analyses."""
+        """The frame's results have left: learns how long the frame took beyond its planned analyses and, with a
+        deadline, whether it was met (the :data:`OVER_BUDGET_SHARE` margin)."""
         if self._plan_started_s is None:
             return
         now_s = self.clock() if now_s is None else now_s
         self.reserve.add(max(now_s - self._plan_started_s - self._planned_total_s, 0.0))
+        if self._deadline_s is not None:
+            over = 1.0 if now_s > self._deadline_s else 0.0
+            self.margin_s = max(self.margin_s + MARGIN_STEP_S * (over - OVER_BUDGET_SHARE), 0.0)
         self._plan_started_s = None
 
     @property
     def reserve_s(self) -> float:
-        """Seconds kept free for the rest of the frame after the analyses (the filters, sinks and misprediction)."""
+        """Seconds kept free for the rest of the frame after the analyses (the filters, sinks and misprediction):
+        mean + :data:`RESERVE_DEVIATIONS` mean deviations of what that took, + the margin that keeps late frames
+        to :data:`OVER_BUDGET_SHARE`."""
         if self.reserve.mean is None:
-            return 0.0
-        return self.reserve.mean + RESERVE_DEVIATIONS * self.reserve.deviation
+            return self.margin_s
+        return self.reserve.mean + RESERVE_DEVIATIONS * self.reserve.deviation + self.margin_s
 
     def report(self) -> dict:
         """Per module: ``share`` of eligible track-frames analysed, ``effective_stride`` (1 / share),
@@ -216,6 +270,18 @@ class DeadlinePlanner:
             report[name] = {"share": share, "effective_stride": (1.0 / share) if share else None,
                             "analysed": state.analysed, "eligible": state.eligible, "cost": state.cost.to_json()}
         return report
+
+    def observe(self, module: str, observation, estimate) -> None:
+        """What ``module`` observed of this frame's analysed tracks (its raw observations) and the filter's
+        estimates after folding them in (None = none): for a module of :data:`RESIDUAL_WEIGHTED` (the head: both
+        :class:`~detta_studio.types.HeadOrientation`), each analysed track's residual (:func:`analysis_residual`)
+        weighs its staleness from now on; for the others this does nothing."""
+        state = self.modules[module]
+        if module not in RESIDUAL_WEIGHTED or observation is None or estimate is None or not len(observation) or not len(state.due_ids):
+            return
+        ids, residual = analysis_residual(observation, estimate)
+        analysed = np.isin(ids, state.due_ids)
+        state.residual[self.slots.slots_of(ids[analysed])] = residual[analysed]
 
     # -- planning ---------------------------------------------------------------------------------------------------
     def _select(self, module: str, track_ids: np.ndarray, eligible: np.ndarray | None) -> np.ndarray:
@@ -230,6 +296,8 @@ class DeadlinePlanner:
             self._plan(track_ids, eligible, only=module)  # ids changed since the frame's plan
         due = state.plan & eligible
         state.last_analysed[slots[due]] = self.frame
+        state.residual[slots[due]] = np.nan  # until the module's observation says otherwise (see observe)
+        state.due_ids = track_ids[due]
         state.idle_frames = 0 if due.any() else state.idle_frames + 1
         state.analysed += int(due.sum())
         state.eligible += int(eligible.sum())
@@ -260,7 +328,7 @@ class DeadlinePlanner:
             rows = np.flatnonzero(eligible)
             last = state.last_analysed[slots[rows]]
             new = last < 0
-            staleness = (self.frame - last) / max(state.cost.per_crop_s, 1e-6)
+            staleness = (self.frame - last) * residual_weight(state.residual[slots[rows]]) / max(state.cost.per_crop_s, 1e-6)
             for row, is_new, value in zip(rows.tolist(), new.tolist(), staleness.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
@@ -279,8 +347,10 @@ class DeadlinePlanner:
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)
+                state.residual = reindex_rows(state.residual, change.source, fill=np.nan)
             reset = np.concatenate([change.started, change.ended])
             state.last_analysed[reset] = -1
+            state.residual[reset] = np.nan
 
 
 class DeadlineScheduler:
@@ -298,3 +368,8 @@ class DeadlineScheduler:
         """(N,) bool: analyse this track now. ``track_ids`` (N,) live tracks, ``motion_rate``: not read (the call
         shape of :class:`~detta_studio.filters.FreeFlightScheduler`), ``eligible`` (N,) bool tracks that may be analysed now (None = all)."""
         return self.planner._select(self.module, track_ids, eligible)
+
+    def observe(self, observation, estimate) -> None:
+        """What the module observed of the tracks this frame's :meth:`select` chose and the filter's estimates
+        after it (see :meth:`DeadlinePlanner.observe`)."""
+        self.planner.observe(self.module, observation, estimate)

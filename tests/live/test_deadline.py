@@ -155,12 +155,39 @@ def test_deadline_mode_reads_the_clock_and_keeps_a_reserve() -> None:
     ids = np.arange(10)
     plan.begin_frame(deadline_s=100.035)
     assert scheduler.select(ids).sum() == 3  # 35 ms left, nothing known about the rest of the frame
-    now[0] += 0.040  # the frame took 30 ms of analyses + 10 ms more
+    now[0] += 0.040  # the frame took 30 ms of analyses + 10 ms more: 5 ms late
     plan.end_frame()
-    assert plan.reserve_s == pytest.approx(0.010)
+    margin = 0.002 * (1 - 0.025)  # a late frame widens the margin by one step
+    assert plan.reserve_s == pytest.approx(0.010 + margin)
     plan.begin_frame(deadline_s=now[0] + 0.035)
-    assert scheduler.select(ids).sum() == 2  # 35 ms − 10 ms reserve
-    assert plan.budgets_s == pytest.approx([0.035, 0.025])
+    assert scheduler.select(ids).sum() == 2  # 35 ms − 12 ms reserve
+    assert plan.budgets_s == pytest.approx([0.035, 0.025 - margin])
+
+
+def late_share(frames: int = 3000) -> float:
+    """The share of late frames after the first 1000 of a noisy run: 50 heads at 1 ms each, a 60 ms deadline, and
+    beyond the analyses 10 ms, with 30 ms more in one frame of five."""
+    now = [0.0]
+    plan = DeadlinePlanner(["head"], costs={"head": CostModel(0.0, 0.001)}, clock=lambda: now[0])
+    scheduler = plan.scheduler("head")
+    ids, late = np.arange(50), []
+    rng = np.random.default_rng(0)
+    for _ in range(frames):
+        deadline = now[0] + 0.060
+        plan.begin_frame(deadline_s=deadline)
+        now[0] += 0.001 * scheduler.select(ids).sum() + 0.010 + (0.030 if rng.random() < 0.2 else 0.0)
+        late.append(now[0] > deadline)
+        plan.end_frame()
+        now[0] += 0.010
+    return float(np.mean(late[1000:]))
+
+
+def test_the_margin_settles_where_the_allowed_share_of_frames_is_late(monkeypatch: pytest.MonkeyPatch) -> None:
+    from detta_studio.live import deadline
+
+    assert 0.01 < late_share() < 0.04  # about OVER_BUDGET_SHARE
+    monkeypatch.setattr(deadline, "MARGIN_STEP_S", 0.0)
+    assert late_share() > 0.05  # the mean + deviations of the rest alone: more than a p95 within the budget allows
 
 
 def test_a_module_priced_out_by_a_load_spike_is_tried_again_and_measured_afresh() -> None:
@@ -180,3 +207,61 @@ def test_a_module_priced_out_by_a_load_spike_is_tried_again_and_measured_afresh(
     assert first == 51 and sum(chosen[:first]) == 0
     # Measured afresh at 20 ms: from then on 3 crops a frame fit.
     assert chosen[first + 1:first + 10] == [3] * 9
+
+
+
+def test_the_head_residual_is_the_angle_the_filter_left_between_observation_and_estimate() -> None:
+    from detta_studio.live.deadline import analysis_residual, residual_weight
+    from detta_studio.types import HeadOrientation
+
+    observed = HeadOrientation(np.array([7, 3]), np.array([3.0, 0.5]), np.ones(2))
+    estimate = HeadOrientation(np.array([3, 5, 7]), np.array([0.25, 1.0, -3.0]), np.ones(3))
+    ids, residual = analysis_residual(observed, estimate)
+    assert ids.tolist() == [7, 3]
+    assert residual == pytest.approx([2 * np.pi - 6.0, 0.25])  # across ±π: the short way round
+    weights = residual_weight(np.array([0.1, 0.3, np.nan, 0.2]))
+    assert weights == pytest.approx([0.75, 1.25, 1.0, 1.0])  # (1 + r / mean) / 2, unknown = 1
+    assert residual_weight(np.array([np.nan, np.nan])).tolist() == [1.0, 1.0]
+
+
+def test_heads_the_filter_is_far_from_come_back_sooner_and_none_is_starved() -> None:
+    from detta_studio.types import HeadOrientation
+
+    plan = single("head", HEAD)
+    scheduler = plan.scheduler("head")
+    ids = np.arange(6)
+    residual = np.array([0.05, 0.05, 0.05, 0.6, 0.6, 0.6])  # the last three heads keep surprising the filter
+    chosen = []
+    for _ in range(150):
+        plan.begin_frame(budget_s=HEAD.predict(2))
+        due = scheduler.select(ids)
+        observed = HeadOrientation(ids[due], residual[due], np.ones(int(due.sum())))
+        scheduler.observe(observed, HeadOrientation(ids, np.zeros(6), np.ones(6)))
+        chosen.append(due)
+    steady = np.array(chosen[10:])
+    counts = steady.sum(axis=0)
+    assert counts.sum() == 2 * len(steady)  # the budget is spent
+    assert counts[3:].min() > 1.5 * counts[:3].max()  # the surprising heads more often
+    assert all(np.diff(np.flatnonzero(steady[:, t])).max() <= 8 for t in range(3))  # the others still come back
+    # The same observations with the same costs: the same choices.
+    again = single("head", HEAD)
+    repeat = again.scheduler("head")
+    for due in chosen:
+        again.begin_frame(budget_s=HEAD.predict(2))
+        assert np.array_equal(repeat.select(ids), due)
+        repeat.observe(HeadOrientation(ids[due], residual[due], np.ones(int(due.sum()))), HeadOrientation(ids, np.zeros(6), np.ones(6)))
+
+
+def test_the_skeletons_stay_round_robin_whatever_was_observed() -> None:
+    from detta_studio.types import Skeleton
+
+    ids = np.arange(6)
+    plan, plain = single("skeleton", SKELETON), single("skeleton", SKELETON)
+    observing, not_observing = plan.scheduler("skeleton"), plain.scheduler("skeleton")
+    for frame in range(40):
+        plan.begin_frame(budget_s=SKELETON.predict(2))
+        plain.begin_frame(budget_s=SKELETON.predict(2))
+        due = observing.select(ids)
+        assert np.array_equal(due, not_observing.select(ids))
+        joints = np.full((int(due.sum()), 8, 2), float(frame))
+        observing.observe(Skeleton(ids[due], joints, np.ones((len(joints), 8)), np.ones((len(joints), 8), bool)), None)
