@@ -7,7 +7,10 @@ For every MOTChallenge sequence with ground truth, each tracker runs on the sequ
 detections are converted to each tracker's input type beforehand), as CPU time of the calling thread with OpenCV
 held to that thread (``cv2.setNumThreads(1)``): the process's CPU clock also counted part of the video decoding
 done between updates for the trackers given frames. Each tracker's time is the best of ``--repeats`` runs. The peers run with their default parameters, given only the input's frame rate.
-Our trackers run with their defaults (one parameter set for all sequences).
+Our trackers run with their defaults (one parameter set for all sequences). Sequences with frames (TUD-Campus's
+``img1/``, PETS09-S2L1's video where ``--pets-video`` or the default cache has it) give the trackers that use
+pixels (``online``, ``mdl``, BoT-SORT) their frames, decoded as a pipeline run over the imported sequence decodes
+them, so the scores are those ``detta run`` / ``detta batch`` get with ``--detector replay``.
 
 ``--robustness`` runs all of them on variants of the sequences instead (:mod:`detta_studio.bench.tracking_variants`:
 frame rate subsampled, scores remapped, detections thinned or jittered, our own HOG detections), one table per
@@ -41,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robustness", action="store_true",
                         help=f"run on variants of the sequences instead ({', '.join(VARIANTS)})")
     parser.add_argument("--variants", help="with --robustness: comma-separated variant names (default: all)")
-    parser.add_argument("--pets-video", help="PETS09-S2L1's video for the hog variant (default: what "
+    parser.add_argument("--pets-video", help="PETS09-S2L1's video, its frames (default: what "
                                              "../shared/data/get_pets_video.sh fetched, ~/.cache/detta/pets09/vtest.avi)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -58,7 +61,7 @@ def _ours(name: str) -> Callable:
         seconds = 0.0
         images = sequence.images() if sequence.images is not None else None
         for t, (detections, stamp) in enumerate(zip(sequence.detections, sequence.timestamps_ns)):
-            frame = Frame(int(stamp), t, next(images)[:, :, ::-1]) if images is not None else None  # BGR → RGB
+            frame = Frame(int(stamp), t, next(images)) if images is not None else None
             start = time.thread_time()
             outputs[t] = tracker.update(detections, int(stamp), frame)
             seconds += time.thread_time() - start
@@ -92,7 +95,7 @@ def _peer(name: str) -> Callable:
         results = []
         seconds = 0.0
         for t in range(len(inputs)):
-            frame = next(images) if images is not None else None
+            frame = np.ascontiguousarray(next(images)[:, :, ::-1]) if images is not None else None  # BGR, as OpenCV reads
             start = time.thread_time()
             results.append(tracker.update(inputs[t]) if frame is None else tracker.update(inputs[t], frame))
             seconds += time.thread_time() - start
@@ -186,7 +189,7 @@ def run(args: argparse.Namespace) -> dict:
     from detta_studio.paths import SHARED_DATA
 
     data = args.data or SHARED_DATA / "mot15"
-    sequences = load_sequences(data, args.seqs, args.gt_root)
+    sequences = load_sequences(data, args.seqs, args.gt_root, args.pets_video)
     about = {"data": str(data), "gt_root": args.gt_root, "config": asdict(TrackingConfig()),
              "machine": f"{platform.machine()}, {platform.python_version()}, {time.strftime('%Y-%m-%d')}"}
     if not args.robustness:
@@ -195,7 +198,7 @@ def run(args: argparse.Namespace) -> dict:
         return {"sequences": per_sequence, "combined": combined, "verdict": verdict(combined), **about}
     chosen = [v.strip() for v in args.variants.split(",")] if args.variants else None
     variants = {}
-    for variant, inputs in make_variants(sequences, chosen, args.pets_video, not args.no_progress):
+    for variant, inputs in make_variants(sequences, chosen, not args.no_progress):
         per_sequence, combined = score_trackers(inputs, names, args.repeats or 1, not args.no_progress, desc=variant)
         variants[variant] = {
             "combined": {n: {k: row[k] for k in ROBUSTNESS_FIELDS} for n, row in combined.items()},

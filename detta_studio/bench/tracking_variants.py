@@ -10,7 +10,12 @@ truth (subsampled alike where frames are dropped).
 | ``score^2``, ``sqrt-score``, ``half-score``, ``rank-score`` | scores remapped monotonically: s², √s, 0.5·s, and each score's rank among all of the sequence's scores mapped to (0, 1] (ties share a rank) |
 | ``thinned`` | 10 % of the detections dropped at random |
 | ``jittered`` | box left/top/width/height each moved by up to ±5 % of the box's width (x, width) or height (y, height), uniformly |
-| ``hog`` | the project's ``hog`` detector on the frames instead of the public detections, on the sequences that have frames (TUD-Campus's ``img1/``, PETS09-S2L1's video); trackers that use pixels get the frames |
+| ``hog`` | the project's ``hog`` detector on the frames instead of the public detections, on the sequences that have frames (TUD-Campus's ``img1/``, PETS09-S2L1's video) |
+
+In every variant, trackers that use pixels get the frames of the sequences that have them, decoded from the bytes
+an imported recording stores (:func:`detta_studio.recording.importers.motchallenge_images`: ``img1/`` JPEG files as
+they are, a video's frames JPEG-encoded) the way a pipeline run decodes them, so ``detta bench tracking`` tracks
+what ``detta run`` / ``detta batch`` track on the imported sequence.
 
 Random variants are seeded per sequence (the same input on every run). HOG detections are computed once per
 sequence and detector configuration and cached under ``recordings/cache/hog/``.
@@ -42,7 +47,7 @@ SEED = 14
 class BenchSequence:
     """What one tracker run gets: T frames of detections with their timestamps, and the ground truth to score
     against (by 0-based input frame). ``fps``: the input's frame rate (given to peers that count in frames).
-    ``images``: None, or a function returning a fresh iterator over the T frames as BGR uint8 (H, W, 3) arrays."""
+    ``images``: None, or a function returning a fresh iterator over the T frames as RGB uint8 (H, W, 3) arrays."""
 
     name: str
     fps: float
@@ -74,20 +79,23 @@ class SourceSequence:
     length: int
     detections: dict[int, Detections]
     ground_truth: dict[int, GroundTruth]
+    images: Callable[[], Iterator[np.ndarray]] | None = None
 
     def bench_sequence(self) -> BenchSequence:
-        """The sequence as it is (public detections, every frame, no images)."""
+        """The sequence as it is (public detections, every frame, its images where it has them)."""
         return BenchSequence(self.name, self.fps, _timestamps(self.length, self.fps),
                              [self.detections.get(t, Detections.empty("public")) for t in range(self.length)],
-                             self.ground_truth)
+                             self.ground_truth, self.images)
 
 
 def _timestamps(frames: int, fps: float) -> np.ndarray:
     return np.round(np.arange(frames) * 1e9 / fps).astype(np.int64)
 
 
-def load_sequences(data: str | os.PathLike, seqs: str | None, gt_root: str | None) -> list[SourceSequence]:
-    """The sequences under ``data`` (``seqs``: comma-separated names) that have ground truth; DettaError if none."""
+def load_sequences(data: str | os.PathLike, seqs: str | None, gt_root: str | None,
+                   pets_video: str | None = None) -> list[SourceSequence]:
+    """The sequences under ``data`` (``seqs``: comma-separated names) that have ground truth, with their frames
+    where they have them (:func:`image_source`); DettaError if none."""
     from detta_studio.recording import motchallenge
 
     folders = motchallenge.find_sequences(data, [s.strip() for s in seqs.split(",")] if seqs else None)
@@ -96,7 +104,8 @@ def load_sequences(data: str | os.PathLike, seqs: str | None, gt_root: str | Non
         sequence = motchallenge.read_sequence(folder, gt_root)
         if sequence.ground_truth is not None:
             result.append(SourceSequence(folder, sequence.info.name, sequence.info.fps, sequence.info.length,
-                                         sequence.detections, sequence.ground_truth))
+                                         sequence.detections, sequence.ground_truth,
+                                         image_source(folder, sequence.info.name, pets_video)))
     if not result:
         raise DettaError(f"{data}: no sequence with gt/gt.txt" + (f" (gt root {gt_root})" if gt_root else ""))
     return result
@@ -162,34 +171,29 @@ def jittered(sequence: BenchSequence, rng: np.random.Generator) -> BenchSequence
     return with_detections(sequence, moved)
 
 
-def image_source(sequence: SourceSequence, pets_video: str | None) -> Callable[[], Iterator[np.ndarray]] | None:
-    """The sequence's frames (BGR), from its image folder or, for PETS09-S2L1, its video; None when absent."""
-    import cv2
+def image_source(folder: Path, name: str, pets_video: str | None) -> Callable[[], Iterator[np.ndarray]] | None:
+    """The frames of the sequence in ``folder`` (RGB, as a pipeline run over the imported sequence decodes them):
+    from its image folder or, for PETS09-S2L1, its video (``pets_video``, default what
+    ``../shared/data/get_pets_video.sh`` fetched, ``~/.cache/detta/pets09/vtest.avi``); None when absent."""
+    from detta_studio.recording.importers import motchallenge_images
+    from detta_studio.recording.reader import decode_compressed
 
-    image_dir = sequence.folder / "img1"
-    if image_dir.is_dir():
-        files = [image_dir / f"{t + 1:06d}.jpg" for t in range(sequence.length)]
-        if all(f.is_file() for f in files):
-            return lambda: (cv2.imread(str(f)) for f in files)
-        return None
-    if sequence.name == "PETS09-S2L1":
+    video = None
+    if not (folder / "img1").is_dir():
+        if name != "PETS09-S2L1":
+            return None
         video = Path(pets_video) if pets_video else Path.home() / ".cache" / "detta" / "pets09" / "vtest.avi"
         if not video.is_file():
             return None
 
-        def frames() -> Iterator[np.ndarray]:
-            capture = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])  # no decoder thread runs during the timed updates
-            try:
-                for _ in range(sequence.length):
-                    ok, image = capture.read()
-                    if not ok:
-                        raise DettaError(f"{video}: ends before PETS09-S2L1's {sequence.length} frames")
-                    yield image
-            finally:
-                capture.release()
+    encoded: list[bytes] = []  # the encoded frames, read (and for a video, encoded) on the first call only
 
-        return frames
-    return None
+    def frames() -> Iterator[np.ndarray]:
+        if not encoded:
+            encoded.extend(data for data, _ in motchallenge_images(folder, video))
+        return (decode_compressed(data) for data in encoded)
+
+    return frames
 
 
 def hog_detections(sequence: SourceSequence, images: Callable[[], Iterator[np.ndarray]], progress_enabled: bool) -> list[Detections]:
@@ -201,14 +205,14 @@ def hog_detections(sequence: SourceSequence, images: Callable[[], Iterator[np.nd
     from detta_studio.types import Frame
 
     config = HogConfig()
-    key = hashlib.sha1(json.dumps([sequence.name, sequence.length, asdict(config)], sort_keys=True).encode()).hexdigest()[:12]
+    key = hashlib.sha1(json.dumps([sequence.name, sequence.length, "imported frames", asdict(config)], sort_keys=True).encode()).hexdigest()[:12]
     cache = RECORDINGS_DIR / "cache" / "hog" / f"{sequence.name}-{key}.npz"
     if cache.is_file():
         with np.load(cache) as stored:
             counts, boxes, scores = stored["counts"], stored["boxes"], stored["scores"]
     else:
         detector = HogDetector(config)
-        found = [detector.detect(Frame(0, t, image[:, :, ::-1].copy()))
+        found = [detector.detect(Frame(0, t, image))
                  for t, image in progress(enumerate(images()), desc=f"hog {sequence.name}", total=sequence.length, enabled=progress_enabled)]
         counts = np.array([len(d) for d in found], np.int64)
         boxes = np.concatenate([d.boxes for d in found]) if found else np.zeros((0, 4))
@@ -227,26 +231,21 @@ REMAPS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 }
 
 
-def make_variants(sequences: list[SourceSequence], names: list[str] | None, pets_video: str | None,
-                  progress_enabled: bool) -> Iterator[tuple[str, list[BenchSequence]]]:
+def make_variants(sequences: list[SourceSequence], names: list[str] | None, progress_enabled: bool) -> Iterator[tuple[str, list[BenchSequence]]]:
     """(variant name, its inputs) for the chosen variants (default all), in :data:`VARIANTS` order; DettaError for
     an unknown name or for ``hog`` when no chosen sequence has frames."""
     unknown = [n for n in names or () if n not in VARIANTS]
     if unknown:
         raise DettaError(f"--variants: unknown {', '.join(unknown)} (choose from {', '.join(VARIANTS)})")
     chosen = [v for v in VARIANTS if names is None or v in names]
-    with_images = {s.name: image_source(s, pets_video) for s in sequences} if "hog" in chosen else {}
-    if "hog" in chosen and not any(with_images.values()):
+    if "hog" in chosen and not any(s.images for s in sequences):
         raise DettaError("--variants hog: none of the chosen sequences has frames (TUD-Campus img1/, PETS09-S2L1's video)")
     for variant in chosen:
         if variant == "hog":
             inputs = []
             for s in sequences:
-                images = with_images[s.name]
-                if images is not None:
-                    base = s.bench_sequence()
-                    inputs.append(BenchSequence(s.name, s.fps, base.timestamps_ns, hog_detections(s, images, progress_enabled),
-                                                s.ground_truth, images))
+                if s.images is not None:
+                    inputs.append(with_detections(s.bench_sequence(), hog_detections(s, s.images, progress_enabled)))
             yield variant, inputs
             continue
         inputs = []

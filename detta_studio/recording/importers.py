@@ -9,6 +9,7 @@ goes whole into the recording metadata (``detta.recording`` key ``tsai_calibrati
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from collections.abc import Iterator
@@ -136,6 +137,24 @@ def _find_video(folder: Path) -> Path | None:
     return videos[0] if videos else None
 
 
+def motchallenge_images(source: str | os.PathLike, video: str | os.PathLike | None = None,
+                        progress: bool = False) -> Iterator[tuple[bytes, str]]:
+    """The frames of a MOTChallenge sequence folder as :func:`import_motchallenge` stores them, (encoded bytes,
+    ``"jpeg"`` or ``"png"``) per frame, at most ``seqinfo.ini``'s length: from ``img1/`` (or the folder
+    ``seqinfo.ini`` names; JPEG files as they are), else from ``video`` or a video file in the folder (each frame
+    JPEG-encoded). DettaError when there are neither."""
+    source = Path(source)
+    info = motchallenge.read_seqinfo(source / "seqinfo.ini")
+    image_dir = source / info.image_dir
+    if image_dir.is_dir():
+        return _encoded_images(_image_files(image_dir)[: info.length], progress)
+    video_path = Path(video) if video else _find_video(source)
+    if video_path is None:
+        raise DettaError(f"{source}: no {info.image_dir}/ folder and no video; pass --video FILE")
+    check_input_file(video_path, "video file")
+    return itertools.islice(((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress)), info.length)
+
+
 def import_motchallenge(
     source: str | os.PathLike, out: str | os.PathLike, video: str | os.PathLike | None = None, progress: bool = True
 ) -> int:
@@ -146,17 +165,9 @@ def import_motchallenge(
     """
     source = Path(source)
     info = motchallenge.read_seqinfo(source / "seqinfo.ini")
-    image_dir = source / info.image_dir
     detections = motchallenge.read_detections(source / "det" / "det.txt") if (source / "det" / "det.txt").is_file() else None
     truth = motchallenge.read_ground_truth(source / "gt" / "gt.txt") if (source / "gt" / "gt.txt").is_file() else None
-    if image_dir.is_dir():
-        images: Iterator[tuple[bytes, str]] = _encoded_images(_image_files(image_dir)[: info.length], progress)
-    else:
-        video_path = Path(video) if video else _find_video(source)
-        if video_path is None:
-            raise DettaError(f"{source}: no {info.image_dir}/ folder and no video; pass --video FILE")
-        check_input_file(video_path, "video file")
-        images = ((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress))
+    images = motchallenge_images(source, video, progress)
     metadata = {"source": "motchallenge", "sequence": info.name, "path": str(source), "fps": info.fps}
     calibrations = sorted((source / "calibration").glob("*.xml")) if (source / "calibration").is_dir() else []
     if calibrations:  # a Tsai camera calibration (PETS 2009): kept whole, for ground-plane geometry later

@@ -155,7 +155,7 @@ def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) 
     return pixels.copy()
 
 
-def _decode_compressed(data: bytes) -> np.ndarray:
+def decode_compressed(data: bytes) -> np.ndarray:
     """JPEG/PNG bytes → (H, W, 3) uint8 RGB."""
     if not data:
         raise ValueError("empty image data (0 bytes)")
@@ -171,7 +171,7 @@ def _decode_compressed(data: bytes) -> np.ndarray:
 def decode_image(schema_name: str, message: Any) -> np.ndarray:
     """A decoded image message (protobuf or ROS 2) → RGB (H, W, 3) uint8 or depth (H, W) float32 metres."""
     if schema_name in ("foxglove.CompressedImage", "sensor_msgs/msg/CompressedImage"):
-        return _decode_compressed(bytes(message.data))
+        return decode_compressed(bytes(message.data))
     if schema_name in ("foxglove.RawImage", "sensor_msgs/msg/Image"):
         return _decode_raw(message.width, message.height, message.encoding, message.step, bytes(message.data))
     raise ValueError(f"schema {schema_name!r} is not an image")
