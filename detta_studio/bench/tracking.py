@@ -139,9 +139,9 @@ def score_trackers(sequences: list[BenchSequence], names: list[str], repeats: in
     jobs = [(s, n) for s in sequences for n in names]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the peers warn about their own deprecations
-        warm_up = sequences[0].first_frames(10)
-        for name in names:  # untimed: loads compiled kernels, fills caches
-            run_tracker[name](warm_up)
+        for name in names:  # untimed: loads compiled kernels (those of every path the inputs take), fills caches
+            for sequence in sequences:
+                run_tracker[name](sequence.first_frames(10))
         for sequence, name in progress(jobs, desc=desc, unit="run", enabled=progress_enabled):
             frames = len(sequence.detections)
             best = np.inf

@@ -123,10 +123,22 @@ def _ranks(reference: np.ndarray, scores: np.ndarray) -> np.ndarray:
 def valid_detections(detections: Detections) -> tuple[np.ndarray, np.ndarray]:
     """(boxes (M, 4) px, scores (M,)) of the rows with a finite box and score and positive width and height."""
     boxes, scores = detections.boxes, detections.scores
-    keep = np.isfinite(boxes.sum(axis=1) + scores) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
-    if keep.all():
+    keep = _valid_rows(boxes, scores)
+    if keep is None:
         return boxes, scores
     return boxes[keep], scores[keep]
+
+
+@numba.njit(cache=True)
+def _valid_rows(boxes: np.ndarray, scores: np.ndarray) -> np.ndarray | None:
+    """None when every row of :func:`valid_detections` is valid, else the (M,) bool mask of the valid ones."""
+    keep = np.ones(scores.shape[0], np.bool_)
+    every = True
+    for k in range(scores.shape[0]):
+        x, y, w, h = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        keep[k] = np.isfinite(x + y + w + h + scores[k]) and w > 0 and h > 0
+        every = every and keep[k]
+    return None if every else keep
 
 
 class Clock:

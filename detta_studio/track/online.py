@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from detta_studio.geometry import iou_matrix
 from detta_studio.track import kalman
 from detta_studio.track.base import (
     HISTOGRAM_BINS,
@@ -55,13 +56,11 @@ from detta_studio.track.base import (
     MotionConfig,
     ScoreRanks,
     assign_pairs,
-    boxes_to_state,
     colour_histograms_compiled,
     gate_pairs_compiled,
     ground_positions,
     new_ground_filters,
     pixel_channels,
-    state_to_boxes,
     update_ground_filters,
     valid_detections,
 )
@@ -90,14 +89,19 @@ class OnlineConfig:
     """Detections ranked below this are weak: they only continue confirmed or lost tracks."""
     min_rank: float = 0.0
     """Detections ranked below this are not used at all."""
-    start_rank: float = 0.65
-    """An unmatched detection ranked at or above this starts a tentative track."""
+    start_rank: float = 0.3
+    """An unmatched detection ranked at or above this (and below ``confirmed_start_rank``) starts a tentative track,
+    unless it overlaps a detection matched in this frame at IoU >= ``tentative_overlap``."""
     confirmed_start_rank: float = 0.65
-    """An unmatched detection ranked at or above this starts a track that is confirmed at once."""
+    """An unmatched detection ranked at or above this starts a track that is confirmed at once; a tentative track
+    matched to a detection ranked this high is confirmed at once."""
+    tentative_overlap: float = 0.2
+    """A detection overlapping a detection matched in this frame at this IoU or more starts no tentative track."""
     low_iou_gate: float = 0.5
     """Minimum buffered IoU between a weak detection and a confirmed or lost track."""
-    confirm_s: float = 0.0
-    """A tentative track is confirmed when matched this many seconds or more after its birth (0: at its next match)."""
+    confirm_s: float = 0.5
+    """A tentative track matched in every frame is confirmed once it is this many seconds old (unmatched once, it
+    dies): evidence in time that starts a track whatever its detections' ranks."""
     appearance_gate: float = 0.5
     """Where frames are given: a track and a detection competing with others (a track with two candidate
     detections or a detection with two candidate tracks) are not paired when the Bhattacharyya distance of their
@@ -127,7 +131,7 @@ def association_pairs(table: np.ndarray, boxes: np.ndarray, ranks: np.ndarray, g
     for k in range(rows.shape[0]):
         rank = ranks[cols[k]]
         strong = rank >= weak_rank
-        if (rank < min_rank or (not strong and table[rows[k], STATE] == TENTATIVE) or table[rows[k], LOST_S] > max_lost_s
+        if (rank < min_rank or table[rows[k], LOST_S] > max_lost_s
                 or iou[k] < (iou_gate if strong else low_iou_gate)):
             continue
         rows[kept], cols[kept], iou[kept] = rows[k], cols[k], iou[k] + (bonus if strong else 0.0)
@@ -152,19 +156,23 @@ def predict_table(table: np.ndarray, dt: float, accel_std: float, ground_accel_s
 
 
 @numba.njit(cache=True)
-def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirm_s: float, max_lost_s: float, reid_s: float) -> np.ndarray:
+def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirming: np.ndarray, confirm_s: float,
+                       max_lost_s: float, reid_s: float) -> np.ndarray:
     """Step 5's bookkeeping, in place: time lost and state of every track; returns the (N,) alive mask (a lost track
-    lives ``max_lost_s``, or ``reid_s`` when it has a colour histogram)."""
+    lives ``max_lost_s``, or ``reid_s`` when it has a colour histogram). ``confirming`` (M,) bool: the detection
+    matched to ``matched_rows[k]`` ranks high enough to confirm a tentative track at once."""
     n = table.shape[0]
     matched = np.zeros(n, np.bool_)
-    for row in matched_rows:
-        matched[row] = True
+    confirmed_now = np.zeros(n, np.bool_)
+    for k in range(matched_rows.shape[0]):
+        matched[matched_rows[k]] = True
+        confirmed_now[matched_rows[k]] = confirming[k]
     alive = np.empty(n, np.bool_)
     for i in range(n):
         tentative = table[i, STATE] == TENTATIVE
         if matched[i]:
             table[i, LOST_S] = 0.0
-            if not tentative or table[i, AGE_S] >= confirm_s:
+            if not tentative or confirmed_now[i] or table[i, AGE_S] >= confirm_s:
                 table[i, STATE] = CONFIRMED
             alive[i] = True
         else:
@@ -176,15 +184,58 @@ def advance_life_cycle(table: np.ndarray, matched_rows: np.ndarray, confirm_s: f
 
 
 @numba.njit(cache=True)
-def shown_rows(table: np.ndarray, report_lost_s: float) -> np.ndarray:
-    """Rows of the tracks to output: confirmed ones, and lost ones for ``report_lost_s`` seconds."""
+def shown_tracks(table: np.ndarray, report_lost_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The tracks to output — confirmed ones, and lost ones for ``report_lost_s`` seconds — as (K,) ids, (K, 4)
+    boxes ``x, y, w, h`` px (:func:`~detta_studio.track.base.state_to_boxes` of the box state), (K,) ages in
+    frames, (K,) states and (K,) their table rows."""
     shown = np.empty(table.shape[0], np.int64)
     count = 0
     for i in range(table.shape[0]):
         if table[i, STATE] == CONFIRMED or (table[i, STATE] == LOST and table[i, LOST_S] <= report_lost_s):
             shown[count] = i
             count += 1
-    return shown[:count]
+    ids, boxes = np.empty(count, np.int64), np.empty((count, 4))
+    ages, states = np.empty(count, np.int64), np.empty(count, np.int8)
+    for k in range(count):
+        row = table[shown[k]]
+        width, height = max(row[2], 1.0), max(row[3], 1.0)
+        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = row[0] - width / 2, row[1] - height / 2, width, height
+        ids[k], ages[k], states[k] = np.int64(row[ID]), np.int64(row[AGE]), np.int8(row[STATE])
+    return ids, boxes, ages, states, shown[:count]
+
+
+@numba.njit(cache=True)
+def correct_boxes(table: np.ndarray, track_rows: np.ndarray, boxes: np.ndarray, det_rows: np.ndarray, meas_std: float) -> None:
+    """Kalman correction (step 5), in place, of the box filters of tracks ``track_rows`` with detections
+    ``det_rows`` of ``boxes`` (M, 4) ``x, y, w, h`` px, measured with ``meas_std`` box heights of noise."""
+    count = track_rows.shape[0]
+    state, std = np.empty((count, 4)), np.empty(count)
+    for k in range(count):
+        x, y, w, h = boxes[det_rows[k], 0], boxes[det_rows[k], 1], boxes[det_rows[k], 2], boxes[det_rows[k], 3]
+        state[k, 0], state[k, 1], state[k, 2], state[k, 3] = x + w / 2, y + h / 2, w, h
+        std[k] = meas_std * h
+    kalman.update(table[:, 0:11], track_rows, state, std)
+
+
+@numba.njit(cache=True)
+def new_track_rows(boxes: np.ndarray, confirmed: np.ndarray, first_id: int, meas_std: float,
+                   init_velocity_std: float) -> np.ndarray:
+    """(M, COLUMNS) table rows of new tracks at ``boxes`` (M, 4) ``x, y, w, h`` px (still, position variance
+    ``(meas_std·h)²``, velocity variance ``(init_velocity_std·h)²``), ids from ``first_id``, CONFIRMED where
+    ``confirmed`` (M,) else TENTATIVE, no ground filter (NaN) and no histogram."""
+    m = boxes.shape[0]
+    rows = np.zeros((m, COLUMNS))
+    for k in range(m):
+        x, y, w, h = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        rows[k, 0], rows[k, 1], rows[k, 2], rows[k, 3] = x + w / 2, y + h / 2, w, h
+        position_std, velocity_std = meas_std * h, init_velocity_std * h
+        rows[k, 8], rows[k, 10] = position_std * position_std, velocity_std * velocity_std
+        for column in range(GROUND.start, GROUND.stop):
+            rows[k, column] = np.nan
+        rows[k, ID] = first_id + k
+        rows[k, STATE] = CONFIRMED if confirmed[k] else TENTATIVE
+        rows[k, APPEARANCE_S] = np.inf
+    return rows
 
 
 class FrameHistograms:
@@ -316,8 +367,13 @@ class OnlineTracker:
         if histograms is not None:
             track_rows, det_rows = self._reidentify(starts, track_rows, det_rows, histograms)
         ground_xy = ground_positions(boxes, frame)
-        self._correct(track_rows, det_rows, boxes, None if ground_xy is None else ground_xy[det_rows], histograms)
+        self._correct(track_rows, det_rows, boxes, ranks[det_rows] >= cfg.confirmed_start_rank,
+                      None if ground_xy is None else ground_xy[det_rows], histograms)
         starts[det_rows] = False
+        tentative = np.flatnonzero(starts & (ranks < cfg.confirmed_start_rank))
+        if len(tentative) and len(det_rows):
+            overlap = iou_matrix(boxes[tentative], boxes[det_rows]).max(axis=1)
+            starts[tentative[overlap >= cfg.tentative_overlap]] = False
         if starts.any():
             self._start(boxes[starts], ranks[starts] >= cfg.confirmed_start_rank, None if ground_xy is None else ground_xy[starts])
         return self._output(ground_xy is not None)
@@ -351,19 +407,19 @@ class OnlineTracker:
         rows, cols = assign_pairs(rows, cols, similarity, len(self._table), len(free))
         return np.concatenate([track_rows, rows]), np.concatenate([det_rows, cols])
 
-    def _correct(self, track_rows: np.ndarray, det_rows: np.ndarray, boxes: np.ndarray, ground_xy: np.ndarray | None,
-                 histograms: FrameHistograms | None) -> None:
+    def _correct(self, track_rows: np.ndarray, det_rows: np.ndarray, boxes: np.ndarray, confirming: np.ndarray,
+                 ground_xy: np.ndarray | None, histograms: FrameHistograms | None) -> None:
         """Step 5: Kalman correction of tracks ``track_rows`` with detections ``det_rows`` of ``boxes`` (and their
-        ground positions ``ground_xy``), appearance refresh (:func:`refresh_appearance`), life cycles, deletion."""
+        ground positions ``ground_xy``), appearance refresh (:func:`refresh_appearance`), life cycles (``confirming``
+        (M,): the detection confirms a tentative track at once), deletion."""
         cfg = self.config
         table = self._table
-        matched = boxes[det_rows]
-        kalman.update(table[:, BOX], track_rows, boxes_to_state(matched), cfg.motion.meas_std * matched[:, 3])
+        correct_boxes(table, track_rows, boxes, det_rows, cfg.motion.meas_std)
         if ground_xy is not None:
             update_ground_filters(table[:, GROUND], track_rows, ground_xy, cfg.motion)  # a view: in place
         if histograms is not None:
             refresh_appearance(table, track_rows, det_rows, *histograms.arguments(), cfg.appearance_refresh_s, cfg.appearance_rate)
-        alive = advance_life_cycle(table, track_rows, cfg.confirm_s, cfg.motion.max_lost_s, cfg.reid_s)
+        alive = advance_life_cycle(table, track_rows, confirming, cfg.confirm_s, cfg.motion.max_lost_s, cfg.reid_s)
         if not alive.all():
             self._table = table[alive]
 
@@ -372,22 +428,17 @@ class OnlineTracker:
         self._table = np.concatenate([self._table, self._new_rows(boxes, confirmed, ground_xy)])
 
     def _new_rows(self, boxes: np.ndarray, confirmed: np.ndarray, ground_xy: np.ndarray | None) -> np.ndarray:
-        cfg = self.config
-        motion = cfg.motion
-        m = len(boxes)
-        rows = np.zeros((m, COLUMNS))
-        rows[:, BOX] = kalman.initial_rows(boxes_to_state(boxes), motion.meas_std * boxes[:, 3], motion.init_velocity_std * boxes[:, 3])
-        rows[:, GROUND] = np.nan if ground_xy is None else new_ground_filters(ground_xy, motion)
-        rows[:, ID] = np.arange(self._next_id, self._next_id + m)
-        rows[:, STATE] = np.where(confirmed, CONFIRMED, TENTATIVE)
-        rows[:, APPEARANCE_S] = np.inf
-        self._next_id += m
+        motion = self.config.motion
+        rows = new_track_rows(boxes, confirmed, self._next_id, motion.meas_std, motion.init_velocity_std)
+        if ground_xy is not None:
+            rows[:, GROUND] = new_ground_filters(ground_xy, motion)
+        self._next_id += len(boxes)
         return rows
 
     def _output(self, with_ground: bool) -> Tracks:
-        rows = self._table[shown_rows(self._table, self.config.motion.report_lost_s)]
+        ids, boxes, ages, states, shown = shown_tracks(self._table, self.config.motion.report_lost_s)
         ground_xy = ground_velocity = None
         if with_ground:
+            rows = self._table[shown]
             ground_xy, ground_velocity = rows[:, GROUND.start : GROUND.start + 2], rows[:, GROUND.start + 2 : GROUND.start + 4]
-        return Tracks(rows[:, ID].astype(np.int64), state_to_boxes(rows[:, 0:4]), rows[:, AGE].astype(np.int64),
-                      rows[:, STATE].astype(np.int8), ground_xy, ground_velocity)
+        return Tracks(ids, boxes, ages, states, ground_xy, ground_velocity)
