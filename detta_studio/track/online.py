@@ -10,8 +10,8 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
    grown by ``gate_sigmas`` predicted position standard deviations on each side, so the gate widens with Δt, with
    time lost and with the box's size: :func:`~detta_studio.track.base.gate_pairs`). Strong
    detections (r >= ``weak_rank``) pair with any track at IoU >= ``iou_gate``; weak ones (``min_rank <= r <
-   weak_rank``) only continue a confirmed or lost track, at IoU >= ``low_iou_gate`` (ByteTrack's idea: weak
-   detections never start a track). Strong pairs carry a bonus larger than any sum of IoUs, so one optimal
+   weak_rank``) only continue an existing track, at IoU >= ``low_iou_gate`` (ByteTrack's idea: weak detections
+   never start a track). Strong pairs carry a bonus larger than any sum of IoUs, so one optimal
    assignment first matches as many strong pairs as possible and gives weak detections only to the tracks left
    over. Where frames are given (appearance), competing pairs — a track with several candidate detections or a
    detection with several candidate tracks — whose colour histograms (torso hue × saturation,
@@ -24,13 +24,18 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
    the unmatched confirmed or lost tracks that have a histogram, within the same buffered-IoU gate (wide after a
    long gap) and at most ``reid_gate`` apart in appearance (optimal assignment on the distance);
 5. Kalman correction of matched tracks; a matched track's running histogram takes in its detection's when it is
-   ``appearance_refresh_s`` old (so about once a second per track); unmatched tentative tracks die; unmatched
+   ``appearance_refresh_s`` old (so about once a second per track); a tentative track is confirmed when matched
+   to a detection with r >= ``confirmed_start_rank`` or once it is ``confirm_s`` seconds old; unmatched tentative
+   tracks die; unmatched
    confirmed tracks become LOST (bridging: the box is the prediction) and die after ``max_lost_s`` seconds without
    a detection — ``reid_s`` seconds when they have a histogram, but after ``max_lost_s`` they are only matched by
    re-identification;
 6. unmatched detections with r >= ``confirmed_start_rank`` start confirmed tracks; those with ``start_rank <= r <
-   confirmed_start_rank`` start tentative tracks, confirmed when matched again ``confirm_s`` seconds or more after
-   their birth (0: at their next match), dropped when unmatched before.
+   confirmed_start_rank`` start tentative tracks unless they overlap a detection matched in this frame at IoU >=
+   ``tentative_overlap`` (a second box on a tracked person). So a person is tracked from the first detection that
+   ranks high in the detector's distribution, or after ``confirm_s`` seconds of detections in every frame, whatever
+   their ranks: one rule for detectors whose lower-ranked detections are mostly false and for those whose
+   detections are nearly all true.
 
 Output: CONFIRMED tracks matched in this frame, and LOST tracks for the first ``report_lost_s`` seconds of their
 gap. Ground-plane position and velocity come from a second Kalman filter on the boxes' foot points when the frame
@@ -86,7 +91,7 @@ class OnlineConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     """Motion model, gates and life cycle (shared with ``mdl``)."""
     weak_rank: float = 0.3
-    """Detections ranked below this are weak: they only continue confirmed or lost tracks."""
+    """Detections ranked below this are weak: they only continue existing tracks."""
     min_rank: float = 0.0
     """Detections ranked below this are not used at all."""
     start_rank: float = 0.3
@@ -98,7 +103,7 @@ class OnlineConfig:
     tentative_overlap: float = 0.2
     """A detection overlapping a detection matched in this frame at this IoU or more starts no tentative track."""
     low_iou_gate: float = 0.5
-    """Minimum buffered IoU between a weak detection and a confirmed or lost track."""
+    """Minimum buffered IoU between a weak detection and a track."""
     confirm_s: float = 0.5
     """A tentative track matched in every frame is confirmed once it is this many seconds old (unmatched once, it
     dies): evidence in time that starts a track whatever its detections' ranks."""
