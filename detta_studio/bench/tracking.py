@@ -4,7 +4,8 @@ detections.
 For every MOTChallenge sequence with ground truth, each tracker runs on the sequence's public detections
 (``det/det.txt``) in the same process, one after the other, and is scored with :mod:`detta_studio.evaluate.mot`
 (TrackEval's HOTA, CLEAR and identity metrics). Frames per second count only the trackers' ``update`` calls (the
-detections are converted to each tracker's input type beforehand), as CPU time of the calling thread with OpenCV
+detections are converted to each tracker's input type beforehand, frames decoded in blocks: :func:`decoded_ahead`),
+as CPU time of the calling thread with OpenCV
 held to that thread (``cv2.setNumThreads(1)``): the process's CPU clock also counted part of the video decoding
 done between updates for the trackers given frames. Each tracker's time is the best of ``--repeats`` runs. The peers run with their default parameters, given only the input's frame rate.
 Our trackers run with their defaults (one parameter set for all sequences). Sequences with frames (TUD-Campus's
@@ -20,9 +21,10 @@ variant.
 from __future__ import annotations
 
 import argparse
+import itertools
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -49,6 +51,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+DECODE_AHEAD = 32
+"""Frames decoded at once before the updates that use them (:func:`decoded_ahead`)."""
+
+
+def decoded_ahead(images: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
+    """``images`` in the same order, decoded :data:`DECODE_AHEAD` at a time: decoding a frame between two timed
+    updates evicts the tracker's working set from the CPU caches (on PETS09-S2L1's HOG detections, `online` ran at
+    about 60 % of the frames/s it has on frames decoded beforehand), which the trackers given no frames never
+    pay; in blocks, one update in 32 pays it."""
+    while block := list(itertools.islice(images, DECODE_AHEAD)):
+        yield from block
+
+
 def _ours(name: str) -> Callable:
     """A runner for one of our trackers: BenchSequence → (tracks by frame, the thread's CPU seconds in ``update``)."""
     from detta_studio.track import make_tracker
@@ -59,7 +74,7 @@ def _ours(name: str) -> Callable:
         tracker = make_tracker(name)
         outputs = {}
         seconds = 0.0
-        images = sequence.images() if sequence.images is not None else None
+        images = decoded_ahead(sequence.images()) if sequence.images is not None else None
         for t, (detections, stamp) in enumerate(zip(sequence.detections, sequence.timestamps_ns)):
             frame = Frame(int(stamp), t, next(images)) if images is not None else None
             start = time.thread_time()
@@ -91,7 +106,7 @@ def _peer(name: str) -> Callable:
             else:
                 inputs.append(sv.Detections(xyxy=xywh_to_xyxy(d.boxes).astype(np.float32), confidence=d.scores.astype(np.float32),
                                             class_id=np.zeros(len(d), int)))
-        images = sequence.images() if sequence.images is not None and name == "trackers.botsort" else None
+        images = decoded_ahead(sequence.images()) if sequence.images is not None and name == "trackers.botsort" else None
         results = []
         seconds = 0.0
         for t in range(len(inputs)):
