@@ -4,10 +4,14 @@ detections.
 For every MOTChallenge sequence with ground truth, each tracker runs on the sequence's public detections
 (``det/det.txt``) in the same process, one after the other, and is scored with :mod:`detta_studio.evaluate.mot`
 (TrackEval's HOTA, CLEAR and identity metrics). Frames per second count only the trackers' ``update`` calls (the
-detections are converted to each tracker's input type beforehand), as CPU time of the calling thread with OpenCV
+detections are converted to each tracker's input type beforehand, frames decoded in blocks: :func:`decoded_ahead`),
+as CPU time of the calling thread with OpenCV
 held to that thread (``cv2.setNumThreads(1)``): the process's CPU clock also counted part of the video decoding
 done between updates for the trackers given frames. Each tracker's time is the best of ``--repeats`` runs. The peers run with their default parameters, given only the input's frame rate.
-Our trackers run with their defaults (one parameter set for all sequences).
+Our trackers run with their defaults (one parameter set for all sequences). Sequences with frames (TUD-Campus's
+``img1/``, PETS09-S2L1's video where ``--pets-video`` or the default cache has it) give the trackers that use
+pixels (``online``, ``mdl``, BoT-SORT) their frames, decoded as a pipeline run over the imported sequence decodes
+them, so the scores are those ``detta run`` / ``detta batch`` get with ``--detector replay``.
 
 ``--robustness`` runs all of them on variants of the sequences instead (:mod:`detta_studio.bench.tracking_variants`:
 frame rate subsampled, scores remapped, detections thinned or jittered, our own HOG detections), one table per
@@ -17,9 +21,10 @@ variant.
 from __future__ import annotations
 
 import argparse
+import itertools
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -41,9 +46,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robustness", action="store_true",
                         help=f"run on variants of the sequences instead ({', '.join(VARIANTS)})")
     parser.add_argument("--variants", help="with --robustness: comma-separated variant names (default: all)")
-    parser.add_argument("--pets-video", help="PETS09-S2L1's video for the hog variant (default: what "
+    parser.add_argument("--pets-video", help="PETS09-S2L1's video, its frames (default: what "
                                              "../shared/data/get_pets_video.sh fetched, ~/.cache/detta/pets09/vtest.avi)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+DECODE_AHEAD = 32
+"""Frames decoded at once before the updates that use them (:func:`decoded_ahead`)."""
+
+
+def decoded_ahead(images: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
+    """``images`` in the same order, decoded :data:`DECODE_AHEAD` at a time: decoding a frame between two timed
+    updates evicts the tracker's working set from the CPU caches (on PETS09-S2L1's HOG detections, `online` ran at
+    about 60 % of the frames/s it has on frames decoded beforehand), which the trackers given no frames never
+    pay; in blocks, one update in 32 pays it."""
+    while block := list(itertools.islice(images, DECODE_AHEAD)):
+        yield from block
 
 
 def _ours(name: str) -> Callable:
@@ -56,9 +74,9 @@ def _ours(name: str) -> Callable:
         tracker = make_tracker(name)
         outputs = {}
         seconds = 0.0
-        images = sequence.images() if sequence.images is not None else None
+        images = decoded_ahead(sequence.images()) if sequence.images is not None else None
         for t, (detections, stamp) in enumerate(zip(sequence.detections, sequence.timestamps_ns)):
-            frame = Frame(int(stamp), t, next(images)[:, :, ::-1]) if images is not None else None  # BGR → RGB
+            frame = Frame(int(stamp), t, next(images)) if images is not None else None
             start = time.thread_time()
             outputs[t] = tracker.update(detections, int(stamp), frame)
             seconds += time.thread_time() - start
@@ -88,11 +106,11 @@ def _peer(name: str) -> Callable:
             else:
                 inputs.append(sv.Detections(xyxy=xywh_to_xyxy(d.boxes).astype(np.float32), confidence=d.scores.astype(np.float32),
                                             class_id=np.zeros(len(d), int)))
-        images = sequence.images() if sequence.images is not None and name == "trackers.botsort" else None
+        images = decoded_ahead(sequence.images()) if sequence.images is not None and name == "trackers.botsort" else None
         results = []
         seconds = 0.0
         for t in range(len(inputs)):
-            frame = next(images) if images is not None else None
+            frame = np.ascontiguousarray(next(images)[:, :, ::-1]) if images is not None else None  # BGR, as OpenCV reads
             start = time.thread_time()
             results.append(tracker.update(inputs[t]) if frame is None else tracker.update(inputs[t], frame))
             seconds += time.thread_time() - start
@@ -136,9 +154,9 @@ def score_trackers(sequences: list[BenchSequence], names: list[str], repeats: in
     jobs = [(s, n) for s in sequences for n in names]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the peers warn about their own deprecations
-        warm_up = sequences[0].first_frames(10)
-        for name in names:  # untimed: loads compiled kernels, fills caches
-            run_tracker[name](warm_up)
+        for name in names:  # untimed: loads compiled kernels (those of every path the inputs take), fills caches
+            for sequence in sequences:
+                run_tracker[name](sequence.first_frames(10))
         for sequence, name in progress(jobs, desc=desc, unit="run", enabled=progress_enabled):
             frames = len(sequence.detections)
             best = np.inf
@@ -186,7 +204,7 @@ def run(args: argparse.Namespace) -> dict:
     from detta_studio.paths import SHARED_DATA
 
     data = args.data or SHARED_DATA / "mot15"
-    sequences = load_sequences(data, args.seqs, args.gt_root)
+    sequences = load_sequences(data, args.seqs, args.gt_root, args.pets_video)
     about = {"data": str(data), "gt_root": args.gt_root, "config": asdict(TrackingConfig()),
              "machine": f"{platform.machine()}, {platform.python_version()}, {time.strftime('%Y-%m-%d')}"}
     if not args.robustness:
@@ -195,7 +213,7 @@ def run(args: argparse.Namespace) -> dict:
         return {"sequences": per_sequence, "combined": combined, "verdict": verdict(combined), **about}
     chosen = [v.strip() for v in args.variants.split(",")] if args.variants else None
     variants = {}
-    for variant, inputs in make_variants(sequences, chosen, args.pets_video, not args.no_progress):
+    for variant, inputs in make_variants(sequences, chosen, not args.no_progress):
         per_sequence, combined = score_trackers(inputs, names, args.repeats or 1, not args.no_progress, desc=variant)
         variants[variant] = {
             "combined": {n: {k: row[k] for k in ROBUSTNESS_FIELDS} for n, row in combined.items()},
