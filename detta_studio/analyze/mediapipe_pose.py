@@ -86,13 +86,22 @@ def landmarks_to_skeleton(tracks: Tracks, batch: CropBatch, found: np.ndarray, l
 
     ``found`` (K,) bool: a pose was found in crop k; ``landmarks`` (K, 33, 2) crop px; ``visibility`` (K, 33) in [0, 1].
     Joints are ``visible`` where their confidence is at least ``min_visibility``."""
+    joints_crop, confidence = landmarks_to_joints(landmarks, visibility)
+    return joints_to_skeleton(tracks, batch, found, joints_crop, confidence, min_visibility)
+
+
+def joints_to_skeleton(tracks: Tracks, batch: CropBatch, found: np.ndarray, joints_crop: np.ndarray,
+                       confidence: np.ndarray, min_visibility: float) -> tuple[Skeleton, dict[int, str]]:
+    """Our 8 joints on the crops of ``batch`` → (Skeleton in image px, skipped track id → reason): the skeleton
+    modules' common output contract. ``found`` (K,) bool: a pose was found in crop k (else the track is skipped,
+    "no pose found in the crop"); ``joints_crop`` (K, 8, 2) crop px; ``confidence`` (K, 8) in [0, 1]. Joints are
+    ``visible`` where their confidence is at least ``min_visibility``."""
     skipped = {int(tracks.ids[row]): reason for row, reason in batch.skipped.items()}
     skipped.update({int(tracks.ids[row]): "no pose found in the crop" for row in batch.rows[~found]})
     if not found.any():
         return Skeleton.empty(), skipped
-    joints_crop, confidence = landmarks_to_joints(landmarks[found], visibility[found])
-    joints = batch.to_image(joints_crop, found)
-    return Skeleton(tracks.ids[batch.rows[found]], joints, confidence, confidence >= min_visibility), skipped
+    joints = batch.to_image(joints_crop[found], found)
+    return Skeleton(tracks.ids[batch.rows[found]], joints, confidence[found], confidence[found] >= min_visibility), skipped
 
 
 class MediapipeSkeleton:

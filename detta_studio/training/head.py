@@ -270,9 +270,16 @@ def default_head_recordings(video: str | None = None, progress: bool = True) -> 
 
     PETS09-S2L1 comes from ``../shared/data/mot15`` with its video (``video``, default the path
     ``../shared/data/get_pets_video.sh`` fetches to); the synthetic scenes of :data:`TRAINING_SYNTHETIC_SEEDS`."""
+    from detta_studio.synthetic.sample import sample_recording
+
+    return [pets_recording(video, progress)] + [sample_recording(seed=seed, progress=progress) for seed in TRAINING_SYNTHETIC_SEEDS]
+
+
+def pets_recording(video: str | None = None, progress: bool = True) -> Path:
+    """``recordings/pets09-s2l1.mcap``, imported from ``../shared/data/mot15`` with its video (``video``, default the
+    path ``../shared/data/get_pets_video.sh`` fetches to) when missing."""
     from detta_studio.paths import RECORDINGS_DIR, SHARED_DATA
     from detta_studio.recording.importers import import_motchallenge
-    from detta_studio.synthetic.sample import sample_recording
 
     pets = RECORDINGS_DIR / "pets09-s2l1.mcap"
     if not pets.is_file():
@@ -284,7 +291,7 @@ def default_head_recordings(video: str | None = None, progress: bool = True) -> 
             raise DettaError(f"{video_path}: PETS09-S2L1's video is absent; run `bash ../shared/data/get_pets_video.sh` "
                              "or pass --video")
         import_motchallenge(source, pets, video=video_path, progress=progress)
-    return [pets] + [sample_recording(seed=seed, progress=progress) for seed in TRAINING_SYNTHETIC_SEEDS]
+    return pets
 
 
 def format_report(report: dict) -> str:
