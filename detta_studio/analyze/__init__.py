@@ -121,6 +121,12 @@ def _skeleton_blazepose(options: dict) -> AnalysisModule:
     return BlazePoseSkeleton(_config(BlazePoseConfig, options, "blazepose"))
 
 
+def _skeleton_tinypose(options: dict) -> AnalysisModule:
+    from detta_studio.analyze.tinypose import TinyPoseConfig, TinyPoseSkeleton
+
+    return TinyPoseSkeleton(_config(TinyPoseConfig, options, "tinypose"))
+
+
 def _skeleton_googlenet(options: dict) -> AnalysisModule:
     from detta_studio.analyze.googlenet import GoogLeNetConfig, GoogLeNetSkeleton
 
@@ -143,11 +149,13 @@ HEAD_MODULES: Registry[AnalysisModule] = Registry("head module", dict, {"biterni
 SKELETON_MODULES: Registry[AnalysisModule] = Registry("skeleton module", dict, {
     "mediapipe": _skeleton_mediapipe,
     "blazepose": _skeleton_blazepose,
+    "tinypose": _skeleton_tinypose,
     "googlenet": _skeleton_googlenet,
 })
 """Skeleton module name → factory(options): ``mediapipe`` (bundled BlazePose through mediapipe's pose graph, one
 crop at a time, works offline, see :class:`mediapipe_pose.MediapipeConfig`), ``blazepose`` (the same bundled
-landmark model run directly on the crops, batched, see :class:`blazepose.BlazePoseConfig`), ``googlenet`` (the
+landmark model run directly on the crops, batched, see :class:`blazepose.BlazePoseConfig`), ``tinypose`` (a small
+net distilled here from ``blazepose``, shipped weights, batched, see :class:`tinypose.TinyPoseConfig`), ``googlenet`` (the
 paper's heatmap net, needs weights from ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
 
 

@@ -8,6 +8,7 @@ already cut crops (batch = one forward pass; mediapipe runs its crops one by one
 alternating within a round. ``head.*`` is the default BiternionNet (``fcn``), ``head.gcpr15.*`` the GCPR'15
 one; ``skeleton.blazepose`` is BlazePose's landmark model alone on ONNX Runtime (passes of up to 4 crops),
 ``skeleton.blazepose.onepass`` the same with every crop of a call in one pass, ``skeleton.blazepose.litert`` the same model in the LiteRT interpreter (one crop per invocation),
+``skeleton.tinypose`` the net distilled here from ``blazepose`` (128 px crops, all in one pass),
 ``skeleton.mediapipe`` mediapipe's whole pose graph per crop (the reference the others' ``ratios`` are taken
 against); ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
 """
@@ -34,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1,
                         help="intra-op threads for torch and ONNX Runtime (default 1: on this shared 2-core machine, 2 threads made torch erratic)")
     parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,"
-                        "skeleton.blazepose,skeleton.blazepose.onepass,skeleton.blazepose.litert,skeleton.googlenet",
+                        "skeleton.blazepose,skeleton.blazepose.onepass,skeleton.blazepose.litert,skeleton.tinypose,skeleton.googlenet",
                         help="comma-separated subset of the modules (default all)")
 
 
@@ -86,6 +87,7 @@ def _make_modules(names: list[str], threads: int) -> dict:
         "skeleton.blazepose.onepass": lambda: make_skeleton_module("blazepose", {"backend": "onnx", "threads": threads,
                                                                                   "max_batch": None}),
         "skeleton.blazepose.litert": lambda: make_skeleton_module("blazepose", {"backend": "litert", "threads": threads}),
+        "skeleton.tinypose": lambda: make_skeleton_module("tinypose", {"threads": threads}),
         "skeleton.googlenet": lambda: make_skeleton_module("googlenet", {"untrained": True, "threads": threads}),
     }
     unknown = [n for n in names if n not in factories]

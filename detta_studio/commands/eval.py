@@ -65,7 +65,7 @@ def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
     skeleton.add_argument("source", help="MCAP recording with gt skeletons, or a COCO-style keypoint JSON")
     skeleton.add_argument("--images", help="for a keypoint JSON: the folder its image names are relative to")
     skeleton.add_argument("--module", default=DEFAULT_SKELETON_MODULE,
-                          help=f"skeleton module: blazepose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
+                          help=f"skeleton module: blazepose | tinypose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
     skeleton.add_argument("--weights", help="googlenet: weights from detta train skeleton")
     skeleton.add_argument("--json", metavar="FILE", help="write the result as JSON")
     skeleton.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -1,4 +1,5 @@
-"""Train an analysis model: `head` (BiternionNet head orientation) or `skeleton` (the GoogLeNet-17 heatmap net).
+"""Train an analysis model: `head` (BiternionNet head orientation), `skeleton` (the GoogLeNet-17 heatmap net) or
+`tinypose` (the small skeleton net distilled from `blazepose`).
 
 `detta train head` without --data trains on the recipe of the shipped weights (PETS09-S2L1 walking-direction labels
 plus synthetic scenes, see analyze/weights/MODEL_CARD.md), importing/rendering those recordings into recordings/
@@ -8,6 +9,12 @@ Examples:
   detta train head --out /tmp/head.pt --json /tmp/head.json
   detta train head --data recordings/pets09-s2l1.mcap --arch gcpr15 --loss cosine --epochs 8 --out /tmp/gcpr15.pt
   detta train skeleton --coco ../shared/data/posetrack18_sample/annotations/test_posetrack18_val.json --epochs 2 --input-px 128 --out /tmp/skeleton.pt
+  detta train tinypose --label-cache /tmp/tinypose-labels --out /tmp/tinypose.onnx --json /tmp/tinypose.json
+
+`detta train tinypose` without --data trains on the recipe of the shipped weights (PETS09-S2L1 frames < 500 with
+`blazepose` as the teacher, synthetic seeds 1-6 with their ground truth; analyze/weights/TINYPOSE_MODEL_CARD.md).
+Output: the ONNX graph the `tinypose` module runs (--out) and the training report beside it (same name, .json),
+which the module and `detta eval skeleton` read (the evaluation refuses the recordings trained on).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser, selected: str | None = None) 
     add_nested_commands(parser, "model", "MODEL", {
         "head": ("BiternionNet head orientation from head-yaw labels in recordings", _head_arguments),
         "skeleton": ("GoogLeNet-17 joint heatmaps from COCO-style keypoint files", _skeleton_arguments),
+        "tinypose": ("the small skeleton net distilled from blazepose and synthetic ground truth", _tinypose_arguments),
     }, selected, description=__doc__)
 
 
@@ -66,6 +74,28 @@ def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
     skeleton.set_defaults(train=_train_skeleton)
 
 
+def _tinypose_arguments(tinypose: argparse.ArgumentParser) -> None:
+    tinypose.add_argument("--data", action="append", metavar="REC",
+                          help="MCAP recording with gt boxes (gt skeletons are the targets where present, else the "
+                               "blazepose teacher's output); repeatable; default: the shipped weights' recipe")
+    tinypose.add_argument("--video", help="for the default recipe: PETS09-S2L1's video (default ~/.cache/detta/pets09/vtest.avi)")
+    tinypose.add_argument("--before-frame", type=int, default=500,
+                          help="use only frames below this index of every recording (default 500: PETS09-S2L1's "
+                               "later frames are test data); 0: all frames")
+    tinypose.add_argument("--label-cache", metavar="DIR", help="keep / reuse each recording's samples (teacher labels) here")
+    tinypose.add_argument("--epochs", type=int, default=2, help="default 2")
+    tinypose.add_argument("--batch-size", type=int, default=32, help="default 32")
+    tinypose.add_argument("--lr", type=float, default=3e-3, help="peak learning rate (one-cycle; default 3e-3)")
+    tinypose.add_argument("--val-fraction", type=float, default=0.05, help="share of each recording's people held out (default 0.05)")
+    tinypose.add_argument("--max-minutes", type=float, help="stop after the step in which this much time (minutes) has passed since the start")
+    tinypose.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and augmentation (default 0)")
+    tinypose.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    tinypose.add_argument("--out", default="tinypose.onnx", help="ONNX file to write (default ./tinypose.onnx); the report beside it (.json)")
+    tinypose.add_argument("--json", metavar="FILE", help="also write the training report here")
+    tinypose.add_argument("--no-progress", action="store_true", help="no progress bars")
+    tinypose.set_defaults(train=_train_tinypose)
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -74,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
     outputs = {"--out": args.out, "--json": args.json}
     if args.model == "head":
         outputs["--out (its .onnx)"] = Path(args.out).with_suffix(".onnx")
+        inputs = [*(args.data or []), args.video]
+    elif args.model == "tinypose":
+        outputs["--out (its .json)"] = Path(args.out).with_suffix(".json")
         inputs = [*(args.data or []), args.video]
     else:
         inputs = [*args.coco, *args.val, args.images]
@@ -138,4 +171,34 @@ def _train_skeleton(args: argparse.Namespace) -> int:
             shown = "  ".join(f"{g} {v:.1f}" if v is not None else f"{g} -" for g, v in groups.items())
             print(f"{name.replace('_pckh', '')} PCKh@0.5 (%): {shown}")
     _save(checkpoint, report, args)
+    return 0
+
+
+def _train_tinypose(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from detta_studio.files import atomic_output, write_json
+    from detta_studio.training.tinypose import TinyPoseTrainConfig, default_tinypose_recordings, train_tinypose
+    from detta_studio.training.tinypose_net import export_onnx
+
+    recordings = args.data or [str(p) for p in default_tinypose_recordings(video=args.video, progress=not args.no_progress)]
+    config = TinyPoseTrainConfig(recordings=tuple(str(r) for r in recordings), before_frame=args.before_frame or None,
+                                 label_cache=args.label_cache, epochs=args.epochs, batch_size=args.batch_size,
+                                 learning_rate=args.lr, val_fraction=args.val_fraction, seed=args.seed,
+                                 threads=args.threads, max_minutes=args.max_minutes)
+    net, report = train_tinypose(config, progress=not args.no_progress)
+    for entry in report["data"]:
+        print(f"{entry['recording']}: {entry['samples']} crops of {entry['people']} people ({entry['present']} with a pose)")
+    for name in ("train", "val"):
+        scores = report[name]
+        error = "-" if scores["joint_error_px"] is None else f"{scores['joint_error_px']:.2f} px"
+        accuracy = "-" if scores["presence_accuracy"] is None else f"{100 * scores['presence_accuracy']:.1f} %"
+        print(f"{name}: {scores['samples']} crops, joint error {error} (at 128 px), pose presence right {accuracy}")
+    print(f"{report['epochs_run']} epochs, final loss {report['loss_per_epoch'][-1]:.4f}, {report['seconds']:.0f} s")
+    with atomic_output(args.out) as temporary:
+        export_onnx(net, temporary)
+    print(f"wrote {args.out}")
+    for path in filter(None, [Path(args.out).with_suffix(".json"), args.json]):
+        write_json(path, report)
+        print(f"wrote {path}")
     return 0
