@@ -3,7 +3,7 @@
 The crops are the skeleton modules' own (a square 1.3× the box, black outside the box grown by 10 %;
 :func:`mediapipe_pose.person_crops`), cut at 128 × 128 instead of 256 × 256, RGB in [0, 1]. All crops of a call go
 through the net in one forward pass (or passes of ``max_batch``). The net (:mod:`training.tinypose_net`, about
-43 M multiply-adds per crop against BlazePose's 700 MFLOP) gives our 8 joints directly (soft-argmax of 32 × 32
+15 M multiply-adds per crop against BlazePose's 700 MFLOP) gives our 8 joints directly (soft-argmax of 32 × 32
 heatmaps), a confidence per joint and a pose-presence score; the output contract is ``blazepose``'s: a track whose
 pose score is below ``min_presence`` is skipped ("no pose found in the crop"), a joint is ``visible`` where its
 confidence is at least ``min_visibility``.
