@@ -70,7 +70,7 @@ def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
                           help="for a recording: its skeleton ground truth from an annotation database (detta annotate) "
                                "or file (detta export), instead of its /detta/gt/skeleton channel")
     skeleton.add_argument("--module", default=DEFAULT_SKELETON_MODULE,
-                          help=f"skeleton module: blazepose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
+                          help=f"skeleton module: blazepose | tinypose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
     skeleton.add_argument("--weights", help="googlenet: weights from detta train skeleton")
     skeleton.add_argument("--json", metavar="FILE", help="write the result as JSON")
     skeleton.add_argument("--no-progress", action="store_true", help="no progress bars")
