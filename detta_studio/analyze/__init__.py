@@ -159,7 +159,7 @@ net distilled here from ``blazepose``, shipped weights, batched, see :class:`tin
 paper's heatmap net, needs weights from ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
 
 
-THREADED_MODULES = frozenset({"biternion", "blazepose", "googlenet"})
+THREADED_MODULES = frozenset({"biternion", "blazepose", "tinypose", "googlenet"})
 """The modules whose options take ``threads``: the intra-op threads of their inference backend (ONNX Runtime,
 LiteRT or torch). ``mediapipe`` has no such option (its graph sizes its own)."""
 

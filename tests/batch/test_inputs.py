@@ -107,8 +107,9 @@ def test_the_threaded_modules_are_those_whose_options_take_threads():
     from detta_studio.analyze.googlenet import GoogLeNetConfig
     from detta_studio.analyze.head import BiternionConfig
     from detta_studio.analyze.mediapipe_pose import MediapipeConfig
+    from detta_studio.analyze.tinypose import TinyPoseConfig
 
     configs = {"biternion": BiternionConfig, "blazepose": BlazePoseConfig, "googlenet": GoogLeNetConfig,
-               "mediapipe": MediapipeConfig}
+               "mediapipe": MediapipeConfig, "tinypose": TinyPoseConfig}
     assert set(HEAD_MODULES) | set(SKELETON_MODULES) == set(configs)  # a new module: say here whether it takes threads
     assert {name for name, config in configs.items() if "threads" in config.__dataclass_fields__} == THREADED_MODULES
