@@ -282,8 +282,7 @@ def test_ray_sweep_equals_the_local_sweep(ray_cluster, shared_data, tmp_path):
 def test_batch_mot_scores_equal_detta_track(ray_cluster, tud_recording, tmp_path):
     """TUD-Campus imported, public detections replayed, online tracker: the batch's combined MOT row equals, every
     field, the scores of the same tracker over the same recording's frames scored the TrackEval way (what
-    ``detta track`` prints). Not ``detta bench tracking``'s row: that bench gives the trackers no frames, while a
-    pipeline run does, and ``online`` uses their colour histograms (README, Detection and tracking)."""
+    ``detta track`` prints). The batch against ``detta bench tracking``: test_batch_bench_parity.py."""
     from detta_studio.evaluate import mot
     from detta_studio.recording.reader import Recording
     from detta_studio.runs.tracking import track_recording
