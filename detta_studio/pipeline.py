@@ -16,7 +16,7 @@ The clock is the recording's: Δt for trackers and filters comes from frame time
 3. the filters fold the new observations in and predict every other live track (``predicted`` in the result).
 
 Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, the two
-modules side by side); the results are the same.
+modules side by side, each module's tracks split among instances of it); the results are the same.
 """
 
 from __future__ import annotations
@@ -158,39 +158,46 @@ def _coefficient_of_variation(values: list[float]) -> float | None:
     return float(array.std() / array.mean()) if len(array) and array.mean() > 0 else None
 
 
-PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}, "blazepose": {"parallel_passes": 2}}
-"""Module name → the options a pipelined run with the modules side by side (``workers`` >= 2) gives it unless the
-run's own options set them: one ONNX Runtime intra-op thread for the head module (serial: the library's default,
-one per core), so that it and the skeleton module do not oversubscribe two cores; ``blazepose`` runs its passes
-two at once (serial: one after the other). The results are the same as serial's (a test compares the streams)."""
+PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}}
+"""Module name → the options each instance of it gets in a pipelined run with two or more instances per module
+(``workers`` >= 2) unless the run's own options set them: one ONNX Runtime intra-op thread for the head module
+(serial: the library's default, one per core), as ``blazepose`` has by default, so that the instances side by side
+do not oversubscribe the cores. The results are the same as serial's (a test compares the streams)."""
 
 
 def module_options(name: str, options: dict, workers: int | None) -> dict:
     """The options of module ``name`` in a run: ``options``, over :data:`PIPELINED_MODULE_OPTIONS` in a pipelined
-    run with two or more module threads."""
+    run with two or more instances per module."""
     pipelined = PIPELINED_MODULE_OPTIONS.get(name, {}) if workers is not None and workers >= 2 else {}
     return pipelined | options
 
 
 def build_stages(config: PipelineConfig, recording, workers: int | None = None) -> Stages:
-    """Builds the detector, tracker and analysis modules named in ``config`` (None where switched off), with the
-    module options of a run with ``workers`` (see :func:`run_pipeline`; :func:`module_options`)."""
-    detector = tracker = head = skeleton = None
+    """Builds the detector, tracker and analysis modules named in ``config`` (None where switched off) for a run with
+    ``workers`` (see :func:`run_pipeline`): with ``workers`` >= 2 each module is that many instances side by side,
+    each on a share of a frame's tracks (:class:`~detta_studio.analyze.sharded.ShardedModule`), with the options of
+    :func:`module_options`."""
+    detector = tracker = None
     if config.tracker != GROUND_TRUTH_TRACKER:
         from detta_studio.detect import make_detector
         from detta_studio.track import make_tracker
 
         detector = make_detector(config.detector, recording, config.detection)
         tracker = make_tracker(config.tracker, config.tracking)
-    if config.head != NO_MODULE:
-        from detta_studio.analyze import make_head_module
+    from detta_studio.analyze import make_head_module, make_skeleton_module
 
-        head = make_head_module(config.head, module_options(config.head, config.head_options, workers))
-    if config.skeleton != NO_MODULE:
-        from detta_studio.analyze import make_skeleton_module
+    def module(make, name: str, options: dict) -> AnalysisModule | None:
+        if name == NO_MODULE:
+            return None
+        options = module_options(name, options, workers)
+        if workers is None or workers < 2:
+            return make(name, options)
+        from detta_studio.analyze.sharded import ShardedModule
 
-        skeleton = make_skeleton_module(config.skeleton, module_options(config.skeleton, config.skeleton_options, workers))
-    return Stages(detector, tracker, head, skeleton)
+        return ShardedModule([make(name, options) for _ in range(workers)])
+
+    return Stages(detector, tracker, module(make_head_module, config.head, config.head_options),
+                  module(make_skeleton_module, config.skeleton, config.skeleton_options))
 
 
 def ground_truth_tracks(truth: GroundTruth | None) -> Tracks:
@@ -358,9 +365,10 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
 
     ``workers``: None runs everything in the calling thread, one frame after the other (serial). A number N >= 1
     runs the three stages overlapped (:func:`detta_studio.overlap.run_overlapped`: reading, detecting and tracking
-    frame t+1 while frame t is analysed, and the sinks of frame t-1 meanwhile), with N threads for the analysis
-    modules (2: head and skeleton side by side). Results are the same either way, frame by frame. Errors in any
-    stage, and Ctrl-C, stop the whole run and are raised here.
+    frame t+1 while frame t is analysed, and the sinks of frame t-1 meanwhile); with N >= 2 the head module runs
+    beside the skeleton module, and each module is N instances side by side, each on a share of the frame's tracks
+    (:func:`build_stages`; prebuilt ``stages`` should come from it with the same ``workers``). Results are the same
+    either way, frame by frame. Errors in any stage, and Ctrl-C, stop the whole run and are raised here.
 
     Returns the run's :class:`PipelineStats`.
     """
@@ -384,7 +392,7 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
     with contextlib.ExitStack() as cleanup:
         bar = cleanup.enter_context(progress_bar(desc="detta run", total=total, enabled=progress))
         pool = None if workers is None or workers < 2 else cleanup.enter_context(
-            ThreadPoolExecutor(max_workers=workers - 1, thread_name_prefix="detta-module"))
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="detta-module"))  # the head beside the skeleton
         run = _FrameStages(recording, config, stages, list(sinks), steps, frames, pool, bar)
         run_start = time.perf_counter()
         if workers is None:

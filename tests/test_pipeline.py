@@ -182,7 +182,7 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
     with Recording(tiny_scene) as recording:
         for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
             sink = Collect()
-            stages = build_stages(config, recording, workers)  # pipelined: one intra-op thread, passes side by side
+            stages = build_stages(config, recording, workers)  # pipelined: each module's tracks split among 2 instances
             with McapResultsSink(tmp_path / f"{name}.mcap", recording, config.to_json()) as results:
                 stats[name] = run_pipeline(recording, config, [sink, results], progress=False, stages=stages, workers=workers)
             streams[name] = sink.results
@@ -204,8 +204,22 @@ def test_a_pipelined_run_gives_its_modules_one_thread_each_unless_told_otherwise
     assert module_options("biternion", {}, None) == {} and module_options("biternion", {}, 1) == {}
     assert module_options("biternion", {}, 2) == {"threads": 1}
     assert module_options("biternion", {"threads": 2}, 2) == {"threads": 2}  # the run's own options win
-    assert module_options("blazepose", {"max_batch": 2}, 2) == {"parallel_passes": 2, "max_batch": 2}
+    assert module_options("blazepose", {"max_batch": 2}, 2) == {"max_batch": 2}
     assert module_options("mediapipe", {}, 2) == {}
+
+
+def test_a_pipelined_run_has_workers_instances_of_each_module(tiny_scene):
+    from detta_studio.analyze.sharded import ShardedModule
+    from detta_studio.pipeline import build_stages
+
+    config = PipelineConfig(tracker="gt", skeleton_options={"max_batch": 2})
+    with Recording(tiny_scene) as recording:
+        serial, pipelined = build_stages(config, recording), build_stages(config, recording, 3)
+    assert not isinstance(serial.head, ShardedModule) and serial.head._session.get_session_options().intra_op_num_threads == 0
+    for module in (pipelined.head, pipelined.skeleton):
+        assert isinstance(module, ShardedModule) and len(module.replicas) == 3
+    assert all(replica._session.get_session_options().intra_op_num_threads == 1 for replica in pipelined.head.replicas)
+    assert all(replica.config.max_batch == 2 for replica in pipelined.skeleton.replicas)
 
 
 class FailingSink:

@@ -20,7 +20,7 @@ the ``mediapipe`` module's own code (:func:`mediapipe_pose.landmarks_to_skeleton
 Backends (``backend``): ``onnx`` (default) converts the TFLite model to ONNX in memory when the module is made
 (:mod:`detta_studio.analyze.tflite_onnx`), keeping only the landmark, pose-score and
 heatmap outputs (BlazePose's segmentation mask and world landmarks are not computed), and runs the crops of a call
-in batched ONNX Runtime passes (``max_batch``), one after the other or ``parallel_passes`` at once; ``litert``
+in batched ONNX Runtime passes (``max_batch``), one after the other; ``litert``
 runs the unchanged TFLite model with all its outputs in the LiteRT interpreter (``ai-edge-litert``, XNNPACK), one
 crop per invocation.
 """
@@ -28,7 +28,6 @@ crop per invocation.
 from __future__ import annotations
 
 import importlib.util
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,10 +68,8 @@ def bundled_model_path() -> Path:
 class BlazePoseConfig:
     """Options of the ``blazepose`` skeleton module (see the module docstring). ``backend``: ``onnx`` | ``litert``.
     ``threads``: intra-op threads of the backend (None: the backend's default). ``max_batch``: ``onnx`` runs the
-    crops of a call in passes of at most this many (None: all in one pass). ``parallel_passes``: ``onnx`` splits
-    the crops of a call evenly into at least this many passes (each still at most ``max_batch``) and runs that
-    many at once, each in a thread of its own (1: one pass after the other); the outputs are the same (a crop's
-    outputs do not depend on the other crops of its pass; a test checks). ``padding, ``mask_margin``,
+    crops of a call in passes of at most this many (None: all in one pass; a crop's outputs do not depend on the
+    other crops of its pass, a test checks). ``padding, ``mask_margin``,
     ``min_visibility``, ``min_crop_px``: as the ``mediapipe`` module's. ``min_presence``: lowest pose score (0–1)
     for a pose to count as found. ``retry_roi``: crops without a pose get a second pass on the region the
     first pass's landmarks give (as mediapipe's tracking takes it), e.g. a seated person whose box is squat."""
@@ -80,7 +77,6 @@ class BlazePoseConfig:
     backend: str = "onnx"
     threads: int | None = 1
     max_batch: int | None = 4
-    parallel_passes: int = 1
     padding: float = 0.3
     mask_margin: float | None = 0.1
     min_presence: float = 0.5
@@ -129,8 +125,6 @@ class BlazePoseSkeleton:
     def __init__(self, config: BlazePoseConfig = BlazePoseConfig()) -> None:
         if config.backend not in BACKENDS:
             raise DettaError(f"blazepose: unknown backend {config.backend!r} (known: {', '.join(BACKENDS)})")
-        if config.parallel_passes < 1:
-            raise DettaError(f"blazepose: parallel_passes must be >= 1, got {config.parallel_passes}")
         self.config = config
         self.name = "skeleton.blazepose" if config.backend == "onnx" else f"skeleton.blazepose.{config.backend}"
         self.cost = AnalysisCost()
@@ -148,9 +142,6 @@ class BlazePoseSkeleton:
                 options.intra_op_num_threads = config.threads
             self._session = onnxruntime.InferenceSession(tflite_to_onnx(str(model), TFLITE_OUTPUTS), options,
                                                          providers=["CPUExecutionProvider"])
-            # Idle between calls, like ONNX Runtime's own thread pool; InferenceSession.run is thread-safe.
-            self._pass_pool = (ThreadPoolExecutor(config.parallel_passes, thread_name_prefix="blazepose-pass")
-                               if config.parallel_passes > 1 else None)
         else:
             from ai_edge_litert.interpreter import Interpreter
 
@@ -165,14 +156,9 @@ class BlazePoseSkeleton:
     def _forward(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, 256, 256, 3) float32 in [0, 1] → (landmarks (K, 195), pose score (K,), heatmaps (K, 39, 64, 64))."""
         if self.config.backend == "onnx":
-            step = min(self.config.max_batch or len(inputs), -(-len(inputs) // self.config.parallel_passes))
-            starts = range(0, len(inputs), step)
-
-            def run_pass(start: int) -> list[np.ndarray]:
-                return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs[start : start + step]})
-
-            parallel = self._pass_pool is not None and len(starts) > 1
-            chunks = list(self._pass_pool.map(run_pass, starts)) if parallel else [run_pass(start) for start in starts]
+            step = self.config.max_batch or len(inputs)
+            chunks = [self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs[start : start + step]})
+                      for start in range(0, len(inputs), step)]
             landmarks, presence, heatmaps = (np.concatenate(parts) for parts in zip(*chunks))
             return landmarks, presence[:, 0], heatmaps
         outputs = {name: [] for name in TFLITE_OUTPUTS}

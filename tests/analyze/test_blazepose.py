@@ -64,18 +64,6 @@ def test_a_batch_of_crops_gives_what_each_crop_gives_alone(blazepose, tud_campus
             assert np.allclose(alone[1][0], landmarks[k], atol=0.05) and np.allclose(alone[2][0], visibility[k], atol=1e-3)
 
 
-def test_passes_side_by_side_give_exactly_what_passes_in_turn_give(blazepose, tud_campus):
-    frame, tracks = next(_tud_frames(tud_campus, [30]))
-    assert len(tracks) > blazepose.config.max_batch  # two passes in turn, three side by side
-    side_by_side = make_skeleton_module("blazepose", {"parallel_passes": 3})
-    in_turn, beside = blazepose.analyze(frame, tracks), side_by_side.analyze(frame, tracks)
-    assert len(in_turn.track_ids) > 3
-    for name in ("track_ids", "joints_px", "confidence", "visible"):
-        assert np.array_equal(getattr(in_turn, name), getattr(beside, name)), name
-    with pytest.raises(DettaError, match="parallel_passes"):
-        make_skeleton_module("blazepose", {"parallel_passes": 0})
-
-
 def test_onnx_conversion_computes_what_the_tflite_model_computes(blazepose, tud_campus):
     litert = make_skeleton_module("blazepose", {"backend": "litert"})
     frame, tracks = next(_tud_frames(tud_campus, [30]))
