@@ -9,6 +9,10 @@ stages' times, not a queue's length more). Order is kept (one thread per
 stage). The threads only win where the heavy work releases the GIL (image decoding and encoding with OpenCV,
 ONNX Runtime, TFLite, mediapipe, most numpy kernels).
 
+While it runs, the interpreter's GIL switch interval is ``switch_interval_s`` (1 ms; CPython's default is 5 ms): a
+stage coming back from native code (a model's forward pass) waits up to that long for the GIL while another stage
+runs Python, and in a pipelined frame of a few tens of ms that happens several times; the setting is restored after.
+
 Stopping: the first exception in any stage — or a KeyboardInterrupt (Ctrl-C) in the calling thread — stops every
 stage at its next item, the threads are joined, and that exception is raised in the calling thread. Nothing is
 left running and no stage waits forever on a queue.
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import queue
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import TypeVar
@@ -74,10 +79,24 @@ def run_serial(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Re
             sink(middle(item))
 
 
+SWITCH_INTERVAL_S = 0.001
+"""The GIL switch interval while stages overlap, s (see the module docstring)."""
+
+
 def run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None],
-                   depth: int = 1) -> None:
+                   depth: int = 1, switch_interval_s: float = SWITCH_INTERVAL_S) -> None:
     """Runs ``source()`` 's items through ``middle`` and ``sink`` as the module docstring says; returns when the
     sink has taken the last result, raises the first error of any stage."""
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(switch_interval_s)
+    try:
+        _run_overlapped(source, middle, sink, depth)
+    finally:
+        sys.setswitchinterval(interval)
+
+
+def _run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None],
+                    depth: int) -> None:
     stop = threading.Event()
     errors: list[BaseException] = []
     to_middle, to_sink = _Channel(depth, stop), _Channel(depth, stop)

@@ -367,8 +367,9 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
     runs the three stages overlapped (:func:`detta_studio.overlap.run_overlapped`: reading, detecting and tracking
     frame t+1 while frame t is analysed, and the sinks of frame t-1 meanwhile); with N >= 2 the head module runs
     beside the skeleton module, and each module is N instances side by side, each on a share of the frame's tracks
-    (:func:`build_stages`; prebuilt ``stages`` should come from it with the same ``workers``). Results are the same
-    either way, frame by frame. Errors in any stage, and Ctrl-C, stop the whole run and are raised here.
+    (:func:`build_stages`; prebuilt ``stages`` should come from it with the same ``workers``). While a pipelined run
+    runs, OpenCV's own thread pool is off (one thread; restored after): the stages and module instances already
+    share the cores, and OpenCV's idle workers wait actively. Results are the same either way, frame by frame. Errors in any stage, and Ctrl-C, stop the whole run and are raised here.
 
     Returns the run's :class:`PipelineStats`.
     """
@@ -404,7 +405,8 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
                 with Recording(recording.path) as own:  # a file handle of its own: the sinks read the input too
                     yield from run.source(own)
 
-            run_overlapped(own_source, run.analyse, run.finish)
+            with _opencv_threads(1):  # the run's own threads keep the cores busy (see run_pipeline)
+                run_overlapped(own_source, run.analyse, run.finish)
         stats = run.stats
         stats.wall_s = time.perf_counter() - run_start
     for name, module in (("head", stages.head), ("skeleton", stages.skeleton)):
@@ -412,6 +414,19 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
         if cost is not None and hasattr(cost, "to_json"):
             stats.module_cost[name] = cost.to_json()
     return stats
+
+
+@contextlib.contextmanager
+def _opencv_threads(count: int) -> Iterator[None]:
+    """OpenCV's thread count (process-wide) set to ``count`` inside the block, restored after."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(count)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def format_stats(report: dict) -> str:

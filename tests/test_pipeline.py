@@ -298,3 +298,65 @@ def test_detta_run_chooses_serial_or_pipelined(tiny_scene, tmp_path):
     with pytest.raises(SystemExit) as refused:  # argparse: the two flags exclude each other
         main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--workers", "2", "--serial"])
     assert refused.value.code == 2
+
+
+class SettingsSink:
+    """A sink that notes the GIL switch interval and OpenCV's thread count it runs under."""
+
+    def __init__(self):
+        self.seen = set()
+
+    def write(self, result):
+        import sys
+
+        import cv2
+
+        self.seen.add((sys.getswitchinterval(), cv2.getNumThreads()))
+
+
+def test_a_pipelined_run_switches_the_gil_often_and_opencv_to_one_thread_and_restores_both(tiny_scene):
+    import sys
+
+    import cv2
+
+    from detta_studio.overlap import SWITCH_INTERVAL_S
+
+    before = (sys.getswitchinterval(), cv2.getNumThreads())
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    with Recording(tiny_scene) as recording:
+        serial, pipelined = SettingsSink(), SettingsSink()
+        run_pipeline(recording, config, [serial], progress=False, frames=(0, 3))
+        run_pipeline(recording, config, [pipelined], progress=False, frames=(0, 3), workers=2)
+    assert serial.seen == {before} and pipelined.seen == {(SWITCH_INTERVAL_S, 1)} and before != (SWITCH_INTERVAL_S, 1)
+    assert (sys.getswitchinterval(), cv2.getNumThreads()) == before
+
+
+class BrokenHead:
+    """A head module instance that fails on one frame."""
+
+    attribute, name = "head", "head.broken"
+
+    def __init__(self, at):
+        from detta_studio.analyze import AnalysisCost
+
+        self.at, self.cost, self.last_skipped = at, AnalysisCost(), {}
+
+    def analyze(self, frame, tracks):
+        from detta_studio.types import HeadOrientation
+
+        if frame.index == self.at:
+            raise DettaError(f"head module broke at frame {self.at}")
+        return HeadOrientation(tracks.ids, np.zeros(len(tracks)), np.ones(len(tracks)))
+
+
+def test_an_error_in_one_module_instance_stops_the_pipelined_run_in_order(tiny_scene):
+    from detta_studio.analyze.sharded import ShardedModule
+    from detta_studio.pipeline import Stages
+
+    config = PipelineConfig(tracker="gt", skeleton="none")
+    stages = Stages(None, None, ShardedModule([BrokenHead(at=-1), BrokenHead(at=6)]), None)  # the second instance
+    sink = Collect()
+    with Recording(tiny_scene) as recording, pytest.raises(DettaError, match="head module broke at frame 6"):
+        run_pipeline(recording, config, [sink], progress=False, stages=stages, workers=2)
+    assert [r.frame.index for r in sink.results] == list(range(len(sink.results))) and len(sink.results) <= 6
+    assert _detta_threads() == []
