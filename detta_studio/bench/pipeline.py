@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strides", type=int, nargs="+", default=list(STRIDES), help="strides (default 1 2 3 5)")
     parser.add_argument("--frames", type=int, help="only the first N frames of each recording (default all)")
     parser.add_argument("--rounds", type=int, default=1, help="rounds of serial + pipelined per stride; the best counts (default 1)")
-    parser.add_argument("--workers", type=int, default=2, help="analysis-module threads of the pipelined run (default 2)")
+    parser.add_argument("--workers", type=int, default=2, help="instances of each analysis module side by side in the pipelined run (default 2)")
     parser.add_argument("--head", default="biternion", help="head module (default biternion; none = off)")
     parser.add_argument("--skeleton", default=DEFAULT_SKELETON_MODULE,
                         help=f"skeleton module (default {DEFAULT_SKELETON_MODULE}; none = off)")
@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> dict:
 
 def format_table(result: dict) -> str:
     modules = result["modules"]
-    lines = [f"end-to-end Hz, serial against pipelined ({result['workers']} module threads); head {modules['head']}, "
+    lines = [f"end-to-end Hz, serial against pipelined ({result['workers']} instances per module); head {modules['head']}, "
              f"skeleton {modules['skeleton']}; latency of the pipelined run; stage ms/frame of the serial run",
              f"{'recording':<16} {'stride':>6} {'serial Hz':>10} {'pipelined':>10} {'×':>6} {'p50 ms':>8} {'p95 ms':>8}  stages ms"]
     for name, recording in result["recordings"].items():

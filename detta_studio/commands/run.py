@@ -39,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="run every stage of a frame in turn, in one thread (the default: see BENCHMARKS.md, "
                                 "'Serial against pipelined')")
     execution.add_argument("--workers", type=int, metavar="N",
-                           help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames, "
-                                "with N threads for the analysis modules (2: head and skeleton side by side)")
+                           help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames; "
+                                "N >= 2: the head and skeleton modules side by side, each as N instances that share a "
+                                "frame's tracks (1: one instance each, in turn)")
     add_pipeline_arguments(parser)
     add_rerun_options(parser)
     add_realtime_arguments(parser)
