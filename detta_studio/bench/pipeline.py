@@ -11,7 +11,9 @@ Per stride: ``serial_hz`` and ``pipelined_hz`` (frames / wall seconds, end to en
 ``latency_ms_p95`` (pipelined: from the start of a frame's reading to the end of its sinks), ``stages_ms`` (serial:
 each stage's ms per frame, not overlapped). Beside the strides, ``cores_used`` per stride and mode: CPU seconds of
 the process per wall second — near the share of the machine the run got (on a machine busy with other work,
-overlapping cannot use a core that is not free).
+overlapping cannot use a core that is not free) — and ``other_cores``: the cores the rest of the machine kept busy
+meanwhile (Linux ``/proc/stat``; None elsewhere). Only where that is well below ``cores - 1`` during the pipelined
+run does it have a second core to overlap on.
 """
 
 from __future__ import annotations
@@ -61,6 +63,19 @@ def _recording_setups(names: list[str], directory: Path) -> dict[str, tuple[Path
     return setups
 
 
+def _machine_busy_s() -> float | None:
+    """CPU seconds all processes of the machine have spent busy since boot (``/proc/stat``), or None."""
+    import os
+
+    try:
+        with open("/proc/stat") as stat:
+            ticks = [int(value) for value in stat.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    idle = ticks[3] + ticks[4]  # idle, iowait
+    return (sum(ticks) - idle) / os.sysconf("SC_CLK_TCK")
+
+
 def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: Path) -> dict:
     from dataclasses import replace
 
@@ -71,17 +86,20 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
     base = PipelineConfig(detector=detector, tracker="online", head=args.head, skeleton=args.skeleton)
     strides: dict[str, dict] = {}
     cores: dict[str, dict] = {}
+    others: dict[str, dict] = {}
     with Recording(path) as recording:
         frames = (0, args.frames)
         modes = {"serial": None, "pipelined": args.workers}
         stages = {mode: build_stages(base, recording, workers) for mode, workers in modes.items()}
 
         def run(config: PipelineConfig, mode: str) -> dict:
-            cpu_start = time.process_time()
+            cpu_start, busy_start, wall_start = time.process_time(), _machine_busy_s(), time.perf_counter()
             with McapResultsSink(results_dir / "results.mcap", recording, config.to_json()) as sink:
                 stats = run_pipeline(recording, config, [sink], progress=False, stages=stages[mode], frames=frames,
                                      workers=modes[mode])
-            return stats.to_json() | {"cores_used": (time.process_time() - cpu_start) / stats.wall_s if stats.wall_s else None}
+            cpu, busy, wall = time.process_time() - cpu_start, _machine_busy_s(), time.perf_counter() - wall_start
+            others = None if busy is None or busy_start is None else max(0.0, (busy - busy_start - cpu) / wall)
+            return stats.to_json() | {"cores_used": cpu / wall, "other_cores": others}
 
         for mode in modes:
             run(base, mode)  # warm-up: the modules' first calls load and compile
@@ -95,6 +113,7 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
                         best[mode] = report
             serial, pipelined = best["serial"], best["pipelined"]
             cores[str(stride)] = {mode: best[mode]["cores_used"] for mode in best}
+            others[str(stride)] = {mode: best[mode]["other_cores"] for mode in best}
             strides[str(stride)] = {
                 "serial_hz": serial["hz"],
                 "pipelined_hz": pipelined["hz"],
@@ -102,7 +121,7 @@ def _measure(path: Path, detector: str, args: argparse.Namespace, results_dir: P
                 "latency_ms_p95": pipelined["latency_ms"]["p95"],
                 "stages_ms": {name: stage["ms_per_frame"] for name, stage in serial["stages"].items()},
             }
-    return {"strides": strides, "frames": serial["frames"], "cores_used": cores}
+    return {"strides": strides, "frames": serial["frames"], "cores_used": cores, "other_cores": others}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -142,8 +161,11 @@ def format_table(result: dict) -> str:
             lines.append(f"{name:<16} {stride:>6} {cells['serial_hz'] or 0:>10.2f} {cells['pipelined_hz'] or 0:>10.2f} "
                          f"{'–' if ratio is None else f'{ratio:.2f}':>6} {cells['latency_ms_p50'] or 0:>8.1f} "
                          f"{cells['latency_ms_p95'] or 0:>8.1f}  {stages}")
-        cores = recording.get("cores_used", {}).get("1")
+        cores, others = recording.get("cores_used", {}).get("1"), recording.get("other_cores", {}).get("1")
         if cores:
-            lines.append(f"{'':<16} stride 1: cores used serial {cores['serial']:.2f}, pipelined {cores['pipelined']:.2f}")
+            line = f"{'':<16} stride 1: cores used serial {cores['serial']:.2f}, pipelined {cores['pipelined']:.2f}"
+            if others and None not in others.values():
+                line += f"; the rest of the machine meanwhile {others['serial']:.2f}, {others['pipelined']:.2f}"
+            lines.append(line)
     lines.append("target: pipelined >= 1.4 × serial at stride 1")
     return "\n".join(lines)
