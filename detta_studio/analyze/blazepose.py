@@ -69,7 +69,7 @@ class BlazePoseConfig:
     """Options of the ``blazepose`` skeleton module (see the module docstring). ``backend``: ``onnx`` | ``litert``.
     ``threads``: intra-op threads of the backend (None: the backend's default). ``max_batch``: ``onnx`` runs the
     crops of a call in passes of at most this many (None: all in one pass; a crop's outputs do not depend on the
-    other crops of its pass, a test checks). ``padding, ``mask_margin``,
+    other crops of its pass: ``tests/analyze/test_sharded.py``). ``padding, ``mask_margin``,
     ``min_visibility``, ``min_crop_px``: as the ``mediapipe`` module's. ``min_presence``: lowest pose score (0–1)
     for a pose to count as found. ``retry_roi``: crops without a pose get a second pass on the region the
     first pass's landmarks give (as mediapipe's tracking takes it), e.g. a seated person whose box is squat."""
