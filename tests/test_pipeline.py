@@ -275,15 +275,32 @@ def test_an_error_in_the_source_stage_reaches_the_caller(tiny_scene):
     assert _detta_threads() == []
 
 
-def test_ctrl_c_stops_the_pipelined_run_cleanly(tiny_scene, tmp_path):
+@pytest.mark.parametrize("modules", ["none", "both"])
+def test_ctrl_c_stops_the_pipelined_run_cleanly(tiny_scene, tmp_path, modules):
+    import threading
+
     from detta_studio.recording.results import McapResultsSink
 
-    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none") if modules == "none" else PipelineConfig(tracker="gt")
     out = tmp_path / "interrupted.mcap"
     with Recording(tiny_scene) as recording, pytest.raises(KeyboardInterrupt):
         with McapResultsSink(out, recording, config.to_json()) as results:
             run_pipeline(recording, config, [results, FailingSink(at=4, interrupt=True)], progress=False, workers=2)
     assert _detta_threads() == [] and not out.exists()  # nothing half-written
+    replicas = [thread for thread in threading.enumerate() if "replica" in thread.name]
+    assert not any(_is_analysing(thread) for thread in replicas)  # no module instance is left mid-frame
+
+
+def _is_analysing(thread):
+    """Whether ``thread`` is inside a module's analyze() right now (its Python stack)."""
+    import sys
+
+    frame = sys._current_frames().get(thread.ident)
+    while frame is not None:
+        if frame.f_code.co_name == "analyze":
+            return True
+        frame = frame.f_back
+    return False
 
 
 def test_detta_run_chooses_serial_or_pipelined(tiny_scene, tmp_path):
