@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     execution = parser.add_argument_group("execution (the results are the same either way)").add_mutually_exclusive_group()
     execution.add_argument("--serial", action="store_true",
                            help="run every stage of a frame in turn, in one thread (the default: see BENCHMARKS.md, "
-                                "'Serial against pipelined')")
+                                "'Pipelined run: module instances side by side')")
     execution.add_argument("--workers", type=int, metavar="N",
                            help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames; "
                                 "N >= 2: the head and skeleton modules side by side, each as N instances that share a "
