@@ -182,7 +182,7 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
     with Recording(tiny_scene) as recording:
         for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
             sink = Collect()
-            stages = build_stages(config, recording, workers)  # pipelined: one intra-op thread, passes side by side
+            stages = build_stages(config, recording, workers)  # pipelined: each module's tracks split among 2 instances
             with McapResultsSink(tmp_path / f"{name}.mcap", recording, config.to_json()) as results:
                 stats[name] = run_pipeline(recording, config, [sink, results], progress=False, stages=stages, workers=workers)
             streams[name] = sink.results
@@ -204,8 +204,22 @@ def test_a_pipelined_run_gives_its_modules_one_thread_each_unless_told_otherwise
     assert module_options("biternion", {}, None) == {} and module_options("biternion", {}, 1) == {}
     assert module_options("biternion", {}, 2) == {"threads": 1}
     assert module_options("biternion", {"threads": 2}, 2) == {"threads": 2}  # the run's own options win
-    assert module_options("blazepose", {"max_batch": 2}, 2) == {"parallel_passes": 2, "max_batch": 2}
+    assert module_options("blazepose", {"max_batch": 2}, 2) == {"max_batch": 2}
     assert module_options("mediapipe", {}, 2) == {}
+
+
+def test_a_pipelined_run_has_workers_instances_of_each_module(tiny_scene):
+    from detta_studio.analyze.sharded import ShardedModule
+    from detta_studio.pipeline import build_stages
+
+    config = PipelineConfig(tracker="gt", skeleton_options={"max_batch": 2})
+    with Recording(tiny_scene) as recording:
+        serial, pipelined = build_stages(config, recording), build_stages(config, recording, 3)
+    assert not isinstance(serial.head, ShardedModule) and serial.head._session.get_session_options().intra_op_num_threads == 0
+    for module in (pipelined.head, pipelined.skeleton):
+        assert isinstance(module, ShardedModule) and len(module.replicas) == 3
+    assert all(replica._session.get_session_options().intra_op_num_threads == 1 for replica in pipelined.head.replicas)
+    assert all(replica.config.max_batch == 2 for replica in pipelined.skeleton.replicas)
 
 
 class FailingSink:
@@ -261,15 +275,32 @@ def test_an_error_in_the_source_stage_reaches_the_caller(tiny_scene):
     assert _detta_threads() == []
 
 
-def test_ctrl_c_stops_the_pipelined_run_cleanly(tiny_scene, tmp_path):
+@pytest.mark.parametrize("modules", ["none", "both"])
+def test_ctrl_c_stops_the_pipelined_run_cleanly(tiny_scene, tmp_path, modules):
+    import threading
+
     from detta_studio.recording.results import McapResultsSink
 
-    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none") if modules == "none" else PipelineConfig(tracker="gt")
     out = tmp_path / "interrupted.mcap"
     with Recording(tiny_scene) as recording, pytest.raises(KeyboardInterrupt):
         with McapResultsSink(out, recording, config.to_json()) as results:
             run_pipeline(recording, config, [results, FailingSink(at=4, interrupt=True)], progress=False, workers=2)
     assert _detta_threads() == [] and not out.exists()  # nothing half-written
+    replicas = [thread for thread in threading.enumerate() if "replica" in thread.name]
+    assert not any(_is_analysing(thread) for thread in replicas)  # no module instance is left mid-frame
+
+
+def _is_analysing(thread):
+    """Whether ``thread`` is inside a module's analyze() right now (its Python stack)."""
+    import sys
+
+    frame = sys._current_frames().get(thread.ident)
+    while frame is not None:
+        if frame.f_code.co_name == "analyze":
+            return True
+        frame = frame.f_back
+    return False
 
 
 def test_detta_run_chooses_serial_or_pipelined(tiny_scene, tmp_path):
@@ -284,3 +315,65 @@ def test_detta_run_chooses_serial_or_pipelined(tiny_scene, tmp_path):
     with pytest.raises(SystemExit) as refused:  # argparse: the two flags exclude each other
         main(["run", str(tiny_scene), "--out", str(out), "--tracker", "gt", "--workers", "2", "--serial"])
     assert refused.value.code == 2
+
+
+class SettingsSink:
+    """A sink that notes the GIL switch interval and OpenCV's thread count it runs under."""
+
+    def __init__(self):
+        self.seen = set()
+
+    def write(self, result):
+        import sys
+
+        import cv2
+
+        self.seen.add((sys.getswitchinterval(), cv2.getNumThreads()))
+
+
+def test_a_pipelined_run_switches_the_gil_often_and_opencv_to_one_thread_and_restores_both(tiny_scene):
+    import sys
+
+    import cv2
+
+    from detta_studio.overlap import SWITCH_INTERVAL_S
+
+    before = (sys.getswitchinterval(), cv2.getNumThreads())
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    with Recording(tiny_scene) as recording:
+        serial, pipelined = SettingsSink(), SettingsSink()
+        run_pipeline(recording, config, [serial], progress=False, frames=(0, 3))
+        run_pipeline(recording, config, [pipelined], progress=False, frames=(0, 3), workers=2)
+    assert serial.seen == {before} and pipelined.seen == {(SWITCH_INTERVAL_S, 1)} and before != (SWITCH_INTERVAL_S, 1)
+    assert (sys.getswitchinterval(), cv2.getNumThreads()) == before
+
+
+class BrokenHead:
+    """A head module instance that fails on one frame."""
+
+    attribute, name = "head", "head.broken"
+
+    def __init__(self, at):
+        from detta_studio.analyze import AnalysisCost
+
+        self.at, self.cost, self.last_skipped = at, AnalysisCost(), {}
+
+    def analyze(self, frame, tracks):
+        from detta_studio.types import HeadOrientation
+
+        if frame.index == self.at:
+            raise DettaError(f"head module broke at frame {self.at}")
+        return HeadOrientation(tracks.ids, np.zeros(len(tracks)), np.ones(len(tracks)))
+
+
+def test_an_error_in_one_module_instance_stops_the_pipelined_run_in_order(tiny_scene):
+    from detta_studio.analyze.sharded import ShardedModule
+    from detta_studio.pipeline import Stages
+
+    config = PipelineConfig(tracker="gt", skeleton="none")
+    stages = Stages(None, None, ShardedModule([BrokenHead(at=-1), BrokenHead(at=6)]), None)  # the second instance
+    sink = Collect()
+    with Recording(tiny_scene) as recording, pytest.raises(DettaError, match="head module broke at frame 6"):
+        run_pipeline(recording, config, [sink], progress=False, stages=stages, workers=2)
+    assert [r.frame.index for r in sink.results] == list(range(len(sink.results))) and len(sink.results) <= 6
+    assert _detta_threads() == []
