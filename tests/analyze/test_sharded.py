@@ -32,6 +32,7 @@ MODULES = {
     "biternion": lambda options: make_head_module("biternion", {"threads": 1} | options),
     "blazepose": lambda options: make_skeleton_module("blazepose", options),
     "mediapipe": lambda options: make_skeleton_module("mediapipe", options),
+    "tinypose": lambda options: make_skeleton_module("tinypose", options),
 }
 
 
