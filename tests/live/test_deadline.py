@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from detta_studio.filters import FreeFlightScheduler
 from detta_studio.live.deadline import CostModel, DeadlinePlanner
 
 HEAD = CostModel(per_call_s=0.002, per_crop_s=0.001)
@@ -104,6 +105,31 @@ def test_round_robin_whatever_the_motion_rates() -> None:
         assert np.array_equal(steady, without)
         for track in range(6):  # evenly spread: every track every other frame, none bunched
             assert np.diff(np.flatnonzero(steady[:, track])).tolist() == [2] * (counts[track] - 1)
+
+
+@pytest.mark.parametrize("module, cost", [("head", HEAD), ("skeleton", SKELETON)])
+@pytest.mark.parametrize("tracks, stride", [(12, 3), (11, 3), (11, 5), (7, 2)])
+def test_with_constant_costs_and_a_fixed_set_of_tracks_the_plan_is_a_staggered_stride(module, cost, tracks, stride) -> None:
+    """Given in each frame the time a staggered fixed stride spends there, the planner analyses every track every
+    ``stride`` frames, in groups of the fixed stride's sizes that repeat with its period: the fixed schedule up to
+    which track is in which group (no residual is known, so the head's weights are all 1)."""
+    ids = np.arange(tracks)
+    fixed = FreeFlightScheduler(stride)
+    fixed_choices = [fixed.select(ids) for _ in range(60)]
+    plan = single(module, cost)
+    scheduler = plan.scheduler(module)
+    choices = []
+    for fixed_choice in fixed_choices:
+        plan.begin_frame(budget_s=cost.predict(int(fixed_choice.sum())))
+        choices.append(scheduler.select(ids))
+    choices, fixed_choices = np.array(choices), np.array(fixed_choices)
+    assert np.array_equal(choices.sum(axis=1), fixed_choices.sum(axis=1))  # the same cost, frame by frame
+    assert choices[0].all()  # all new in the first frame
+    for track in range(tracks):
+        assert np.diff(np.flatnonzero(choices[stride:, track])).tolist() == [stride] * (60 // stride - 2)
+    groups = sorted(int(choices[frame].sum()) for frame in range(stride, 2 * stride))
+    assert groups == sorted(int(fixed_choices[frame].sum()) for frame in range(stride, 2 * stride))
+    assert np.array_equal(choices[stride:-stride], choices[2 * stride:])  # the groups repeat with the period
 
 
 def test_a_burst_of_new_tracks_is_taken_first_then_spread_evenly() -> None:
