@@ -10,8 +10,10 @@ Per frame (one call of :meth:`OnlineTracker.update`), over all N tracks and M de
    grown by ``gate_sigmas`` predicted position standard deviations on each side, so the gate widens with Δt, with
    time lost and with the box's size: :func:`~detta_studio.track.base.gate_pairs`). Strong
    detections (r >= ``weak_rank``) pair with any track at IoU >= ``iou_gate``; weak ones (``min_rank <= r <
-   weak_rank``) only continue an existing track, at IoU >= ``low_iou_gate`` (ByteTrack's idea: weak detections
-   never start a track). Strong pairs carry a bonus larger than any sum of IoUs, so one optimal
+   weak_rank``) only continue an existing track, at IoU >= the weak gate (ByteTrack's idea: weak detections
+   never start a track): ``low_iou_gate`` or, if higher, the ``weak_fit_quantile`` quantile of the buffered IoUs of
+   the recent matches of confirmed tracks to strong detections (a weak box must fit its track about as well as
+   nearly every strong one does, whatever the detector and the frame rate). Strong pairs carry a bonus larger than any sum of IoUs, so one optimal
    assignment first matches as many strong pairs as possible and gives weak detections only to the tracks left
    over. Where frames are given (appearance), competing pairs — a track with several candidate detections or a
    detection with several candidate tracks — whose colour histograms (torso hue × saturation,
@@ -81,6 +83,13 @@ APPEARANCE_S = 23  # seconds since the colour histogram was last refreshed (inf:
 HISTOGRAM = slice(24, 24 + int(np.prod(HISTOGRAM_BINS)))  # the track's running colour histogram (sums to 1)
 COLUMNS = HISTOGRAM.stop
 
+FIT_MEMORY = 500
+"""Matches of confirmed tracks to strong detections remembered for the weak gate (``weak_fit_quantile``)."""
+FIT_REFRESH_FRAMES = 10
+"""The weak gate is recomputed every this many frames, once :data:`FIT_MIN_MATCHES` matches are remembered."""
+FIT_MIN_MATCHES = 50
+"""Until this many strong matches are remembered the weak gate is ``low_iou_gate``."""
+
 
 @dataclass(frozen=True)
 class OnlineConfig:
@@ -104,6 +113,11 @@ class OnlineConfig:
     """A detection overlapping a detection matched in this frame at this IoU or more starts no tentative track."""
     low_iou_gate: float = 0.5
     """Minimum buffered IoU between a weak detection and a track."""
+    weak_fit_quantile: float = 0.05
+    """The weak gate is the higher of ``low_iou_gate`` and this quantile of the buffered IoUs of the last
+    :data:`FIT_MEMORY` matches of confirmed tracks to strong detections (0: ``low_iou_gate`` alone). A detector
+    whose weak boxes fit their tracks worse than its strong ones (HOG's badly sized low-scoring boxes) gets a
+    stricter gate than one whose weak boxes are occluded people; the quantile follows the frame rate by itself."""
     confirm_s: float = 0.5
     """A tentative track matched in every frame is confirmed once it is this many seconds old (unmatched once, it
     dies): evidence in time that starts a track whatever its detections' ranks."""
@@ -142,6 +156,24 @@ def association_pairs(table: np.ndarray, boxes: np.ndarray, ranks: np.ndarray, g
         rows[kept], cols[kept], iou[kept] = rows[k], cols[k], iou[k] + (bonus if strong else 0.0)
         kept += 1
     return rows[:kept], cols[:kept], iou[:kept]
+
+
+@numba.njit(cache=True)
+def remember_strong_fits(memory: np.ndarray, written: int, table: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                         similarity: np.ndarray, matched_rows: np.ndarray, matched_cols: np.ndarray, bonus: float,
+                         detections: int) -> int:
+    """In place: the buffered IoUs of this frame's matches (``matched_rows``, ``matched_cols``) of confirmed tracks
+    to strong detections — the candidate pairs (``rows``, ``cols``, ``similarity``) of
+    :func:`association_pairs`, strong where the similarity carries ``bonus`` — written into the ring ``memory``
+    (F,) after the ``written`` values written so far; returns the new count written."""
+    track_of = np.full(detections, -1, np.int64)
+    for k in range(matched_rows.shape[0]):
+        track_of[matched_cols[k]] = matched_rows[k]
+    for k in range(rows.shape[0]):
+        if track_of[cols[k]] == rows[k] and similarity[k] > bonus and table[rows[k], STATE] == CONFIRMED:
+            memory[written % memory.shape[0]] = similarity[k] - bonus
+            written += 1
+    return written
 
 
 @numba.njit(cache=True)
@@ -354,6 +386,10 @@ class OnlineTracker:
         self._ranks = ScoreRanks()
         self._table = np.zeros((0, COLUMNS))
         self._next_id = 1
+        self._strong_fits = np.zeros(FIT_MEMORY)  # ring of buffered IoUs (weak_fit_quantile)
+        self._fits_written = 0
+        self._frames_since_gate = 0
+        self._weak_gate = self.config.low_iou_gate
 
     def __len__(self) -> int:
         return len(self._table)
@@ -390,10 +426,29 @@ class OnlineTracker:
         histograms differ by more than ``appearance_gate`` are not allowed (:func:`appearance_gate`)."""
         cfg = self.config
         pairs = association_pairs(self._table, boxes, ranks, cfg.motion.gate_sigmas, cfg.weak_rank, cfg.min_rank,
-                                  cfg.motion.iou_gate, cfg.low_iou_gate, cfg.motion.max_lost_s + dt)
+                                  cfg.motion.iou_gate, self._weak_gate, cfg.motion.max_lost_s + dt)
         if histograms is not None and len(pairs[0]) > 1:
             pairs = appearance_gate(self._table, *pairs, *histograms.arguments(), cfg.appearance_gate)
-        return assign_pairs(*pairs, len(self._table), len(boxes))
+        track_rows, det_rows = assign_pairs(*pairs, len(self._table), len(boxes))
+        if cfg.weak_fit_quantile > 0:
+            self._update_weak_gate(pairs, track_rows, det_rows, len(boxes))
+        return track_rows, det_rows
+
+    def _update_weak_gate(self, pairs: tuple[np.ndarray, np.ndarray, np.ndarray], track_rows: np.ndarray,
+                          det_rows: np.ndarray, detections: int) -> None:
+        """Remembers this frame's strong matches' buffered IoUs (:func:`remember_strong_fits`) and every
+        :data:`FIT_REFRESH_FRAMES` frames sets the weak gate to ``max(low_iou_gate, their weak_fit_quantile
+        quantile)``."""
+        cfg = self.config
+        bonus = min(len(self._table), detections) + 1.0  # as association_pairs adds it
+        if len(track_rows):
+            self._fits_written = remember_strong_fits(self._strong_fits, self._fits_written, self._table, *pairs,
+                                                      track_rows, det_rows, bonus, detections)
+        self._frames_since_gate += 1
+        if self._frames_since_gate >= FIT_REFRESH_FRAMES and self._fits_written >= FIT_MIN_MATCHES:
+            self._frames_since_gate = 0
+            remembered = self._strong_fits[: min(self._fits_written, FIT_MEMORY)]
+            self._weak_gate = max(cfg.low_iou_gate, float(np.quantile(remembered, cfg.weak_fit_quantile)))
 
     def _reidentify(self, starts: np.ndarray, track_rows: np.ndarray, det_rows: np.ndarray,
                     histograms: FrameHistograms) -> tuple[np.ndarray, np.ndarray]:

@@ -99,3 +99,24 @@ def test_tentative_tracks_are_confirmed_after_seconds_not_frames(fps):
         if len(tracks) and first_reported_s is None:
             first_reported_s = time_s
     assert first_reported_s is not None and 0.2 - 1e-9 <= first_reported_s < 0.2 + 1.0 / fps
+
+
+def test_weak_detections_must_fit_as_well_as_strong_ones():
+    # A walker detected strongly for 4 s (boxes within about 1 px of a straight line), then only weakly (the lowest
+    # score seen), with boxes 12 % too tall: a fit (IoU about 0.9) worse than nearly every strong match, yet above
+    # the fixed weak gate of 0.5.
+    def walker_frames_reported_after_4s(online) -> int:
+        rng = np.random.default_rng(3)
+        tracker = make_tracker("online", TrackingConfig(online=online))
+        reported = 0
+        for t in range(75):
+            box = np.r_[100.0 + 2.0 * t, 100.0, 50.0, 120.0] + rng.normal(0, 0.3, 4)
+            if t >= 60:
+                box[3] *= 1.12
+            tracks = tracker.update(Detections([box], [0.9 if t < 60 else 0.2], "test"), stamp(t))
+            reported += t >= 62 and tracks.ids.tolist() == [1]
+        return reported
+
+    fixed = walker_frames_reported_after_4s(dataclasses.replace(TrackingConfig().online, weak_fit_quantile=0.0))
+    assert fixed == 13  # the fixed gate lets the badly fitting weak boxes continue the track
+    assert walker_frames_reported_after_4s(TrackingConfig().online) == 0
