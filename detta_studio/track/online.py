@@ -177,6 +177,20 @@ def remember_strong_fits(memory: np.ndarray, written: int, table: np.ndarray, ro
 
 
 @numba.njit(cache=True)
+def quantile(values: np.ndarray, q: float) -> float:
+    """``np.quantile(values, q)`` (linear interpolation, the same arithmetic, so the same float), compiled: numpy's
+    costs about 100 µs on 500 values."""
+    ordered = np.sort(values)
+    position = (ordered.shape[0] - 1) * q
+    below = int(np.floor(position))
+    above = min(below + 1, ordered.shape[0] - 1)
+    fraction = position - below
+    low, high = ordered[below], ordered[above]
+    difference = high - low
+    return low + difference * fraction if fraction < 0.5 else high - difference * (1.0 - fraction)
+
+
+@numba.njit(cache=True)
 def predict_table(table: np.ndarray, dt: float, accel_std: float, ground_accel_std: float) -> None:
     """Step 1, in place: both Kalman filters of every track (columns BOX and GROUND) advanced by ``dt`` seconds (box process noise
     ``accel_std`` box heights/s², ground ``ground_accel_std`` m/s²) and the track's clocks advanced."""
@@ -448,7 +462,7 @@ class OnlineTracker:
         if self._frames_since_gate >= FIT_REFRESH_FRAMES and self._fits_written >= FIT_MIN_MATCHES:
             self._frames_since_gate = 0
             remembered = self._strong_fits[: min(self._fits_written, FIT_MEMORY)]
-            self._weak_gate = max(cfg.low_iou_gate, float(np.quantile(remembered, cfg.weak_fit_quantile)))
+            self._weak_gate = max(cfg.low_iou_gate, quantile(remembered, cfg.weak_fit_quantile))
 
     def _reidentify(self, starts: np.ndarray, track_rows: np.ndarray, det_rows: np.ndarray,
                     histograms: FrameHistograms) -> tuple[np.ndarray, np.ndarray]:

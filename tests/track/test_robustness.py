@@ -120,3 +120,13 @@ def test_weak_detections_must_fit_as_well_as_strong_ones():
     fixed = walker_frames_reported_after_4s(dataclasses.replace(TrackingConfig().online, weak_fit_quantile=0.0))
     assert fixed == 13  # the fixed gate lets the badly fitting weak boxes continue the track
     assert walker_frames_reported_after_4s(TrackingConfig().online) == 0
+
+
+def test_the_compiled_quantile_is_numpys():
+    from detta_studio.track.online import quantile
+
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 50, 500):
+        for q in (0.0, 0.05, 0.5, 0.97, 1.0):
+            values = rng.random(n)
+            assert quantile(values, q) == np.quantile(values, q), (n, q)
