@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 from pathlib import Path
 
@@ -12,6 +13,11 @@ import pytest
 from detta_studio.paths import SHARED_DATA
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# The Ctrl-C tests interrupt runs in this process and in child processes. A test runner started in the background
+# (`cmd &` in a script) inherits SIGINT ignored, which Python then keeps and passes on to its children; give the
+# tests the disposition a terminal user has.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
