@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 from detta_studio.errors import DettaError
 
+CANCEL_GRACE_S = 0.02
+"""On Ctrl-C, how long tasks that are just ending get to report before the rest are cancelled, s."""
+
 
 @dataclass(frozen=True)
 class TaskResources:
@@ -136,18 +139,28 @@ def wait_all(refs: dict, on_result: Callable[[object, object, BaseException | No
 
     pending = list(refs)
     with progress_bar(desc=desc, total=len(pending), unit=unit, enabled=progress) as bar:
+        def collect(timeout_s: float) -> list:
+            """Handles the tasks that end within ``timeout_s``; returns the others."""
+            done, rest = ray.wait(pending, num_returns=len(pending), timeout=timeout_s)
+            for ref in done:
+                try:
+                    value, error = ray.get(ref), None
+                except ray.exceptions.RayError as failure:
+                    value, error = None, failure
+                on_result(refs[ref], value, error)
+                bar.update(1)
+            return rest
+
         try:
             while pending:
                 # Whatever is ready within half a second (short waits let Ctrl-C through; one call per wait, not per task).
-                done, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
-                for ref in done:
-                    try:
-                        value, error = ray.get(ref), None
-                    except ray.exceptions.RayError as failure:
-                        value, error = None, failure
-                    on_result(refs[ref], value, error)
-                    bar.update(1)
+                pending = collect(0.5)
         except KeyboardInterrupt:
+            # A task whose reply is on its way when it is cancelled can crash Ray's driver ("Tried to complete task
+            # that was not pending", a race in Ray's core worker): tasks that end within the grace period are
+            # collected as finished, only the others cancelled.
+            with contextlib.suppress(KeyboardInterrupt):
+                pending = collect(CANCEL_GRACE_S)
             for ref in pending:
                 ray.cancel(ref, force=True)
             if pending:

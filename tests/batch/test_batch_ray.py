@@ -38,6 +38,18 @@ GOOD = ("seed1", "seed2", "seed3")
 
 
 @pytest.fixture(scope="session")
+def long_batch(tmp_path_factory) -> Path:
+    """Three 8 s synthetic recordings (2 people each): tasks long enough that a Ctrl-C after the first one ends
+    finds the second still running (the 2 s ones can all end within one of the driver's waits)."""
+    from detta_studio.synthetic import SceneConfig, write_synthetic_recording
+
+    folder = tmp_path_factory.mktemp("long-batch-inputs")
+    for seed, name in enumerate(GOOD, 1):
+        write_synthetic_recording(folder / f"{name}.mcap", SceneConfig(seed=seed, duration_s=8.0, people=2), progress=False)
+    return folder
+
+
+@pytest.fixture(scope="session")
 def synthetic_batch(tmp_path_factory) -> Path:
     """A folder of three 2 s synthetic recordings (2 people each) and ``corrupt.mcap`` (one of them cut short)."""
     from detta_studio.synthetic import SceneConfig, write_synthetic_recording
@@ -166,12 +178,12 @@ def test_a_worker_killed_mid_task_is_retried_without_partial_or_duplicate_output
     assert f"{victim_recording}" in stdout and f"{len(GOOD)} done" in stdout
 
 
-def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, synthetic_batch, tmp_path):
+def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, long_batch, tmp_path):
     out = tmp_path / "out"
     # Each task declares both CPUs of the cluster, so the recordings run one after the other: when the first is
     # complete, the others are not.
     flags = ["--out", str(out), "--address", ray_cluster, "--cpus-per-task", "2", *LIGHT]
-    batch = detta("batch", str(synthetic_batch / "seed*.mcap"), *flags, start_new_session=True)
+    batch = detta("batch", str(long_batch / "seed*.mcap"), *flags, start_new_session=True)
     deadline = time.monotonic() + 180
     while not list(out.glob(f"*/{STATS_FILE}")) and time.monotonic() < deadline and batch.poll() is None:
         time.sleep(0.05)
@@ -182,13 +194,13 @@ def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, s
     complete = set()
     for folder in out.iterdir():
         assert not partial_outputs(folder)
-        assert finished_outputs(job_of(out, folder.name, synthetic_batch / f"{folder.name}.mcap", head="none")) is not None
+        assert finished_outputs(job_of(out, folder.name, long_batch / f"{folder.name}.mcap", head="none")) is not None
         complete.add(folder.name)
     assert 1 <= len(complete) < len(GOOD), f"interrupt landed too late to test (complete: {complete})"
     kept = {name: (out / name / RESULTS_FILE).stat().st_mtime_ns for name in complete}
 
     report_path = tmp_path / "report.json"
-    assert main(["batch", str(synthetic_batch / "seed*.mcap"), *flags, "--resume", "--json", str(report_path)]) == 0
+    assert main(["batch", str(long_batch / "seed*.mcap"), *flags, "--resume", "--json", str(report_path)]) == 0
     report = json.loads(report_path.read_text())
     assert {row["name"] for row in report["rows"] if row["status"] == "skipped"} == complete
     assert {row["name"] for row in report["rows"] if row["status"] == "done"} == set(GOOD) - complete
@@ -199,7 +211,7 @@ def test_an_interrupted_batch_leaves_complete_outputs_and_resumes(ray_cluster, s
     damaged = sorted(complete)[0]
     with open(out / damaged / RESULTS_FILE, "ab") as stream:
         stream.write(b"\0")
-    assert main(["batch", str(synthetic_batch / "seed*.mcap"), *flags, "--resume", "--json", str(report_path)]) == 0
+    assert main(["batch", str(long_batch / "seed*.mcap"), *flags, "--resume", "--json", str(report_path)]) == 0
     report = json.loads(report_path.read_text())
     assert [row["name"] for row in report["rows"] if row["status"] == "done"] == [damaged]
 
