@@ -26,7 +26,7 @@ import json
 import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -70,8 +70,15 @@ class PipelineConfig:
     tracking: Any = None
 
     def to_json(self) -> dict:
-        """The configuration as plain JSON types (nested dataclasses as dicts)."""
-        return json.loads(json.dumps(asdict(self), default=str))
+        """The configuration as plain JSON types (nested dataclasses as dicts), with the detector's and tracker's
+        default configs written out where the run uses them and ``detection`` / ``tracking`` are None."""
+        config = self
+        if self.tracker != GROUND_TRUTH_TRACKER and (self.detection is None or self.tracking is None):
+            from detta_studio.detect import DetectionConfig
+            from detta_studio.track import TrackingConfig
+
+            config = replace(self, detection=self.detection or DetectionConfig(), tracking=self.tracking or TrackingConfig())
+        return json.loads(json.dumps(asdict(config), default=str))
 
 
 class Sink(Protocol):
