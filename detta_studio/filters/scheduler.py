@@ -147,7 +147,8 @@ class FreeFlightScheduler:
             factor = np.clip(np.nan_to_num(rate / self.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
             due = new | ((self.frame - last) * factor >= self.stride - 1e-9)
         else:
-            due = new | ((self.frame - self.phase[slots]) % self.stride == 0) | (self.frame - last >= self.stride)
+            # On phase, or at the first eligible frame after a missed one.
+            due = on_phase(self.frame, self.phase[slots], last, self.stride) | (self.frame - last >= self.stride)
         if eligible is not None:
             due &= np.asarray(eligible, bool)
         self.last_analysed[slots[due]] = self.frame
@@ -162,18 +163,30 @@ class FreeFlightScheduler:
         self.last_analysed[change.started] = -1
 
     def _assign_phases(self, slots: np.ndarray) -> None:
-        """Phases for new tracks born in this frame. Staggered: the least used phase, ties going to the one that
-        keeps the first gap longest (the birth frame's own phase first). Else: the birth frame's phase."""
-        birth_phase = self.frame % self.stride
+        """Phases for new tracks born in this frame (:func:`deal_phases`; not staggered: the birth frame's)."""
         if not self.stagger or self.stride == 1:
-            self.phase[slots] = birth_phase
-            return
-        load = np.bincount(self.phase[self.phase >= 0], minlength=self.stride)
-        first_gap = (birth_phase - np.arange(self.stride)) % self.stride  # 0 = the birth phase: a gap of s
-        # Greedy, one track at a time, onto the least loaded phase = the k smallest (load level, first gap) pairs
-        # among each phase's next k levels.
-        count = len(slots)
-        levels = load[:, None] + np.arange(count)[None, :]  # (stride, count)
-        phases = np.broadcast_to(np.arange(self.stride)[:, None], levels.shape).ravel()
-        order = np.lexsort((np.broadcast_to(first_gap[:, None], levels.shape).ravel(), levels.ravel()))[:count]
-        self.phase[slots] = phases[order]
+            self.phase[slots] = self.frame % self.stride
+        else:
+            self.phase[slots] = deal_phases(self.phase[self.phase >= 0], len(slots), self.frame, self.stride)
+
+
+def deal_phases(live_phases: np.ndarray, count: int, frame: int, stride: int) -> np.ndarray:
+    """(count,) phases in 0..stride-1 for ``count`` tracks born in frame ``frame``, given the phases of the other
+    live tracks (``live_phases``): one track at a time onto the least used phase, ties going to the one that keeps
+    the first gap longest (the birth frame's own phase first). The staggered :class:`FreeFlightScheduler` 's rule."""
+    load = np.bincount(live_phases, minlength=stride)
+    first_gap = (frame % stride - np.arange(stride)) % stride  # 0 = the birth phase: a gap of s
+    # Greedy, one track at a time, onto the least loaded phase = the k smallest (load level, first gap) pairs
+    # among each phase's next k levels.
+    levels = load[:, None] + np.arange(count)[None, :]  # (stride, count)
+    phases = np.broadcast_to(np.arange(stride)[:, None], levels.shape).ravel()
+    order = np.lexsort((np.broadcast_to(first_gap[:, None], levels.shape).ravel(), levels.ravel()))[:count]
+    return phases[order]
+
+
+def on_phase(frame: int, phase: np.ndarray, last_analysed: np.ndarray, stride) -> np.ndarray:
+    """Bool, due in frame ``frame`` on a phased schedule: never analysed (``last_analysed`` < 0) or at its
+    ``phase`` (frame ≡ phase mod ``stride``). ``phase`` (N,) with an int ``stride``, or (N, K) with ``stride``
+    (K,): K strides at once."""
+    new = last_analysed < 0 if np.ndim(phase) == 1 else (last_analysed < 0)[:, None]
+    return new | ((frame - phase) % stride == 0)

@@ -4,38 +4,55 @@ its time budget.
 :class:`FreeFlightScheduler` analyses every track every s-th frame whatever that costs. Here the stride is not
 given: a :class:`DeadlinePlanner` knows each module's cost (a :class:`CostModel`: seconds per call + seconds per
 crop, exponentially averaged from the module's own measurements) and, each frame, the time left until the frame's
-deadline. It spends that time on the (module, track) analyses that matter most and lets the filters predict the
-rest. Under load the strides rise; when there is room they fall back to 1.
+deadline, and chooses the stride per module and frame: under load the strides rise, with room they fall back.
 
-Priority, per module and track (the first rule wins, ties go to the lower track id):
+**Phase-locked onto the staggered fixed strides.** For every stride s in 1..:data:`MAX_STRIDE` the planner deals
+each new track the phase a staggered ``FreeFlightScheduler(s)`` would deal it (the same function,
+:func:`~detta_studio.filters.scheduler.deal_phases`). A module phase-locked at stride s analyses, each frame, its
+**due set** under s: the tracks whose phase is due (frame ≡ phase mod s) and the tracks it never analysed (new, as
+the fixed stride takes them), eligible ones only. Each frame:
 
-1. a **new** track (never analysed by this module) goes first;
-2. then the largest **weighted staleness** per second of compute: ``frames since the track's last analysis ×
-   weight / cost per crop``, so a track not analysed for long always comes back. For the skeleton the weight is 1:
-   within the module this is round robin, each track analysed every k-th frame, k following the budget, as a
-   staggered fixed stride does. For the head (:data:`RESIDUAL_WEIGHTED`) the weight is
+1. a stride **falls** to the smallest s' whose due set has fitted in each of the last :data:`FALL_PERIODS` · s
+   frames (four periods of the current stride). At a constant set of N ≥ s' tracks dealt evenly, in any s
+   frames the due sets of s' hold more analyses than those of s, so some frame of every period fails and a
+   budget that is a fixed stride's never makes it fall; one period (1 · s) did make it fall on the replays below;
+2. while the due sets do not fit, a stride **rises** at once, one step at a time for the module with the fewest
+   frames per crop-second (stride / cost per crop: the balance between the modules that the priority order below
+   strikes), until the due sets fit; a stride reached so must also have held (its due set fitted in each of the
+   last s − 1 frames: a whole cycle), else the module rises on. Past :data:`MAX_STRIDE` a module is not
+   phase-locked (:data:`FREE`);
+3. the due sets are analysed, and the time left goes to the other tracks in **priority order**: a track new to
+   the module first, then the largest **weighted staleness** per second of compute, ``frames since the track's
+   last analysis × weight / cost per crop`` (ties to the earlier module, then the lower track id). For the
+   skeleton the weight is 1 (round robin); for the head (:data:`RESIDUAL_WEIGHTED`) it is
    ``(1 + r / mean r) / 2`` (:func:`residual_weight`), r being the angle the filter's estimate was still off the
-   head's last observation after folding it in (:func:`analysis_residual`): with the head filter's gain g = 0.5
-   half of each innovation stays, so a head the filter keeps missing (turning, or after an outlier) comes back
-   sooner and a steady one later. The weights average 1 over a frame's tracks and have no fitted constant.
+   head's last observation after folding it in (:func:`analysis_residual`): a head the filter keeps missing comes
+   back sooner. When some module is not phase-locked (a burst of new tracks that no stride's due set fits, or a
+   crop dearer than any frame's room), the whole frame is planned in that priority order, every module's tracks
+   competing (so that no module's tracks starve).
 
-The weighting was chosen on the equal-cost replay of ``detta bench realtime`` on the synthetic scenes of seeds 1
-and 2 (12 people, 20 s; ground-truth and online tracks, strides 2, 3, 5), never on seed 0, which the bench
-reports. On seeds 1 and 2 it gained 12 points of PCO in total over the 12 head cells (−0.3 at worst; on the
-held-out seed 0 that did not carry over: −4.8 in total over 6 cells, round robin −1.7; BENCHMARKS.md); the same weight on the
-skeleton (its filter's g = 0.9 leaves a tenth of an innovation: mostly noise) lost 21 points of PCKh in total, and
-weighting by the modules' own confidence (the head's von Mises κ, the joints' confidences) lost more on both
-(re-analysing a head or body that is hard to see mostly sees it as badly again). Ordering by the motion the
-filters observed did worse than round robin in earlier replays on the same two scenes (between two noisy
-observations that rate is mostly noise).
+Given in every frame exactly the time a fixed staggered stride s spends there (the equal-cost replay of
+``detta bench realtime``, :func:`~detta_studio.live.replay.equal_cost_comparison`), the due set under s fits
+exactly and the planner makes the fixed stride's choices, except where one frame's budget cannot tell s from a
+smaller stride: after the tracks born together in frame 0, the group due in frame 1 can be as small at s − 1 (11
+tracks: 2 at stride 4 and at stride 5), and the planner takes the smaller; from then on it is s's. On the
+synthetic scenes of seeds 1 and 2 (12 people, 20 s; ground-truth and online tracks; strides 2, 3, 5), where the
+rule's details were chosen, frame 1 was the only one to differ, in 4 of 12 cells per module (PCO −0.35 to +0.11,
+PCKh −0.13 to +0.20), the other cells equal; on the held-out seed 0 frames 1–2 in 2 of 6 (PCO −0.11, PCKh −0.11
+and −0.02; BENCHMARKS.md). :data:`FALL_PERIODS` = 4 was chosen on seeds 1 and 2: 1 made strides fall at the fixed
+stride's budget (12 frames differed instead of 4); 2 and 4 were equal at equal cost, and with one constant budget
+for every frame 4 lost less against the previous rule (pure priority order, which keeps every gap at N / budget
+when the fixed stride's groups grow uneven with births and deaths): PCKh −5.9 in total over 12 cells against
+−9.7. The head's residual weighting of the priority order was chosen for the previous rule on the same scenes
+(BENCHMARKS.md, "Real time, issue 13's targets"); on the phase-locked planner's constant-budget replay it is 3.8
+points of PCO ahead of plain round robin in total over the 12 cells.
 
-Analyses are taken in that order while the predicted cost (per call, once per module that analyses anything, plus
-per crop) fits the budget; one that does not fit is skipped and cheaper ones may still be taken. A module that has
-analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load spike) has its cost estimate decayed
-until it fits again, and is then measured afresh: a stale estimate costs one over-budget frame now and then
-instead of switching the module off for good. The plan is made
-for all modules together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs, the
-budgets and the observations the choices are deterministic.
+Analyses are taken while the predicted cost (per call, once per module that analyses anything, plus per crop)
+fits the budget. A module that has analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load
+spike) has its cost estimate decayed until it fits again, and is then measured afresh: a stale estimate costs one
+over-budget frame now and then instead of switching the module off for good. The plan is made for all modules
+together at the first module's :meth:`DeadlineScheduler.select` of a frame. Given the costs, the budgets and the
+observations the choices are deterministic.
 
 Use: one planner per run, one :meth:`DeadlinePlanner.scheduler` per module (the call shape of
 :class:`~detta_studio.filters.FreeFlightScheduler`), and per frame :meth:`DeadlinePlanner.begin_frame` with the
@@ -53,6 +70,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from detta_studio.filters.scheduler import deal_phases, on_phase
 from detta_studio.filters.slots import SlotChange, TrackSlots, reindex_rows
 
 RESIDUAL_WEIGHTED = ("head",)
@@ -73,6 +91,18 @@ load spike, the detector, the sinks), which a mean + deviations of the measured 
 
 MARGIN_STEP_S = 0.002
 """Step of that margin, s: a late frame makes room for about 2 ms more from the next frame on."""
+
+MAX_STRIDE = 30
+"""The longest stride a module is phase-locked at (2 s at 15 fps); beyond it, the module's analyses are taken in
+priority order (see the module docstring)."""
+
+FREE = MAX_STRIDE + 1
+"""The stride value of a module not phase-locked: its analyses are taken in priority order."""
+
+FALL_PERIODS = 4
+"""A module's stride falls from s to a smaller s' once the due set of s' has fitted in each of the last
+``FALL_PERIODS · s`` frames (four periods of the current stride; from priority order, of s'; see the module
+docstring)."""
 
 ROUNDING_S = 1e-12
 """Slack on the budget comparison: a plan costing the budget exactly, summed in another order, still fits."""
@@ -180,6 +210,10 @@ class _ModuleState:
     residual: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))  # (S,) after the last analysis, NaN = unknown
     due_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # this frame's analysed track ids
     plan: np.ndarray | None = None  # (N,) bool: this frame's choice for the frame's track ids
+    stride: int = 1  # the stride it is phase-locked at, FREE = none (priority order)
+    fit_runs: np.ndarray = field(default_factory=lambda: np.zeros(MAX_STRIDE, np.int64))  # (K,) frames in a row each stride's due set fitted
+    locked_frames: int = 0  # frames phase-locked (stride <= MAX_STRIDE), summed over the run
+    frames: int = 0  # frames planned
     planned_cost_s: float = 0.0
     idle_frames: int = 0  # frames in a row in which the module analysed nothing
     analysed: int = 0  # track-frames analysed, summed over the run
@@ -196,6 +230,7 @@ class DeadlinePlanner:
         costs = costs or {}
         self.modules = {name: _ModuleState(name, costs.get(name) or CostModel()) for name in modules}
         self.clock = clock
+        self.phase = np.zeros((0, MAX_STRIDE), np.int64)  # (S, K) phase of each slot's track under strides 1..K, -1 free, -2 to deal
         self.slots = TrackSlots()
         self.slots.subscribe(self._apply)
         self.frame = -1
@@ -268,7 +303,9 @@ class DeadlinePlanner:
         for name, state in self.modules.items():
             share = state.analysed / state.eligible if state.eligible else None
             report[name] = {"share": share, "effective_stride": (1.0 / share) if share else None,
-                            "analysed": state.analysed, "eligible": state.eligible, "cost": state.cost.to_json()}
+                            "analysed": state.analysed, "eligible": state.eligible,
+                            "locked_share": state.locked_frames / state.frames if state.frames else None,
+                            "cost": state.cost.to_json()}
         return report
 
     def observe(self, module: str, observation, estimate) -> None:
@@ -289,6 +326,7 @@ class DeadlinePlanner:
         track_ids = np.asarray(track_ids, np.int64).reshape(-1)
         eligible = np.ones(len(track_ids), bool) if eligible is None else np.asarray(eligible, bool)
         self.slots.sync(track_ids)
+        self._deal_phases()
         slots = self.slots.slots
         if not self._planned:
             self._plan(track_ids, eligible)  # the other modules are taken to have the same tracks eligible
@@ -303,13 +341,25 @@ class DeadlinePlanner:
         state.eligible += int(eligible.sum())
         return due
 
+    def _deal_phases(self) -> None:
+        """Phases under every stride 1..:data:`MAX_STRIDE` for the tracks born this frame, dealt as a staggered
+        :class:`~detta_studio.filters.FreeFlightScheduler` of that stride deals them."""
+        born = np.flatnonzero(self.phase[:, 0] == -2)
+        if not len(born):
+            return
+        for column in range(MAX_STRIDE):
+            live = self.phase[:, column]
+            self.phase[born, column] = deal_phases(live[live >= 0], len(born), self.frame, column + 1)
+
     def _available_s(self) -> float:
         if self._budget_s is not None:
             return self._budget_s
         return self._deadline_s - self.clock() - self.reserve_s
 
     def _plan(self, track_ids: np.ndarray, eligible: np.ndarray, only: str | None = None) -> None:
-        """Chooses this frame's analyses of every module (or of ``only``, with what is left of the budget)."""
+        """Chooses this frame's analyses of every module (or of ``only``, with what is left of the budget): each
+        module's stride (:meth:`_choose_strides`) and the due set of its phases under it, then with the time left
+        the other tracks in priority order."""
         if only is None:
             self._plan_started_s = self.clock()
             available = self._available_s()
@@ -317,19 +367,79 @@ class DeadlinePlanner:
             spent = 0.0
         else:
             available = self.budgets_s[-1] if self.budgets_s else self._available_s()
-            spent = self._planned_total_s
+            spent = self._planned_total_s - self.modules[only].planned_cost_s
         names = [only] if only is not None else list(self.modules)
+        rows = np.flatnonzero(eligible)
+        slots = self.slots.slots[rows]
+        due, costs = {}, {}
+        for name in names:
+            state = self.modules[name]
+            due[name] = on_phase(self.frame, self.phase[slots], state.last_analysed[slots], np.arange(1, MAX_STRIDE + 1))
+            counts = due[name].sum(axis=0)  # (K,) analyses of each stride's due set
+            costs[name] = np.append(np.where(counts > 0, state.cost.per_call_s + counts * state.cost.per_crop_s, 0.0), 0.0)
+        locked = self._choose_strides(names, costs, available - spent)
+        for name in names:
+            state = self.modules[name]
+            state.plan = np.zeros(len(track_ids), bool)
+            state.planned_cost_s = 0.0
+            if only is None:
+                state.frames += 1
+                state.locked_frames += int(locked)
+            if locked:
+                state.plan[rows[due[name][:, state.stride - 1]]] = True
+                state.planned_cost_s = float(costs[name][state.stride - 1])
+                spent += state.planned_cost_s
+        self._planned_total_s = self._spend_the_rest(names, track_ids, rows, spent, available)
+        self._planned = True
+
+    def _choose_strides(self, names: list[str], costs: dict[str, np.ndarray], available: float) -> bool:
+        """Each module's stride this frame, from ``costs`` (per module (K + 1,): the modelled seconds of its due
+        set under strides 1..K, then 0 for :data:`FREE`). A stride falls to the smallest s' whose due set has
+        fitted in each of the last :data:`FALL_PERIODS` · s frames. While the due sets do not fit, the module with
+        the fewest frames per second of crop cost (stride / cost per crop: the priority order's balance) rises by
+        one, past :data:`MAX_STRIDE` to :data:`FREE`; a module that rose rises on until its stride has held, its
+        due set fitting now and in each of the last s − 1 frames (a whole cycle; fewer at the start). Then counts,
+        per module, which strides' due sets fitted beside the others' chosen ones. True when every module is
+        phase-locked."""
+        states = [self.modules[name] for name in names]
+        for state in states:
+            periods = np.arange(1, MAX_STRIDE + 1) if state.stride == FREE else state.stride  # FREE: the target's
+            settled = np.flatnonzero(state.fit_runs[: state.stride - 1] >= FALL_PERIODS * periods)
+            if len(settled):
+                state.stride = int(settled[0]) + 1
+        cost = lambda state: float(costs[state.name][state.stride - 1])  # noqa: E731
+        total = sum(cost(state) for state in states)
+        rose = []
+        while total > available + ROUNDING_S and (rising := [state for state in states if state.stride < FREE]):
+            state = min(rising, key=lambda state: state.stride / max(state.cost.per_crop_s, 1e-6))
+            total -= cost(state)
+            state.stride += 1
+            total += cost(state)
+            rose += [state] if state not in rose else []
+        for state in rose:  # on until it has held: it fits now and fitted in the cycle's other frames
+            while state.stride < FREE and not (total <= available + ROUNDING_S
+                                               and state.fit_runs[state.stride - 1] >= min(state.stride - 1, state.frames)):
+                total -= cost(state)
+                state.stride += 1
+                total += cost(state)
+        for state in states:
+            others = total - float(costs[state.name][state.stride - 1])
+            fits = others + costs[state.name][:MAX_STRIDE] <= available + ROUNDING_S
+            state.fit_runs = np.where(fits, state.fit_runs + 1, 0)
+        return all(state.stride < FREE for state in states)
+
+    def _spend_the_rest(self, names: list[str], track_ids: np.ndarray, rows: np.ndarray, spent: float, available: float) -> float:
+        """Adds to the modules' plans, while the predicted cost fits ``available``, the eligible tracks (``rows``)
+        not planned yet, in priority order: new to the module first, then the largest weighted staleness per
+        second of crop cost, ties to the earlier module, then the lower track id. Returns the seconds planned."""
         slots = self.slots.slots
         keys, candidates = [], []
         for order, name in enumerate(names):
             state = self.modules[name]
-            state.plan = np.zeros(len(track_ids), bool)
-            state.planned_cost_s = 0.0
-            rows = np.flatnonzero(eligible)
-            last = state.last_analysed[slots[rows]]
-            new = last < 0
-            staleness = (self.frame - last) * residual_weight(state.residual[slots[rows]]) / max(state.cost.per_crop_s, 1e-6)
-            for row, is_new, value in zip(rows.tolist(), new.tolist(), staleness.tolist()):
+            free = rows[~state.plan[rows]]
+            last = state.last_analysed[slots[free]]
+            staleness = (self.frame - last) * residual_weight(state.residual[slots[free]]) / max(state.cost.per_crop_s, 1e-6)
+            for row, is_new, value in zip(free.tolist(), (last < 0).tolist(), staleness.tolist()):
                 keys.append((0 if is_new else 1, -value if not is_new else 0.0, order, int(track_ids[row])))
                 candidates.append((name, row))
         for index in sorted(range(len(keys)), key=keys.__getitem__):
@@ -340,10 +450,13 @@ class DeadlinePlanner:
                 state.plan[row] = True
                 state.planned_cost_s += cost
                 spent += cost
-        self._planned_total_s = spent
-        self._planned = True
+        return spent
 
     def _apply(self, change: SlotChange) -> None:
+        if change.source is not None:
+            self.phase = reindex_rows(self.phase, change.source, fill=-1)
+        self.phase[change.ended] = -1
+        self.phase[change.started] = -2  # dealt at the track's first select (_deal_phases)
         for state in self.modules.values():
             if change.source is not None:
                 state.last_analysed = reindex_rows(state.last_analysed, change.source, fill=-1)

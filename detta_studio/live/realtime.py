@@ -147,7 +147,8 @@ def format_realtime(report: dict) -> str:
              f"{report['dropped_frames']} dropped, {report['over_budget_frames']} over budget; stopped by {report['stopped_by']}"]
     for name, module in report["scheduler"].items():
         lines.append(f"{name}: effective stride {number(module['effective_stride'], 2)}, "
-                     f"{100 * (module['share'] or 0):.0f} % of track-frames analysed")
+                     f"{100 * (module['share'] or 0):.0f} % of track-frames analysed, "
+                     f"phase-locked in {100 * (module['locked_share'] or 0):.0f} % of frames")
     return "\n".join(lines)
 
 

@@ -56,11 +56,14 @@ def test_budget_is_respected_and_strides_follow_the_load() -> None:
     report = plan.report()
     assert report["head"]["effective_stride"] == pytest.approx(1.0, abs=0.02)
     assert report["skeleton"]["effective_stride"] == pytest.approx(5.0, abs=0.1)
-    # Every skeleton is analysed every 5th frame: the longest-waiting tracks come first.
-    analysed = np.array([choice["skeleton"] for choice in steady])
-    for track in range(10):
-        gaps = np.diff(np.flatnonzero(analysed[:, track]))
-        assert gaps.tolist() == [5] * len(gaps)
+    # The first frame's ten new skeletons fit no stride: priority order (new first, then the stalest), then
+    # phase-locked onto the staggered stride 5 once its due sets have fitted for long enough: from then on the
+    # choices are FreeFlightScheduler(5)'s, every skeleton every 5th frame.
+    fixed = FreeFlightScheduler(5)
+    fixed_choices = np.array([fixed.select(ids) for _ in choices])
+    analysed = np.array([choice["skeleton"] for choice in choices])
+    assert np.array_equal(analysed[100:], fixed_choices[100:])
+    assert not np.array_equal(analysed[:60], fixed_choices[:60])  # the priority order's rotation differs
 
     # Under more load (20 ms budget) strides rise; with room (300 ms) they fall back to 1.
     tight = run_frames(plan, ids, [0.020] * 50)
@@ -136,7 +139,7 @@ def test_a_burst_of_new_tracks_is_taken_first_then_spread_evenly() -> None:
     plan = single("skeleton", SKELETON)
     scheduler = plan.scheduler("skeleton")
     old, chosen = np.arange(4), []
-    for frame in range(40):
+    for frame in range(64):
         ids = old if frame < 20 else np.arange(12)  # eight tracks are born at frame 20
         plan.begin_frame(budget_s=SKELETON.predict(3))
         due = scheduler.select(ids)
@@ -145,9 +148,11 @@ def test_a_burst_of_new_tracks_is_taken_first_then_spread_evenly() -> None:
     # The eight new tracks first (three a frame: frames 20, 21 and two in 22), before any old one comes back.
     assert chosen[20, 4:7].all() and chosen[21, 7:10].all() and chosen[22, 10:12].all()
     assert not chosen[20:22, :4].any()
-    # Then every track every 4th frame (12 tracks, 3 a frame): no bunching after the burst.
+    # The burst fits no stride (every stride's due set holds the new tracks): priority order, then phase-locked
+    # onto stride 4 once its due sets have fitted for four of its periods: every track every 4th frame (12 tracks,
+    # 3 a frame), no bunching after the burst.
     for track in range(12):
-        gaps = np.diff(np.flatnonzero(chosen[24:, track]))
+        gaps = np.diff(np.flatnonzero(chosen[44:, track]))
         assert gaps.tolist() == [4] * len(gaps)
 
 
@@ -251,6 +256,8 @@ def test_the_head_residual_is_the_angle_the_filter_left_between_observation_and_
 
 
 def test_heads_the_filter_is_far_from_come_back_sooner_and_none_is_starved() -> None:
+    """Six heads, time for four a frame: phase-locked at stride 2 (three a frame), the fourth analysis each
+    frame goes by residual-weighted staleness, so the three heads the filter keeps missing take it."""
     from detta_studio.types import HeadOrientation
 
     plan = single("head", HEAD)
@@ -259,21 +266,22 @@ def test_heads_the_filter_is_far_from_come_back_sooner_and_none_is_starved() -> 
     residual = np.array([0.05, 0.05, 0.05, 0.6, 0.6, 0.6])  # the last three heads keep surprising the filter
     chosen = []
     for _ in range(150):
-        plan.begin_frame(budget_s=HEAD.predict(2))
+        plan.begin_frame(budget_s=HEAD.predict(4))
         due = scheduler.select(ids)
         observed = HeadOrientation(ids[due], residual[due], np.ones(int(due.sum())))
         scheduler.observe(observed, HeadOrientation(ids, np.zeros(6), np.ones(6)))
         chosen.append(due)
-    steady = np.array(chosen[10:])
+    steady = np.array(chosen[20:])
     counts = steady.sum(axis=0)
-    assert counts.sum() == 2 * len(steady)  # the budget is spent
-    assert counts[3:].min() > 1.5 * counts[:3].max()  # the surprising heads more often
-    assert all(np.diff(np.flatnonzero(steady[:, t])).max() <= 8 for t in range(3))  # the others still come back
+    assert counts.sum() == 4 * len(steady)  # the budget is spent
+    assert plan.report()["head"]["locked_share"] > 0.85
+    assert counts[3:].sum() > 1.5 * counts[:3].sum() and counts[3:].min() >= counts[:3].max()  # surprising: more often
+    assert all(np.diff(np.flatnonzero(steady[:, t])).tolist() == [2] * (counts[t] - 1) for t in range(3))  # the others: every 2nd frame
     # The same observations with the same costs: the same choices.
     again = single("head", HEAD)
     repeat = again.scheduler("head")
     for due in chosen:
-        again.begin_frame(budget_s=HEAD.predict(2))
+        again.begin_frame(budget_s=HEAD.predict(4))
         assert np.array_equal(repeat.select(ids), due)
         repeat.observe(HeadOrientation(ids[due], residual[due], np.ones(int(due.sum()))), HeadOrientation(ids, np.zeros(6), np.ones(6)))
 
@@ -291,3 +299,25 @@ def test_the_skeletons_stay_round_robin_whatever_was_observed() -> None:
         assert np.array_equal(due, not_observing.select(ids))
         joints = np.full((int(due.sum()), 8, 2), float(frame))
         observing.observe(Skeleton(ids[due], joints, np.ones((len(joints), 8)), np.ones((len(joints), 8), bool)), None)
+
+
+@pytest.mark.parametrize("stride", [2, 3, 5])
+def test_given_a_fixed_strides_time_with_tracks_coming_and_going_it_makes_the_fixed_strides_choices(stride) -> None:
+    """Phase-locked: the phases are dealt as FreeFlightScheduler(s) deals them, births and deaths included, so given
+    that stride's time frame by frame the planner analyses the same tracks (tracks born one by one: no frame's
+    budget fits a smaller stride by chance)."""
+    rng = np.random.default_rng(stride)
+    alive = {0}
+    fixed, plan = FreeFlightScheduler(stride), single("skeleton", SKELETON)
+    scheduler = plan.scheduler("skeleton")
+    for frame in range(200):
+        if rng.random() < 0.3:
+            alive.add(frame + 1)  # a birth
+        if len(alive) > 3 and rng.random() < 0.1:
+            alive.discard(min(alive, key=lambda track: (track * 7919) % 13))  # a death
+        ids = np.array(sorted(alive))
+        eligible = rng.random(len(ids)) > 0.05  # now and then a track the tracker lost this frame
+        expected = fixed.select(ids, None, eligible)
+        plan.begin_frame(budget_s=SKELETON.predict(int(expected.sum())))
+        assert np.array_equal(scheduler.select(ids, None, eligible), expected), frame
+    assert plan.report()["skeleton"]["locked_share"] == 1.0

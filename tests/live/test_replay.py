@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from detta_studio.evaluate.freeflight import ObservationSet
-from detta_studio.live.deadline import CostModel
+from detta_studio.filters import FreeFlightScheduler
+from detta_studio.live.deadline import CostModel, DeadlinePlanner
 from detta_studio.live.replay import deadline_at_cost, equal_cost_comparison, replay_deadline, replay_fixed, replay_module
 
 HEAD = CostModel(per_call_s=0.002, per_crop_s=0.001)
@@ -28,20 +29,40 @@ def turning_heads(frames: int = 150, still: int = 4, turning: int = 4, noise_rad
                           truth_yaw=truth, raw_yaw=raw, raw_kappa=np.full(truth.shape, 10.0))
 
 
-def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_does_better() -> None:
+@pytest.mark.parametrize("stride, differing", [(2, []), (3, []), (5, []), (4, [1])])
+def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_makes_its_choices(stride, differing) -> None:
     observations = turning_heads()
     eligible = observations.alive
-    fixed = replay_fixed(observations, eligible, "head", 4, HEAD)
-    deadline = replay_deadline(observations, eligible, "head", fixed.frame_costs_s, HEAD)
-    # The same modelled time in every frame, so the same number of analyses; only the choice differs.
-    assert all(d <= f + 1e-12 for d, f in zip(deadline.frame_costs_s, fixed.frame_costs_s))
+    fixed_choices, deadline_choices = [], []
+    fixed = replay_fixed(observations, eligible, "head", stride, HEAD)
+    replay_module(observations, eligible, "head", Recording(FreeFlightScheduler(stride), fixed_choices), HEAD)
+    planner = DeadlinePlanner(["head"], {"head": CostModel(HEAD.per_call_s, HEAD.per_crop_s)})
+    budgets = iter(fixed.frame_costs_s)
+    deadline = replay_module(observations, eligible, "head", Recording(planner.scheduler("head"), deadline_choices), HEAD,
+                             begin_frame=lambda: planner.begin_frame(budget_s=next(budgets)), slots=planner.slots)
+    # Phase-locked onto the staggered stride whose time it is given: the same tracks in every frame, so the same
+    # quality. Except where one frame's budget cannot tell the stride: 8 tracks born in frame 0 leave 2 due in
+    # frame 1 at stride 3 and at stride 4, so given stride 4's time the planner rises to 3 in frame 1 (the
+    # smallest stride that fits), to 4 in frame 2, and is the fixed stride's from then on.
+    assert [f for f, (d, c) in enumerate(zip(deadline_choices, fixed_choices)) if d.tolist() != c.tolist()] == differing
     assert deadline.analyses == fixed.analyses
-    # 2 heads a frame: the turning heads, which the filter's estimate keeps missing (its residual), come back
-    # sooner than every 4th frame, the still ones later; an ordering that bunched analyses on the same heads
-    # regardless (lowest ids first) would leave the turning ones unobserved and lose.
-    assert deadline.quality > fixed.quality + 2
+    assert deadline.quality == fixed.quality or differing
+    assert planner.report()["head"]["locked_share"] == 1.0
+    # An ordering that bunched the same number of analyses on the lowest ids would lose.
     bunched = replay_module(observations, eligible, "head", LowestIdsFirst(fixed), HEAD)
     assert bunched.analyses == fixed.analyses and bunched.quality < fixed.quality - 5
+
+
+class Recording:
+    """A scheduler that notes the track ids each ``select`` chose."""
+
+    def __init__(self, scheduler, choices: list) -> None:
+        self.scheduler, self.choices = scheduler, choices
+
+    def select(self, ids, motion_rate, eligible):
+        due = self.scheduler.select(ids, motion_rate, eligible)
+        self.choices.append(ids[due])
+        return due
 
 
 class LowestIdsFirst:
