@@ -4,7 +4,8 @@ latency, drops, strides and quality next to fixed strides that cost no more.
 Per recording and budget, ``detta run REC --realtime --budget-ms B`` in-process (the results MCAP written as the
 command writes it, to a temporary folder): target and achieved Hz, latency from a frame's arrival until its results
 have left (p50 / p95 / max), frames dropped by the queue, the scheduler's effective stride per module (1 / the share
-of confirmed track-frames it analysed) and the quality reached against ground truth (filtered head PCO at 45°,
+of confirmed track-frames it analysed; ``locked_share``: the share of frames it was phase-locked onto a
+staggered stride) and the quality reached against ground truth (filtered head PCO at 45°,
 filtered mean PCKh@0.5, tracks matched to the ground truth by IoU ≥ 0.5, scored on the frames the run processed).
 Then the same pipeline runs offline with fixed strides that cost no more: per module the smallest integer stride
 at which the fixed (staggered) schedule, replayed on the tracker's confirmed tracks of the recording, analyses no
@@ -252,6 +253,7 @@ def run(args: argparse.Namespace) -> dict:
                     "over_budget_frames": report["over_budget_frames"],
                     "effective_stride": {m: scheduler[m]["effective_stride"] for m in ("head", "skeleton")},
                     "share": {m: scheduler[m]["share"] for m in ("head", "skeleton")},
+                    "locked_share": {m: scheduler[m]["locked_share"] for m in ("head", "skeleton")},
                     "analysed": {m: scheduler[m]["analysed"] for m in ("head", "skeleton")},
                     "cost_ms": {m: scheduler[m]["cost"] for m in ("head", "skeleton")},
                     "stages_ms": report["stages_ms"],

@@ -38,8 +38,8 @@ smaller stride: after the tracks born together in frame 0, the group due in fram
 tracks: 2 at stride 4 and at stride 5), and the planner takes the smaller; from then on it is s's. On the
 synthetic scenes of seeds 1 and 2 (12 people, 20 s; ground-truth and online tracks; strides 2, 3, 5), where the
 rule's details were chosen, frame 1 was the only one to differ, in 4 of 12 cells per module (PCO −0.35 to +0.11,
-PCKh −0.13 to +0.20), the other cells equal; on the held-out seed 0 frames 1–2 in 2 of 6 (PCO −0.11, PCKh −0.11
-and −0.02; BENCHMARKS.md). :data:`FALL_PERIODS` = 4 was chosen on seeds 1 and 2: 1 made strides fall at the fixed
+PCKh −0.13 to +0.20), the other cells equal; on the held-out seed 0 frame 1 (and 2) in 2 of 6 (PCO −0.11 and 0,
+PCKh −0.02 and −0.11; BENCHMARKS.md). :data:`FALL_PERIODS` = 4 was chosen on seeds 1 and 2: 1 made strides fall at the fixed
 stride's budget (12 frames differed instead of 4); 2 and 4 were equal at equal cost, and with one constant budget
 for every frame 4 lost less against the previous rule (pure priority order, which keeps every gap at N / budget
 when the fixed stride's groups grow uneven with births and deaths): PCKh −5.9 in total over 12 cells against
