@@ -19,7 +19,9 @@ Frames are counted by the scheduler (one :meth:`FreeFlightScheduler.select` call
 
 :class:`ScheduleConfig` is the one definition of the strides (the pipeline, the free-flight replay and the viewer's
 re-filtering all take it); :class:`Scheduler` is what any scheduler offers (e.g. one that follows a time budget
-instead of strides), and a :data:`SchedulerFactory` builds one per attribute for a run.
+instead of strides), and a :data:`SchedulerFactory` builds one per attribute for a run. :func:`deal_phases` and
+:func:`on_phase` are the staggered schedule's two steps; the deadline scheduler (:mod:`detta_studio.live.deadline`)
+phase-locks onto the staggered strides with them.
 """
 
 from __future__ import annotations
@@ -141,11 +143,10 @@ class FreeFlightScheduler:
             self._assign_phases(started)
         slots = self.slots.slots
         last = self.last_analysed[slots]
-        new = last < 0
         if self.adaptive:
             rate = np.full(len(slots), self.reference_rate) if motion_rate is None else np.asarray(motion_rate, np.float64)
             factor = np.clip(np.nan_to_num(rate / self.reference_rate, nan=1.0), *ADAPTIVE_RANGE)
-            due = new | ((self.frame - last) * factor >= self.stride - 1e-9)
+            due = (last < 0) | ((self.frame - last) * factor >= self.stride - 1e-9)
         else:
             # On phase, or at the first eligible frame after a missed one.
             due = on_phase(self.frame, self.phase[slots], last, self.stride) | (self.frame - last >= self.stride)
