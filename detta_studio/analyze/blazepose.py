@@ -17,17 +17,27 @@ pixels, visibility through a sigmoid; a pose is present when the model's pose sc
 RefineLandmarksFromHeatmap does (:func:`refine_from_heatmaps`). The 33 body landmarks then map to our joints with
 the ``mediapipe`` module's own code (:func:`mediapipe_pose.landmarks_to_skeleton`).
 
-Backends (``backend``): ``onnx`` (default) converts the TFLite model to ONNX in memory when the module is made
-(:mod:`detta_studio.analyze.tflite_onnx`), keeping only the landmark, pose-score and
-heatmap outputs (BlazePose's segmentation mask and world landmarks are not computed), and runs the crops of a call
-in batched ONNX Runtime passes (``max_batch``), one after the other; ``litert``
-runs the unchanged TFLite model with all its outputs in the LiteRT interpreter (``ai-edge-litert``, XNNPACK), one
-crop per invocation.
+Runtimes: the TFLite model is converted to ONNX in memory when the module is made
+(:mod:`detta_studio.analyze.tflite_onnx`), keeping only the landmark, pose-score and heatmap outputs (BlazePose's
+segmentation mask and world landmarks are not computed), and the crops of a call run in passes of at most
+``max_batch``, one after the other, at ``precision``:
+
+* ``bf16`` (the default where the CPU computes bfloat16 natively, e.g. AVX512_BF16 or AMX; OpenVINO lists it as
+  ``BF16``): OpenVINO, its convolutions in bfloat16 with float32 accumulation. On this 2-core AMD EPYC it runs the
+  model 1.7× as fast as float32 on ONNX Runtime; landmarks move by about 1.6 px (median, 256 px crop) and the
+  PCKh figures stay within a point or two (BENCHMARKS.md, "`blazepose` in bfloat16 on OpenVINO").
+* ``f32`` (the default elsewhere): ONNX Runtime in float32, the fastest float32 runtime measured here (OpenVINO's
+  float32 was 0.8× its speed on this CPU). Its landmarks are within 0.002 px of the TFLite interpreter's.
+
+Both give the same outputs for a crop whatever the other crops of its pass (``tests/analyze/test_sharded.py``), the
+same from run to run on one machine; across machines only ``f32`` is bit-for-bit the same model, so set
+``precision`` to compare figures between CPUs with and without bfloat16.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,10 +57,17 @@ BODY_LANDMARKS = 33
 VALUES_PER_LANDMARK = 5  # x, y (input px), z, visibility logit, presence logit
 HEATMAP_KERNEL = 7
 MIN_HEATMAP_CONFIDENCE = 0.5  # mediapipe's RefineLandmarksFromHeatmap default
-BACKENDS = ("onnx", "litert")
+PRECISIONS = ("bf16", "f32")
 ROI_CENTRE, ROI_SCALE = 33, 34  # BlazePose's auxiliary landmarks: hip centre, a point on the body's enclosing circle
 ROI_SCALE_UP = 1.25  # mediapipe's region from landmarks: square, 1.25 times 2 × their distance
 TFLITE_OUTPUTS = {"Identity": "landmarks", "Identity_1": "presence", "Identity_3": "heatmaps"}
+
+
+def cpu_has_bf16() -> bool:
+    """Whether OpenVINO computes bfloat16 natively on this CPU (its ``BF16`` optimisation capability)."""
+    import openvino
+
+    return "BF16" in openvino.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
 
 
 def bundled_model_path() -> Path:
@@ -66,17 +83,18 @@ def bundled_model_path() -> Path:
 
 @dataclass(frozen=True)
 class BlazePoseConfig:
-    """Options of the ``blazepose`` skeleton module (see the module docstring). ``backend``: ``onnx`` | ``litert``.
-    ``threads``: intra-op threads of the backend (None: the backend's default). ``max_batch``: ``onnx`` runs the
-    crops of a call in passes of at most this many (None: all in one pass; a crop's outputs do not depend on the
-    other crops of its pass: ``tests/analyze/test_sharded.py``). ``padding, ``mask_margin``,
-    ``min_visibility``, ``min_crop_px``: as the ``mediapipe`` module's. ``min_presence``: lowest pose score (0–1)
-    for a pose to count as found. ``retry_roi``: crops without a pose get a second pass on the region the
-    first pass's landmarks give (as mediapipe's tracking takes it), e.g. a seated person whose box is squat."""
+    """Options of the ``blazepose`` skeleton module (see the module docstring). ``precision``: ``bf16`` (OpenVINO)
+    | ``f32`` (ONNX Runtime) | None: ``bf16`` where the CPU computes it natively, else ``f32``. ``threads``:
+    intra-op threads of the runtime (None: the runtime's default). ``max_batch``: the crops of a call run in passes
+    of at most this many (None: all in one pass; a crop's outputs do not depend on the other crops of its pass:
+    ``tests/analyze/test_sharded.py``). ``padding, ``mask_margin``, ``min_visibility``, ``min_crop_px``: as the
+    ``mediapipe`` module's. ``min_presence``: lowest pose score (0–1) for a pose to count as found. ``retry_roi``:
+    crops without a pose get a second pass on the region the first pass's landmarks give (as mediapipe's tracking
+    takes it), e.g. a seated person whose box is squat."""
 
-    backend: str = "onnx"
+    precision: str | None = None
     threads: int | None = 1
-    max_batch: int | None = 4
+    max_batch: int | None = 1
     padding: float = 0.3
     mask_margin: float | None = 0.1
     min_presence: float = 0.5
@@ -92,7 +110,8 @@ def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np
     each landmark's heatmap cell (truncated towards zero, as mediapipe's integer cast), the sigmoid confidences of
     the 7 × 7 cells inside the heatmap weight the cells' indices; the landmark moves to that weighted mean / (w, h)
     where the highest of those confidences is at least 0.5. Landmarks whose cell lies outside the heatmap stay.
-    Returns (K, L, 2)."""
+    Only the 7 × 7 windows are read, in the heatmaps' own dtype (float32 from the model). Returns (K, L, 2)
+    float64."""
     count, landmarks, height, width = heatmaps.shape
     half = (HEATMAP_KERNEL - 1) // 2
     centre_col = np.trunc(landmarks_norm[..., 0] * width).astype(np.int64)  # (K, L)
@@ -106,7 +125,7 @@ def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np
     k, j = np.meshgrid(np.arange(count), np.arange(landmarks), indexing="ij")
     logits = heatmaps[k[..., None, None], j[..., None, None], np.clip(rows, 0, height - 1)[..., :, None],
                       np.clip(cols, 0, width - 1)[..., None, :]]  # (K, L, 7, 7)
-    weights = np.where(row_ok[..., :, None] & col_ok[..., None, :], expit(logits), 0.0)
+    weights = np.where(row_ok[..., :, None] & col_ok[..., None, :], expit(logits), 0).astype(np.float64)
     total = weights.sum(axis=(2, 3))
     refine = inside & (weights.max(axis=(2, 3)) >= MIN_HEATMAP_CONFIDENCE) & (total > 0)
     safe_total = np.where(total > 0, total, 1.0)
@@ -121,67 +140,68 @@ class BlazePoseSkeleton:
     :mod:`detta_studio.analyze`."""
 
     attribute = "skeleton"
+    name = "skeleton.blazepose"
 
     def __init__(self, config: BlazePoseConfig = BlazePoseConfig()) -> None:
-        if config.backend not in BACKENDS:
-            raise DettaError(f"blazepose: unknown backend {config.backend!r} (known: {', '.join(BACKENDS)})")
+        if config.precision not in (None, *PRECISIONS):
+            raise DettaError(f"blazepose: unknown precision {config.precision!r} (known: {', '.join(PRECISIONS)})")
+        has_bf16 = config.precision != "f32" and cpu_has_bf16()
+        if config.precision == "bf16" and not has_bf16:
+            raise DettaError("blazepose: precision bf16: this CPU does not compute bfloat16 natively; use f32")
+        precision = config.precision or ("bf16" if has_bf16 else "f32")
+        from detta_studio.analyze.tflite_onnx import tflite_to_onnx
+
         self.config = config
-        self.name = "skeleton.blazepose" if config.backend == "onnx" else f"skeleton.blazepose.{config.backend}"
+        self.precision = precision
         self.cost = AnalysisCost()
         self.last_skipped: dict[int, str] = {}
-        model = bundled_model_path()
-        if config.backend == "onnx":
-            import onnxruntime
+        graph = tflite_to_onnx(str(bundled_model_path()), TFLITE_OUTPUTS)
+        if precision == "bf16":
+            import openvino
 
-            from detta_studio.analyze.tflite_onnx import tflite_to_onnx
+            core = openvino.Core()
+            # One stream, no pinning: on a few shared cores pinned threads would fight the rest of the pipeline.
+            properties = {"PERFORMANCE_HINT": "LATENCY", "ENABLE_CPU_PINNING": False, "INFERENCE_PRECISION_HINT": "bf16"}
+            if config.threads:
+                properties["INFERENCE_NUM_THREADS"] = config.threads
+            compiled = core.compile_model(core.read_model(io.BytesIO(graph)), "CPU", properties)
+            self._request, self._outputs, self._session = compiled.create_infer_request(), compiled.outputs, None
+        else:
+            import onnxruntime
 
             options = onnxruntime.SessionOptions()
             # No busy-waiting between runs: on a few shared cores it would starve the rest of the pipeline.
             options.add_session_config_entry("session.intra_op.allow_spinning", "0")
             if config.threads:
                 options.intra_op_num_threads = config.threads
-            self._session = onnxruntime.InferenceSession(tflite_to_onnx(str(model), TFLITE_OUTPUTS), options,
-                                                         providers=["CPUExecutionProvider"])
-        else:
-            from ai_edge_litert.interpreter import Interpreter
+            self._session = onnxruntime.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
 
-            from detta_studio.quiet import native_stderr_silenced
-
-            with native_stderr_silenced():  # TFLite prints "INFO: Created TensorFlow Lite XNNPACK delegate"
-                self._interpreter = Interpreter(model_path=str(model), num_threads=config.threads)
-                self._interpreter.allocate_tensors()
-            self._input_index = self._interpreter.get_input_details()[0]["index"]
-            self._output_index = {detail["name"]: detail["index"] for detail in self._interpreter.get_output_details()}
-
-    def _forward(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(K, 256, 256, 3) float32 in [0, 1] → (landmarks (K, 195), pose score (K,), heatmaps (K, 39, 64, 64))."""
-        if self.config.backend == "onnx":
-            step = self.config.max_batch or len(inputs)
-            chunks = [self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs[start : start + step]})
-                      for start in range(0, len(inputs), step)]
-            landmarks, presence, heatmaps = (np.concatenate(parts) for parts in zip(*chunks))
-            return landmarks, presence[:, 0], heatmaps
-        outputs = {name: [] for name in TFLITE_OUTPUTS}
-        for crop in inputs:  # one crop per invocation
-            self._interpreter.set_tensor(self._input_index, crop[None])
-            self._interpreter.invoke()
-            for name in outputs:
-                outputs[name].append(self._interpreter.get_tensor(self._output_index[name])[0])
-        heatmaps = np.stack(outputs["Identity_3"]).transpose(0, 3, 1, 2)  # NHWC → NCHW
-        return np.stack(outputs["Identity"]), np.stack(outputs["Identity_1"])[:, 0], heatmaps
+    def _run(self, inputs: np.ndarray) -> list[np.ndarray]:
+        """One pass: (B, 256, 256, 3) float32 in [0, 1] → [landmarks (B, 195), pose score (B, 1), heatmaps
+        (B, 39, 64, 64)]. OpenVINO's arrays are its request's own buffers (no copies), valid until the next pass."""
+        if self._session is not None:
+            return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs})
+        result = self._request.infer({0: inputs}, share_inputs=True, share_outputs=True)
+        return [result[output] for output in self._outputs]
 
     def _landmarks(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(K, 256, 256, 3) uint8 crops → (pose score (K,), all 39 landmarks (K, 39, 2) crop px, visibility (K, 39))."""
+        """(K, 256, 256, 3) uint8 crops → (pose score (K,), all 39 landmarks (K, 39, 2) crop px, visibility (K, 39)),
+        in passes of at most ``max_batch`` crops, each post-processed before the next pass reuses the outputs."""
         if crops.shape[1:] != (INPUT_PX, INPUT_PX, 3):
             raise DettaError(f"blazepose: crops must be {INPUT_PX}x{INPUT_PX}x3, got {crops.shape[1:]}")
-        landmarks, presence, heatmaps = self._forward(crops.astype(np.float32) / 255.0)
-        values = landmarks.reshape(len(crops), LANDMARKS, VALUES_PER_LANDMARK).astype(np.float64)
-        refined = refine_from_heatmaps(values[..., :2] / INPUT_PX, heatmaps.astype(np.float64))
-        return presence, refined * np.array([crops.shape[2], crops.shape[1]]), expit(values[..., 3])
+        step = self.config.max_batch or len(crops)
+        presence, points, visibility = [], [], []
+        for start in range(0, len(crops), step):
+            landmarks, score, heatmaps = self._run(crops[start : start + step].astype(np.float32) / np.float32(255))
+            values = landmarks.reshape(len(landmarks), LANDMARKS, VALUES_PER_LANDMARK).astype(np.float64)
+            presence.append(score[:, 0].astype(np.float64))
+            points.append(refine_from_heatmaps(values[..., :2] / INPUT_PX, heatmaps) * INPUT_PX)
+            visibility.append(expit(values[..., 3]))
+        return np.concatenate(presence), np.concatenate(points), np.concatenate(visibility)
 
     def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, 256, 256, 3) uint8 crops → (found (K,) bool, landmarks (K, 33, 2) crop px, visibility (K, 33)),
-        one forward pass."""
+        in passes of at most ``max_batch`` crops."""
         if len(crops) == 0:
             return np.zeros(0, bool), np.zeros((0, BODY_LANDMARKS, 2)), np.zeros((0, BODY_LANDMARKS))
         presence, points, visibility = self._landmarks(crops)

@@ -162,8 +162,13 @@ def black_outside(batch: CropBatch, boxes: np.ndarray, margin: float) -> np.ndar
     low = (grown[:, :2] - batch.origin_px) / batch.scale  # (K, 2) crop px
     high = (grown[:, :2] + grown[:, 2:] - batch.origin_px) / batch.scale
     height, width = batch.crops.shape[1:3]
-    columns = (np.arange(width) + 0.5)[None, :]
-    rows = (np.arange(height) + 0.5)[None, :]
-    keep_x = (columns >= low[:, :1]) & (columns <= high[:, :1])  # (K, W)
-    keep_y = (rows >= low[:, 1:]) & (rows <= high[:, 1:])  # (K, H)
-    return batch.crops * (keep_y[:, :, None] & keep_x[:, None, :])[..., None]  # uint8 × bool stays uint8
+    # The pixels whose centres (index + 0.5) lie in [low, high]: one run of columns and one of rows per crop.
+    first = np.clip(np.ceil(low - 0.5), 0, [width, height]).astype(np.int64)  # (K, 2) first kept column, row
+    end = np.clip(np.floor(high - 0.5) + 1, first, [width, height]).astype(np.int64)  # one past the last kept
+    masked = batch.crops.copy()
+    for crop, (first_col, first_row), (end_col, end_row) in zip(masked, first, end):
+        crop[:first_row] = 0
+        crop[end_row:] = 0
+        crop[:, :first_col] = 0
+        crop[:, end_col:] = 0
+    return masked

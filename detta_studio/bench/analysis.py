@@ -6,11 +6,13 @@ out and laid side by side on one canvas frame, so every module sees the same peo
 already cut crops (batch = one forward pass; mediapipe runs its crops one by one); "frame" times a whole
 ``analyze(frame, tracks)`` call (cutting included). Each figure is the best of ``--repeats`` rounds, the modules
 alternating within a round. ``head.*`` is the default BiternionNet (``fcn``), ``head.gcpr15.*`` the GCPR'15
-one; ``skeleton.blazepose`` is BlazePose's landmark model alone on ONNX Runtime (passes of up to 4 crops),
-``skeleton.blazepose.onepass`` the same with every crop of a call in one pass, ``skeleton.blazepose.litert`` the same model in the LiteRT interpreter (one crop per invocation),
+one; ``skeleton.blazepose`` is BlazePose's landmark model alone at its default precision (bfloat16 on OpenVINO
+where the CPU computes it natively, else float32 on ONNX Runtime), ``skeleton.blazepose.f32`` the same in float32
+on ONNX Runtime (what CPUs without bfloat16 run),
 ``skeleton.tinypose`` the net distilled here from ``blazepose`` (128 px crops, all in one pass),
 ``skeleton.mediapipe`` mediapipe's whole pose graph per crop (the reference the others' ``ratios`` are taken
-against); ``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
+against; ``--threads`` does not reach it: its graph runs one crop after the other with one inference thread);
+``skeleton.googlenet`` has random weights (none ship; the cost does not depend on them).
 """
 
 from __future__ import annotations
@@ -33,9 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", nargs="?", help="MCAP with gt tracks (default: the synthetic sample, generated if missing)")
     parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
     parser.add_argument("--threads", type=int, default=1,
-                        help="intra-op threads for torch and ONNX Runtime (default 1: on this shared 2-core machine, 2 threads made torch erratic)")
+                        help="intra-op threads for torch, ONNX Runtime and OpenVINO (default 1: on this shared 2-core machine, 2 threads made torch erratic; mediapipe always runs one)")
     parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,"
-                        "skeleton.blazepose,skeleton.blazepose.onepass,skeleton.blazepose.litert,skeleton.tinypose,skeleton.googlenet",
+                        "skeleton.blazepose,skeleton.blazepose.f32,skeleton.tinypose,skeleton.googlenet",
                         help="comma-separated subset of the modules (default all)")
 
 
@@ -83,10 +85,8 @@ def _make_modules(names: list[str], threads: int) -> dict:
         "head.gcpr15.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "gcpr15", "threads": threads}),
         "head.gcpr15.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "gcpr15", "threads": threads}),
         "skeleton.mediapipe": lambda: make_skeleton_module("mediapipe", {}),
-        "skeleton.blazepose": lambda: make_skeleton_module("blazepose", {"backend": "onnx", "threads": threads}),
-        "skeleton.blazepose.onepass": lambda: make_skeleton_module("blazepose", {"backend": "onnx", "threads": threads,
-                                                                                  "max_batch": None}),
-        "skeleton.blazepose.litert": lambda: make_skeleton_module("blazepose", {"backend": "litert", "threads": threads}),
+        "skeleton.blazepose": lambda: make_skeleton_module("blazepose", {"threads": threads}),
+        "skeleton.blazepose.f32": lambda: make_skeleton_module("blazepose", {"precision": "f32", "threads": threads}),
         "skeleton.tinypose": lambda: make_skeleton_module("tinypose", {"threads": threads}),
         "skeleton.googlenet": lambda: make_skeleton_module("googlenet", {"untrained": True, "threads": threads}),
     }

@@ -1,16 +1,21 @@
-"""The ``blazepose`` skeleton module: BlazePose's landmark model on the track crops, batched, converted to ONNX."""
+"""The ``blazepose`` skeleton module: BlazePose's landmark model on the track crops, converted to ONNX, in float32 on
+ONNX Runtime and in bfloat16 on OpenVINO."""
 
 import cv2
 import numpy as np
 import pytest
 
 from detta_studio.analyze import make_skeleton_module
-from detta_studio.analyze.blazepose import refine_from_heatmaps
+from detta_studio.analyze.blazepose import (INPUT_PX, LANDMARKS, TFLITE_OUTPUTS, VALUES_PER_LANDMARK, bundled_model_path,
+                                            cpu_has_bf16, refine_from_heatmaps)
+from detta_studio.analyze.mediapipe_pose import masked_crops
 from detta_studio.errors import DettaError
 from detta_studio.recording.motchallenge import read_ground_truth
 from detta_studio.types import JOINT_NAMES, Frame, Tracks, TrackState
 
 UPPER = [JOINT_NAMES.index(name) for name in ("head", "neck", "left_shoulder", "right_shoulder")]
+needs_bf16 = pytest.mark.skipif(not cpu_has_bf16(), reason="this CPU does not compute bfloat16 natively (no bf16 path)")
+PRECISIONS = ["f32", pytest.param("bf16", marks=needs_bf16)]
 
 
 def _tracks(boxes):
@@ -31,6 +36,30 @@ def blazepose():
     return make_skeleton_module("blazepose", {})
 
 
+@pytest.fixture(scope="module")
+def f32():
+    return make_skeleton_module("blazepose", {"precision": "f32"})
+
+
+def _refine_one_by_one(landmarks_norm, heatmaps):
+    """mediapipe's RefineLandmarksFromHeatmap written out landmark by landmark, in float64: the reference."""
+    refined = np.array(landmarks_norm, np.float64)
+    _, _, height, width = heatmaps.shape
+    for k, j in np.ndindex(*landmarks_norm.shape[:2]):
+        col, row = int(landmarks_norm[k, j, 0] * width), int(landmarks_norm[k, j, 1] * height)
+        if not (0 <= col < width and 0 <= row < height):
+            continue
+        total = weighted_col = weighted_row = best = 0.0
+        for r in range(max(row - 3, 0), min(row + 4, height)):
+            for c in range(max(col - 3, 0), min(col + 4, width)):
+                confidence = 1 / (1 + np.exp(-np.float64(heatmaps[k, j, r, c])))
+                total, weighted_col, weighted_row = total + confidence, weighted_col + confidence * c, weighted_row + confidence * r
+                best = max(best, confidence)
+        if best >= 0.5 and total > 0:
+            refined[k, j] = [weighted_col / total / width, weighted_row / total / height]
+    return refined
+
+
 def test_heatmap_refinement_moves_confident_landmarks_to_the_weighted_cell_mean():
     heatmaps = np.full((1, 3, 64, 64), -30.0)
     heatmaps[0, 0, 10, 20] = 30.0  # confidence ≈ 1
@@ -44,35 +73,70 @@ def test_heatmap_refinement_moves_confident_landmarks_to_the_weighted_cell_mean(
     assert np.array_equal(refine_from_heatmaps(far, heatmaps)[0, 0], far[0, 0])
 
 
-def test_unknown_backend_and_option_are_refused():
-    with pytest.raises(DettaError, match="unknown backend"):
-        make_skeleton_module("blazepose", {"backend": "tpu"})
+def test_refinement_on_the_model_heatmaps_equals_mediapipe_s_rule_computed_one_by_one(f32, tud_campus):
+    """The module reads only the 7 × 7 windows, in float32; the reference reads the cells one by one in float64."""
+    frame, tracks = next(_tud_frames(tud_campus, [30]))
+    crops = f32.crops(frame, tracks).crops[:3].astype(np.float32) / 255
+    landmarks, _, heatmaps = f32._run(crops)
+    positions = landmarks.reshape(len(crops), LANDMARKS, VALUES_PER_LANDMARK)[..., :2] / INPUT_PX
+    refined = refine_from_heatmaps(positions, heatmaps)
+    assert np.abs(refined - positions).max() * INPUT_PX > 0.5  # the refinement moved landmarks
+    assert np.abs(refined - _refine_one_by_one(positions, heatmaps)).max() * INPUT_PX < 1e-4
+
+
+def test_unknown_precision_and_option_are_refused():
+    with pytest.raises(DettaError, match="unknown precision"):
+        make_skeleton_module("blazepose", {"precision": "int4"})
     with pytest.raises(DettaError, match="unknown option"):
         make_skeleton_module("blazepose", {"model_complexity": 2})
 
 
-def test_a_batch_of_crops_gives_what_each_crop_gives_alone(blazepose, tud_campus):
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_a_batch_of_crops_gives_exactly_what_each_crop_gives_alone(precision, tud_campus):
     frames = list(_tud_frames(tud_campus, [9, 30]))
-    crops = np.concatenate([blazepose.crops(frame, tracks).crops for frame, tracks in frames])
-    assert len(crops) > blazepose.config.max_batch  # several passes
-    one_pass = make_skeleton_module("blazepose", {"max_batch": None})
-    singles = [blazepose.predict_crops(crops[k : k + 1]) for k in range(len(crops))]
-    for module in (blazepose, one_pass):
-        found, landmarks, visibility = module.predict_crops(crops)
-        for k, alone in enumerate(singles):
-            assert alone[0][0] == found[k]
-            assert np.allclose(alone[1][0], landmarks[k], atol=0.05) and np.allclose(alone[2][0], visibility[k], atol=1e-3)
+    singles = make_skeleton_module("blazepose", {"precision": precision, "max_batch": 1})
+    crops = np.concatenate([singles.crops(frame, tracks).crops for frame, tracks in frames])
+    assert len(crops) > 4  # several passes of 4
+    alone = [singles.predict_crops(crops[k : k + 1]) for k in range(len(crops))]
+    for max_batch in (4, None):
+        batched = make_skeleton_module("blazepose", {"precision": precision, "max_batch": max_batch})
+        for together, one_by_one in zip(batched.predict_crops(crops), zip(*alone)):
+            assert np.array_equal(together, np.concatenate(one_by_one))
 
 
-def test_onnx_conversion_computes_what_the_tflite_model_computes(blazepose, tud_campus):
-    litert = make_skeleton_module("blazepose", {"backend": "litert"})
+def test_onnx_conversion_computes_what_the_tflite_model_computes(f32, tud_campus):
+    """The converted graph in ONNX Runtime (float32) against the unchanged TFLite file in the LiteRT interpreter."""
+    from ai_edge_litert.interpreter import Interpreter
+
     frame, tracks = next(_tud_frames(tud_campus, [30]))
-    crops = blazepose.crops(frame, tracks).crops
-    onnx_found, onnx_points, onnx_visibility = blazepose.predict_crops(crops)
-    lite_found, lite_points, lite_visibility = litert.predict_crops(crops)
-    assert np.array_equal(onnx_found, lite_found) and onnx_found.any()
-    assert np.abs(onnx_points - lite_points).max() < 0.05  # crop px of 256
-    assert np.abs(onnx_visibility - lite_visibility).max() < 1e-3
+    crops = f32.crops(frame, tracks).crops.astype(np.float32) / 255
+    interpreter = Interpreter(model_path=str(bundled_model_path()), num_threads=1)
+    interpreter.allocate_tensors()
+    outputs = {detail["name"]: detail["index"] for detail in interpreter.get_output_details()}
+    for crop in crops:
+        interpreter.set_tensor(interpreter.get_input_details()[0]["index"], crop[None])
+        interpreter.invoke()
+        lite = [interpreter.get_tensor(outputs[name]) for name in TFLITE_OUTPUTS]
+        ours = f32._run(crop[None])
+        assert np.abs(ours[0] - lite[0]).reshape(LANDMARKS, VALUES_PER_LANDMARK)[:, :2].max() < 0.05  # input px of 256
+        assert abs(float(ours[1][0, 0]) - float(lite[1][0, 0])) < 1e-3  # pose score
+        assert np.abs(ours[2] - lite[2].transpose(0, 3, 1, 2)).max() < 0.05  # heatmap logits, NHWC → NCHW
+
+
+@needs_bf16
+def test_bfloat16_finds_the_same_poses_as_float32_and_moves_landmarks_little(f32, tud_campus):
+    bf16 = make_skeleton_module("blazepose", {"precision": "bf16"})
+    assert bf16.precision == "bf16" and f32.precision == "f32"
+    offsets, same = [], []
+    for frame, tracks in _tud_frames(tud_campus, [9, 30, 60]):
+        crops = masked_crops(frame, tracks, f32.crops(frame, tracks), f32.config.mask_margin)
+        (found_32, points_32, _), (found_16, points_16, _) = f32.predict_crops(crops), bf16.predict_crops(crops)
+        same.append(found_32 == found_16)
+        both = found_32 & found_16
+        offsets.append(np.linalg.norm(points_32[both] - points_16[both], axis=-1)[:, :17].ravel())  # face + arms
+    offsets = np.concatenate(offsets)
+    assert np.concatenate(same).mean() >= 0.9
+    assert np.median(offsets) < 2.0 and np.percentile(offsets, 90) < 8.0  # crop px of 256
 
 
 def test_joints_agree_with_the_mediapipe_path_on_real_crops(blazepose, tud_campus):
