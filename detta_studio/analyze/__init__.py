@@ -154,14 +154,15 @@ SKELETON_MODULES: Registry[AnalysisModule] = Registry("skeleton module", dict, {
 })
 """Skeleton module name → factory(options): ``mediapipe`` (bundled BlazePose through mediapipe's pose graph, one
 crop at a time, works offline, see :class:`mediapipe_pose.MediapipeConfig`), ``blazepose`` (the same bundled
-landmark model run directly on the crops, batched, see :class:`blazepose.BlazePoseConfig`), ``tinypose`` (a small
-net distilled here from ``blazepose``, shipped weights, batched, see :class:`tinypose.TinyPoseConfig`), ``googlenet`` (the
-paper's heatmap net, needs weights from ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
+landmark model run directly on the crops, bfloat16 or float32, see :class:`blazepose.BlazePoseConfig`),
+``tinypose`` (a small net distilled here from ``blazepose``, shipped weights, batched, see
+:class:`tinypose.TinyPoseConfig`), ``googlenet`` (the paper's heatmap net, needs weights from ``detta train skeleton``, see :class:`googlenet.GoogLeNetConfig`)."""
 
 
 THREADED_MODULES = frozenset({"biternion", "blazepose", "tinypose", "googlenet"})
 """The modules whose options take ``threads``: the intra-op threads of their inference backend (ONNX Runtime,
-LiteRT or torch). ``mediapipe`` has no such option (its graph sizes its own)."""
+OpenVINO or torch). ``mediapipe`` has no such option (its graph runs one crop after the other, one inference
+thread: one core, measured)."""
 
 
 DEFAULT_SKELETON_MODULE = "blazepose"

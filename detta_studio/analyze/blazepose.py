@@ -1,4 +1,4 @@
-"""The 8-joint skeleton from BlazePose's landmark model alone, all crops of a frame in one forward pass.
+"""The 8-joint skeleton from BlazePose's landmark model alone, all crops of a frame in one call.
 
 The ``mediapipe`` module runs mediapipe's whole pose graph on each crop: a person detector, a rotated region of
 interest from it, then the landmark model, one crop at a time. Here the track's box takes the detector's place: the
@@ -8,8 +8,8 @@ one ``mediapipe`` uses too) runs directly on the same crops the ``mediapipe`` mo
 as mediapipe feeds it.
 
 A crop in which the model finds no pose (e.g. a seated person, whose squat box gives a crop too tight for
-BlazePose) gets one more pass, batched with the others of the frame, on the region mediapipe's own tracking derives
-from landmarks, here from this first pass's (``retry_roi``).
+BlazePose) gets one more pass (one call for all such crops of the frame), on the region mediapipe's own tracking
+derives from landmarks, here from this first pass's (``retry_roi``).
 
 Post-processing follows mediapipe's pose-landmark graph: 39 landmarks × (x, y, z, visibility, presence) in input
 pixels, visibility through a sigmoid; a pose is present when the model's pose score is at least ``min_presence``
@@ -20,18 +20,21 @@ the ``mediapipe`` module's own code (:func:`mediapipe_pose.landmarks_to_skeleton
 Runtimes: the TFLite model is converted to ONNX in memory when the module is made
 (:mod:`detta_studio.analyze.tflite_onnx`), keeping only the landmark, pose-score and heatmap outputs (BlazePose's
 segmentation mask and world landmarks are not computed), and the crops of a call run in passes of at most
-``max_batch``, one after the other, at ``precision``:
+``max_batch`` (default 1: on one thread, larger passes were no faster per crop), one after the other, at
+``precision``:
 
-* ``bf16`` (the default where the CPU computes bfloat16 natively, e.g. AVX512_BF16 or AMX; OpenVINO lists it as
-  ``BF16``): OpenVINO, its convolutions in bfloat16 with float32 accumulation. On this 2-core AMD EPYC it runs the
-  model 1.7× as fast as float32 on ONNX Runtime; landmarks move by about 1.6 px (median, 256 px crop) and the
-  PCKh figures stay within a point or two (BENCHMARKS.md, "`blazepose` in bfloat16 on OpenVINO").
-* ``f32`` (the default elsewhere): ONNX Runtime in float32, the fastest float32 runtime measured here (OpenVINO's
-  float32 was 0.8× its speed on this CPU). Its landmarks are within 0.002 px of the TFLite interpreter's.
+* ``bf16`` (the default where the CPU computes bfloat16 natively, e.g. AVX512_BF16 or AMX: OpenVINO's ``BF16``
+  capability): OpenVINO, convolutions in bfloat16. On this 2-core AMD EPYC (Zen, AVX512_BF16) it runs the model
+  1.6–1.7× as fast as float32 on ONNX Runtime, about 6× the ``mediapipe`` module's crops/s; landmarks move by
+  about half a pixel of the 256 px crop (median; under 4 px for 9 in 10) and the PCKh figures stay within a
+  joint or two of float32's (BENCHMARKS.md, "`blazepose` in bfloat16 on OpenVINO").
+* ``f32`` (the default elsewhere, e.g. CPUs with AVX2 only, or ARM): ONNX Runtime in float32, the fastest float32
+  runtime measured here (OpenVINO's float32 ran at 0.8× its speed). Its landmarks are within 0.05 px of the TFLite
+  interpreter's (a test checks it); about 3.6× the ``mediapipe`` module's crops/s here.
 
-Both give the same outputs for a crop whatever the other crops of its pass (``tests/analyze/test_sharded.py``), the
-same from run to run on one machine; across machines only ``f32`` is bit-for-bit the same model, so set
-``precision`` to compare figures between CPUs with and without bfloat16.
+Either way a crop's outputs do not depend on the other crops of its pass (``tests/analyze/test_sharded.py``) and are
+the same from run to run on one machine. A CPU with bfloat16 gives other figures than one without (set
+``precision`` to ``f32`` to compare them), and float32 kernels for other instruction sets may differ in the last bits.
 """
 
 from __future__ import annotations
@@ -161,7 +164,8 @@ class BlazePoseSkeleton:
 
             core = openvino.Core()
             # One stream, no pinning: on a few shared cores pinned threads would fight the rest of the pipeline.
-            properties = {"PERFORMANCE_HINT": "LATENCY", "ENABLE_CPU_PINNING": False, "INFERENCE_PRECISION_HINT": "bf16"}
+            properties = {"PERFORMANCE_HINT": "LATENCY", "ENABLE_CPU_PINNING": False,
+                          "INFERENCE_PRECISION_HINT": "bf16"}
             if config.threads:
                 properties["INFERENCE_NUM_THREADS"] = config.threads
             compiled = core.compile_model(core.read_model(io.BytesIO(graph)), "CPU", properties)

@@ -8,9 +8,9 @@ graph, OpenCV's resampling) releases the GIL, so the groups run on separate core
 called by one thread at a time, so modules need not be thread-safe.
 
 The records are those of one instance analysing all the tracks in one call as long as a crop's result does not
-depend on the other crops of its call: true of ``biternion`` (ONNX Runtime), ``blazepose`` (ONNX Runtime, checked
-bit for bit for batches of 1–7) and ``mediapipe`` (one crop at a time); ``tests/analyze/test_sharded.py`` checks
-each against one instance.
+depend on the other crops of its call: true of ``biternion`` (ONNX Runtime), ``blazepose`` (float32 on ONNX Runtime
+and bfloat16 on OpenVINO, each checked bit for bit for passes of 1, 4 and all crops) and ``mediapipe`` (one crop at
+a time); ``tests/analyze/test_sharded.py`` checks each against one instance.
 """
 
 from __future__ import annotations

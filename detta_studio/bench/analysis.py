@@ -3,8 +3,10 @@ analyze() call for 1, 5 and 20 people.
 
 The people are real: ground-truth person boxes (mostly unoccluded, at least 60 px tall) from a recording, cut
 out and laid side by side on one canvas frame, so every module sees the same people. "crops/s" times the model on
-already cut crops (batch = one forward pass; mediapipe runs its crops one by one); "frame" times a whole
-``analyze(frame, tracks)`` call (cutting included). Each figure is the best of ``--repeats`` rounds, the modules
+already cut crops, 32 of them per figure in calls of ``batch`` crops each (``predict_crops``; how a module splits a
+call into forward passes is its own: mediapipe runs its crops one by one), so that every figure covers the same work
+and no single call decides it; "frame" times one whole ``analyze(frame, tracks)`` call (cutting included), the
+cost a pipeline pays per frame. Each figure is the best of ``--repeats`` rounds, the modules
 alternating within a round. ``head.*`` is the default BiternionNet (``fcn``), ``head.gcpr15.*`` the GCPR'15
 one; ``skeleton.blazepose`` is BlazePose's landmark model alone at its default precision (bfloat16 on OpenVINO
 where the CPU computes it natively, else float32 on ONNX Runtime), ``skeleton.blazepose.f32`` the same in float32
@@ -111,9 +113,11 @@ def run(args: argparse.Namespace) -> dict:
     for _ in range(max(1, args.repeats)):
         for name, module in modules.items():
             for b in BATCH_SIZES:
+                calls = max(BATCH_SIZES) // b
                 start = time.perf_counter()
-                module.predict_crops(crops[name][b])
-                best_batch[name][b] = min(best_batch[name][b], time.perf_counter() - start)
+                for _ in range(calls):
+                    module.predict_crops(crops[name][b])
+                best_batch[name][b] = min(best_batch[name][b], (time.perf_counter() - start) / calls)
             for n in PEOPLE_PER_FRAME:
                 start = time.perf_counter()
                 module.analyze(frame, tracks.take(np.arange(n)))

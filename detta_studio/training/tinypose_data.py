@@ -1,5 +1,5 @@
 """Training samples of the ``tinypose`` net: crops cut as the skeleton modules cut them, with targets from the
-scene's ground truth and from the teacher (the ``blazepose`` module).
+scene's ground truth and from the teacher (the ``blazepose`` module in float32).
 
 For each frame of each recording (frames below ``before_frame`` only) and each person in it:
 
@@ -113,9 +113,10 @@ def teacher_samples(recordings: list[str | Path], before_frame: int | None, conf
                 raise DettaError(f"{path}: no ground-truth boxes (/detta/gt/tracks) to sample people from")
             has_skeleton = any(t.skeleton is not None for t in truth_by_frame.values())
             if not has_skeleton and teacher is None:
-                from detta_studio.analyze.blazepose import BlazePoseSkeleton
+                from detta_studio.analyze.blazepose import BlazePoseConfig, BlazePoseSkeleton
 
-                teacher = BlazePoseSkeleton()
+                # float32, as the shipped weights' teacher ran (the module's default is bfloat16 where the CPU has it)
+                teacher = BlazePoseSkeleton(BlazePoseConfig(precision="f32"))
             stop = min(len(recording), before_frame) if before_frame is not None else None
             for frame in progress_bar(recording.frames(0, stop, depth=False), desc=f"teacher {Path(path).name}",
                                       total=stop or len(recording), enabled=progress):
