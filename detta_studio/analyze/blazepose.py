@@ -24,7 +24,7 @@ segmentation mask and world landmarks are not computed), and the crops of a call
 ``precision``:
 
 * ``bf16`` (the default where the CPU computes bfloat16 natively, e.g. AVX512_BF16 or AMX: OpenVINO's ``BF16``
-  capability): OpenVINO, convolutions in bfloat16. On this 2-core AMD EPYC (Zen, AVX512_BF16) it runs the model
+  capability): OpenVINO, convolutions in bfloat16. On this 2-core AMD EPYC (AVX512_BF16) it runs the model
   1.6–1.7× as fast as float32 on ONNX Runtime, about 6× the ``mediapipe`` module's crops/s; landmarks move by
   about half a pixel of the 256 px crop (median; under 4 px for 9 in 10) and the PCKh figures stay within a
   joint or two of float32's (BENCHMARKS.md, "`blazepose` in bfloat16 on OpenVINO").
@@ -39,6 +39,7 @@ the same from run to run on one machine. A CPU with bfloat16 gives other figures
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import io
 from dataclasses import dataclass
@@ -66,11 +67,26 @@ ROI_SCALE_UP = 1.25  # mediapipe's region from landmarks: square, 1.25 times 2 �
 TFLITE_OUTPUTS = {"Identity": "landmarks", "Identity_1": "presence", "Identity_3": "heatmaps"}
 
 
+@functools.cache
 def cpu_has_bf16() -> bool:
     """Whether OpenVINO computes bfloat16 natively on this CPU (its ``BF16`` optimisation capability)."""
     import openvino
 
     return "BF16" in openvino.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+
+
+def resolved_precision(precision: str | None) -> str:
+    """The precision the module computes in on this machine for the ``precision`` option (None: ``bf16`` where the
+    CPU has it, else ``f32``); raises DettaError for an unknown one or ``bf16`` on a CPU without it."""
+    if precision not in (None, *PRECISIONS):
+        raise DettaError(f"blazepose: unknown precision {precision!r} (known: {', '.join(PRECISIONS)})")
+    if precision == "f32":
+        return precision
+    if cpu_has_bf16():
+        return "bf16"
+    if precision == "bf16":
+        raise DettaError("blazepose: precision bf16: this CPU does not compute bfloat16 natively; use f32")
+    return "f32"
 
 
 def bundled_model_path() -> Path:
@@ -146,12 +162,7 @@ class BlazePoseSkeleton:
     name = "skeleton.blazepose"
 
     def __init__(self, config: BlazePoseConfig = BlazePoseConfig()) -> None:
-        if config.precision not in (None, *PRECISIONS):
-            raise DettaError(f"blazepose: unknown precision {config.precision!r} (known: {', '.join(PRECISIONS)})")
-        has_bf16 = config.precision != "f32" and cpu_has_bf16()
-        if config.precision == "bf16" and not has_bf16:
-            raise DettaError("blazepose: precision bf16: this CPU does not compute bfloat16 natively; use f32")
-        precision = config.precision or ("bf16" if has_bf16 else "f32")
+        precision = resolved_precision(config.precision)
         from detta_studio.analyze.tflite_onnx import tflite_to_onnx
 
         self.config = config

@@ -129,6 +129,18 @@ def cache_path(recording_path: str | os.PathLike, config_json: dict, directory: 
     return Path(directory) / f"{Path(recording_path).stem}-{digest}.mcap"
 
 
+def observation_cache_key(config) -> dict:
+    """What the cached observations of a run under ``config`` (a PipelineConfig) depend on: its JSON and, for the
+    ``blazepose`` skeleton module, the precision it resolves to on this machine (its default depends on the CPU),
+    so that a cache made at another precision (e.g. before bfloat16 became the default) is not reused."""
+    key = config.to_json()
+    if config.skeleton == "blazepose":
+        from detta_studio.analyze.blazepose import resolved_precision
+
+        key["skeleton_precision"] = resolved_precision(config.skeleton_options.get("precision"))
+    return key
+
+
 def recording_observations(recording_path: str | os.PathLike, config, progress: bool = True, stages=None,
                            directory: Path = CACHE_DIR) -> tuple[ObservationSet, Path, dict | None]:
     """(observation set, results path, stats of the stride-1 run or None when it came from the cache) for a
@@ -148,7 +160,7 @@ def recording_observations(recording_path: str | os.PathLike, config, progress: 
     from detta_studio.pipeline import ScheduleConfig
 
     stride_one = replace(config, schedule=ScheduleConfig(), filter=FilterConfig())  # raw observations depend on neither
-    path = cache_path(recording_path, stride_one.to_json(), directory)
+    path = cache_path(recording_path, observation_cache_key(stride_one), directory)
     stats = None
     if not path.is_file():
         with Recording(recording_path) as recording, McapResultsSink(path, recording, stride_one.to_json()) as sink:

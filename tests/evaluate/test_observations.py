@@ -82,6 +82,18 @@ def test_cache_names_change_with_the_configuration(recording, tmp_path):
     assert first != cache_path(recording, {"head": "none"}, tmp_path)
 
 
+def test_the_cache_key_holds_the_precision_blazepose_resolves_to_on_this_machine():
+    from detta_studio.analyze.blazepose import resolved_precision
+    from detta_studio.evaluate.observations import observation_cache_key
+    from detta_studio.pipeline import PipelineConfig
+
+    default = observation_cache_key(PipelineConfig(skeleton="blazepose"))
+    assert default["skeleton_precision"] == resolved_precision(None) in ("bf16", "f32")
+    assert observation_cache_key(PipelineConfig(skeleton="blazepose", skeleton_options={"precision": "f32"}))[
+        "skeleton_precision"] == "f32"
+    assert "skeleton_precision" not in observation_cache_key(PipelineConfig(skeleton="mediapipe"))
+
+
 def test_quality_sink_scores_filtered_every_frame_and_raw_only_where_observed(recording, tmp_path):
     from detta_studio.evaluate.quality import AttributeQualitySink, format_quality
 
