@@ -128,14 +128,14 @@ def test_bfloat16_finds_the_same_poses_as_float32_and_moves_landmarks_little(f32
     bf16 = make_skeleton_module("blazepose", {"precision": "bf16"})
     assert bf16.precision == "bf16" and f32.precision == "f32"
     offsets, same = [], []
-    for frame, tracks in _tud_frames(tud_campus, [9, 30, 60]):
+    for frame, tracks in _tud_frames(tud_campus, range(0, 71, 5)):
         crops = masked_crops(frame, tracks, f32.crops(frame, tracks), f32.config.mask_margin)
         (found_32, points_32, _), (found_16, points_16, _) = f32.predict_crops(crops), bf16.predict_crops(crops)
         same.append(found_32 == found_16)
         both = found_32 & found_16
         offsets.append(np.linalg.norm(points_32[both] - points_16[both], axis=-1)[:, :17].ravel())  # face + arms
-    offsets = np.concatenate(offsets)
-    assert np.concatenate(same).mean() >= 0.9
+    offsets, same = np.concatenate(offsets), np.concatenate(same)
+    assert len(same) >= 60 and same.mean() >= 0.9
     assert np.median(offsets) < 2.0 and np.percentile(offsets, 90) < 8.0  # crop px of 256
 
 
