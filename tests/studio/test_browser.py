@@ -111,7 +111,7 @@ def test_list_run_and_open_results(browser, tmp_path):
         report = report_info.value
         report.locator("svg.plot").first.wait_for(timeout=60_000)
 
-        write_recording(folder / "long.mcap", frames=200, depth=False)  # a run long enough to cancel
+        write_recording(folder / "long.mcap", frames=3000, depth=False)  # a run long enough to cancel (5 min of 10 fps)
         long_row = page.locator('tr[data-recording="long.mcap"]')
         long_row.wait_for(timeout=30_000)
         long_row.locator(".run-button").click()
