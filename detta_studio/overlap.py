@@ -5,9 +5,15 @@ calling thread and the sink stage on each of its results in a third thread; at m
 between two stages, so memory stays bounded and a slow stage holds the others back. The source starts an item
 only when the middle stage has taken one of those it made: it works on item t+1 while the middle stage works on
 item t, but items do not queue up behind a slow middle stage (an item's latency stays about the sum of the
-stages' times, not a queue's length more). Order is kept (one thread per
-stage). The threads only win where the heavy work releases the GIL (image decoding and encoding with OpenCV,
-ONNX Runtime, TFLite, mediapipe, most numpy kernels).
+stages' times, not a queue's length more). Order is kept (one thread per stage). The threads only win where the
+heavy work releases the GIL (image decoding and encoding with OpenCV, ONNX Runtime, TFLite, mediapipe, most numpy
+kernels).
+
+The middle stage is two calls per item: ``start(item)`` (which may hand the item's heavy work to threads of the
+caller's own and return at once) and ``finish(started)`` (which waits for that work and completes the result).
+With ``lookahead`` 1, item t+1 is started before item t is finished, so the work of two items overlaps: a thread
+that is done with item t's share takes up item t+1's instead of waiting for the slowest share of item t. Items are
+still started in order and finished in order.
 
 While it runs, the interpreter's GIL switch interval is ``switch_interval_s`` (1 ms; CPython's default is 5 ms): a
 stage coming back from native code (a model's forward pass) waits up to that long for the GIL while another stage
@@ -24,10 +30,12 @@ import contextlib
 import queue
 import sys
 import threading
+from collections import deque
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
 Item = TypeVar("Item")
+Started = TypeVar("Started")
 Result = TypeVar("Result")
 
 POLL_S = 0.05
@@ -72,31 +80,36 @@ def _acquire(semaphore: threading.Semaphore, stop: threading.Event) -> None:
             raise _Stopped
 
 
-def run_serial(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None]) -> None:
-    """The same three stages, one item at a time, in the calling thread."""
+def run_serial(source: Callable[[], Iterator[Item]], start: Callable[[Item], Started], finish: Callable[[Started], Result],
+               sink: Callable[[Result], None]) -> None:
+    """The same stages, one item at a time, in the calling thread."""
     with contextlib.closing(source()) as items:
         for item in items:
-            sink(middle(item))
+            sink(finish(start(item)))
 
 
 SWITCH_INTERVAL_S = 0.001
 """The GIL switch interval while stages overlap, s (see the module docstring)."""
 
 
-def run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None],
-                   depth: int = 1, switch_interval_s: float = SWITCH_INTERVAL_S) -> None:
-    """Runs ``source()`` 's items through ``middle`` and ``sink`` as the module docstring says; returns when the
-    sink has taken the last result, raises the first error of any stage."""
+def run_overlapped(source: Callable[[], Iterator[Item]], start: Callable[[Item], Started], finish: Callable[[Started], Result],
+                   sink: Callable[[Result], None], lookahead: int = 0, depth: int = 1,
+                   switch_interval_s: float = SWITCH_INTERVAL_S) -> None:
+    """Runs ``source()`` 's items through ``start``, ``finish`` and ``sink`` as the module docstring says
+    (``lookahead``: 0 or 1 items started before the oldest started one is finished); returns when the sink has
+    taken the last result, raises the first error of any stage."""
+    if lookahead not in (0, 1):
+        raise ValueError(f"lookahead: 0 or 1, got {lookahead}")
     interval = sys.getswitchinterval()
     sys.setswitchinterval(switch_interval_s)
     try:
-        _run_overlapped(source, middle, sink, depth)
+        _run_overlapped(source, start, finish, sink, lookahead, depth)
     finally:
         sys.setswitchinterval(interval)
 
 
-def _run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item], Result], sink: Callable[[Result], None],
-                    depth: int) -> None:
+def _run_overlapped(source: Callable[[], Iterator[Item]], start: Callable[[Item], Started], finish: Callable[[Started], Result],
+                    sink: Callable[[Result], None], lookahead: int, depth: int) -> None:
     stop = threading.Event()
     errors: list[BaseException] = []
     to_middle, to_sink = _Channel(depth, stop), _Channel(depth, stop)
@@ -131,9 +144,14 @@ def _run_overlapped(source: Callable[[], Iterator[Item]], middle: Callable[[Item
     for thread in threads:
         thread.start()
     try:
+        started: deque = deque()  # items started, not finished yet, oldest first
         while (item := to_middle.get()) is not _END:
             ahead.release()
-            to_sink.put(middle(item))
+            started.append(start(item))
+            if len(started) > lookahead:
+                to_sink.put(finish(started.popleft()))
+        while started:
+            to_sink.put(finish(started.popleft()))
         to_sink.put(_END)
         while threads[1].is_alive():
             threads[1].join(POLL_S)

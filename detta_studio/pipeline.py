@@ -15,8 +15,9 @@ The clock is the recording's: Δt for trackers and filters comes from frame time
    at once; adaptive if asked) picks the confirmed tracks to analyse now, the module runs on those crops only;
 3. the filters fold the new observations in and predict every other live track (``predicted`` in the result).
 
-Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, the two
-modules side by side, each module's tracks split among instances of it); the results are the same.
+Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, each
+module's tracks split among instances of it on the run's module threads, frame t+1's analyses started before frame
+t's are all done); the results are the same.
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -210,10 +211,12 @@ def ground_truth_tracks(truth: GroundTruth | None) -> Tracks:
 
 
 def analysis_steps(config: PipelineConfig, stages: Stages, schedulers: SchedulerFactory | None = None) -> dict[str, AnalysisStep]:
-    """The :class:`~detta_studio.filters.AnalysisStep` of each module that is on, on one slot table (all per-track
-    state of a run); ``schedulers``: default the free-flight scheduler of ``config.schedule``."""
-    slots = TrackSlots()
-    return {attribute: AnalysisStep.build(attribute, config.filter, config.schedule, slots, schedulers)
+    """The :class:`~detta_studio.filters.AnalysisStep` of each module that is on: the filters on one slot table
+    and the schedulers on another (all per-track state of a run), so that frame t+1 can be scheduled before
+    frame t is folded in (a pipelined run); ``schedulers``: default the free-flight scheduler of
+    ``config.schedule``."""
+    filter_slots, scheduler_slots = TrackSlots(), TrackSlots()
+    return {attribute: AnalysisStep.build(attribute, config.filter, config.schedule, filter_slots, schedulers, scheduler_slots)
             for attribute in ATTRIBUTES if stages.module(attribute) is not None}
 
 
@@ -231,6 +234,16 @@ class _Tracked:
 
 
 @dataclass
+class _Started:
+    """A frame whose analysis has started: the source stage's item, per module the tracks chosen (N,) bool and the
+    seconds the choice took, and per module with tracks due a function giving its records and their seconds."""
+
+    item: _Tracked
+    chosen: dict[str, tuple[np.ndarray, float]]
+    records: dict[str, Callable[[], tuple[Any, float]]]
+
+
+@dataclass
 class _Analysed:
     """A frame after the analysis stage: its result, the analyses per module, when its reading began."""
 
@@ -240,15 +253,18 @@ class _Analysed:
 
 
 class _FrameStages:
-    """The per-frame work of one run, cut into the three stages that :mod:`detta_studio.overlap` runs serially or
-    overlapped: :meth:`source` (read, detect, track; in frame order), :meth:`analyse` (schedule, the modules, the
-    filters; in frame order) and :meth:`finish` (the sinks and the stats; in frame order). Each stage keeps its own
-    state, so overlapping them changes no result. ``frames``: the recording's (start, stop) range, or the frames
-    themselves (a live source; ``recording`` None or the finished recording behind it). ``module_pool``: runs the
-    head module beside the skeleton module (None: one after the other)."""
+    """The per-frame work of one run, cut into the stages that :mod:`detta_studio.overlap` runs serially or
+    overlapped: :meth:`source` (read, detect, track; in frame order), :meth:`start` and :meth:`analysed` (schedule
+    and start the modules; wait for them and fold their records into the filters; each in frame order) and
+    :meth:`finish` (the sinks and the stats; in frame order). Each stage keeps its own state, so overlapping them
+    changes no result. ``frames``: the recording's (start, stop) range, or the frames themselves (a live source;
+    ``recording`` None or the finished recording behind it). ``module_pool``: the threads the modules' groups of
+    tracks run on (None: serial, the modules in the calling thread); ``default_schedulers``: the steps' schedulers
+    are the free-flight ones (not a caller's own)."""
 
     def __init__(self, recording, config: PipelineConfig, stages: Stages, sinks: list[Sink], steps: dict[str, AnalysisStep],
-                 frames: tuple[int, int] | Iterable[Frame], module_pool: ThreadPoolExecutor | None, progress_bar) -> None:
+                 frames: tuple[int, int] | Iterable[Frame], module_pool: ThreadPoolExecutor | None, default_schedulers: bool,
+                 progress_bar) -> None:
         self.recording = recording
         self.config = config
         self.stages = stages
@@ -256,6 +272,7 @@ class _FrameStages:
         self.steps = steps
         self.frames = frames
         self.module_pool = module_pool
+        self.default_schedulers = default_schedulers
         self.progress_bar = progress_bar
         self.truth = recording.ground_truth() if recording is not None else {}  # sinks (metrics) get it with each result
         if config.tracker == GROUND_TRUTH_TRACKER and not self.truth:
@@ -294,35 +311,61 @@ class _FrameStages:
                     timings["track"] = clock() - tick
                 yield _Tracked(frame, detections, tracks, truth, timings, started)
 
-    def analyse(self, item: _Tracked) -> _Analysed:
-        """Per module: the scheduler's choice and the module on those tracks (the modules side by side with a
-        pool); then both filters."""
+    @property
+    def lookahead(self) -> int:
+        """Frames the analysis stage may start before it has finished the previous one (see :meth:`start`): 1
+        where selecting frame t+1 does not depend on frame t's folding — the free-flight schedulers (on a slot
+        table of their own: :func:`analysis_steps`) unless adaptive, which reads the filters' motion rates;
+        0 with other schedulers."""
+        return int(self.default_schedulers and not any(step.scheduler.uses_motion for step in self.steps.values()))
+
+    def start(self, item: _Tracked) -> _Started:
+        """Per module: the scheduler's choice, and the module set going on those tracks — on the run's module
+        threads, the costlier module's groups first, in a pipelined run; serially, :meth:`analysed` runs it."""
         clock = time.perf_counter
-        frame, tracks, timings = item.frame, item.tracks, item.timings
+        frame, tracks = item.frame, item.tracks
         eligible = tracks.state == TrackState.CONFIRMED
-
-        def observe(name: str, due: np.ndarray, selecting_s: float) -> tuple[Any, float]:
-            module = self.stages.module(name)
-            tick = clock()
-            raw = self.steps[name].observe(due, lambda rows: module.analyze(frame, tracks.take(rows)))
-            return raw, selecting_s + clock() - tick
-
         chosen = {}
         for name, step in self.steps.items():
             tick = clock()
             chosen[name] = (step.select(tracks.ids, tracks.boxes, eligible), clock() - tick)
-        names = list(chosen)
-        beside = {}
-        if self.module_pool is not None and len(names) > 1:
-            beside = {name: self.module_pool.submit(observe, name, *chosen[name]) for name in names[:-1]}
-        observed = {name: observe(name, *chosen[name]) for name in names if name not in beside}
-        observed |= {name: future.result() for name, future in beside.items()}
+
+        def expected_s(name: str) -> float:
+            return self.stages.module(name).cost.per_crop_s * chosen[name][0].sum()
+
+        records = {name: self._analysis(name, frame, tracks.take(chosen[name][0]))
+                   for name in sorted(chosen, key=expected_s, reverse=True) if chosen[name][0].any()}
+        return _Started(item, chosen, records)
+
+    def _analysis(self, name: str, frame: Frame, tracks: Tracks) -> Callable[[], tuple[Any, float]]:
+        """A function giving module ``name`` 's records of ``tracks`` and the seconds they took: started now on the
+        module threads (pipelined; the seconds from its first group's start to its last one's end), or run when
+        called (serial)."""
+        module = self.stages.module(name)
+        if self.module_pool is None:
+            def analyse() -> tuple[Any, float]:
+                tick = time.perf_counter()
+                record = module.analyze(frame, tracks)
+                return record, time.perf_counter() - tick
+            return analyse
+        records = module.start(frame, tracks, self.module_pool)
+        return lambda: (records(), module.cost.last_call_s)
+
+    def analysed(self, started: _Started) -> _Analysed:
+        """The modules' records of a started frame (waited for), then both filters: the frame's result."""
+        clock = time.perf_counter
+        item, chosen = started.item, started.chosen
+        frame, tracks, timings = item.frame, item.tracks, item.timings
         outputs: dict[str, tuple[Any, Any]] = {}
-        tick = clock()
-        for name in names:
-            raw, timings[name] = observed[name]
-            outputs[name] = (raw, self.steps[name].fold(tracks.ids, tracks.boxes, frame.timestamp_ns, raw))
-        timings["filter"] = clock() - tick
+        folding_s = 0.0
+        for name, (due, selecting_s) in chosen.items():
+            step = self.steps[name]
+            raw, analysing_s = started.records[name]() if name in started.records else (step.filter.record.empty(), 0.0)
+            timings[name] = selecting_s + analysing_s
+            tick = clock()
+            outputs[name] = (raw, step.fold(tracks.ids, tracks.boxes, frame.timestamp_ns, raw))
+            folding_s += clock() - tick
+        timings["filter"] = folding_s
         for name in ATTRIBUTES:
             timings.setdefault(name, 0.0)
         head_raw, head = outputs.get("head", (None, None))
@@ -364,12 +407,17 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
     recording's (a live source, run serially; ``recording`` may then be None: no ground truth).
 
     ``workers``: None runs everything in the calling thread, one frame after the other (serial). A number N >= 1
-    runs the three stages overlapped (:func:`detta_studio.overlap.run_overlapped`: reading, detecting and tracking
-    frame t+1 while frame t is analysed, and the sinks of frame t-1 meanwhile); with N >= 2 the head module runs
-    beside the skeleton module, and each module is N instances side by side, each on a share of the frame's tracks
-    (:func:`build_stages`; prebuilt ``stages`` should come from it with the same ``workers``). While a pipelined run
-    runs, OpenCV's own thread pool is off (one thread; restored after): the stages and module instances already
-    share the cores, and OpenCV's idle workers wait actively. Results are the same either way, frame by frame. Errors in any stage, and Ctrl-C, stop the whole run and are raised here.
+    runs the stages overlapped (:func:`detta_studio.overlap.run_overlapped`): one thread reads, detects and tracks
+    frame t+1 while frame t is analysed, and another runs the sinks of frame t-1 meanwhile; the modules' work runs
+    on N module threads, each module N instances side by side, each on a contiguous group of a frame's tracks
+    (:class:`~detta_studio.analyze.sharded.ShardedModule`; :func:`build_stages`, whose stages a pipelined run
+    should be given, built with the same ``workers``; a module that is not sharded is one instance). With the
+    free-flight schedulers (not adaptive) frame t+1's groups are handed to the module threads before frame t's are
+    all done, so a thread that finished its share of frame t takes up frame t+1's instead of idling until the
+    slowest share of frame t ends (:meth:`_FrameStages.lookahead`). While a pipelined run runs, OpenCV's own thread
+    pool is off (one thread; restored after): the stages and module instances already share the cores, and
+    OpenCV's idle workers wait actively. Results are the same either way, frame by frame. Errors in any stage, and
+    Ctrl-C, stop the whole run and are raised here.
 
     Returns the run's :class:`PipelineStats`.
     """
@@ -389,15 +437,17 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
         frames, total = (start, stop), max(stop - start, 0)
     else:
         frames, total = source, None
+    if workers is not None:
+        stages = _sharded(stages)
     steps = analysis_steps(config, stages, schedulers)
     with contextlib.ExitStack() as cleanup:
         bar = cleanup.enter_context(progress_bar(desc="detta run", total=total, enabled=progress))
-        pool = None if workers is None or workers < 2 else cleanup.enter_context(
-            ThreadPoolExecutor(max_workers=1, thread_name_prefix="detta-module"))  # the head beside the skeleton
-        run = _FrameStages(recording, config, stages, list(sinks), steps, frames, pool, bar)
+        pool = None if workers is None else cleanup.enter_context(
+            ThreadPoolExecutor(max_workers=workers, thread_name_prefix="detta-module"))  # both modules' groups
+        run = _FrameStages(recording, config, stages, list(sinks), steps, frames, pool, schedulers is None, bar)
         run_start = time.perf_counter()
         if workers is None:
-            run_serial(run.source, run.analyse, run.finish)
+            run_serial(run.source, run.start, run.analysed, run.finish)
         else:
             from detta_studio.recording.reader import Recording
 
@@ -406,7 +456,7 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
                     yield from run.source(own)
 
             with _opencv_threads(1):  # the run's own threads keep the cores busy (see run_pipeline)
-                run_overlapped(own_source, run.analyse, run.finish)
+                run_overlapped(own_source, run.start, run.analysed, run.finish, lookahead=run.lookahead)
         stats = run.stats
         stats.wall_s = time.perf_counter() - run_start
     for name, module in (("head", stages.head), ("skeleton", stages.skeleton)):
@@ -414,6 +464,17 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
         if cost is not None and hasattr(cost, "to_json"):
             stats.module_cost[name] = cost.to_json()
     return stats
+
+
+def _sharded(stages: Stages) -> Stages:
+    """``stages`` with each analysis module that is not a :class:`~detta_studio.analyze.sharded.ShardedModule` made
+    one (of one instance), as a pipelined run needs them."""
+    from detta_studio.analyze.sharded import ShardedModule
+
+    def sharded(module: AnalysisModule | None) -> AnalysisModule | None:
+        return module if module is None or isinstance(module, ShardedModule) else ShardedModule([module])
+
+    return replace(stages, head=sharded(stages.head), skeleton=sharded(stages.skeleton))
 
 
 @contextlib.contextmanager

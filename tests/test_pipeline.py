@@ -172,12 +172,14 @@ def _same(a, b) -> bool:
                for name in a.__dataclass_fields__ if isinstance(getattr(a, name), np.ndarray))
 
 
-def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_scene, tmp_path):
+@pytest.mark.parametrize("schedule", [ScheduleConfig(head_stride=2, skeleton_stride=3, adaptive=True),
+                                      ScheduleConfig(head_stride=1, skeleton_stride=2)],
+                         ids=["adaptive: frame by frame", "strides: frame t+1 started before frame t is done"])
+def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_scene, tmp_path, schedule):
     from detta_studio.pipeline import build_stages
     from detta_studio.recording.results import McapResultsSink
 
-    config = PipelineConfig(detector="depth", tracker="online",
-                            schedule=ScheduleConfig(head_stride=2, skeleton_stride=3, adaptive=True))
+    config = PipelineConfig(detector="depth", tracker="online", schedule=schedule)
     streams, stats = {}, {}
     with Recording(tiny_scene) as recording:
         for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
@@ -196,6 +198,36 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
         assert stats[name].analysed == stats["serial"].analysed
         assert _records(tmp_path / f"{name}.mcap") == _records(tmp_path / "serial.mcap")
         assert len(stats[name].latency_s) == 30
+
+
+@pytest.mark.parametrize("lookahead", [0, 1])
+def test_overlapped_stages_start_the_next_item_before_finishing_one_only_with_lookahead(lookahead):
+    from detta_studio.overlap import run_overlapped, run_serial
+
+    def events_of(run, *extra):
+        events = []
+
+        def start(item):
+            events.append(f"start {item}")
+            return item
+
+        def finish(item):
+            events.append(f"finish {item}")
+            return item
+
+        def items():
+            yield from range(4)
+
+        written = []
+        run(items, start, finish, written.append, *extra)
+        assert written == [0, 1, 2, 3]
+        return events
+
+    in_turn = [event for item in range(4) for event in (f"start {item}", f"finish {item}")]
+    assert events_of(run_serial) == in_turn
+    expected = in_turn if lookahead == 0 else (["start 0"] + [event for item in range(3) for event in
+                                                                (f"start {item + 1}", f"finish {item}")] + ["finish 3"])
+    assert events_of(run_overlapped, lookahead) == expected
 
 
 def test_a_pipelined_run_gives_its_modules_one_thread_each_unless_told_otherwise():
@@ -371,7 +403,7 @@ def test_an_error_in_one_module_instance_stops_the_pipelined_run_in_order(tiny_s
     from detta_studio.pipeline import Stages
 
     config = PipelineConfig(tracker="gt", skeleton="none")
-    stages = Stages(None, None, ShardedModule([BrokenHead(at=-1), BrokenHead(at=6)]), None)  # the second instance
+    stages = Stages(None, None, ShardedModule([BrokenHead(at=6), BrokenHead(at=6)]), None)  # whichever takes frame 6
     sink = Collect()
     with Recording(tiny_scene) as recording, pytest.raises(DettaError, match="head module broke at frame 6"):
         run_pipeline(recording, config, [sink], progress=False, stages=stages, workers=2)

@@ -1,11 +1,13 @@
 """One analysis module as several instances side by side: the tracks of a call split among them.
 
 A pipelined run (``detta run --workers N``) gives each analysis module N instances (replicas) of the same module and
-config. :meth:`ShardedModule.analyze` cuts the given tracks into up to N contiguous groups of nearly equal size,
-lets each replica analyse one group — the first in the calling thread, the others in threads of the module's own —
-and joins their records in the tracks' order. The heavy work of every shipped module (ONNX Runtime, mediapipe's
-graph, OpenCV's resampling) releases the GIL, so the groups run on separate cores where they are free; a replica is
-called by one thread at a time, so modules need not be thread-safe.
+config. :meth:`ShardedModule.start` cuts the given tracks into up to N contiguous groups of nearly equal size and
+hands each group to a thread pool (in a pipelined run, the run's module threads, shared by both modules), where
+it is analysed by whichever replica is free; the function it returns waits for the groups and joins their records
+in the tracks' order. :meth:`ShardedModule.analyze` does both on threads of the module's own. The heavy work of
+every shipped module (ONNX Runtime, mediapipe's graph, OpenCV's resampling) releases the GIL, so the groups run
+on separate cores where they are free; a replica is called by one thread at a time, so modules need not be
+thread-safe.
 
 The records are those of one instance analysing all the tracks in one call as long as a crop's result does not
 depend on the other crops of its call: true of ``biternion`` (ONNX Runtime), ``blazepose`` (ONNX Runtime, checked
@@ -16,11 +18,14 @@ each against one instance.
 from __future__ import annotations
 
 import dataclasses
-from concurrent.futures import ThreadPoolExecutor, wait
+import queue
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor, ThreadPoolExecutor, wait
 
 import numpy as np
 
-from detta_studio.analyze import AnalysisCost, AnalysisModule, Timer
+from detta_studio.analyze import AnalysisCost, AnalysisModule
 from detta_studio.analyze.crops import CropBatch
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, HeadOrientation, Skeleton, Tracks
@@ -35,10 +40,22 @@ def join_records(records: list[HeadOrientation | Skeleton]) -> HeadOrientation |
                   for field in dataclasses.fields(kind)))
 
 
+@dataclasses.dataclass(frozen=True)
+class _Group:
+    """One group's outcome: its record, skipped tracks and crops, and when its replica began and ended
+    (``time.perf_counter``, s)."""
+
+    record: HeadOrientation | Skeleton
+    skipped: dict[int, str]
+    crops: int
+    began: float
+    ended: float
+
+
 class ShardedModule:
     """An :class:`~detta_studio.analyze.AnalysisModule` made of ``replicas`` (instances of one module with one
-    config; see the module docstring). ``cost``: the calls of this object (wall time of the whole call, crops of all
-    groups); ``last_skipped``: the groups' skipped tracks."""
+    config; see the module docstring). ``cost``: the calls of this object (seconds from the first group's start to
+    the last group's end, crops of all groups); ``last_skipped``: the groups' skipped tracks."""
 
     def __init__(self, replicas: list[AnalysisModule]) -> None:
         if not replicas or len({(type(replica), replica.name) for replica in replicas}) != 1:
@@ -47,31 +64,52 @@ class ShardedModule:
         self.name, self.attribute = replicas[0].name, replicas[0].attribute
         self.cost = AnalysisCost()
         self.last_skipped: dict[int, str] = {}
-        self._pool = (ThreadPoolExecutor(len(replicas) - 1, thread_name_prefix=f"{self.name}-replica")
-                      if len(replicas) > 1 else None)
+        self._free: queue.SimpleQueue = queue.SimpleQueue()  # the replicas no thread is using
+        for replica in self.replicas:
+            self._free.put(replica)
+        self._pool: ThreadPoolExecutor | None = None  # analyze()'s own threads, made at its first call
 
     def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:
         """The crops the module cuts for ``tracks`` (the first replica's)."""
         return self.replicas[0].crops(frame, tracks)
 
+    def start(self, frame: Frame, tracks: Tracks, pool: Executor) -> Callable[[], HeadOrientation | Skeleton]:
+        """Hands up to one contiguous group of ``tracks`` per replica to ``pool`` and returns a function that waits
+        for the groups and returns their records joined in order (it raises a group's error once every group has
+        ended). Call that function before the next :meth:`start` 's, so that ``cost`` and ``last_skipped`` follow
+        the calls' order."""
+        groups = np.array_split(np.arange(len(tracks)), min(len(self.replicas), max(len(tracks), 1)))
+        futures = [pool.submit(self._analyse_group, frame, tracks.take(rows)) for rows in groups]
+
+        def records() -> HeadOrientation | Skeleton:
+            wait(futures)  # every group ends (or fails) before this returns: no replica is left running
+            done = [future.result() for future in futures]  # raises a group's error
+            self.last_skipped = {track: reason for group in done for track, reason in group.skipped.items()}
+            self.cost.add(max(group.ended for group in done) - min(group.began for group in done),
+                          sum(group.crops for group in done))
+            return join_records([group.record for group in done])
+
+        return records
+
     def analyze(self, frame: Frame, tracks: Tracks) -> HeadOrientation | Skeleton:
-        """The records of ``tracks``: up to one contiguous group of tracks per replica, side by side, joined in order."""
-        with Timer() as timer:
-            groups = np.array_split(np.arange(len(tracks)), min(len(self.replicas), max(len(tracks), 1)))
-            used = self.replicas[: len(groups)]
-            beside = [self._pool.submit(replica.analyze, frame, tracks.take(rows))
-                      for replica, rows in zip(used[1:], groups[1:])]
-            try:
-                first = used[0].analyze(frame, tracks.take(groups[0]))
-            finally:  # the other groups end (or fail) before this call returns: no replica is left running
-                wait(beside)
-            records = [first] + [future.result() for future in beside]  # raises a group's error
-            self.last_skipped = {track: reason for replica in used for track, reason in replica.last_skipped.items()}
-        self.cost.add(timer.seconds, sum(replica.cost.last_crops for replica in used))
-        return join_records(records)
+        """The records of ``tracks``: up to one contiguous group of tracks per replica, side by side on threads of
+        the module's own, joined in order."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(len(self.replicas), thread_name_prefix=f"{self.name}-replica")
+        return self.start(frame, tracks, self._pool)()
+
+    def _analyse_group(self, frame: Frame, tracks: Tracks) -> _Group:
+        """One group of tracks on a free replica."""
+        replica = self._free.get()  # one is free whenever the pool has no more threads than there are replicas
+        try:
+            began = time.perf_counter()
+            record = replica.analyze(frame, tracks)
+            return _Group(record, dict(replica.last_skipped), replica.cost.last_crops, began, time.perf_counter())
+        finally:
+            self._free.put(replica)
 
     def close(self) -> None:
-        """Stops the module's threads and closes the replicas that can be closed."""
+        """Stops the module's own threads and closes the replicas that can be closed."""
         if self._pool is not None:
             self._pool.shutdown()
         for replica in self.replicas:

@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strides", type=int, nargs="+", default=list(STRIDES), help="strides (default 1 2 3 5)")
     parser.add_argument("--frames", type=int, help="only the first N frames of each recording (default all)")
     parser.add_argument("--rounds", type=int, default=1, help="rounds of serial + pipelined per stride; the best counts (default 1)")
-    parser.add_argument("--workers", type=int, default=2, help="instances of each analysis module side by side in the pipelined run (default 2)")
+    parser.add_argument("--workers", type=int, default=2, help="module threads and instances of each analysis module in the pipelined run (default 2)")
     parser.add_argument("--head", default="biternion", help="head module (default biternion; none = off)")
     parser.add_argument("--skeleton", default=DEFAULT_SKELETON_MODULE,
                         help=f"skeleton module (default {DEFAULT_SKELETON_MODULE}; none = off)")

@@ -40,8 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                 "'Pipelined run: module instances side by side')")
     execution.add_argument("--workers", type=int, metavar="N",
                            help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames; "
-                                "N >= 2: the head and skeleton modules side by side, each as N instances that share a "
-                                "frame's tracks (1: one instance each, in turn)")
+                                "the modules run on N threads, each module as N instances that share a frame's tracks, "
+                                "frame t+1's analyses starting while frame t's end (1: one instance each, in turn)")
     add_pipeline_arguments(parser)
     add_rerun_options(parser)
     add_realtime_arguments(parser)

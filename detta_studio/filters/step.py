@@ -10,8 +10,10 @@ filtering benchmark (synthetic ones). Per frame, for the live tracks ``track_ids
    not called when none is due: the observation is then an empty record);
 3. :meth:`AnalysisStep.fold`: the filter folds them in and predicts the other tracks.
 
-:meth:`AnalysisStep.step` does the three in order. The pipeline calls them one by one so that the two
-attributes' modules can run side by side between selection and folding.
+:meth:`AnalysisStep.step` does the three in order. The pipeline calls :meth:`AnalysisStep.select` and
+:meth:`AnalysisStep.fold` itself, with the modules' work between them on threads (a pipelined run), and builds the
+schedulers on a slot table of their own (``scheduler_slots``) so that it can select frame t+1 before frame t is
+folded in.
 """
 
 from __future__ import annotations
@@ -65,12 +67,14 @@ class AnalysisStep:
 
     @classmethod
     def build(cls, attribute: str, filter_config: FilterConfig, schedule: ScheduleConfig = ScheduleConfig(),
-              slots: TrackSlots | None = None, schedulers: SchedulerFactory | None = None) -> AnalysisStep:
+              slots: TrackSlots | None = None, schedulers: SchedulerFactory | None = None,
+              scheduler_slots: TrackSlots | None = None) -> AnalysisStep:
         """The step of ``attribute`` ("head" or "skeleton"): its scheduler from ``schedulers`` (default: the
         free-flight scheduler of ``schedule``), its filter from ``filter_config`` (keeping motion rates when the
-        scheduler uses them), both on ``slots`` (default: a table of their own)."""
+        scheduler uses them), both on ``slots`` (default: a table of their own) — or the scheduler on
+        ``scheduler_slots``, so that it can select frame t+1 before the filter has folded frame t in."""
         slots = TrackSlots() if slots is None else slots
-        scheduler = (schedulers or free_flight_schedulers(schedule))(attribute, slots)
+        scheduler = (schedulers or free_flight_schedulers(schedule))(attribute, slots if scheduler_slots is None else scheduler_slots)
         return cls(attribute, scheduler, ATTRIBUTE_FILTERS[attribute](filter_config, scheduler.uses_motion, slots))
 
     def select(self, track_ids: np.ndarray, boxes: np.ndarray | None = None, eligible: np.ndarray | None = None) -> np.ndarray:

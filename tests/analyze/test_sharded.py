@@ -54,25 +54,35 @@ def test_instances_side_by_side_give_exactly_what_one_instance_gives(name, tud_c
     assert 99 in sharded.last_skipped  # the last call: all tracks
     assert sharded.cost.calls == 3 and sharded.cost.crops == single.cost.crops
     assert sharded.name == single.name and sharded.attribute == single.attribute
-    assert [replica.cost.calls for replica in sharded.replicas] == [3, 2, 1]  # the first group stays in the caller
+    assert sum(replica.cost.calls for replica in sharded.replicas) == 1 + 2 + 3  # one call per group
 
 
 class Replica:
-    """A head module that records its thread and fails on a chosen track."""
+    """A head module that records its threads and how many of its calls ran at once, takes ``delay_s`` per call
+    and fails on a chosen track."""
 
     attribute, name = "head", "head.test"
 
-    def __init__(self, fail_on=None):
+    def __init__(self, fail_on=None, delay_s=0.0):
         from detta_studio.analyze import AnalysisCost
 
-        self.cost, self.last_skipped, self.fail_on, self.threads = AnalysisCost(), {}, fail_on, set()
+        self.cost, self.last_skipped, self.fail_on, self.delay_s = AnalysisCost(), {}, fail_on, delay_s
+        self.threads, self.running, self.most_at_once = set(), 0, 0
 
     def analyze(self, frame, tracks):
+        import time
+
         self.threads.add(threading.current_thread().name)
-        if self.fail_on is not None and self.fail_on in tracks.ids:
-            raise DettaError(f"replica failed on track {self.fail_on}")
-        self.cost.add(0.0, len(tracks))
-        return HeadOrientation(tracks.ids, tracks.ids * 0.1, np.ones(len(tracks)))
+        self.running += 1
+        self.most_at_once = max(self.most_at_once, self.running)
+        try:
+            time.sleep(self.delay_s)
+            if self.fail_on is not None and self.fail_on in tracks.ids:
+                raise DettaError(f"replica failed on track {self.fail_on}")
+            self.cost.add(0.0, len(tracks))
+            return HeadOrientation(tracks.ids, tracks.ids * 0.1 + frame.index, np.ones(len(tracks)))
+        finally:
+            self.running -= 1
 
 
 def _tracks(n):
@@ -80,24 +90,42 @@ def _tracks(n):
                   np.full(n, TrackState.CONFIRMED, np.int8))
 
 
-def test_groups_are_contiguous_joined_in_order_and_run_beside_the_caller():
+def _frame(index=0):
+    return Frame(0, index, np.zeros((4, 4, 3), np.uint8))
+
+
+def test_groups_are_contiguous_joined_in_order_and_run_on_threads_of_the_modules_own():
     replicas = [Replica(), Replica()]
     sharded = ShardedModule(replicas)
-    record = sharded.analyze(Frame(0, 0, np.zeros((4, 4, 3), np.uint8)), _tracks(5))
+    record = sharded.analyze(_frame(), _tracks(5))
     assert record.track_ids.tolist() == [0, 1, 2, 3, 4] and np.allclose(record.yaw_rad, np.arange(5) * 0.1)
-    assert [replica.cost.last_crops for replica in replicas] == [3, 2] and sharded.cost.last_crops == 5
-    assert replicas[0].threads == {threading.current_thread().name} and replicas[1].threads != replicas[0].threads
+    assert sorted(replica.cost.last_crops for replica in replicas) == [2, 3] and sharded.cost.last_crops == 5
+    assert threading.current_thread().name not in replicas[0].threads | replicas[1].threads
     sharded.close()
 
 
+def test_calls_started_on_a_shared_pool_overlap_yet_each_replica_serves_one_group_at_a_time():
+    from concurrent.futures import ThreadPoolExecutor
+
+    replicas = [Replica(delay_s=0.02), Replica(delay_s=0.02)]
+    sharded = ShardedModule(replicas)
+    with ThreadPoolExecutor(2) as pool:  # as a pipelined run: frame 1's groups start before frame 0's are done
+        first, second = sharded.start(_frame(0), _tracks(4), pool), sharded.start(_frame(1), _tracks(3), pool)
+        one, other = first(), second()
+    assert one.track_ids.tolist() == [0, 1, 2, 3] and np.allclose(one.yaw_rad, np.arange(4) * 0.1)
+    assert other.track_ids.tolist() == [0, 1, 2] and np.allclose(other.yaw_rad, np.arange(3) * 0.1 + 1)
+    assert [replica.most_at_once for replica in replicas] == [1, 1]
+    assert sum(replica.cost.calls for replica in replicas) == 4 and sharded.cost.calls == 2
+    assert sharded.cost.last_crops == 3 and sharded.cost.crops == 7
+
+
 def test_an_error_in_a_group_reaches_the_caller_after_every_group_ended():
-    sharded = ShardedModule([Replica(), Replica(fail_on=4)])
-    with pytest.raises(DettaError, match="replica failed on track 4"):
-        sharded.analyze(Frame(0, 0, np.zeros((4, 4, 3), np.uint8)), _tracks(6))
-    sharded = ShardedModule([Replica(fail_on=0), Replica()])  # the caller's own group fails: the other one still ends
-    with pytest.raises(DettaError, match="replica failed on track 0"):
-        sharded.analyze(Frame(0, 0, np.zeros((4, 4, 3), np.uint8)), _tracks(6))
-    assert sharded.replicas[1].cost.last_crops == 3
+    for failing in (4, 0):  # a track of the second group, of the first
+        sharded = ShardedModule([Replica(fail_on=failing, delay_s=0.05), Replica(fail_on=failing, delay_s=0.05)])
+        with pytest.raises(DettaError, match=f"replica failed on track {failing}"):
+            sharded.analyze(_frame(), _tracks(6))
+        assert sum(replica.cost.crops for replica in sharded.replicas) == 3  # the other group had ended
+        sharded.close()
     with pytest.raises(DettaError, match="instances of one module"):
         ShardedModule([])
 
