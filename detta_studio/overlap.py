@@ -96,10 +96,10 @@ def run_overlapped(source: Callable[[], Iterator[Item]], start: Callable[[Item],
                    sink: Callable[[Result], None], lookahead: int = 0, depth: int = 1,
                    switch_interval_s: float = SWITCH_INTERVAL_S) -> None:
     """Runs ``source()`` 's items through ``start``, ``finish`` and ``sink`` as the module docstring says
-    (``lookahead``: 0 or 1 items started before the oldest started one is finished); returns when the sink has
-    taken the last result, raises the first error of any stage."""
-    if lookahead not in (0, 1):
-        raise ValueError(f"lookahead: 0 or 1, got {lookahead}")
+    (``lookahead``: how many more items are started before the oldest started one is finished; 0: one at a time);
+    returns when the sink has taken the last result, raises the first error of any stage."""
+    if lookahead < 0:
+        raise ValueError(f"lookahead: expected >= 0, got {lookahead}")
     interval = sys.getswitchinterval()
     sys.setswitchinterval(switch_interval_s)
     try:

@@ -320,8 +320,8 @@ class _FrameStages:
         return int(self.default_schedulers and not any(step.scheduler.uses_motion for step in self.steps.values()))
 
     def start(self, item: _Tracked) -> _Started:
-        """Per module: the scheduler's choice, and the module set going on those tracks — on the run's module
-        threads, the costlier module's groups first, in a pipelined run; serially, :meth:`analysed` runs it."""
+        """Per module: the scheduler's choice of tracks and the module's work on them, handed to the run's module
+        threads in a pipelined run (the costlier module's groups first); serially it runs in :meth:`analysed`."""
         clock = time.perf_counter
         frame, tracks = item.frame, item.tracks
         eligible = tracks.state == TrackState.CONFIRMED
@@ -333,11 +333,11 @@ class _FrameStages:
         def expected_s(name: str) -> float:
             return self.stages.module(name).cost.per_crop_s * chosen[name][0].sum()
 
-        records = {name: self._analysis(name, frame, tracks.take(chosen[name][0]))
+        records = {name: self._module_records(name, frame, tracks.take(chosen[name][0]))
                    for name in sorted(chosen, key=expected_s, reverse=True) if chosen[name][0].any()}
         return _Started(item, chosen, records)
 
-    def _analysis(self, name: str, frame: Frame, tracks: Tracks) -> Callable[[], tuple[Any, float]]:
+    def _module_records(self, name: str, frame: Frame, tracks: Tracks) -> Callable[[], tuple[Any, float]]:
         """A function giving module ``name`` 's records of ``tracks`` and the seconds they took: started now on the
         module threads (pipelined; the seconds from its first group's start to its last one's end), or run when
         called (serial)."""

@@ -76,8 +76,8 @@ class ShardedModule:
     def start(self, frame: Frame, tracks: Tracks, pool: Executor) -> Callable[[], HeadOrientation | Skeleton]:
         """Hands up to one contiguous group of ``tracks`` per replica to ``pool`` and returns a function that waits
         for the groups and returns their records joined in order (it raises a group's error once every group has
-        ended). Call that function before the next :meth:`start` 's, so that ``cost`` and ``last_skipped`` follow
-        the calls' order."""
+        ended). Call these functions in the order of their calls of :meth:`start` (several may be pending at once),
+        so that ``cost`` and ``last_skipped`` follow that order."""
         groups = np.array_split(np.arange(len(tracks)), min(len(self.replicas), max(len(tracks), 1)))
         futures = [pool.submit(self._analyse_group, frame, tracks.take(rows)) for rows in groups]
 
@@ -100,7 +100,7 @@ class ShardedModule:
 
     def _analyse_group(self, frame: Frame, tracks: Tracks) -> _Group:
         """One group of tracks on a free replica."""
-        replica = self._free.get()  # one is free whenever the pool has no more threads than there are replicas
+        replica = self._free.get()  # waits only while more groups run at once than there are replicas
         try:
             began = time.perf_counter()
             record = replica.analyze(frame, tracks)
