@@ -24,13 +24,10 @@ segmentation mask and world landmarks are not computed), and the crops of a call
 ``precision``:
 
 * ``bf16`` (the default where the CPU computes bfloat16 natively, e.g. AVX512_BF16 or AMX: OpenVINO's ``BF16``
-  capability): OpenVINO, convolutions in bfloat16. On this 2-core AMD EPYC (AVX512_BF16) it runs the model
-  1.6–1.7× as fast as float32 on ONNX Runtime, about 6× the ``mediapipe`` module's crops/s; landmarks move by
-  about half a pixel of the 256 px crop (median; under 4 px for 9 in 10) and the PCKh figures stay within a
-  joint or two of float32's (BENCHMARKS.md, "`blazepose` in bfloat16 on OpenVINO").
-* ``f32`` (the default elsewhere, e.g. CPUs with AVX2 only, or ARM): ONNX Runtime in float32, the fastest float32
-  runtime measured here (OpenVINO's float32 ran at 0.8× its speed). Its landmarks are within 0.05 px of the TFLite
-  interpreter's (a test checks it); about 3.6× the ``mediapipe`` module's crops/s here.
+  capability): OpenVINO, convolutions in bfloat16; its landmarks differ slightly from float32's (by how much, and
+  the speed and PCKh of both: BENCHMARKS.md, "`blazepose` in bfloat16 on OpenVINO").
+* ``f32`` (the default elsewhere, e.g. CPUs with AVX2 only, or ARM): ONNX Runtime in float32 (faster here than
+  OpenVINO's float32). Its landmarks are within 0.05 px of the TFLite interpreter's (a test checks it).
 
 Either way a crop's outputs do not depend on the other crops of its pass (``tests/analyze/test_sharded.py``) and are
 the same from run to run on one machine. A CPU with bfloat16 gives other figures than one without (set
