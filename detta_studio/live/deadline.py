@@ -36,17 +36,9 @@ bench realtime``, :func:`~detta_studio.live.replay.equal_cost_comparison`), the 
 planner makes the fixed stride's choices, except where one frame's budget cannot tell s from a smaller stride: after
 the tracks born together in frame 0, the group due in frame 1 can be as small at s − 1 (11 tracks: 2 at stride 4 and
 at stride 5), and the planner takes the smaller; from then on it is s's. (Taking the largest of equal cost instead
-was tried and was worse: a too-large stride lasts until it falls, four periods, a too-small one a frame.) On the
-synthetic scenes of seeds 1 and 2 (12 people, 20 s; ground-truth and online tracks; strides 2, 3, 5), where the
-rule's details were chosen, frame 1 was the only one to differ, in 4 of 12 cells per module (PCO −0.35 to +0.11,
-PCKh −0.13 to +0.20), the other cells equal; on the held-out seed 0 frame 1 (and 2) in 2 of 6 (PCO −0.11 and 0, PCKh
-−0.02 and −0.11; BENCHMARKS.md). :data:`FALL_PERIODS` = 4 was chosen on seeds 1 and 2: 1 made strides fall at the
-fixed stride's budget (12 frames differed instead of 4); 2 and 4 were equal at equal cost, and with one constant
-budget for every frame 4 lost less against the previous rule (pure priority order, which keeps every gap at N /
-budget when the fixed stride's groups grow uneven with births and deaths): PCKh −5.9 in total over 12 cells against
-−9.7. The head's residual weighting of the priority order was chosen for the previous rule on the same scenes
-(BENCHMARKS.md, "Real time, issue 13's targets"); on the phase-locked planner's constant-budget replay it is 3.8
-points of PCO ahead of plain round robin in total over the 12 cells.
+was worse: a too-large stride lasts until it falls, four periods, a too-small one a frame.) What
+:data:`FALL_PERIODS` and the head's residual weighting were chosen on, and the per-cell figures: BENCHMARKS.md,
+"Real time: the deadline scheduler phase-locked onto the staggered fixed strides".
 
 Analyses are taken while the predicted cost (per call, once per module that analyses anything, plus per crop)
 fits the budget. A module that has analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load
