@@ -1,7 +1,6 @@
 """The ``blazepose`` skeleton module: BlazePose's landmark model on the track crops, converted to ONNX, in float32 on
 ONNX Runtime and in bfloat16 on OpenVINO."""
 
-import cv2
 import numpy as np
 import pytest
 
@@ -10,25 +9,12 @@ from detta_studio.analyze.blazepose import (INPUT_PX, LANDMARKS, TFLITE_OUTPUTS,
                                             cpu_has_bf16, refine_from_heatmaps)
 from detta_studio.analyze.mediapipe_pose import masked_crops
 from detta_studio.errors import DettaError
-from detta_studio.recording.motchallenge import read_ground_truth
-from detta_studio.types import JOINT_NAMES, Frame, Tracks, TrackState
+from detta_studio.types import JOINT_NAMES
+from tests.analyze.people import confirmed_tracks, tud_campus_frame, tud_campus_frames
 
 UPPER = [JOINT_NAMES.index(name) for name in ("head", "neck", "left_shoulder", "right_shoulder")]
 needs_bf16 = pytest.mark.skipif(not cpu_has_bf16(), reason="this CPU does not compute bfloat16 natively (no bf16 path)")
 PRECISIONS = ["f32", pytest.param("bf16", marks=needs_bf16)]
-
-
-def _tracks(boxes):
-    n = len(boxes)
-    return Tracks(np.arange(n), np.array(boxes, float).reshape(n, 4), np.zeros(n, np.int64),
-                  np.full(n, TrackState.CONFIRMED, np.int8))
-
-
-def _tud_frames(tud_campus, indices):
-    truth = read_ground_truth(tud_campus / "gt" / "gt.txt")
-    for index in indices:
-        image = cv2.imread(str(tud_campus / "img1" / f"{index + 1:06d}.jpg"))[:, :, ::-1].copy()
-        yield Frame(0, index, image), _tracks(truth[index].tracks.boxes)
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +61,7 @@ def test_heatmap_refinement_moves_confident_landmarks_to_the_weighted_cell_mean(
 
 def test_refinement_on_the_model_heatmaps_equals_mediapipe_s_rule_computed_one_by_one(f32, tud_campus):
     """The module reads only the 7 × 7 windows, in float32; the reference reads the cells one by one in float64."""
-    frame, tracks = next(_tud_frames(tud_campus, [30]))
+    frame, tracks = tud_campus_frame(tud_campus, 30)
     crops = f32.crops(frame, tracks).crops[:3].astype(np.float32) / 255
     landmarks, _, heatmaps = f32._run(crops)
     positions = landmarks.reshape(len(crops), LANDMARKS, VALUES_PER_LANDMARK)[..., :2] / INPUT_PX
@@ -93,7 +79,7 @@ def test_unknown_precision_and_option_are_refused():
 
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_a_batch_of_crops_gives_exactly_what_each_crop_gives_alone(precision, tud_campus):
-    frames = list(_tud_frames(tud_campus, [9, 30]))
+    frames = list(tud_campus_frames(tud_campus, [9, 30]))
     singles = make_skeleton_module("blazepose", {"precision": precision, "max_batch": 1})
     crops = np.concatenate([singles.crops(frame, tracks).crops for frame, tracks in frames])
     assert len(crops) > 4  # several passes of 4
@@ -108,7 +94,7 @@ def test_onnx_conversion_computes_what_the_tflite_model_computes(f32, tud_campus
     """The converted graph in ONNX Runtime (float32) against the unchanged TFLite file in the LiteRT interpreter."""
     from ai_edge_litert.interpreter import Interpreter
 
-    frame, tracks = next(_tud_frames(tud_campus, [30]))
+    frame, tracks = tud_campus_frame(tud_campus, 30)
     crops = f32.crops(frame, tracks).crops.astype(np.float32) / 255
     interpreter = Interpreter(model_path=str(bundled_model_path()), num_threads=1)
     interpreter.allocate_tensors()
@@ -128,7 +114,7 @@ def test_bfloat16_finds_the_same_poses_as_float32_and_moves_landmarks_little(f32
     bf16 = make_skeleton_module("blazepose", {"precision": "bf16"})
     assert bf16.precision == "bf16" and f32.precision == "f32"
     offsets, same = [], []
-    for frame, tracks in _tud_frames(tud_campus, range(0, 71, 5)):
+    for frame, tracks in tud_campus_frames(tud_campus, range(0, 71, 5)):
         crops = masked_crops(frame, tracks, f32.crops(frame, tracks), f32.config.mask_margin)
         (found_32, points_32, _), (found_16, points_16, _) = f32.predict_crops(crops), bf16.predict_crops(crops)
         same.append(found_32 == found_16)
@@ -144,7 +130,7 @@ def test_joints_agree_with_the_mediapipe_path_on_real_crops(blazepose, tud_campu
     differ somewhat: head, neck and shoulders of most people lie within a tenth of the box height of mediapipe's."""
     mediapipe = make_skeleton_module("mediapipe", {})
     close = compared = 0
-    for frame, tracks in _tud_frames(tud_campus, [9, 30, 60]):
+    for frame, tracks in tud_campus_frames(tud_campus, [9, 30, 60]):
         ours, reference = blazepose.analyze(frame, tracks), mediapipe.analyze(frame, tracks)
         assert len(ours) >= len(tracks) // 2
         for k, track_id in enumerate(ours.track_ids):
@@ -158,9 +144,9 @@ def test_joints_agree_with_the_mediapipe_path_on_real_crops(blazepose, tud_campu
 
 
 def test_boxes_without_a_crop_are_skipped_with_the_reason(blazepose, tud_campus):
-    frame, tracks = next(_tud_frames(tud_campus, [9]))
+    frame, tracks = tud_campus_frame(tud_campus, 9)
     boxes = np.vstack([tracks.boxes, [[5000, 0, 50, 100]], [[10, 10, 4, 4]]])
-    skeleton = blazepose.analyze(frame, _tracks(boxes))
+    skeleton = blazepose.analyze(frame, confirmed_tracks(boxes))
     assert blazepose.last_skipped[len(boxes) - 2] == "outside the image"
     assert blazepose.last_skipped[len(boxes) - 1].startswith("too small")
     assert len(skeleton) >= 3 and skeleton.joints_px.shape[1:] == (8, 2)

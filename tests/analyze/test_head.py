@@ -6,13 +6,8 @@ import pytest
 from detta_studio.analyze import HEAD_MODULES, make_head_module
 from detta_studio.analyze.head import SHIPPED_WEIGHTS, BiternionConfig, BiternionHead
 from detta_studio.errors import DettaError
-from detta_studio.types import Frame, Tracks, TrackState
-
-
-def _tracks(boxes):
-    n = len(boxes)
-    return Tracks(np.arange(10, 10 + n), np.array(boxes, float).reshape(n, 4), np.zeros(n, np.int64),
-                  np.full(n, TrackState.CONFIRMED, np.int8))
+from detta_studio.types import Frame, Tracks
+from tests.analyze.people import confirmed_tracks
 
 
 def _frame(seed=0):
@@ -52,7 +47,7 @@ def test_analyze_returns_rows_for_usable_tracks_in_order_and_reasons_for_the_res
     module = make_head_module("biternion", {})
     boxes = [[40, 20, 40, 100], [-1000, 0, 40, 100], [200, 60, 60, 160], [10, 10, 2, 5], [np.nan, 0, 10, 10],
              [300, 200, 40, 100]]  # partly outside (bottom right)
-    head = module.analyze(_frame(), _tracks(boxes))
+    head = module.analyze(_frame(), confirmed_tracks(boxes, first_id=10))
     assert head.track_ids.tolist() == [10, 12, 15]
     assert np.all(np.isfinite(head.yaw_rad)) and np.all((head.yaw_rad > -np.pi) & (head.yaw_rad <= np.pi))
     assert np.all(head.confidence > 0)
@@ -67,8 +62,8 @@ def test_one_batch_gives_the_same_answers_as_one_crop_at_a_time():
     module = make_head_module("biternion", {"backend": "onnx"})
     frame = _frame(3)
     boxes = [[40, 20, 40, 100], [120, 30, 50, 130], [220, 10, 45, 120]]
-    together = module.analyze(frame, _tracks(boxes))
-    alone = [module.analyze(frame, _tracks([b])).yaw_rad[0] for b in boxes]
+    together = module.analyze(frame, confirmed_tracks(boxes, first_id=10))
+    alone = [module.analyze(frame, confirmed_tracks([b], first_id=10)).yaw_rad[0] for b in boxes]
     assert np.allclose(np.cos(together.yaw_rad - np.array(alone)), 1.0, atol=1e-5)
 
 

@@ -2,25 +2,14 @@
 
 import threading
 
-import cv2
 import numpy as np
 import pytest
 
 from detta_studio.analyze import make_head_module, make_skeleton_module
 from detta_studio.analyze.sharded import ShardedModule, join_records
 from detta_studio.errors import DettaError
-from detta_studio.recording.motchallenge import read_ground_truth
 from detta_studio.types import Frame, HeadOrientation, Tracks, TrackState
-
-
-def _tud_frame(tud_campus, index):
-    """A TUD-Campus frame and its ground-truth boxes as confirmed tracks."""
-    truth = read_ground_truth(tud_campus / "gt" / "gt.txt")[index]
-    image = cv2.imread(str(tud_campus / "img1" / f"{index + 1:06d}.jpg"))[:, :, ::-1].copy()
-    boxes = truth.tracks.boxes
-    n = len(boxes)
-    tracks = Tracks(np.arange(10, 10 + n), boxes, np.zeros(n, np.int64), np.full(n, TrackState.CONFIRMED, np.int8))
-    return Frame(0, index, image), tracks
+from tests.analyze.people import tud_campus_frame
 
 
 def _same(one, other):
@@ -39,7 +28,7 @@ MODULES = {
 @pytest.mark.parametrize("name", sorted(MODULES))
 def test_instances_side_by_side_give_exactly_what_one_instance_gives(name, tud_campus):
     make = MODULES[name]
-    frame, tracks = _tud_frame(tud_campus, 30)
+    frame, tracks = tud_campus_frame(tud_campus, 30, first_id=10)
     # one box outside the image: skipped by every instance alike, its reason kept
     tracks = Tracks(np.append(tracks.ids, 99), np.vstack([tracks.boxes, [-500.0, -500.0, 20.0, 40.0]]),
                     np.zeros(len(tracks) + 1, np.int64), np.full(len(tracks) + 1, TrackState.CONFIRMED, np.int8))

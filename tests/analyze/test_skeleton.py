@@ -11,13 +11,8 @@ from detta_studio.analyze.mediapipe_pose import landmarks_to_joints
 from detta_studio.training.skeleton import FLIPPED_JOINTS, SkeletonTrainConfig, train_skeleton
 from detta_studio.errors import DettaError
 from detta_studio.recording.motchallenge import read_ground_truth
-from detta_studio.types import JOINT_NAMES, Frame, Tracks, TrackState
-
-
-def _tracks(boxes, first_id=0):
-    n = len(boxes)
-    return Tracks(np.arange(first_id, first_id + n), np.array(boxes, float).reshape(n, 4), np.zeros(n, np.int64),
-                  np.full(n, TrackState.CONFIRMED, np.int8))
+from detta_studio.types import JOINT_NAMES, Frame
+from tests.analyze.people import confirmed_tracks
 
 
 def test_blazepose_landmarks_map_to_our_joints():
@@ -39,7 +34,7 @@ def test_mediapipe_finds_upper_bodies_of_tud_campus_walkers(tud_campus):
     truth = read_ground_truth(tud_campus / "gt" / "gt.txt")[9]
     boxes = np.vstack([truth.tracks.boxes, [[5000, 0, 50, 100]]])
     module = make_skeleton_module("mediapipe", {})
-    skeleton = module.analyze(Frame(0, 9, image), _tracks(boxes))
+    skeleton = module.analyze(Frame(0, 9, image), confirmed_tracks(boxes))
     assert len(skeleton) >= 3
     assert module.last_skipped[len(boxes) - 1] == "outside the image"
     plausible = 0
@@ -73,7 +68,7 @@ def test_googlenet_needs_weights_unless_untrained():
         make_skeleton_module("googlenet", {})
     module = make_skeleton_module("googlenet", {"untrained": True, "input_px": 64})
     frame = Frame(0, 0, np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8))
-    skeleton = module.analyze(frame, _tracks([[20, 10, 40, 100], [150, 100, 5, 5]]))
+    skeleton = module.analyze(frame, confirmed_tracks([[20, 10, 40, 100], [150, 100, 5, 5]]))
     assert skeleton.track_ids.tolist() == [0] and skeleton.joints_px.shape == (1, 8, 2)
     assert 1 in module.last_skipped
 

@@ -1,32 +1,19 @@
 """The ``tinypose`` skeleton module: the shipped distilled net, its output contract, batching and its quality on a
 synthetic scene of a seed it was not trained on."""
 
-import cv2
 import numpy as np
 import pytest
 
 from detta_studio.analyze import make_skeleton_module
 from detta_studio.analyze.tinypose import INPUT_PX, SHIPPED_WEIGHTS
 from detta_studio.errors import DettaError
-from detta_studio.recording.motchallenge import read_ground_truth
-from detta_studio.types import JOINT_NAMES, Frame, Tracks, TrackState
+from detta_studio.types import JOINT_NAMES
+from tests.analyze.people import confirmed_tracks, tud_campus_frame
 
 UNSEEN_SEED = 7  # the shipped weights were trained on synthetic seeds 1-6 (their report lists the files)
 # The shipped net scored mean 64.7 % and shoulders 53.8 % PCKh@0.5 on this 3 s scene (2026-12-24); below these, it
 # or the crops it is fed have changed for the worse.
 MIN_MEAN_PCKH, MIN_SHOULDERS_PCKH, MIN_HEAD_NECK_PCKH = 58.0, 45.0, 90.0
-
-
-def _tracks(boxes):
-    n = len(boxes)
-    return Tracks(np.arange(n), np.array(boxes, float).reshape(n, 4), np.zeros(n, np.int64),
-                  np.full(n, TrackState.CONFIRMED, np.int8))
-
-
-def _tud_frame(tud_campus, index):
-    truth = read_ground_truth(tud_campus / "gt" / "gt.txt")
-    image = cv2.imread(str(tud_campus / "img1" / f"{index + 1:06d}.jpg"))[:, :, ::-1].copy()
-    return Frame(0, index, image), _tracks(truth[index].tracks.boxes)
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +24,7 @@ def tinypose():
 def test_the_shipped_model_loads_and_gives_the_contracts_shapes(tinypose, tud_campus):
     assert SHIPPED_WEIGHTS.is_file() and SHIPPED_WEIGHTS.stat().st_size < 4_000_000
     assert all("synthetic-seed0" not in f and "tud" not in f.lower() for f in tinypose.training["config"]["files"])
-    frame, tracks = _tud_frame(tud_campus, 20)
+    frame, tracks = tud_campus_frame(tud_campus, 20)
     crops = tinypose.crops(frame, tracks).crops
     assert crops.shape == (len(tracks), INPUT_PX, INPUT_PX, 3)
     found, joints, confidence = tinypose.predict_crops(crops)
@@ -51,7 +38,7 @@ def test_the_shipped_model_loads_and_gives_the_contracts_shapes(tinypose, tud_ca
 
 
 def test_a_batch_of_crops_gives_what_each_crop_gives_alone(tinypose, tud_campus):
-    crops = np.concatenate([tinypose.crops(*_tud_frame(tud_campus, i)).crops for i in (5, 40)])
+    crops = np.concatenate([tinypose.crops(*tud_campus_frame(tud_campus, i)).crops for i in (5, 40)])
     assert len(crops) >= 8
     batched = tinypose.predict_crops(crops)
     in_passes = make_skeleton_module("tinypose", {"max_batch": 3}).predict_crops(crops)
@@ -63,9 +50,9 @@ def test_a_batch_of_crops_gives_what_each_crop_gives_alone(tinypose, tud_campus)
 
 
 def test_no_pose_and_unusable_boxes_are_skipped_with_their_reason(tud_campus):
-    frame, tracks = _tud_frame(tud_campus, 20)
+    frame, tracks = tud_campus_frame(tud_campus, 20)
     boxes = np.vstack([tracks.boxes, [[-500, -500, 40, 80]]])
-    tracks = _tracks(boxes)
+    tracks = confirmed_tracks(boxes)
     strict = make_skeleton_module("tinypose", {"min_presence": 1.01})  # no pose score reaches it
     assert len(strict.analyze(frame, tracks)) == 0
     assert strict.last_skipped[len(boxes) - 1] not in ("", "no pose found in the crop")  # no crop: cut, not scored
