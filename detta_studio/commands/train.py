@@ -50,10 +50,8 @@ def _head_arguments(head: argparse.ArgumentParser) -> None:
     head.add_argument("--val-fraction", type=float, default=0.2, help="share of each recording's persons held out (default 0.2)")
     head.add_argument("--frame-step", type=int, default=2, help="use every n-th frame of each recording (default 2)")
     head.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and augmentation (default 0)")
-    head.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     head.add_argument("--out", default="biternion.pt", help="weights file to write (default ./biternion.pt); .onnx beside")
-    head.add_argument("--json", metavar="FILE", help="write the training report as JSON")
-    head.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _run_arguments(head, "write the training report as JSON")
     head.set_defaults(train=_train_head)
 
 
@@ -67,10 +65,8 @@ def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
     skeleton.add_argument("--batch-size", type=int, default=8, help="default 8")
     skeleton.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     skeleton.add_argument("--seed", type=int, default=0, help="default 0")
-    skeleton.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     skeleton.add_argument("--out", default="skeleton.pt", help="weights file to write (default ./skeleton.pt)")
-    skeleton.add_argument("--json", metavar="FILE", help="write the training report as JSON")
-    skeleton.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _run_arguments(skeleton, "write the training report as JSON")
     skeleton.set_defaults(train=_train_skeleton)
 
 
@@ -89,11 +85,16 @@ def _tinypose_arguments(tinypose: argparse.ArgumentParser) -> None:
     tinypose.add_argument("--val-fraction", type=float, default=0.05, help="share of each recording's people held out (default 0.05)")
     tinypose.add_argument("--max-minutes", type=float, help="stop after the step in which this much time (minutes) has passed since the start")
     tinypose.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and augmentation (default 0)")
-    tinypose.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     tinypose.add_argument("--out", default="tinypose.onnx", help="ONNX file to write (default ./tinypose.onnx); the report beside it (.json)")
-    tinypose.add_argument("--json", metavar="FILE", help="also write the training report here")
-    tinypose.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _run_arguments(tinypose, "also write the training report here")
     tinypose.set_defaults(train=_train_tinypose)
+
+
+def _run_arguments(parser: argparse.ArgumentParser, json_help: str) -> None:
+    """The flags every trainer has: torch threads, the report as JSON, progress bars off."""
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument("--json", metavar="FILE", help=json_help)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def run(args: argparse.Namespace) -> int:
