@@ -14,9 +14,11 @@ from annotator.formats import read_annotations
 from detta_studio.cli import main
 from detta_studio.evaluate.analysis import ANNOTATED_DIR
 from detta_studio.recording.reader import Recording
+from detta_studio.training.tinypose import PETS_BEFORE_FRAME
 
 TUD_FILE = ANNOTATED_DIR / "tud-campus.skeletons.json"
 PETS_FILE = ANNOTATED_DIR / "pets09-s2l1.skeletons.json"
+PETS_B_FILE = ANNOTATED_DIR / "pets09-s2l1-b.skeletons.json"
 PETS_FIRST_FRAME = 599
 """0-based index of PETS09-S2L1's MOTChallenge frame 600: the subset starts there; the frames before 500 are what the
 distilled skeleton net may train on."""
@@ -56,6 +58,18 @@ def test_tud_campus_subset_fits_the_gt_boxes(tud_recording):
 def test_pets_subset_fits_the_gt_boxes_and_stays_after_frame_600(pets_recording):
     rows = _check_subset(pets_recording, PETS_FILE)
     assert len(rows) >= 8 and min(r.frame for r in rows) >= PETS_FIRST_FRAME
+
+
+def test_second_pets_subset_fits_the_gt_boxes_stays_out_of_training_frames_and_adds_new_rows(pets_recording):
+    rows = _check_subset(pets_recording, PETS_B_FILE)
+    assert len(rows) >= 100 and len({r.frame for r in rows}) >= 40
+    assert min(r.frame for r in rows) >= PETS_BEFORE_FRAME  # the distilled net trains on frames below this one
+    scored = {name: sum(r.joints[i][2] == 2 for r in rows for i in (2 * k, 2 * k + 1))
+              for k, name in enumerate(("head/neck", "shoulders", "elbows", "wrists"))}
+    assert scored["elbows"] >= 60 and scored["wrists"] >= 60, scored  # what the set was made for
+    with Recording(pets_recording) as recording:
+        first = {(r.frame, r.track_id) for r in read_annotations(recording, PETS_FILE)}
+    assert not first & {(r.frame, r.track_id) for r in rows}  # no person scored twice when both sets are used
 
 
 def test_eval_skeleton_scores_a_module_on_the_tud_subset(tud_recording, tmp_path):
