@@ -88,15 +88,18 @@ def with_default_detector(args: argparse.Namespace, config, recording):
 def module_options(args: argparse.Namespace) -> dict:
     """``{"head_options": {...}, "skeleton_options": {...}}`` from the ``--head-options`` / ``--skeleton-options``
     JSON flags; DettaError naming the flag when one is not a JSON object."""
+    return {name: options_flag(getattr(args, name), "--" + name.replace("_", "-"))
+            for name in ("head_options", "skeleton_options")}
+
+
+def options_flag(value: str, flag: str) -> dict:
+    """A module's options from the JSON object given to ``flag``; DettaError naming the flag when it is not one."""
     from detta_studio.errors import DettaError
 
-    options = {}
-    for name in ("head_options", "skeleton_options"):
-        flag = "--" + name.replace("_", "-")
-        try:
-            options[name] = json.loads(getattr(args, name))
-        except json.JSONDecodeError as error:
-            raise DettaError(f"{flag}: not JSON ({error})") from None
-        if not isinstance(options[name], dict):
-            raise DettaError(f"{flag}: expected a JSON object")
+    try:
+        options = json.loads(value)
+    except json.JSONDecodeError as error:
+        raise DettaError(f"{flag}: not JSON ({error})") from None
+    if not isinstance(options, dict):
+        raise DettaError(f"{flag}: expected a JSON object")
     return options

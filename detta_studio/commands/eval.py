@@ -72,6 +72,8 @@ def _skeleton_arguments(skeleton: argparse.ArgumentParser) -> None:
     skeleton.add_argument("--module", default=DEFAULT_SKELETON_MODULE,
                           help=f"skeleton module: blazepose | tinypose | mediapipe | googlenet (default {DEFAULT_SKELETON_MODULE})")
     skeleton.add_argument("--weights", help="googlenet: weights from detta train skeleton")
+    skeleton.add_argument("--skeleton-options", default="{}", metavar="JSON",
+                          help="options of the module, e.g. '{\"precision\": \"f32\"}' for blazepose")
     skeleton.add_argument("--json", metavar="FILE", help="write the result as JSON")
     skeleton.add_argument("--no-progress", action="store_true", help="no progress bars")
     skeleton.set_defaults(evaluate=_eval_skeleton)
@@ -225,10 +227,11 @@ def _eval_skeleton(args: argparse.Namespace) -> int:
     from detta_studio.errors import DettaError
     from detta_studio.evaluate.analysis import evaluate_skeleton
     from detta_studio.files import check_input_file, check_outputs
+    from detta_studio.pipeline_options import options_flag
 
     source = check_input_file(args.source, "recording or keypoint file")
     check_outputs({"--json": args.json}, [source, args.images, args.weights, args.annotations])
-    options = {"weights": args.weights} if args.weights else {}
+    options = options_flag(args.skeleton_options, "--skeleton-options") | ({"weights": args.weights} if args.weights else {})
     module = make_skeleton_module(args.module, options)
     trained_files = {Path(f).resolve() for f in getattr(module, "training", {}).get("config", {}).get("files", [])}
     for scored in (args.source, args.annotations):

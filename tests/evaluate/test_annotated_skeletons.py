@@ -84,6 +84,19 @@ def test_eval_skeleton_scores_a_module_on_the_tud_subset(tud_recording, tmp_path
     assert result["pckh"]["mean"] > 50.0 and result["skipped"] < result["people"] / 4
 
 
+def test_eval_skeleton_passes_module_options(tud_recording, tmp_path, capsys):
+    out = tmp_path / "f32.json"
+    assert main(["eval", "skeleton", str(tud_recording), "--annotations", str(TUD_FILE), "--module", "blazepose",
+                 "--skeleton-options", '{"precision": "f32"}', "--no-progress", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["module"] == {"name": "blazepose", "precision": "f32"} and result["pckh"]["mean"] > 50.0
+    assert main(["eval", "skeleton", str(tud_recording), "--annotations", str(TUD_FILE),
+                 "--skeleton-options", '{"precision": "f16"}', "--no-progress"]) == 2
+    assert "unknown precision 'f16'" in capsys.readouterr().err
+    assert main(["eval", "skeleton", str(tud_recording), "--skeleton-options", "[1]", "--no-progress"]) == 2
+    assert "--skeleton-options: expected a JSON object" in capsys.readouterr().err
+
+
 def test_annotations_of_another_recording_are_refused(pets_recording, capsys):
     assert main(["eval", "skeleton", str(pets_recording), "--annotations", str(TUD_FILE), "--no-progress"]) == 2
     assert "tud-campus.skeletons.json" in capsys.readouterr().err
