@@ -1,5 +1,5 @@
 """Cutting the crops of all tracks of a frame in one go: regions relative to the person box, clipping to the image,
-skipping with a reason, and one resampling call per pyramid level (never one call per track).
+skipping with a reason, and one resampling call per crop, from the pyramid level its scale needs.
 
 Boxes and regions are ``x, y, w, h`` pixels, origin at the top-left corner of the top-left pixel (types.py).
 A crop of size (H, W) maps back to the image by ``image = origin + crop * scale`` (continuous coordinates, the
@@ -14,7 +14,6 @@ import cv2
 import numpy as np
 
 MAX_PYRAMID_LEVEL = 4
-MAX_REMAP_ROWS = 32000  # OpenCV map arrays must stay below SHRT_MAX rows
 
 
 def head_square(boxes: np.ndarray) -> np.ndarray:
@@ -92,24 +91,17 @@ def _pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
     return pyramid
 
 
-def _sample(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, int], level_scale: float) -> np.ndarray:
-    """Bilinear resampling of (K, 4) regions of ``image`` (a pyramid level ``level_scale`` times smaller than the
-    frame) to (K, H, W, 3), in chunks of at most MAX_REMAP_ROWS map rows; outside the image is black."""
-    height, width = size_hw
-    steps_x = (np.arange(width) + 0.5) / width
-    steps_y = (np.arange(height) + 0.5) / height
-    out = np.empty((len(regions), height, width, image.shape[2]), np.uint8)
-    per_chunk = max(1, MAX_REMAP_ROWS // height)
-    for start in range(0, len(regions), per_chunk):
-        chunk = regions[start : start + per_chunk]
-        # Continuous frame coordinates → pixel-centre coordinates of the pyramid level.
-        map_x = (chunk[:, 0, None, None] + steps_x[None, None, :] * chunk[:, 2, None, None]) / level_scale - 0.5
-        map_y = (chunk[:, 1, None, None] + steps_y[None, :, None] * chunk[:, 3, None, None]) / level_scale - 0.5
-        map_x = np.broadcast_to(map_x, (len(chunk), height, width)).reshape(-1, width).astype(np.float32)
-        map_y = np.broadcast_to(map_y, (len(chunk), height, width)).reshape(-1, width).astype(np.float32)
-        sampled = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        out[start : start + len(chunk)] = sampled.reshape(len(chunk), height, width, image.shape[2])
-    return out
+def _sample(image: np.ndarray, region: np.ndarray, level_scale: float, out: np.ndarray) -> None:
+    """Bilinear resampling of one ``x, y, w, h`` region of ``image`` (a pyramid level ``level_scale`` times smaller
+    than the frame) into ``out`` (H, W, 3); outside the image is black. The sampling grid is separable (columns
+    depend on x only, rows on y only), so the maps are one row and one column, broadcast."""
+    height, width = out.shape[:2]
+    x, y, w, h = region
+    # Continuous frame coordinates of the pixel centres → pixel-centre coordinates of the pyramid level.
+    map_x = ((x + (np.arange(width) + 0.5) / width * w) / level_scale - 0.5).astype(np.float32)
+    map_y = ((y + (np.arange(height) + 0.5) / height * h) / level_scale - 0.5).astype(np.float32)
+    cv2.remap(image, np.broadcast_to(map_x, (height, width)), np.broadcast_to(map_y[:, None], (height, width)),
+              cv2.INTER_LINEAR, dst=out, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def extract_crops(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, int], min_side_px: float = 8.0,
@@ -146,10 +138,8 @@ def extract_crops(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, in
     crops = np.empty((len(keep), height, width, 3), np.uint8)
     if len(keep):
         pyramid = _pyramid(np.ascontiguousarray(image), int(levels.max()))
-        levels = np.minimum(levels, len(pyramid) - 1)
-        for level in np.unique(levels):
-            members = levels == level
-            crops[members] = _sample(pyramid[level], used[members], size_hw, 2.0**level)
+        for region, level, crop in zip(used, np.minimum(levels, len(pyramid) - 1).tolist(), crops):
+            _sample(pyramid[level], region, 2.0**level, crop)
     return CropBatch(crops, keep.astype(np.int64), used[:, :2].copy(), scale, skipped)
 
 
