@@ -41,8 +41,8 @@ class BiternionConfig:
 
     ``weights``: a ``.pt`` file from ``detta train head``; None = the shipped weights of ``architecture``
     (``gcpr15`` or ``fcn``). ``backend``: ``onnx`` (default: the same weights, about twice as fast on this CPU,
-    see BENCHMARKS.md) or ``torch``. ``threads``: intra-op threads for ONNX Runtime,
-    and for torch when set (torch's setting is process-wide); None = the library default.
+    see BENCHMARKS.md) or ``torch``. ``threads``: intra-op threads for ONNX Runtime (calls of one crop run on one
+    thread whatever it is), and for torch when set (torch's setting is process-wide); None = the library default.
     ``min_crop_px``: crops whose part inside the image is smaller on a side are skipped.
     """
 
@@ -121,12 +121,20 @@ class BiternionHead:
                 buffer = io.BytesIO()
                 export_onnx(net, buffer)
                 model = buffer.getvalue()
-            options = onnxruntime.SessionOptions()
-            # No busy-waiting between runs: on a few shared cores it would starve torch and the rest of the pipeline.
-            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-            if config.threads:
-                options.intra_op_num_threads = config.threads
-            self._session = onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+
+            def session(threads: int | None):
+                options = onnxruntime.SessionOptions()
+                # No busy-waiting between runs: on a few shared cores it would starve torch and the rest of the pipeline.
+                options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+                if threads:
+                    options.intra_op_num_threads = threads
+                return onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+
+            self._session = session(config.threads)
+            # One crop is too little work to share: waking the other threads costs more than they save (free-flight
+            # at stride 5 analyses about one crop per call; BENCHMARKS.md, "Fixed costs per call"), so one-crop calls
+            # run on a single-threaded session of the same graph (the same outputs: thread counts do not change them).
+            self._one_crop_session = self._session if config.threads == 1 else session(1)
             self._net = None
 
     def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -135,7 +143,8 @@ class BiternionHead:
             return np.zeros(0), np.zeros(0)
         batch = crops_to_input(crops)
         if self._session is not None:
-            output = self._session.run(None, {"crops": batch})[0]
+            session = self._one_crop_session if len(batch) == 1 else self._session
+            output = session.run(None, {"crops": batch})[0]
         else:
             with torch.inference_mode():
                 output = self._net(torch.from_numpy(batch)).numpy()

@@ -67,6 +67,17 @@ def test_one_batch_gives_the_same_answers_as_one_crop_at_a_time():
     assert np.allclose(np.cos(together.yaw_rad - np.array(alone)), 1.0, atol=1e-5)
 
 
+def test_one_crop_runs_on_one_thread_and_gives_what_the_shared_session_gives():
+    module = make_head_module("biternion", {})  # ONNX Runtime's own thread count (one per core)
+    threads = module._one_crop_session.get_session_options().intra_op_num_threads
+    assert threads == 1 and module._one_crop_session is not module._session
+    crops = np.random.default_rng(2).integers(0, 255, (5, *module.input_hw, 3), dtype=np.uint8)
+    yaw, kappa = module.predict_crops(crops)  # five crops: the shared session
+    alone = [module.predict_crops(crops[k : k + 1]) for k in range(len(crops))]  # one crop: the single-threaded one
+    assert np.array_equal(yaw, [y[0] for y, _ in alone]) and np.array_equal(kappa, [k[0] for _, k in alone])
+    assert make_head_module("biternion", {"threads": 1})._one_crop_session.get_session_options().intra_op_num_threads == 1
+
+
 def test_bad_options_and_files_raise_user_errors(tmp_path):
     assert "biternion" in HEAD_MODULES
     with pytest.raises(DettaError, match="unknown head module"):
