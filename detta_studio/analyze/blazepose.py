@@ -188,12 +188,18 @@ class BlazePoseSkeleton:
                 options.intra_op_num_threads = config.threads
             self._session = onnxruntime.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
 
-    def _run(self, inputs: np.ndarray) -> list[np.ndarray]:
-        """One pass: (B, 256, 256, 3) float32 in [0, 1] → [landmarks (B, 195), pose score (B, 1), heatmaps
-        (B, 39, 64, 64)]. OpenVINO's arrays are its request's own buffers (no copies), valid until the next pass."""
+    def _run(self, crops: np.ndarray) -> list[np.ndarray]:
+        """One pass: (B, 256, 256, 3) uint8 crops, fed as float32 RGB in [0, 1] → [landmarks (B, 195), pose score
+        (B, 1), heatmaps (B, 39, 64, 64)]. OpenVINO gets its input written into its request's own tensor and gives
+        its request's own output buffers (no copies; valid until the next pass): handing it an array of ours each
+        pass cost about 0.1 ms more per pass (BENCHMARKS.md, "Fixed costs per call")."""
         if self._session is not None:
-            return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs})
-        result = self._request.infer({0: inputs}, share_inputs=True, share_outputs=True)
+            return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": crops.astype(np.float32) / np.float32(255)})
+        tensor = self._request.get_input_tensor()
+        if tuple(tensor.shape) != crops.shape:
+            tensor.shape = crops.shape
+        np.divide(crops, np.float32(255), out=tensor.data)
+        result = self._request.infer(share_outputs=True)
         return [result[output] for output in self._outputs]
 
     def _landmarks(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -204,7 +210,7 @@ class BlazePoseSkeleton:
         step = self.config.max_batch or len(crops)
         presence, points, visibility = [], [], []
         for start in range(0, len(crops), step):
-            landmarks, score, heatmaps = self._run(crops[start : start + step].astype(np.float32) / np.float32(255))
+            landmarks, score, heatmaps = self._run(crops[start : start + step])
             values = landmarks.reshape(len(landmarks), LANDMARKS, VALUES_PER_LANDMARK).astype(np.float64)
             presence.append(score[:, 0].astype(np.float64))
             points.append(refine_from_heatmaps(values[..., :2] / INPUT_PX, heatmaps) * INPUT_PX)

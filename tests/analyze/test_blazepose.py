@@ -62,7 +62,7 @@ def test_heatmap_refinement_moves_confident_landmarks_to_the_weighted_cell_mean(
 def test_refinement_on_the_model_heatmaps_equals_mediapipe_s_rule_computed_one_by_one(f32, tud_campus):
     """The module reads only the 7 × 7 windows, in float32; the reference reads the cells one by one in float64."""
     frame, tracks = tud_campus_frame(tud_campus, 30)
-    crops = f32.crops(frame, tracks).crops[:3].astype(np.float32) / 255
+    crops = f32.crops(frame, tracks).crops[:3]
     landmarks, _, heatmaps = f32._run(crops)
     positions = landmarks.reshape(len(crops), LANDMARKS, VALUES_PER_LANDMARK)[..., :2] / INPUT_PX
     refined = refine_from_heatmaps(positions, heatmaps)
@@ -95,12 +95,12 @@ def test_onnx_conversion_computes_what_the_tflite_model_computes(f32, tud_campus
     from ai_edge_litert.interpreter import Interpreter
 
     frame, tracks = tud_campus_frame(tud_campus, 30)
-    crops = f32.crops(frame, tracks).crops.astype(np.float32) / 255
+    crops = f32.crops(frame, tracks).crops
     interpreter = Interpreter(model_path=str(bundled_model_path()), num_threads=1)
     interpreter.allocate_tensors()
     outputs = {detail["name"]: detail["index"] for detail in interpreter.get_output_details()}
     for crop in crops:
-        interpreter.set_tensor(interpreter.get_input_details()[0]["index"], crop[None])
+        interpreter.set_tensor(interpreter.get_input_details()[0]["index"], crop[None].astype(np.float32) / 255)
         interpreter.invoke()
         lite = [interpreter.get_tensor(outputs[name]) for name in TFLITE_OUTPUTS]
         ours = f32._run(crop[None])
