@@ -49,11 +49,8 @@ def padded_square(boxes: np.ndarray, padding: float = 0.3) -> np.ndarray:
 def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
     """Intersects (N, 4) boxes with the image ``[0, width] × [0, height]``; empty intersections get w = h = 0."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    x1 = np.clip(boxes[:, 0], 0, width)
-    y1 = np.clip(boxes[:, 1], 0, height)
-    x2 = np.clip(boxes[:, 0] + boxes[:, 2], 0, width)
-    y2 = np.clip(boxes[:, 1] + boxes[:, 3], 0, height)
-    return np.stack([x1, y1, np.maximum(x2 - x1, 0), np.maximum(y2 - y1, 0)], axis=1)
+    corners = np.clip(np.concatenate([boxes[:, :2], boxes[:, :2] + boxes[:, 2:]], axis=1), 0, [width, height, width, height])
+    return np.concatenate([corners[:, :2], np.maximum(corners[:, 2:] - corners[:, :2], 0)], axis=1)
 
 
 @dataclass(frozen=True)
@@ -119,28 +116,35 @@ def extract_crops(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, in
     tested = regions if boxes is None else np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     image_h, image_w = image.shape[:2]
     height, width = size_hw
-    skipped: dict[int, str] = {}
-    finite = (np.isfinite(tested).all(axis=1) & (tested[:, 2] > 0) & (tested[:, 3] > 0)
-              & np.isfinite(regions).all(axis=1) & (regions[:, 2] > 0) & (regions[:, 3] > 0))
+    finite = np.isfinite(tested).all(axis=1) & (tested[:, 2:] > 0).all(axis=1)
+    if tested is not regions:
+        finite &= np.isfinite(regions).all(axis=1) & (regions[:, 2:] > 0).all(axis=1)
     inside = clip_boxes(np.where(finite[:, None], tested, 0.0), image_w, image_h)
-    for row in np.flatnonzero(~finite):
-        skipped[int(row)] = "invalid box (not finite or not positive size)"
-    empty = finite & ((inside[:, 2] <= 0) | (inside[:, 3] <= 0))
-    for row in np.flatnonzero(empty):
-        skipped[int(row)] = "outside the image"
-    small = finite & ~empty & (np.minimum(inside[:, 2], inside[:, 3]) < min_side_px)
-    for row in np.flatnonzero(small):
-        skipped[int(row)] = f"too small ({inside[row, 2]:.0f}x{inside[row, 3]:.0f} px inside the image, minimum {min_side_px:g} px)"
-    keep = np.flatnonzero(finite & ~empty & ~small)
+    kept = finite & (inside[:, 2:] > 0).all(axis=1) & (inside[:, 2:].min(axis=1) >= min_side_px)
+    skipped = {} if kept.all() else _skip_reasons(finite, inside, min_side_px)
+    keep = np.flatnonzero(kept)
     used = clip_boxes(regions[keep], image_w, image_h) if clip else regions[keep]
-    scale = np.stack([used[:, 2] / width, used[:, 3] / height], axis=1)
-    levels = np.clip(np.floor(np.log2(np.maximum(np.min(scale, axis=1), 1.0))), 0, MAX_PYRAMID_LEVEL).astype(int)
+    scale = used[:, 2:] / [width, height]
+    # Pyramid level: how many halvings the crop's smaller scale allows (a scale below 2 samples the frame itself).
+    levels = np.minimum(np.floor(np.log2(np.maximum(scale.min(axis=1), 1.0))), MAX_PYRAMID_LEVEL).astype(int)
     crops = np.empty((len(keep), height, width, 3), np.uint8)
     if len(keep):
         pyramid = _pyramid(np.ascontiguousarray(image), int(levels.max()))
         for region, level, crop in zip(used, np.minimum(levels, len(pyramid) - 1).tolist(), crops):
             _sample(pyramid[level], region, 2.0**level, crop)
     return CropBatch(crops, keep.astype(np.int64), used[:, :2].copy(), scale, skipped)
+
+
+def _skip_reasons(finite: np.ndarray, inside: np.ndarray, min_side_px: float) -> dict[int, str]:
+    """Row → why it has no crop: not ``finite`` (N,) bool, or its part ``inside`` (N, 4) the image empty or smaller
+    than ``min_side_px`` on a side."""
+    empty = finite & ((inside[:, 2] <= 0) | (inside[:, 3] <= 0))
+    small = finite & ~empty & (np.minimum(inside[:, 2], inside[:, 3]) < min_side_px)
+    skipped = {int(row): "invalid box (not finite or not positive size)" for row in np.flatnonzero(~finite)}
+    skipped.update({int(row): "outside the image" for row in np.flatnonzero(empty)})
+    skipped.update({int(row): f"too small ({inside[row, 2]:.0f}x{inside[row, 3]:.0f} px inside the image, minimum "
+                              f"{min_side_px:g} px)" for row in np.flatnonzero(small)})
+    return skipped
 
 
 def black_outside(batch: CropBatch, boxes: np.ndarray, margin: float) -> np.ndarray:
