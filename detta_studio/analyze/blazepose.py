@@ -130,18 +130,17 @@ def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np
     float64."""
     count, landmarks, height, width = heatmaps.shape
     half = (HEATMAP_KERNEL - 1) // 2
-    centre_col = np.trunc(landmarks_norm[..., 0] * width).astype(np.int64)  # (K, L)
-    centre_row = np.trunc(landmarks_norm[..., 1] * height).astype(np.int64)
-    inside = (centre_col >= 0) & (centre_col < width) & (centre_row >= 0) & (centre_row < height)
-    offsets = np.arange(-half, half + 1)
-    cols = np.clip(centre_col, 0, width - 1)[..., None] + offsets  # (K, L, 7)
-    rows = np.clip(centre_row, 0, height - 1)[..., None] + offsets
-    col_ok = (cols >= 0) & (cols < width)
-    row_ok = (rows >= 0) & (rows < height)
-    k, j = np.meshgrid(np.arange(count), np.arange(landmarks), indexing="ij")
-    logits = heatmaps[k[..., None, None], j[..., None, None], np.clip(rows, 0, height - 1)[..., :, None],
-                      np.clip(cols, 0, width - 1)[..., None, :]]  # (K, L, 7, 7)
-    weights = np.where(row_ok[..., :, None] & col_ok[..., None, :], expit(logits), 0).astype(np.float64)
+    size = np.array([width, height])
+    centre = np.trunc(landmarks_norm * size).astype(np.int64)  # (K, L, 2): column, row of each landmark's cell
+    inside = ((centre >= 0) & (centre < size)).all(axis=-1)
+    window = np.minimum(np.maximum(centre, 0), size - 1)[..., None] + np.arange(-half, half + 1)  # (K, L, 2, 7)
+    cols, rows = window[..., 0, :], window[..., 1, :]
+    ok = (window >= 0) & (window < size[:, None])
+    cells = np.minimum(np.maximum(window, 0), size[:, None] - 1)
+    heatmap_start = (np.arange(count * landmarks).reshape(count, landmarks) * height)[..., None]  # (K, L, 1) rows
+    flat = (heatmap_start + cells[..., 1, :])[..., :, None] * width + cells[..., 0, None, :]  # (K, L, 7, 7)
+    logits = heatmaps.reshape(-1)[flat]
+    weights = np.where(ok[..., 1, :, None] & ok[..., 0, None, :], expit(logits), 0).astype(np.float64)
     total = weights.sum(axis=(2, 3))
     refine = inside & (weights.max(axis=(2, 3)) >= MIN_HEATMAP_CONFIDENCE) & (total > 0)
     safe_total = np.where(total > 0, total, 1.0)
