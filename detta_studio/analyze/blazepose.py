@@ -130,18 +130,17 @@ def refine_from_heatmaps(landmarks_norm: np.ndarray, heatmaps: np.ndarray) -> np
     float64."""
     count, landmarks, height, width = heatmaps.shape
     half = (HEATMAP_KERNEL - 1) // 2
-    centre_col = np.trunc(landmarks_norm[..., 0] * width).astype(np.int64)  # (K, L)
-    centre_row = np.trunc(landmarks_norm[..., 1] * height).astype(np.int64)
-    inside = (centre_col >= 0) & (centre_col < width) & (centre_row >= 0) & (centre_row < height)
-    offsets = np.arange(-half, half + 1)
-    cols = np.clip(centre_col, 0, width - 1)[..., None] + offsets  # (K, L, 7)
-    rows = np.clip(centre_row, 0, height - 1)[..., None] + offsets
-    col_ok = (cols >= 0) & (cols < width)
-    row_ok = (rows >= 0) & (rows < height)
-    k, j = np.meshgrid(np.arange(count), np.arange(landmarks), indexing="ij")
-    logits = heatmaps[k[..., None, None], j[..., None, None], np.clip(rows, 0, height - 1)[..., :, None],
-                      np.clip(cols, 0, width - 1)[..., None, :]]  # (K, L, 7, 7)
-    weights = np.where(row_ok[..., :, None] & col_ok[..., None, :], expit(logits), 0).astype(np.float64)
+    size = np.array([width, height])
+    centre = np.trunc(landmarks_norm * size).astype(np.int64)  # (K, L, 2): column, row of each landmark's cell
+    inside = ((centre >= 0) & (centre < size)).all(axis=-1)
+    window = np.minimum(np.maximum(centre, 0), size - 1)[..., None] + np.arange(-half, half + 1)  # (K, L, 2, 7)
+    cols, rows = window[..., 0, :], window[..., 1, :]
+    ok = (window >= 0) & (window < size[:, None])
+    cells = np.minimum(np.maximum(window, 0), size[:, None] - 1)
+    heatmap_start = (np.arange(count * landmarks).reshape(count, landmarks) * height)[..., None]  # (K, L, 1) rows
+    flat = (heatmap_start + cells[..., 1, :])[..., :, None] * width + cells[..., 0, None, :]  # (K, L, 7, 7)
+    logits = heatmaps.reshape(-1)[flat]
+    weights = np.where(ok[..., 1, :, None] & ok[..., 0, None, :], expit(logits), 0).astype(np.float64)
     total = weights.sum(axis=(2, 3))
     refine = inside & (weights.max(axis=(2, 3)) >= MIN_HEATMAP_CONFIDENCE) & (total > 0)
     safe_total = np.where(total > 0, total, 1.0)
@@ -188,12 +187,18 @@ class BlazePoseSkeleton:
                 options.intra_op_num_threads = config.threads
             self._session = onnxruntime.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
 
-    def _run(self, inputs: np.ndarray) -> list[np.ndarray]:
-        """One pass: (B, 256, 256, 3) float32 in [0, 1] → [landmarks (B, 195), pose score (B, 1), heatmaps
-        (B, 39, 64, 64)]. OpenVINO's arrays are its request's own buffers (no copies), valid until the next pass."""
+    def _run(self, crops: np.ndarray) -> list[np.ndarray]:
+        """One pass: (B, 256, 256, 3) uint8 crops, fed as float32 RGB in [0, 1] → [landmarks (B, 195), pose score
+        (B, 1), heatmaps (B, 39, 64, 64)]. OpenVINO gets its input written into its request's own tensor and gives
+        its request's own output buffers (no copies; valid until the next pass): handing it an array of ours each
+        pass cost about 0.1 ms more per pass (BENCHMARKS.md, "Fixed costs per call")."""
         if self._session is not None:
-            return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": inputs})
-        result = self._request.infer({0: inputs}, share_inputs=True, share_outputs=True)
+            return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": crops.astype(np.float32) / np.float32(255)})
+        tensor = self._request.get_input_tensor()
+        if tuple(tensor.shape) != crops.shape:
+            tensor.shape = crops.shape
+        np.divide(crops, np.float32(255), out=tensor.data)
+        result = self._request.infer(share_outputs=True)
         return [result[output] for output in self._outputs]
 
     def _landmarks(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -204,7 +209,7 @@ class BlazePoseSkeleton:
         step = self.config.max_batch or len(crops)
         presence, points, visibility = [], [], []
         for start in range(0, len(crops), step):
-            landmarks, score, heatmaps = self._run(crops[start : start + step].astype(np.float32) / np.float32(255))
+            landmarks, score, heatmaps = self._run(crops[start : start + step])
             values = landmarks.reshape(len(landmarks), LANDMARKS, VALUES_PER_LANDMARK).astype(np.float64)
             presence.append(score[:, 0].astype(np.float64))
             points.append(refine_from_heatmaps(values[..., :2] / INPUT_PX, heatmaps) * INPUT_PX)
