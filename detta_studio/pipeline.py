@@ -15,9 +15,9 @@ The clock is the recording's: Δt for trackers and filters comes from frame time
    at once; adaptive if asked) picks the confirmed tracks to analyse now, the module runs on those crops only;
 3. the filters fold the new observations in and predict every other live track (``predicted`` in the result).
 
-Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, each
-module's tracks split among instances of it on the run's module threads, frame t+1's analyses started before frame
-t's are all done); the results are the same.
+Serial (the default) or pipelined (``workers``: the stages of consecutive frames overlapped in threads, the module
+calls of up to three consecutive frames side by side on the run's module threads, each module as several instances
+of itself); the results are the same.
 """
 
 from __future__ import annotations
@@ -166,6 +166,13 @@ def _coefficient_of_variation(values: list[float]) -> float | None:
     return float(array.std() / array.mean()) if len(array) and array.mean() > 0 else None
 
 
+FRAMES_AHEAD = 2
+"""How many frames a pipelined run's analysis stage starts beyond the oldest one it has not finished (where the
+schedules allow it: :meth:`_FrameStages.lookahead`), each module call whole on one instance: up to three frames'
+calls queue on the module threads, so a thread done with one takes up the next at once. On TUD-Campus at stride 1
+(3 tracks a frame) this ran 8-12 % faster than one frame ahead with each call's tracks split among the instances,
+and the CPU per frame fell by about 1 ms (BENCHMARKS.md, "whole module calls, two frames ahead")."""
+
 PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}}
 """Module name → the options each instance of it gets in a pipelined run with two or more instances per module
 (``workers`` >= 2) unless the run's own options set them: one ONNX Runtime intra-op thread for the head module
@@ -183,8 +190,8 @@ def module_options(name: str, options: dict, workers: int | None) -> dict:
 def build_stages(config: PipelineConfig, recording, workers: int | None = None) -> Stages:
     """Builds the detector, tracker and analysis modules named in ``config`` (None where switched off) for a run with
     ``workers`` (see :func:`run_pipeline`): with ``workers`` >= 2 each module is that many instances side by side,
-    each on a share of a frame's tracks (:class:`~detta_studio.analyze.sharded.ShardedModule`), with the options of
-    :func:`module_options`."""
+    each on a frame's tracks or a share of them (:class:`~detta_studio.analyze.sharded.ShardedModule`), with the
+    options of :func:`module_options`."""
     detector = tracker = None
     if config.tracker != GROUND_TRUTH_TRACKER:
         from detta_studio.detect import make_detector
@@ -320,11 +327,12 @@ class _FrameStages:
 
     @property
     def lookahead(self) -> int:
-        """Frames the analysis stage may start before it has finished the previous one (see :meth:`start`): 1
-        where selecting frame t+1 does not depend on frame t's folding — the free-flight schedulers (on a slot
-        table of their own: :func:`analysis_steps`) unless adaptive, which reads the filters' motion rates;
-        0 with other schedulers."""
-        return int(self.default_schedulers and not any(step.scheduler.uses_motion for step in self.steps.values()))
+        """Frames the analysis stage may start before it has finished the oldest one it started (see :meth:`start`):
+        :data:`FRAMES_AHEAD` where selecting frame t+1 does not depend on frame t's folding — the free-flight
+        schedulers (on a slot table of their own: :func:`analysis_steps`) unless adaptive, which reads the
+        filters' motion rates; 0 with other schedulers."""
+        frames_overlap = self.default_schedulers and not any(step.scheduler.uses_motion for step in self.steps.values())
+        return FRAMES_AHEAD if frames_overlap else 0
 
     def start(self, item: _Tracked) -> _Started:
         """Per module: the scheduler's choice of tracks and the module's work on them, handed to the run's module
@@ -346,8 +354,9 @@ class _FrameStages:
 
     def _module_records(self, name: str, frame: Frame, tracks: Tracks) -> Callable[[], tuple[Any, float]]:
         """A function giving module ``name`` 's records of ``tracks`` and the seconds they took: started now on the
-        module threads (pipelined; the seconds from its first group's start to its last one's end), or run when
-        called (serial)."""
+        module threads (pipelined: the call whole on one instance where frames overlap, else the tracks split among
+        the instances; the seconds from its first group's start to its last one's end), or run when called
+        (serial)."""
         module = self.stages.module(name)
         if self.module_pool is None:
             def analyse() -> tuple[Any, float]:
@@ -355,7 +364,7 @@ class _FrameStages:
                 record = module.analyze(frame, tracks)
                 return record, time.perf_counter() - tick
             return analyse
-        records = module.start(frame, tracks, self.module_pool)
+        records = module.start(frame, tracks, self.module_pool, groups=1 if self.lookahead else None)
         return lambda: (records(), module.cost.last_call_s)
 
     def analysed(self, started: _Started) -> _Analysed:
@@ -416,12 +425,13 @@ def run_pipeline(recording, config: PipelineConfig, sinks: Iterable[Sink] = (), 
     ``workers``: None runs everything in the calling thread, one frame after the other (serial). A number N >= 1
     runs the stages overlapped (:func:`detta_studio.overlap.run_overlapped`): one thread reads, detects and tracks
     frame t+1 while frame t is analysed, and another runs the sinks of frame t-1 meanwhile; the modules' work runs
-    on N module threads, each module N instances side by side, each on a contiguous group of a frame's tracks
-    (:class:`~detta_studio.analyze.sharded.ShardedModule`; :func:`build_stages`, whose stages a pipelined run
-    should be given, built with the same ``workers``; a module that is not sharded is one instance). With the
-    free-flight schedulers (not adaptive) frame t+1's groups are handed to the module threads before frame t's are
-    all done, so a thread that finished its share of frame t takes up frame t+1's instead of idling until the
-    slowest share of frame t ends (:meth:`_FrameStages.lookahead`). While a pipelined run runs, OpenCV's own thread
+    on N module threads, each module N instances side by side (:class:`~detta_studio.analyze.sharded.ShardedModule`;
+    :func:`build_stages`, whose stages a pipelined run should be given, built with the same ``workers``; a module
+    that is not sharded is one instance). With the free-flight schedulers (not adaptive) the next
+    :data:`FRAMES_AHEAD` frames' module calls are handed to the module threads before frame t's are all done, each
+    call whole on one instance, so the threads work on consecutive frames side by side and a thread done with one
+    call takes up the next one at once (:meth:`_FrameStages.lookahead`); otherwise one frame at a time, each
+    module's tracks cut into contiguous groups, one per instance. While a pipelined run runs, OpenCV's own thread
     pool is off (one thread; restored after): the stages and module instances already share the cores, and
     OpenCV's idle workers wait actively. Results are the same either way, frame by frame. Errors in any stage, and
     Ctrl-C, stop the whole run and are raised here.

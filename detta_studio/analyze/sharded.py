@@ -1,13 +1,13 @@
 """One analysis module as several instances side by side: the tracks of a call split among them.
 
 A pipelined run (``detta run --workers N``) gives each analysis module N instances (replicas) of the same module and
-config. :meth:`ShardedModule.start` cuts the given tracks into up to N contiguous groups of nearly equal size and
-hands each group to a thread pool (in a pipelined run, the run's module threads, shared by both modules), where
-it is analysed by whichever replica is free; the function it returns waits for the groups and joins their records
-in the tracks' order. :meth:`ShardedModule.analyze` does both on threads of the module's own. The heavy work of
-every shipped module (ONNX Runtime, mediapipe's graph, OpenCV's resampling) releases the GIL, so the groups run
-on separate cores where they are free; a replica is called by one thread at a time, so modules need not be
-thread-safe.
+config. :meth:`ShardedModule.start` cuts the given tracks into up to N contiguous groups of nearly equal size (or
+fewer, down to one: the call whole, where a run overlaps frames instead) and hands each group to a thread pool (in
+a pipelined run, the run's module threads, shared by both modules), where it is analysed by whichever replica is
+free; the function it returns waits for the groups and joins their records in the tracks' order.
+:meth:`ShardedModule.analyze` does both on threads of the module's own. The heavy work of every shipped module
+(ONNX Runtime, OpenVINO, mediapipe's graph, OpenCV's resampling) releases the GIL, so the groups run on separate
+cores where they are free; a replica is called by one thread at a time, so modules need not be thread-safe.
 
 The records are those of one instance analysing all the tracks in one call as long as a crop's result does not
 depend on the other crops of its call: true of ``biternion`` (ONNX Runtime), ``blazepose`` (float32 on ONNX Runtime
@@ -73,13 +73,15 @@ class ShardedModule:
         """The crops the module cuts for ``tracks`` (the first replica's)."""
         return self.replicas[0].crops(frame, tracks)
 
-    def start(self, frame: Frame, tracks: Tracks, pool: Executor) -> Callable[[], HeadOrientation | Skeleton]:
-        """Hands up to one contiguous group of ``tracks`` per replica to ``pool`` and returns a function that waits
-        for the groups and returns their records joined in order (it raises a group's error once every group has
-        ended). Call these functions in the order of their calls of :meth:`start` (several may be pending at once),
-        so that ``cost`` and ``last_skipped`` follow that order."""
-        groups = np.array_split(np.arange(len(tracks)), min(len(self.replicas), max(len(tracks), 1)))
-        futures = [pool.submit(self._analyse_group, frame, tracks.take(rows)) for rows in groups]
+    def start(self, frame: Frame, tracks: Tracks, pool: Executor, groups: int | None = None) -> Callable[[], HeadOrientation | Skeleton]:
+        """Hands up to ``groups`` (default: one per replica) contiguous groups of ``tracks`` to ``pool`` and returns
+        a function that waits for the groups and returns their records joined in order (it raises a group's error
+        once every group has ended). Call these functions in the order of their calls of :meth:`start` (several may
+        be pending at once, each on a replica of its own while it runs), so that ``cost`` and ``last_skipped``
+        follow that order."""
+        count = min(len(self.replicas), groups or len(self.replicas), max(len(tracks), 1))
+        futures = [pool.submit(self._analyse_group, frame, tracks.take(rows))
+                   for rows in np.array_split(np.arange(len(tracks)), count)]
 
         def records() -> HeadOrientation | Skeleton:
             wait(futures)  # every group ends (or fails) before this returns: no replica is left running

@@ -108,6 +108,20 @@ def test_calls_started_on_a_shared_pool_overlap_yet_each_replica_serves_one_grou
     assert sharded.cost.last_crops == 3 and sharded.cost.crops == 7
 
 
+def test_calls_started_whole_run_side_by_side_each_on_one_replica():
+    from concurrent.futures import ThreadPoolExecutor
+
+    replicas = [Replica(delay_s=0.05), Replica(delay_s=0.05)]
+    sharded = ShardedModule(replicas)
+    with ThreadPoolExecutor(2) as pool:  # as a pipelined run overlapping frames: each frame's call whole
+        first, second = (sharded.start(_frame(index), _tracks(n), pool, groups=1) for index, n in ((0, 4), (1, 3)))
+        one, other = first(), second()
+    assert one.track_ids.tolist() == [0, 1, 2, 3] and np.allclose(other.yaw_rad, np.arange(3) * 0.1 + 1)
+    assert sorted(replica.cost.crops for replica in replicas) == [3, 4]  # the second call took the free replica
+    assert [replica.cost.calls for replica in replicas] == [1, 1] and [replica.most_at_once for replica in replicas] == [1, 1]
+    assert sharded.cost.calls == 2 and sharded.cost.crops == 7
+
+
 def test_an_error_in_a_group_reaches_the_caller_after_every_group_ended():
     for failing in (4, 0):  # a track of the second group, of the first
         sharded = ShardedModule([Replica(fail_on=failing, delay_s=0.05), Replica(fail_on=failing, delay_s=0.05)])
