@@ -41,8 +41,9 @@ def _set_time(annotation, timestamp_ns: int) -> None:
 
 
 def _points(kind: int, xy: np.ndarray, rgb: tuple[float, float, float], thickness: float, timestamp_ns: int) -> PointsAnnotation:
+    """(N, 2) pixel positions as one ``PointsAnnotation`` (through ``tolist``: Python floats, no numpy scalars)."""
     annotation = PointsAnnotation(type=kind, outline_color=_color(rgb), thickness=thickness)
-    annotation.points.extend(Point2(x=float(x), y=float(y)) for x, y in xy)
+    annotation.points.extend([Point2(x=x, y=y) for x, y in np.asarray(xy, np.float64).reshape(-1, 2).tolist()])
     _set_time(annotation, timestamp_ns)
     return annotation
 
@@ -51,12 +52,12 @@ def add_boxes(annotations: ImageAnnotations, timestamp_ns: int, ids: np.ndarray,
               color: tuple[float, float, float] | None = None, label: str = "", label_below: bool = False) -> None:
     """Adds one closed rectangle and one id label per box (``x, y, w, h`` px); colour per id unless given. The
     label sits above the box's top-left corner, or below its bottom-left corner with ``label_below``."""
-    for track_id, (x, y, w, h) in zip(ids, boxes):
+    for track_id, (x, y, w, h) in zip(np.asarray(ids).tolist(), np.asarray(boxes, np.float64).reshape(-1, 4).tolist()):
         rgb = color or track_color(track_id)
-        corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
+        corners = [[x, y], [x + w, y], [x + w, y + h], [x, y + h]]
         annotations.points.append(_points(PointsAnnotation.LINE_LOOP, corners, rgb, 2.0, timestamp_ns))
         baseline = y + h + 16 if label_below else y - 2
-        text = TextAnnotation(position=Point2(x=float(x), y=float(baseline)), text=f"{label}{track_id}", font_size=14,
+        text = TextAnnotation(position=Point2(x=x, y=baseline), text=f"{label}{track_id}", font_size=14,
                               text_color=_color(rgb), background_color=_color((0, 0, 0), 0.5))
         _set_time(text, timestamp_ns)
         annotations.texts.append(text)
@@ -78,19 +79,19 @@ def add_head_arrows(annotations: ImageAnnotations, timestamp_ns: int, head: Head
         annotations.points.append(_points(PointsAnnotation.LINE_LIST, np.array(segments), color, 2.5, timestamp_ns))
 
 
+_EDGES = np.array(SKELETON_EDGES)  # (E, 2) joint indices
+
+
 def add_skeletons(annotations: ImageAnnotations, timestamp_ns: int, skeleton: Skeleton, color: tuple[float, float, float]) -> None:
-    """Adds the bones (between visible joints) and the visible joints of every skeleton."""
-    segments = []
-    joints = []
-    for xy, visible in zip(skeleton.joints_px, skeleton.visible):
-        for a, b in SKELETON_EDGES:
-            if visible[a] and visible[b]:
-                segments += [xy[a], xy[b]]
-        joints += list(xy[visible])
-    if segments:
-        annotations.points.append(_points(PointsAnnotation.LINE_LIST, np.array(segments), color, 2.0, timestamp_ns))
-    if joints:
-        annotations.points.append(_points(PointsAnnotation.POINTS, np.array(joints), color, 5.0, timestamp_ns))
+    """Adds the bones (between visible joints) and the visible joints of every skeleton, skeleton by skeleton and
+    in :data:`SKELETON_EDGES` / joint order."""
+    bones = skeleton.visible[:, _EDGES[:, 0]] & skeleton.visible[:, _EDGES[:, 1]]  # (N, E)
+    segments = skeleton.joints_px[:, _EDGES][bones]  # (bones, 2 ends, 2)
+    joints = skeleton.joints_px[skeleton.visible]  # (visible joints, 2)
+    if len(segments):
+        annotations.points.append(_points(PointsAnnotation.LINE_LIST, segments, color, 2.0, timestamp_ns))
+    if len(joints):
+        annotations.points.append(_points(PointsAnnotation.POINTS, joints, color, 5.0, timestamp_ns))
 
 
 def head_anchor_arrays(tracks: Tracks, skeleton: Skeleton | None) -> tuple[np.ndarray, np.ndarray]:
@@ -162,8 +163,8 @@ def draw_annotations(rgb: np.ndarray, *annotations: ImageAnnotations) -> np.ndar
             thickness = max(1, round(points.thickness))
             pixels = np.round(xy).astype(np.int32)
             if points.type == PointsAnnotation.POINTS:
-                for x, y in pixels:
-                    cv2.circle(canvas, (int(x), int(y)), max(1, thickness // 2), color, -1, cv2.LINE_AA)
+                for x, y in pixels.tolist():
+                    cv2.circle(canvas, (x, y), max(1, thickness // 2), color, -1, cv2.LINE_AA)
             elif points.type == PointsAnnotation.LINE_LIST:
                 segments = list(pixels[: len(pixels) // 2 * 2].reshape(-1, 2, 2))
                 cv2.polylines(canvas, segments, False, color, thickness, cv2.LINE_AA)
