@@ -1,11 +1,11 @@
 """Annotations of a frame's results: bones, joints, boxes and labels in the order and at the positions drawn."""
 
 import numpy as np
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 
 from detta_studio.recording.annotations import add_boxes, add_skeletons
 from detta_studio.types import SKELETON_EDGES, Skeleton
-from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
-from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 
 
 def _xy(points_annotation):
