@@ -175,6 +175,13 @@ one process) to 7 % (``detta bench pipeline`` runs alternating) more frames per 
 and each call's tracks split among the instances, at 0.7 ms less CPU per frame; its latency p50 is about one frame
 period more (BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead")."""
 
+PIPELINED_READER_PREFETCH = 0
+"""Frames the reader decodes ahead on threads of its own in a pipelined run: none. The source stage is a thread of
+its own there, so decoding frame t+1 in it already overlaps frame t's analysis, and the reader's decoding threads
+would only compete with the module threads for the GIL and the cores (TUD-Campus at stride 1: 4 % more frames per
+second, BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead"). Serial runs keep the reader's
+default (:meth:`~detta_studio.recording.reader.Recording.frames`)."""
+
 PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}}
 """Module name → the options each instance of it gets in a pipelined run with two or more instances per module
 (``workers`` >= 2) unless the run's own options set them: one ONNX Runtime intra-op thread for the head module
@@ -300,10 +307,12 @@ class _FrameStages:
 
     def source(self, recording=None) -> Iterator[_Tracked]:
         """Read → detect → track, frame by frame, from ``recording`` (default the run's; the overlapped run reads
-        through a handle of its own) or from the live source's frames."""
+        through a handle of its own, decoding in this stage's thread: :data:`PIPELINED_READER_PREFETCH`) or from
+        the live source's frames."""
         clock = time.perf_counter
         if isinstance(self.frames, tuple):
-            read = (recording or self.recording).frames(*self.frames, depth=self.needs_depth)
+            ahead = {} if self.module_pool is None else {"prefetch": PIPELINED_READER_PREFETCH}
+            read = (recording or self.recording).frames(*self.frames, depth=self.needs_depth, **ahead)
         else:
             read = iter(self.frames)
         with contextlib.closing(read) if hasattr(read, "close") else contextlib.nullcontext(read) as frames:

@@ -174,7 +174,7 @@ def _same(a, b) -> bool:
 
 @pytest.mark.parametrize("schedule", [ScheduleConfig(head_stride=2, skeleton_stride=3, adaptive=True),
                                       ScheduleConfig(head_stride=1, skeleton_stride=2)],
-                         ids=["adaptive: frame by frame", "strides: frame t+1 started before frame t is done"])
+                         ids=["adaptive: frame by frame, calls split", "strides: frames t+1, t+2 started before frame t is done, calls whole"])
 def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_scene, tmp_path, schedule):
     from detta_studio.pipeline import build_stages
     from detta_studio.recording.results import McapResultsSink
@@ -184,7 +184,7 @@ def test_the_pipelined_run_gives_the_serial_runs_results_record_for_record(tiny_
     with Recording(tiny_scene) as recording:
         for name, workers in (("serial", None), ("pipelined", 2), ("overlapped, modules in turn", 1)):
             sink = Collect()
-            stages = build_stages(config, recording, workers)  # pipelined: each module's tracks split among 2 instances
+            stages = build_stages(config, recording, workers)  # pipelined: 2 instances per module
             with McapResultsSink(tmp_path / f"{name}.mcap", recording, config.to_json()) as results:
                 stats[name] = run_pipeline(recording, config, [sink, results], progress=False, stages=stages, workers=workers)
             streams[name] = sink.results
@@ -409,3 +409,24 @@ def test_an_error_in_one_module_instance_stops_the_pipelined_run_in_order(tiny_s
         run_pipeline(recording, config, [sink], progress=False, stages=stages, workers=2)
     assert [r.frame.index for r in sink.results] == list(range(len(sink.results))) and len(sink.results) <= 6
     assert _detta_threads() == []
+
+
+def test_a_pipelined_run_decodes_frames_in_its_source_thread_not_on_the_readers_threads(tiny_scene):
+    import threading
+
+    class Threads:
+        def __init__(self):
+            self.names = set()
+
+        def write(self, result):
+            self.names |= {thread.name for thread in threading.enumerate()}
+
+    config = PipelineConfig(tracker="gt", head="none", skeleton="none")
+    seen = {}
+    with Recording(tiny_scene) as recording:
+        for name, workers in (("serial", None), ("pipelined", 2)):
+            sink = Threads()
+            run_pipeline(recording, config, [sink], progress=False, frames=(0, 10), workers=workers)
+            seen[name] = {thread.split("_")[0] for thread in sink.names}
+    assert "detta-decode" in seen["serial"]  # the reader's own threads decode ahead of a serial run
+    assert "detta-source" in seen["pipelined"] and "detta-decode" not in seen["pipelined"]
