@@ -173,13 +173,13 @@ calls queue on the module threads, so a thread done with one takes up the next a
 is paid twice for a split. On TUD-Campus at stride 1 (3 tracks a frame) the pipelined run got 3 % (alternating in
 one process) to 7 % (``detta bench pipeline`` runs alternating) more frames per second than with one frame ahead
 and each call's tracks split among the instances, at 0.7 ms less CPU per frame; its latency p50 is about one frame
-period more (BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead")."""
+period more (BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead, ...")."""
 
 PIPELINED_READER_PREFETCH = 0
 """Frames the reader decodes ahead on threads of its own in a pipelined run: none. The source stage is a thread of
 its own there, so decoding frame t+1 in it already overlaps frame t's analysis, and the reader's decoding threads
 would only compete with the module threads for the GIL and the cores (TUD-Campus at stride 1: 4 % more frames per
-second, BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead"). Serial runs keep the reader's
+second, BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead, ..."). Serial runs keep the reader's
 default (:meth:`~detta_studio.recording.reader.Recording.frames`)."""
 
 PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}}
