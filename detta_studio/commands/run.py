@@ -40,8 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                 "'Pipelined run: module instances side by side')")
     execution.add_argument("--workers", type=int, metavar="N",
                            help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames; "
-                                "the modules run on N threads, each module as N instances that share a frame's tracks, "
-                                "frame t+1's analyses starting while frame t's end (1: one instance each, in turn)")
+                                "the modules run on N threads, each module as N instances, the module calls of up to "
+                                "3 consecutive frames side by side (with --adaptive frame by frame, a frame's tracks "
+                                "shared among the instances; 1: one instance each, in turn)")
     add_pipeline_arguments(parser)
     add_rerun_options(parser)
     add_realtime_arguments(parser)
