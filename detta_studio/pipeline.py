@@ -170,17 +170,15 @@ FRAMES_AHEAD = 2
 """How many frames a pipelined run's analysis stage starts beyond the oldest one it has not finished (where the
 schedules allow it: :meth:`_FrameStages.lookahead`), each module call whole on one instance: up to three frames'
 calls queue on the module threads, so a thread done with one takes up the next at once, and no call's fixed cost
-is paid twice for a split. On TUD-Campus at stride 1 (3 tracks a frame) the pipelined run got 3 % (alternating in
-one process) to 7 % (``detta bench pipeline`` runs alternating) more frames per second than with one frame ahead
-and each call's tracks split among the instances, at 0.7 ms less CPU per frame; its latency p50 is about one frame
-period more (BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead, ...")."""
+is paid twice for a split. The price: about one frame period more latency. Chosen on TUD-Campus timings
+(BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead, ...")."""
 
 PIPELINED_READER_PREFETCH = 0
 """Frames the reader decodes ahead on threads of its own in a pipelined run: none. The source stage is a thread of
 its own there, so decoding frame t+1 in it already overlaps frame t's analysis, and the reader's decoding threads
-would only compete with the module threads for the GIL and the cores (TUD-Campus at stride 1: 4 % more frames per
-second, BENCHMARKS.md, "Pipelined run: whole module calls, two frames ahead, ..."). Serial runs keep the reader's
-default (:meth:`~detta_studio.recording.reader.Recording.frames`)."""
+would only compete with the module threads for the GIL and the cores (measured: BENCHMARKS.md, "Pipelined run:
+whole module calls, two frames ahead, ..."). Serial runs keep the reader's default
+(:meth:`~detta_studio.recording.reader.Recording.frames`)."""
 
 PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}}
 """Module name → the options each instance of it gets in a pipelined run with two or more instances per module

@@ -190,8 +190,8 @@ class BlazePoseSkeleton:
     def _run(self, crops: np.ndarray) -> list[np.ndarray]:
         """One pass: (B, 256, 256, 3) uint8 crops, fed as float32 RGB in [0, 1] → [landmarks (B, 195), pose score
         (B, 1), heatmaps (B, 39, 64, 64)]. OpenVINO gets its input written into its request's own tensor and gives
-        its request's own output buffers (no copies; valid until the next pass): handing it an array of ours each
-        pass cost about 0.1 ms more per pass (BENCHMARKS.md, "Fixed costs per call")."""
+        its request's own output buffers (no copies; valid until the next pass), cheaper per pass than handing it an
+        array of ours (BENCHMARKS.md, "Fixed costs per call")."""
         if self._session is not None:
             return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": crops.astype(np.float32) / np.float32(255)})
         tensor = self._request.get_input_tensor()
