@@ -173,16 +173,23 @@ class FreeFlightScheduler:
 
 def deal_phases(live_phases: np.ndarray, count: int, frame: int, stride: int) -> np.ndarray:
     """(count,) phases in 0..stride-1 for ``count`` tracks born in frame ``frame``, given the phases of the other
-    live tracks (``live_phases``): one track at a time onto the least used phase, ties going to the one that keeps
-    the first gap longest (the birth frame's own phase first). The staggered :class:`FreeFlightScheduler` 's rule."""
+    live tracks (``live_phases``). How many tracks each phase gets: one track at a time onto the least used phase,
+    ties going to the one that keeps the first gap longest (the birth frame's own phase first). Which tracks: in
+    runs, in the order they are given, the phases in that tie order (the birth phase's run first, the run due
+    next frame last). So two strides that give a phase runs of equal size give it the same tracks: the group due in
+    the frame after a burst of births is the last tracks either way, which a deadline scheduler that cannot yet
+    tell the two strides apart relies on (:mod:`detta_studio.live.deadline`). The staggered
+    :class:`FreeFlightScheduler` 's rule."""
     load = np.bincount(live_phases, minlength=stride)
     first_gap = (frame % stride - np.arange(stride)) % stride  # 0 = the birth phase: a gap of s
     # Greedy, one track at a time, onto the least loaded phase = the k smallest (load level, first gap) pairs
     # among each phase's next k levels.
     levels = load[:, None] + np.arange(count)[None, :]  # (stride, count)
     phases = np.broadcast_to(np.arange(stride)[:, None], levels.shape).ravel()
-    order = np.lexsort((np.broadcast_to(first_gap[:, None], levels.shape).ravel(), levels.ravel()))[:count]
-    return phases[order]
+    picked = phases[np.lexsort((np.broadcast_to(first_gap[:, None], levels.shape).ravel(), levels.ravel()))[:count]]
+    per_phase = np.bincount(picked, minlength=stride)
+    tie_order = np.argsort(first_gap)  # the birth phase first, the phase due next frame last
+    return np.repeat(tie_order, per_phase[tie_order])
 
 
 def on_phase(frame: int, phase: np.ndarray, last_analysed: np.ndarray, stride) -> np.ndarray:

@@ -33,12 +33,13 @@ the fixed stride takes them), eligible ones only. Each frame:
 
 Given in every frame exactly the time a fixed staggered stride s spends there (the equal-cost replay of ``detta
 bench realtime``, :func:`~detta_studio.live.replay.equal_cost_comparison`), the due set under s fits exactly and the
-planner makes the fixed stride's choices, except where one frame's budget cannot tell s from a smaller stride: after
-the tracks born together in frame 0, the group due in frame 1 can be as small at s − 1 (11 tracks: 2 at stride 4 and
-at stride 5), and the planner takes the smaller; from then on it is s's. (Taking the largest of equal cost instead
-was worse: a too-large stride lasts until it falls, four periods, a too-small one a frame.) What
-:data:`FALL_PERIODS` and the head's residual weighting were chosen on, and the per-cell figures: BENCHMARKS.md,
-"Real time: the deadline scheduler phase-locked onto the staggered fixed strides".
+planner makes the fixed stride's choices in every frame. Where one frame's budget cannot tell s from a smaller
+stride (after tracks born together, the group due next frame can be as small at s − 1: 11 tracks leave 2 at stride
+4 and at stride 5) the planner takes the smaller, and it chooses the same tracks all the same, because
+:func:`~detta_studio.filters.scheduler.deal_phases` deals tracks born together in runs (equal groups of two strides
+are the same tracks); the next frame tells the strides apart. What :data:`FALL_PERIODS` and the head's residual
+weighting were chosen on, and the per-cell figures: BENCHMARKS.md, "Real time: the deadline scheduler phase-locked
+onto the staggered fixed strides" and "Tracks born together dealt in runs".
 
 Analyses are taken while the predicted cost (per call, once per module that analyses anything, plus per crop)
 fits the budget. A module that has analysed nothing for :data:`STALE_FRAMES` frames (e.g. priced out by a load

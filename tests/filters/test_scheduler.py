@@ -1,6 +1,8 @@
 """Free-flight scheduling: exact strides, staggered phases, new tracks first, adaptive intervals; and predictions
 between analyses following the motion model."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -32,6 +34,20 @@ def test_staggered_tracks_are_analysed_on_their_first_frame_then_exactly_every_s
     per_frame = np.bincount(np.concatenate([f for f in analysed.values()]), minlength=60)
     steady = per_frame[24:41]  # all 13 tracks alive, no births
     assert steady.max() - steady.min() <= 1  # about 13 / stride each frame: a flat cost
+
+
+def test_tracks_born_together_are_dealt_to_phases_in_runs_so_equal_groups_of_two_strides_hold_the_same_tracks():
+    for count in range(1, 25):
+        groups = {}
+        for stride in range(2, 8):
+            analysed = run(FreeFlightScheduler(stride), {i: (0, 20) for i in range(count)}, 2 * stride)
+            phase_of = {track: frames[1] % stride for track, frames in analysed.items() if len(frames) > 1}
+            runs = [phase for phase, _ in itertools.groupby(phase_of[t] for t in sorted(phase_of))]
+            assert len(runs) == len(set(runs))  # each phase's tracks are one run of consecutive ids
+            groups[stride] = sorted(t for t, phase in phase_of.items() if phase == 1)  # due in frame 1
+        for stride in range(3, 8):
+            if len(groups[stride]) == len(groups[stride - 1]):
+                assert groups[stride] == groups[stride - 1]  # a frame-1 budget that fits both picks the same tracks
 
 
 def test_without_stagger_every_track_keeps_its_birth_phase():

@@ -263,7 +263,9 @@ def test_heads_the_filter_is_far_from_come_back_sooner_and_none_is_starved() -> 
     plan = single("head", HEAD)
     scheduler = plan.scheduler("head")
     ids = np.arange(6)
-    residual = np.array([0.05, 0.05, 0.05, 0.6, 0.6, 0.6])  # the last three heads keep surprising the filter
+    # Dealt in runs: heads 0-2 on one phase, 3-5 on the other. Heads 2, 4 and 5 keep surprising the filter.
+    surprising, calm = np.array([2, 4, 5]), np.array([0, 1, 3])
+    residual = np.where(np.isin(ids, surprising), 0.6, 0.05)
     chosen = []
     for _ in range(150):
         plan.begin_frame(budget_s=HEAD.predict(4))
@@ -275,8 +277,8 @@ def test_heads_the_filter_is_far_from_come_back_sooner_and_none_is_starved() -> 
     counts = steady.sum(axis=0)
     assert counts.sum() == 4 * len(steady)  # the budget is spent
     assert plan.report()["head"]["locked_share"] > 0.85
-    assert counts[3:].sum() > 1.5 * counts[:3].sum() and counts[3:].min() >= counts[:3].max()  # surprising: more often
-    assert all(np.diff(np.flatnonzero(steady[:, t])).tolist() == [2] * (counts[t] - 1) for t in range(3))  # the others: every 2nd frame
+    assert counts[surprising].sum() > 1.5 * counts[calm].sum() and counts[surprising].min() >= counts[calm].max()
+    assert all(np.diff(np.flatnonzero(steady[:, t])).tolist() == [2] * (counts[t] - 1) for t in calm)  # every 2nd frame
     # The same observations with the same costs: the same choices.
     again = single("head", HEAD)
     repeat = again.scheduler("head")

@@ -29,8 +29,8 @@ def turning_heads(frames: int = 150, still: int = 4, turning: int = 4, noise_rad
                           truth_yaw=truth, raw_yaw=raw, raw_kappa=np.full(truth.shape, 10.0))
 
 
-@pytest.mark.parametrize("stride, differing", [(2, []), (3, []), (5, []), (4, [1])])
-def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_makes_its_choices(stride, differing) -> None:
+@pytest.mark.parametrize("stride", [2, 3, 4, 5])
+def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_makes_its_choices(stride) -> None:
     observations = turning_heads()
     eligible = observations.alive
     fixed_choices, deadline_choices = [], []
@@ -41,12 +41,11 @@ def test_at_the_fixed_strides_cost_frame_by_frame_the_deadline_scheduler_makes_i
     deadline = replay_module(observations, eligible, "head", Recording(planner.scheduler("head"), deadline_choices), HEAD,
                              begin_frame=lambda: planner.begin_frame(budget_s=next(budgets)), slots=planner.slots)
     # Phase-locked onto the staggered stride whose time it is given: the same tracks in every frame, so the same
-    # quality. Except where one frame's budget cannot tell the stride: 8 tracks born in frame 0 leave 2 due in
-    # frame 1 at stride 3 and at stride 4, so given stride 4's time the planner rises to 3 in frame 1 (the
-    # smallest stride that fits), to 4 in frame 2, and is the fixed stride's from then on.
-    assert [f for f, (d, c) in enumerate(zip(deadline_choices, fixed_choices)) if d.tolist() != c.tolist()] == differing
+    # quality. Also where one frame's budget cannot tell the stride: 8 tracks born in frame 0 leave 2 due in frame 1
+    # at stride 3 and at stride 4; the planner takes 3 there, but both strides' frame-1 group is the last 2 tracks.
+    assert [f for f, (d, c) in enumerate(zip(deadline_choices, fixed_choices)) if d.tolist() != c.tolist()] == []
     assert deadline.analyses == fixed.analyses
-    assert deadline.quality == fixed.quality or differing
+    assert deadline.quality == fixed.quality
     assert planner.report()["head"]["locked_share"] == 1.0
     # An ordering that bunched the same number of analyses on the lowest ids would lose.
     bunched = replay_module(observations, eligible, "head", LowestIdsFirst(fixed), HEAD)
