@@ -17,9 +17,10 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class ReplayConfig:
-    """``min_score``: stored detections below this score are dropped (on the file's own scale)."""
+    """``min_score``: stored detections below this score are dropped (on the file's own scale); None keeps them all,
+    whatever the scale (DPM-style ``det.txt`` files have negative scores; the trackers use score ranks)."""
 
-    min_score: float = 0.0
+    min_score: float | None = None
 
 
 class ReplayDetector:
@@ -27,10 +28,9 @@ class ReplayDetector:
 
     def __init__(self, detections_by_frame: dict[int, Detections], config: ReplayConfig | None = None) -> None:
         self.config = config or ReplayConfig()
-        self._by_frame = {
-            index: Detections(d.boxes[d.scores >= self.config.min_score], d.scores[d.scores >= self.config.min_score], "replay")
-            for index, d in detections_by_frame.items()
-        }
+        minimum = -np.inf if self.config.min_score is None else self.config.min_score
+        self._by_frame = {index: Detections(d.boxes[d.scores >= minimum], d.scores[d.scores >= minimum], "replay")
+                          for index, d in detections_by_frame.items()}
 
     @classmethod
     def from_inputs(cls, inputs: DetectorInputs | None, config: ReplayConfig | None = None) -> ReplayDetector:

@@ -118,3 +118,25 @@ def test_bench_tracking_takes_ground_truth_from_another_tree(shared_data, tmp_pa
     assert main(["bench", "tracking", "--data", str(tmp_path / "data"), "--gt-root", str(shared_data / "mot15"),
                  "--trackers", "online", "--repeats", "1", "--no-progress", "--json", str(path)]) == 0
     assert json.loads(path.read_text())["sequences"]["TUD-Campus"]["online"]["MOTA"] > 55
+
+
+def test_replayed_detections_with_signed_scores_track_as_the_originals(tud_campus, tud_recording, tmp_path):
+    """A det.txt on another score scale (DPM-style signed scores, here (score - 1) · 4 ≤ 0) is replayed whole: the
+    tracks are those of the original scores, since the trackers use ranks and the replay detector keeps every row."""
+    from detta_studio.recording.importers import import_motchallenge
+
+    sequence = tmp_path / "TUD-Campus-signed"
+    (sequence / "det").mkdir(parents=True)
+    for name in ("seqinfo.ini", "img1", "gt"):
+        (sequence / name).symlink_to(tud_campus / name)
+    rows = np.loadtxt(tud_campus / "det" / "det.txt", delimiter=",", ndmin=2)
+    rows[:, 6] = (rows[:, 6] - 1.0) * 4.0
+    assert (rows[:, 6] <= 0).all()
+    np.savetxt(sequence / "det" / "det.txt", rows, delimiter=",", fmt="%.6g")
+    signed = tmp_path / "signed.mcap"
+    import_motchallenge(sequence, signed, progress=False)
+    for recording, out in ((tud_recording, tmp_path / "original.txt"), (signed, tmp_path / "signed.txt")):
+        assert main(["track", str(recording), "--detector", "replay", "--out", str(out), "--no-progress"]) == 0
+    original, replayed = motchallenge.read_tracks(tmp_path / "original.txt"), motchallenge.read_tracks(tmp_path / "signed.txt")
+    assert sorted(original) == sorted(replayed)
+    assert all(np.allclose(original[f].boxes, replayed[f].boxes, atol=1e-3) for f in original)
