@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="pipelined: overlap reading/detection/tracking, analysis and the sinks across frames; "
                                 "the modules run on N threads, each module as N instances, the module calls of up to "
                                 "3 consecutive frames side by side (with --adaptive frame by frame, a frame's tracks "
-                                "shared among the instances; 1: one instance each, in turn)")
+                                "shared among the instances; 1: one instance each, in turn); not with --realtime")
     add_pipeline_arguments(parser)
     add_rerun_options(parser)
     add_realtime_arguments(parser)
@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
         raise DettaError(f"--workers {args.workers}: expected >= 1 (or --serial)")
     config = pipeline_config_from_arguments(args)
     if args.realtime:
+        if args.workers is not None:
+            raise DettaError(f"--workers {args.workers}: a real-time run is serial (the deadline scheduler plans one "
+                             "frame at a time); leave out --workers")
         if args.detector is None and Path(args.recording).suffix == ".mcap" and Path(args.recording).is_file():
             try:
                 with Recording(args.recording) as recording:

@@ -337,7 +337,7 @@ def open_source(spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S, dep
     """The source a command-line ``SOURCE`` names, and the finished :class:`Recording` behind it (or None; opened
     apart from the source's own, for ground truth and the sinks):
     ``*.mcap`` — a finished recording (replayed at its rate) or, while it is being written (no summary yet),
-    followed; a digit or ``/dev/video*`` — a camera; ``rtsp://``, ``http(s)://`` … — a stream; any other file — a
+    followed (an unfinished file unchanged for longer than ``stall_timeout_s`` is refused: truncated); a digit or ``/dev/video*`` — a camera; ``rtsp://``, ``http(s)://`` … — a stream; any other file — a
     video file (played at its rate)."""
     from detta_studio.recording.reader import Recording
 
@@ -347,6 +347,10 @@ def open_source(spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S, dep
             raise DettaError(f"{spec}: no such file")
         if _mcap_is_finished(path):
             return RecordingSource(path, start, stop, depth), Recording(path)
+        unchanged_s = time.time() - path.stat().st_mtime
+        if unchanged_s > stall_timeout_s:  # no writer is at it: following would wait out the stall timeout for nothing
+            raise DettaError(f"{spec}: not a finished MCAP file and unchanged for {unchanged_s:.0f} s (truncated, or its "
+                             "writer died; a file still being written is followed)")
         return McapFollowSource(path, stall_timeout_s, depth=depth), None
     return VideoSource(spec, stall_timeout_s), None
 

@@ -266,3 +266,27 @@ def test_the_queue_drops_the_oldest_frames_and_reports_a_stall() -> None:
         queue.get(0.05)
     queue.finish()
     assert queue.get(0.05) is None
+
+
+def test_workers_with_realtime_are_refused_with_one_line(small_scene: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "live.mcap"
+    assert main(["run", str(small_scene), "--out", str(out), "--realtime", "--workers", "2", "--no-progress"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "--workers 2: a real-time run is serial" in error[0]
+    assert not out.exists()
+
+
+def test_a_truncated_mcap_that_nobody_writes_is_refused_with_one_line(small_scene: Path, tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture) -> None:
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(small_scene.read_bytes()[: small_scene.stat().st_size // 2])
+    an_hour_ago = time.time() - 3600
+    os.utime(truncated, (an_hour_ago, an_hour_ago))
+    out = tmp_path / "live.mcap"
+    started = time.monotonic()
+    assert main(["run", str(truncated), "--out", str(out), "--realtime", "--detector", "hog", "--head", "none",
+                 "--skeleton", "none", "--no-progress"]) == 2
+    assert time.monotonic() - started < 4  # refused at once, not after the 5 s stall timeout
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "truncated.mcap: not a finished MCAP file and unchanged for 36" in error[0]
+    assert not out.exists()
