@@ -147,7 +147,7 @@ def recording_observations(recording_path: str | os.PathLike, config, progress: 
     recording with ground truth; ``recording_path`` may itself be a stride-1 results MCAP. ``config``: the
     :class:`~detta_studio.pipeline.PipelineConfig` whose modules make the observations (run at stride 1; its
     filter and schedule do not change the raw observations, so they are not part of the cache key)."""
-    from detta_studio.pipeline import run_pipeline
+    from detta_studio.pipeline import NO_MODULE, run_pipeline
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
 
@@ -156,6 +156,12 @@ def recording_observations(recording_path: str | os.PathLike, config, progress: 
             return results_observations(recording_path), Path(recording_path), None
         if not recording.ground_truth():
             raise DettaError(f"{recording_path}: no ground truth (/detta/gt/...) to evaluate against")
+        scorable = [topic for topic, module in ((channels.GT_HEAD, config.head), (channels.GT_SKELETON, config.skeleton))
+                    if module != NO_MODULE and recording.has_topic(topic)]
+        if not scorable:  # refused before the modules run over every frame
+            raise DettaError(f"{recording_path}: no ground-truth head yaw ({channels.GT_HEAD}) or skeletons "
+                             f"({channels.GT_SKELETON}) for the modules run to be scored against (tracks alone are not "
+                             "enough; `detta annotate` and `detta import-gt` add them)")
     from detta_studio.filters import FilterConfig
     from detta_studio.pipeline import ScheduleConfig
 

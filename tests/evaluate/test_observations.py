@@ -115,3 +115,27 @@ def test_quality_sink_scores_filtered_every_frame_and_raw_only_where_observed(re
     assert quality["skeleton"]["filtered"]["pckh"]["mean"] == 50.0
     assert quality["skeleton"]["raw"]["offset_px"] == pytest.approx(np.hypot(3.0, 3.0))
     assert "filtered" in format_quality(quality)
+
+
+def test_a_recording_with_ground_truth_tracks_only_is_refused_before_the_modules_run(tmp_path, capsys):
+    """MOTChallenge imports have ground-truth boxes but no head yaw or skeletons: nothing the free-flight tables
+    score. Refused at once, naming the recording (not a cache file made by a full stride-1 run)."""
+    from detta_studio.cli import main
+    from detta_studio.evaluate.observations import recording_observations
+    from detta_studio.pipeline import PipelineConfig
+
+    path = tmp_path / "boxes-only.mcap"
+    with McapWriter(path) as writer:
+        for i in range(FRAMES):
+            t = i * 100_000_000
+            writer.write_rgb(channels.COLOR, t, gradient_image(i))
+            boxes_only = GroundTruth(truth_at(i).tracks, np.ones(2), np.zeros(2, bool))
+            for topic, message in channels.encode_ground_truth(i, t, boxes_only).items():
+                writer.write_json(topic, t, message)
+    cache = tmp_path / "cache"
+    with pytest.raises(DettaError, match=r"boxes-only\.mcap: no ground-truth head yaw \(/detta/gt/head\) or skeletons"):
+        recording_observations(path, PipelineConfig(detector="hog"), progress=False, directory=cache)
+    assert not cache.exists()
+    assert main(["eval", "freeflight", "--source", str(path), "--no-progress"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and str(path) in error[0] and "cache" not in error[0]
