@@ -73,10 +73,11 @@ def run_realtime_command(args: argparse.Namespace, config) -> int:
         if foxglove is not None:
             sinks.append(outputs.enter_context(foxglove))
             print(f"Foxglove: open ws://{args.foxglove_host}:{foxglove.port} in the Foxglove app", flush=True)
-        sinks.insert(0, outputs.enter_context(results_sink(args.out, recording, config)))
-        stats, live = run_realtime(source, config, realtime, sinks, recording)
-    report = stats.to_json(config, args.recording)
-    report["realtime"] = live.to_json()
+        results = outputs.enter_context(results_sink(args.out, recording, config))
+        stats, live = run_realtime(source, config, realtime, [results, *sinks], recording)
+        report = stats.to_json(config, args.recording)
+        report["realtime"] = live.to_json()
+        results.write_stats(report)  # `detta report` and the studio show the run's timing from it
     print(format_stats(report))
     print(format_realtime(report["realtime"]))
     print(f"wrote {args.out}")

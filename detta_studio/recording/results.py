@@ -20,6 +20,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+
 from detta_studio.errors import DettaError
 from detta_studio.files import CompleteOrDiscard
 from detta_studio.recording import channels
@@ -107,14 +110,12 @@ class McapResultsSink(CompleteOrDiscard):
         for topic, skeleton in ((channels.SKELETON_RAW, result.skeleton_raw), (channels.SKELETON_FILTERED, result.skeleton)):
             if skeleton is not None:
                 write(topic, t, channels.encode_skeleton(frame, t, skeleton))
-        truth = result.ground_truth if self._ground_truth_annotations or self._annotated_images else None
-        drawn = [ground_truth_annotations(t, truth)] if truth is not None else []
-        drawn.append(result_annotations(t, result.tracks, result.head, result.skeleton, result.head_raw, result.skeleton_raw))
-        self._writer.write_annotations(channels.ANNOTATIONS, t, drawn[-1])
+        truth, drawn = frame_annotations(result, with_truth=self._ground_truth_annotations or self._annotated_images)
+        self._writer.write_annotations(channels.ANNOTATIONS, t, drawn)
         if truth is not None and self._ground_truth_annotations:
-            self._writer.write_annotations(channels.GT_ANNOTATIONS, t, drawn[0])
+            self._writer.write_annotations(channels.GT_ANNOTATIONS, t, truth)
         if self._annotated_images:
-            self._writer.write_rgb(channels.ANNOTATED_IMAGE, t, draw_annotations(result.frame.rgb, *drawn), quality=85)
+            self._writer.write_rgb(channels.ANNOTATED_IMAGE, t, annotated_rgb(result.frame.rgb, truth, drawn), quality=85)
 
     def write_stats(self, stats: dict) -> None:
         """Records the run's stats JSON (timing per stage, analyses, config) in metadata ``detta.stats``; call it
@@ -126,6 +127,19 @@ class McapResultsSink(CompleteOrDiscard):
 
     def abort(self) -> None:
         self._writer.abort()
+
+
+def frame_annotations(result: FrameResult, with_truth: bool = True) -> tuple[ImageAnnotations | None, ImageAnnotations]:
+    """(the ground truth drawn, or None without it or ``with_truth`` False; the results drawn) of one frame: what
+    ``/detta/gt/annotations`` and ``/detta/annotations`` hold."""
+    t = result.frame.timestamp_ns
+    truth = ground_truth_annotations(t, result.ground_truth) if with_truth and result.ground_truth is not None else None
+    return truth, result_annotations(t, result.tracks, result.head, result.skeleton, result.head_raw, result.skeleton_raw)
+
+
+def annotated_rgb(rgb: np.ndarray, truth: ImageAnnotations | None, drawn: ImageAnnotations) -> np.ndarray:
+    """``rgb`` (H, W, 3) with the ground truth (if any) and then the results drawn in: ``/detta/annotated_image``."""
+    return draw_annotations(rgb, *([truth] if truth is not None else []), drawn)
 
 
 def stored_stats(results: Recording) -> dict | None:

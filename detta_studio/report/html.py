@@ -4,7 +4,7 @@ frame thumbnails as JPEG data URIs).
 The page holds the run summary (:func:`detta_studio.report.summary.run_summary`) as JSON and draws it with the
 studio's own plotting module (``web/studio/plots.js``, inlined whole) as SVG: configuration, per-stage timing,
 tracking scores, raw-vs-filtered tables, per-track curves and error histograms; plus thumbnails of frames with the
-overlays (the results file's ``/detta/annotated_image``, or the camera frame where it has none).
+overlays (the results file's ``/detta/annotated_image``, or drawn from its channels where it has none).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from detta_studio.errors import DettaError
 from detta_studio.files import atomic_output
 from detta_studio.recording import channels
 from detta_studio.recording.reader import Recording
+from detta_studio.recording.results import annotated_rgb, frame_annotations, read_results
 from detta_studio.report.summary import run_summary
 
 WEB_STUDIO = WEB_DIR / "studio"
@@ -31,14 +32,18 @@ THUMBNAIL_WIDTH_PX = 320
 
 
 def frame_thumbnails(results_path: str | os.PathLike, count: int = THUMBNAILS, width: int = THUMBNAIL_WIDTH_PX) -> list[tuple[int, str]]:
-    """(frame index, JPEG data URI) of ``count`` frames spread over the run, with the overlays drawn in."""
+    """(frame index, JPEG data URI) of ``count`` frames spread over the run, with the overlays drawn in: the results
+    file's ``/detta/annotated_image``, or, where it has none (a real-time run's), drawn here from its channels."""
     with Recording(results_path) as probe:
-        topic = channels.ANNOTATED_IMAGE if probe.has_topic(channels.ANNOTATED_IMAGE) else probe.image_topic
+        drawn = probe.has_topic(channels.ANNOTATED_IMAGE)
+        topic = channels.ANNOTATED_IMAGE if drawn else probe.image_topic
+        stored = None if drawn else read_results(probe)
     thumbnails = []
     with Recording(results_path, image_topic=topic, depth_topic="") as images:
         total = len(images)
         for index in sorted({int(i) for i in np.linspace(0, max(total - 1, 0), min(count, total))}):
-            rgb = images.frame(index).rgb
+            frame = images.frame(index)
+            rgb = frame.rgb if stored is None else annotated_rgb(frame.rgb, *frame_annotations(stored.result(frame)))
             height = max(1, round(rgb.shape[0] * width / rgb.shape[1]))
             small = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
             ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(small[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 82])

@@ -290,3 +290,31 @@ def test_a_truncated_mcap_that_nobody_writes_is_refused_with_one_line(small_scen
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "truncated.mcap: not a finished MCAP file and unchanged for 36" in error[0]
     assert not out.exists()
+
+
+def test_the_report_of_a_real_time_run_has_its_timing_and_frames_with_the_overlays(small_scene: Path, tmp_path: Path) -> None:
+    """A real-time results file has no /detta/annotated_image: `detta report` draws the overlays from its channels,
+    and the run's stats (timing per stage, the real-time figures) are stored in it as a finished run's are."""
+    import base64
+
+    from detta_studio.recording.results import stored_stats
+    from detta_studio.report.html import frame_thumbnails
+
+    out = tmp_path / "live.mcap"
+    assert main(["run", str(small_scene), "--out", str(out), "--realtime", "--budget-ms", "200", "--detector", "depth",
+                 "--head", "none", "--skeleton", "none", "--no-progress"]) == 0
+    with Recording(out) as results:
+        assert not results.has_topic("/detta/annotated_image")
+        stats = stored_stats(results)
+        plain = {index: results.frame(index).rgb for index in range(len(results))}
+    assert stats is not None and stats["frames"] >= 1 and set(stats["stages"]) >= {"read", "track", "sinks"}
+    assert stats["realtime"]["budget_ms"] == 200
+    differences = []
+    for index, uri in frame_thumbnails(out):
+        thumbnail = cv2.imdecode(np.frombuffer(base64.b64decode(uri.split(",", 1)[1]), np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
+        frame = cv2.resize(plain[index], thumbnail.shape[1::-1], interpolation=cv2.INTER_AREA)
+        differences.append(np.abs(thumbnail.astype(int) - frame).max())
+    assert max(differences) > 100  # boxes (and ground truth) drawn in, not the camera frames as they are
+    assert main(["report", str(out), "--out", str(tmp_path / "report.html")]) == 0
+    page = (tmp_path / "report.html").read_text()
+    assert '"stats": null' not in page and '"budget_ms": 200' in page  # the page's summary carries the timing
