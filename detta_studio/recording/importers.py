@@ -161,7 +161,7 @@ def import_motchallenge(
     """MOTChallenge sequence folder → MCAP with images, public detections and ground truth (where present).
 
     Frames come from ``img1/`` (or the folder ``seqinfo.ini`` names), else from ``video`` or a video file in the
-    folder. Returns the number of frames written.
+    folder: the first ``seqLength`` of them; fewer is refused (nothing written). Returns the number of frames written.
     """
     source = Path(source)
     info = motchallenge.read_seqinfo(source / "seqinfo.ini")
@@ -191,6 +191,9 @@ def import_motchallenge(
                 for topic, message in channels.encode_ground_truth(index, t, frame_truth).items():
                     writer.write_json(topic, t, message)
             count += 1
+        if count < info.length:  # a wrong video or an incomplete img1/: its detections and truth would not line up
+            frames_from = f"{info.image_dir}/" if (source / info.image_dir).is_dir() else "the video"
+            raise DettaError(f"{source}: {frames_from} has {count} frames, seqinfo.ini says seqLength={info.length}")
     return count
 
 

@@ -58,3 +58,27 @@ def test_pets_import_from_video(shared_data, pets_video, tmp_path):
     assert recording.has_topic(channels.PUBLIC_DETECTIONS) and recording.has_topic(channels.GT_TRACKS)
     truth = recording.ground_truth()
     assert truth[0].tracks.ground_xy is not None  # PETS gt carries ground-plane metres
+
+
+def test_fewer_frames_than_seqinfo_says_are_refused_and_nothing_is_written(tmp_path):
+    """An incomplete img1/ (or the wrong video) would give a recording whose later detections and ground truth are
+    silently dropped: refused with one line naming the folder and seqLength."""
+    import cv2
+    import pytest
+
+    from detta_studio.errors import DettaError
+
+    sequence = tmp_path / "seq"
+    (sequence / "img1").mkdir(parents=True)
+    (sequence / "det").mkdir()
+    for index in range(4):
+        cv2.imwrite(str(sequence / "img1" / f"{index + 1:06d}.jpg"), np.full((48, 64, 3), 40 * index, np.uint8))
+    (sequence / "det" / "det.txt").write_text("".join(f"{f},-1,5,5,10,20,0.9,-1,-1,-1\n" for f in range(1, 7)))
+    (sequence / "seqinfo.ini").write_text("[Sequence]\nname=seq\nimDir=img1\nframeRate=10\nseqLength=6\nimWidth=64\n"
+                                          "imHeight=48\nimExt=.jpg\n")
+    out = tmp_path / "seq.mcap"
+    with pytest.raises(DettaError, match=r"seq: img1/ has 4 frames, seqinfo.ini says seqLength=6"):
+        import_motchallenge(sequence, out, progress=False)
+    assert not out.exists() and not list(tmp_path.glob("*.tmp-*"))
+    (sequence / "seqinfo.ini").write_text((sequence / "seqinfo.ini").read_text().replace("seqLength=6", "seqLength=4"))
+    assert import_motchallenge(sequence, out, progress=False) == 4
