@@ -339,13 +339,13 @@ def open_source(spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S, dep
     ``*.mcap`` — a finished recording (replayed at its rate) or, while it is being written (no summary yet),
     followed (an unfinished file unchanged for longer than ``stall_timeout_s`` is refused: truncated); a digit or ``/dev/video*`` — a camera; ``rtsp://``, ``http(s)://`` … — a stream; any other file — a
     video file (played at its rate)."""
-    from detta_studio.recording.reader import Recording
+    from detta_studio.recording.reader import Recording, mcap_is_finished
 
     path = Path(spec)
     if path.suffix == ".mcap":
         if not path.is_file():
             raise DettaError(f"{spec}: no such file")
-        if _mcap_is_finished(path):
+        if mcap_is_finished(path):
             return RecordingSource(path, start, stop, depth), Recording(path)
         unchanged_s = time.time() - path.stat().st_mtime
         if unchanged_s > stall_timeout_s:  # no writer is at it: following would wait out the stall timeout for nothing
@@ -353,18 +353,6 @@ def open_source(spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S, dep
                              "writer died; a file still being written is followed)")
         return McapFollowSource(path, stall_timeout_s, depth=depth), None
     return VideoSource(spec, stall_timeout_s), None
-
-
-def _mcap_is_finished(path: Path) -> bool:
-    """True when the file ends with MCAP's closing magic (the writer finished it)."""
-    from mcap.writer import MCAP0_MAGIC
-
-    size = path.stat().st_size
-    if size < 2 * len(MCAP0_MAGIC):
-        return False
-    with open(path, "rb") as file:
-        file.seek(size - len(MCAP0_MAGIC))
-        return file.read() == MCAP0_MAGIC
 
 
 def describe(source) -> dict:

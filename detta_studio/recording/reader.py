@@ -29,6 +29,7 @@ from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader, make_reader
 from mcap.records import Channel, Message, Schema
+from mcap.writer import MCAP0_MAGIC
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
@@ -102,6 +103,16 @@ class RecordingInfo:
             ],
             "metadata": self.metadata,
         }
+
+
+def mcap_is_finished(path: str | os.PathLike) -> bool:
+    """True when the file ends with MCAP's closing magic (its writer finished it)."""
+    size = os.path.getsize(path)
+    if size < 2 * len(MCAP0_MAGIC):
+        return False
+    with open(path, "rb") as file:
+        file.seek(size - len(MCAP0_MAGIC))
+        return file.read() == MCAP0_MAGIC
 
 
 def encoded_image_size(data: bytes) -> tuple[int, int] | None:
@@ -266,6 +277,14 @@ class Recording:
         if check_input_file(self.path, "recording (MCAP file)").stat().st_size == 0:
             raise DettaError(f"{self.path}: is empty (0 bytes), not an MCAP file")
         self._stream = open(self.path, "rb")
+        if self._stream.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
+            self._stream.close()
+            raise DettaError(f"{self.path}: not a readable MCAP file (it does not start as one; `detta import` makes "
+                             "recordings of videos, image folders, MOTChallenge sequences and ROS bags)")
+        if not mcap_is_finished(self.path):
+            self._stream.close()
+            raise DettaError(f"{self.path}: not a finished MCAP file (no closing magic: truncated, or still being written)")
+        self._stream.seek(0)
         try:
             self._reader: SeekingReader = make_reader(self._stream, validate_crcs=True)  # type: ignore[assignment]
             summary = self._reader.get_summary()

@@ -35,7 +35,7 @@ def test_truncated_mcap_is_one_line_and_nonzero(small_recording, tmp_path):
     truncated = tmp_path / "truncated.mcap"
     data = small_recording.read_bytes()
     truncated.write_bytes(data[: len(data) // 2])
-    with pytest.raises(DettaError, match="truncated.mcap"):
+    with pytest.raises(DettaError, match=r"truncated\.mcap: not a finished MCAP file \(no closing magic: truncated"):
         Recording(truncated)
     result = _detta("info", str(truncated))
     assert result.returncode != 0
@@ -123,3 +123,17 @@ def test_duplicate_id_in_a_ground_truth_frame(tmp_path):
     gt.write_text("1,3,1,2,3,4,1,-1,-1,-1\r\n1,3,5,6,7,8,1,-1,-1,-1\r\n")
     with pytest.raises(DettaError, match="id 3 appears twice in frame 1"):
         read_ground_truth(gt)
+
+
+def test_a_video_given_as_a_recording_names_detta_import(tmp_path):
+    """`detta run clip.mp4` without --realtime: one line saying it is no MCAP file and how to make one (it was the
+    mcap library's 'InvalidMagic' with the file's first bytes)."""
+    video = tmp_path / "clip.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (64, 48))
+    for i in range(5):
+        writer.write(gradient_image(i)[:48, :64, ::-1].copy())
+    writer.release()
+    result = _detta("run", str(video), "--out", str(tmp_path / "results.mcap"))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "clip.mp4: not a readable MCAP file (it does not start as one; `detta import` makes recordings" in result.stderr
+    assert "InvalidMagic" not in result.stderr and not (tmp_path / "results.mcap").exists()
