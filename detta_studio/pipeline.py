@@ -110,8 +110,9 @@ class PipelineStats:
     """What a run measured. ``seconds``: wall time per stage summed over frames (in an overlapped run the stages'
     times overlap: their sum exceeds ``wall_s``); ``analysed``: (track, frame) analyses per module;
     ``per_frame_s`` / ``per_frame_analyses``: each module's time and number of analyses per frame; ``latency_s``:
-    per frame, from the start of its reading to the end of its sinks; ``module_cost``: the modules' own cost
-    records."""
+    per frame, from the start of its reading to the end of its sinks (a live source's frames: from when the pipeline
+    got the frame, its wait for the source's clock not counted, nor in ``seconds["read"]``); ``module_cost``: the
+    modules' own cost records."""
 
     frames: int = 0
     wall_s: float = 0.0
@@ -308,7 +309,8 @@ class _FrameStages:
         through a handle of its own, decoding in this stage's thread: :data:`PIPELINED_READER_PREFETCH`) or from
         the live source's frames."""
         clock = time.perf_counter
-        if isinstance(self.frames, tuple):
+        live = not isinstance(self.frames, tuple)
+        if not live:
             ahead = {} if self.module_pool is None else {"prefetch": PIPELINED_READER_PREFETCH}
             read = (recording or self.recording).frames(*self.frames, depth=self.needs_depth, **ahead)
         else:
@@ -320,6 +322,8 @@ class _FrameStages:
                 if frame is None:
                     return
                 tick = clock()
+                if live:  # its reader thread decodes and releases the frames at the source's clock: waiting is idle
+                    started = tick
                 timings = {"read": tick - started}
                 truth = self.truth.get(frame.index)
                 if self.config.tracker == GROUND_TRUTH_TRACKER:

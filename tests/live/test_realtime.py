@@ -47,8 +47,11 @@ def test_a_video_file_is_played_at_its_real_rate(tmp_path: Path, capsys: pytest.
     out, stats = tmp_path / "clip-results.mcap", tmp_path / "clip.json"
     assert main(["run", str(video), "--out", str(out), "--realtime", "--detector", "hog", "--head", "none",
                  "--skeleton", "none", "--json", str(stats), "--no-progress"]) == 0
+    stages = json.loads(stats.read_text())["stages"]
     report = json.loads(stats.read_text())["realtime"]
     assert report["target_hz"] == pytest.approx(fps)
+    # The pipeline's read stage does not count the wait for the source's clock (83 ms a frame here): it is idle.
+    assert stages["read"]["ms_per_frame"] == 0
     assert report["frames"] + report["dropped_frames"] == count
     frames = results_frames(out)
     assert len(frames) == report["frames"] and frames == sorted(frames)
