@@ -90,3 +90,47 @@ def test_black_outside_keeps_only_the_grown_box():
     assert masked[0, 45, 29].max() == 0 and masked[0, 45, 30].min() == 255
     assert masked[0, 45, 59].min() == 255 and masked[0, 45, 60].max() == 0
     assert masked[0, 0, 45].min() == 255 and masked[0, 89, 45].min() == 255  # y 5..95 spans the whole crop
+
+
+def _whole_frame_crops(image, regions, size_hw):
+    """Reference: every region sampled from the whole frame's pyramid (what extract_crops did before it cut the
+    pyramid to the regions' part), same level choice and bilinear grid."""
+    height, width = size_hw
+    scale = regions[:, 2:] / [width, height]
+    levels = np.minimum(np.floor(np.log2(np.maximum(scale.min(axis=1), 1.0))), 4).astype(int)
+    pyramid = [image]
+    for _ in range(int(levels.max())):
+        if min(pyramid[-1].shape[:2]) < 2:
+            break
+        pyramid.append(cv2.pyrDown(pyramid[-1]))
+    crops = np.empty((len(regions), height, width, 3), np.uint8)
+    for (x, y, w, h), level, crop in zip(regions, np.minimum(levels, len(pyramid) - 1), crops):
+        s = 2.0**level
+        map_x = ((x + (np.arange(width) + 0.5) / width * w) / s - 0.5).astype(np.float32)
+        map_y = ((y + (np.arange(height) + 0.5) / height * h) / s - 0.5).astype(np.float32)
+        cv2.remap(pyramid[level], np.broadcast_to(map_x, (height, width)), np.broadcast_to(map_y[:, None], (height, width)),
+                  cv2.INTER_LINEAR, dst=crop, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return crops
+
+
+@pytest.mark.parametrize("frame_hw", [(1080, 1920), (375, 1242), (481, 643), (61, 90)])
+@pytest.mark.parametrize("clip", [True, False])
+def test_the_pyramid_cut_to_the_regions_gives_the_whole_frames_crops_bit_for_bit(frame_hw, clip):
+    """Large regions are sampled from a pyramid built over only their part of the frame (cheaper on large frames);
+    the crops are exactly those of the whole frame's pyramid, at odd sizes, near and across every edge."""
+    rng = np.random.default_rng(sum(frame_hw) + clip)
+    image = rng.integers(0, 256, (*frame_hw, 3), np.uint8)
+    image = cv2.GaussianBlur(image, (0, 0), 1.5)  # some structure, still detailed
+    frame_h, frame_w = frame_hw
+    sides = rng.uniform(0.05, 0.9, 40) * min(frame_hw)
+    corners = rng.uniform(-0.2, 1.0, (40, 2)) * [frame_w, frame_h]
+    regions = np.column_stack([corners, sides * rng.uniform(0.6, 1.6, 40), sides])
+    regions[0] = [frame_w - 0.3 * frame_h, frame_h - 0.3 * frame_h, 0.6 * frame_h, 0.6 * frame_h]  # across the far corner
+    regions[1] = [5.0, 3.0, 12.0, 12.0]  # small, at level 0, near the origin
+    batch = extract_crops(image, regions, (64, 48), min_side_px=1, clip=clip)
+    used = clip_boxes(regions[batch.rows], frame_w, frame_h) if clip else regions[batch.rows]
+    assert len(batch) >= 20
+    assert np.array_equal(batch.crops, _whole_frame_crops(image, used, (64, 48)))
+    for row, region in zip(batch.rows, used):  # one at a time: each pyramid is cut tight around its region
+        alone = extract_crops(image, regions[row : row + 1], (64, 48), min_side_px=1, clip=clip)
+        assert np.array_equal(alone.crops, _whole_frame_crops(image, region[None], (64, 48)))
