@@ -72,3 +72,42 @@ def test_the_plots_are_drawn_in_chromium(report, tmp_path):
         assert page.locator(".timing, .quality table").count() >= 1
         context.close()
     assert all(url.startswith(("file:", "data:")) for url in requested)
+
+
+@pytest.mark.browser
+def test_a_real_time_runs_figures_are_shown(tmp_path):
+    """Stats with a ``realtime`` block (what `detta run --realtime` stores) get a "Real time" section: rates, budget,
+    latency, drops and the deadline scheduler's per-module figures."""
+    if not shutil.which(CHROMIUM):
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install -y chromium)")
+    import json
+
+    from playwright.sync_api import sync_playwright
+
+    results = write_results(write_recording(tmp_path / "small.mcap"), tmp_path / "results.mcap")
+    stage = {"seconds": 0.1, "ms_per_frame": 5.0, "hz": 200.0}
+    stats = {"frames": 20, "seconds": 2.0, "hz": 10.0, "analysis_stage_hz": 50.0,
+             "stages": {name: stage for name in ("read", "detect", "track", "head", "skeleton", "filter", "sinks")},
+             "realtime": {"target_hz": 10.0, "achieved_hz": 9.9, "budget_ms": 100.0, "dropped_frames": 3,
+                          "over_budget_frames": 2, "stopped_by": "end of source",
+                          "latency_ms": {"p50": 21.5, "p95": 40.25, "max": 77.0},
+                          "scheduler": {"head": {"effective_stride": 1.0, "share": 1.0, "locked_share": 0.9},
+                                        "skeleton": {"effective_stride": 4.5, "share": 0.22, "locked_share": 0.9}}}}
+    (tmp_path / "stats.json").write_text(json.dumps(stats))
+    out = tmp_path / "report.html"
+    done = subprocess.run([sys.executable, "-m", "detta_studio", "report", str(results), "--out", str(out),
+                           "--stats", str(tmp_path / "stats.json")], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(str(tmp_path / "profile"), executable_path=CHROMIUM,
+                                                                args=FLAGS, headless=True)
+        context.route("**/*", lambda route: route.continue_() if route.request.url.startswith(("file:", "data:")) else route.abort())
+        page = context.new_page()
+        page.goto(out.as_uri())
+        section = page.locator("section.realtime")
+        section.wait_for(timeout=30_000)
+        text = section.inner_text()
+        assert "budget 100 ms" in text and "p95 40.3" in text and "frames dropped: 3, over budget: 2" in text
+        rows = section.locator("tbody tr")
+        assert rows.count() == 2 and rows.nth(1).inner_text().split() == ["skeleton", "4.5", "22", "90"]
+        context.close()

@@ -154,6 +154,17 @@ export function renderRun(element, summary, options = {}) {
       table(["stage", "ms/frame", "Hz", "seconds"], stages.map(([n, s]) => [n, s.ms_per_frame, s.hz, s.seconds])) +
       barChart({ title: "ms per frame", labels: stages.map(([n]) => n), series: { "ms/frame": stages.map(([, s]) => s.ms_per_frame) }, yLabel: "ms" }),
       "timing"));
+    const live = stats.realtime;
+    if (live) {
+      const modules = Object.entries(live.scheduler ?? {});
+      parts.push(section("Real time",
+        `<p>target ${format(live.target_hz, 1)} Hz, achieved ${format(live.achieved_hz, 1)} Hz, budget ${format(live.budget_ms, 1)} ms; ` +
+        `latency (arrival to results out) p50 ${format(live.latency_ms.p50, 1)} / p95 ${format(live.latency_ms.p95, 1)} / max ${format(live.latency_ms.max, 1)} ms; ` +
+        `frames dropped: ${live.dropped_frames}, over budget: ${live.over_budget_frames}; stopped by ${escape(String(live.stopped_by))}.</p>` +
+        table(["module", "effective stride", "track-frames analysed %", "phase-locked frames %"],
+          modules.map(([n, m]) => [n, m.effective_stride, m.share === null ? null : 100 * m.share, m.locked_share === null ? null : 100 * m.locked_share])),
+        "realtime"));
+    }
   } else {
     parts.push(section("Time per stage", "<p>This results file records no timing (written before stats were stored).</p>", "timing"));
   }
