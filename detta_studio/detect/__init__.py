@@ -2,8 +2,9 @@
 
 A detector turns a :class:`~detta_studio.types.Frame` into :class:`~detta_studio.types.Detections`: person boxes
 ``x, y, w, h`` in pixels (the whole visible person, head to feet) with scores in [0, 1] (``replay``: the stored
-file's own scores, on its own scale), so that boxes of different detectors can be compared and fused. ``make_detector("hog,depth", recording, config)`` runs both on every frame
-and keeps, of boxes overlapping by more than ``fusion_nms_iou``, the one with the highest score. Detectors read
+file's own scores, on its own scale), so that boxes of different detectors can be compared and fused.
+``make_detector("hog,depth", recording, config)`` runs both on every frame and keeps, of boxes overlapping by more
+than ``fusion_nms_iou``, the one with the highest score. Detectors read
 their input only through :class:`DetectorInputs` (a :class:`~detta_studio.recording.reader.Recording` is one), so
 this package imports no recording code.
 """

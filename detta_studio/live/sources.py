@@ -337,8 +337,9 @@ def open_source(spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S, dep
     """The source a command-line ``SOURCE`` names, and the finished :class:`Recording` behind it (or None; opened
     apart from the source's own, for ground truth and the sinks):
     ``*.mcap`` — a finished recording (replayed at its rate) or, while it is being written (no summary yet),
-    followed (an unfinished file unchanged for longer than ``stall_timeout_s`` is refused: truncated); a digit or ``/dev/video*`` — a camera; ``rtsp://``, ``http(s)://`` … — a stream; any other file — a
-    video file (played at its rate)."""
+    followed (an unfinished file unchanged for longer than ``stall_timeout_s`` is refused: truncated); a digit or
+    ``/dev/video*`` — a camera; ``rtsp://``, ``http(s)://`` … — a stream; any other file — a video file (played at
+    its rate)."""
     from detta_studio.recording.reader import Recording, mcap_is_finished
 
     path = Path(spec)
