@@ -14,9 +14,6 @@ import cv2
 import numpy as np
 
 MAX_PYRAMID_LEVEL = 4
-PYRAMID_MARGIN_PX = 4
-"""Margin kept around the regions a pyramid is built for, in pixels of its deepest level: pyrDown's 5-tap kernel
-makes each level's outer 2 px differ from the whole frame's pyramid (tests/analyze/test_crops.py finds 2 px enough)."""
 
 
 def head_square(boxes: np.ndarray) -> np.ndarray:
@@ -82,39 +79,24 @@ class CropBatch:
         return origin[:, None, :] + np.asarray(points_crop, dtype=np.float64) * scale[:, None, :]
 
 
-def _pyramid(image: np.ndarray, regions: np.ndarray, levels: int) -> tuple[list[np.ndarray], np.ndarray]:
-    """The frame, then levels 1 … ``levels`` of its Gaussian pyramid over only the part of it that ``regions``
-    (K, 4) px need, grown by :data:`PYRAMID_MARGIN_PX` (on a large frame most of the cost of the whole frame's
-    pyramid is saved: BENCHMARKS.md, "Robustness sweep"), and that part's top-left corner (x, y) in frame px: a
-    multiple of 2**levels, so that each level's pixels there are the whole frame's pyramid's, bit for bit."""
-    step = 2**levels
-    height, width = image.shape[:2]
-    margin = PYRAMID_MARGIN_PX * step
-    low = np.maximum(np.floor((regions[:, :2].min(axis=0) - margin) / step) * step, 0).astype(int)
-    high = np.minimum(np.ceil((regions[:, :2] + regions[:, 2:]).max(axis=0) + margin), [width, height]).astype(int)
-    if (high <= low).any():  # no region inside the frame: whatever is sampled is black
-        low, high = np.zeros(2, int), np.array([width, height])
-    part, pyramid = image[low[1]:high[1], low[0]:high[0]], [image]
+def _pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
+    pyramid = [image]
     for _ in range(levels):
-        if min(part.shape[:2]) < 2:
+        if min(pyramid[-1].shape[:2]) < 2:
             break
-        part = cv2.pyrDown(part)
-        pyramid.append(part)
-    return pyramid, low
+        pyramid.append(cv2.pyrDown(pyramid[-1]))
+    return pyramid
 
 
-def _sample(image: np.ndarray, region: np.ndarray, level_scale: float, out: np.ndarray, origin_px: np.ndarray) -> None:
-    """Bilinear resampling of one ``x, y, w, h`` region into ``out`` (H, W, 3) from ``image``, a pyramid level
-    ``level_scale`` times smaller than the frame whose top-left pixel is at ``origin_px`` (x, y) frame px (a
-    multiple of ``level_scale``); outside it is black. The sampling grid is separable (columns depend on x only,
-    rows on y only), so the maps are one row and one column, broadcast."""
+def _sample(image: np.ndarray, region: np.ndarray, level_scale: float, out: np.ndarray) -> None:
+    """Bilinear resampling of one ``x, y, w, h`` region of ``image`` (a pyramid level ``level_scale`` times smaller
+    than the frame) into ``out`` (H, W, 3); outside the image is black. The sampling grid is separable (columns
+    depend on x only, rows on y only), so the maps are one row and one column, broadcast."""
     height, width = out.shape[:2]
     x, y, w, h = region
-    # Continuous frame coordinates of the pixel centres → pixel-centre coordinates of the pyramid level; the
-    # origin's whole pixels are taken off in float32, exactly, so the level's part samples as the whole level would.
-    origin = (np.asarray(origin_px, np.float64) / level_scale).astype(np.float32)
-    map_x = ((x + (np.arange(width) + 0.5) / width * w) / level_scale - 0.5).astype(np.float32) - origin[0]
-    map_y = ((y + (np.arange(height) + 0.5) / height * h) / level_scale - 0.5).astype(np.float32) - origin[1]
+    # Continuous frame coordinates of the pixel centres → pixel-centre coordinates of the pyramid level.
+    map_x = ((x + (np.arange(width) + 0.5) / width * w) / level_scale - 0.5).astype(np.float32)
+    map_y = ((y + (np.arange(height) + 0.5) / height * h) / level_scale - 0.5).astype(np.float32)
     cv2.remap(image, np.broadcast_to(map_x, (height, width)), np.broadcast_to(map_y[:, None], (height, width)),
               cv2.INTER_LINEAR, dst=out, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
@@ -128,7 +110,7 @@ def extract_crops(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, in
     (padding). Rows are skipped, with the reason in ``skipped``, when the region is not finite, lies outside the
     image, or its part inside the image is smaller than ``min_side_px`` on a side; with ``boxes`` (N, 4) given (e.g.
     the person boxes a padded region was made from), these tests apply to them instead. Regions much larger than the
-    crop are sampled from a pyramid level (no aliasing), built over only their part of the frame.
+    crop are sampled from a pyramid level (no aliasing).
     """
     regions = np.asarray(regions, dtype=np.float64).reshape(-1, 4)
     tested = regions if boxes is None else np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
@@ -147,11 +129,9 @@ def extract_crops(image: np.ndarray, regions: np.ndarray, size_hw: tuple[int, in
     levels = np.minimum(np.floor(np.log2(np.maximum(scale.min(axis=1), 1.0))), MAX_PYRAMID_LEVEL).astype(int)
     crops = np.empty((len(keep), height, width, 3), np.uint8)
     if len(keep):
-        image = np.ascontiguousarray(image)
-        deepest = int(levels.max())
-        pyramid, origin = _pyramid(image, used[levels > 0], deepest) if deepest else ([image], np.zeros(2, int))
+        pyramid = _pyramid(np.ascontiguousarray(image), int(levels.max()))
         for region, level, crop in zip(used, np.minimum(levels, len(pyramid) - 1).tolist(), crops):
-            _sample(pyramid[level], region, 2.0**level, crop, origin if level else np.zeros(2, int))
+            _sample(pyramid[level], region, 2.0**level, crop)
     return CropBatch(crops, keep.astype(np.int64), used[:, :2].copy(), scale, skipped)
 
 
