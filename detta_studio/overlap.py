@@ -11,9 +11,9 @@ kernels).
 
 The middle stage is two calls per item: ``start(item)`` (which may hand the item's heavy work to threads of the
 caller's own and return at once) and ``finish(started)`` (which waits for that work and completes the result).
-With ``lookahead`` 1, item t+1 is started before item t is finished, so the work of two items overlaps: a thread
-that is done with item t's share takes up item t+1's instead of waiting for the slowest share of item t. Items are
-still started in order and finished in order.
+With ``lookahead`` k, items t+1 … t+k are started before item t is finished, so the work of k + 1 items overlaps:
+a thread that is done with item t's share takes up item t+1's instead of waiting for the slowest share of item t.
+Items are still started in order and finished in order.
 
 While it runs, the interpreter's GIL switch interval is ``switch_interval_s`` (1 ms; CPython's default is 5 ms): a
 stage coming back from native code (a model's forward pass) waits up to that long for the GIL while another stage
