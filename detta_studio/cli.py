@@ -73,11 +73,16 @@ class ArgumentParser(argparse.ArgumentParser):
                 and not any(known.startswith(word.split("=", 1)[0]) for known in self._option_string_actions)]
 
 
+def docstring_summary(doc: str | None) -> str:
+    """A docstring's first paragraph (up to its first blank line) as one line: a command's help in listings."""
+    return " ".join((doc or "").strip().split("\n\n", 1)[0].split())
+
+
 def module_summary(module_name: str) -> str:
-    """The first line of a module's docstring, read from its source without importing it."""
+    """The summary (:func:`docstring_summary`) of a module's docstring, read from its source without importing it."""
     spec = importlib.util.find_spec(module_name)
     source = Path(spec.origin).read_text(encoding="utf-8") if spec and spec.origin else ""
-    return (ast.get_docstring(ast.parse(source)) or "").strip().splitlines()[0] if source else ""
+    return docstring_summary(ast.get_docstring(ast.parse(source))) if source else ""
 
 
 def add_command(subcommands, name: str, module_name: str, selected: str | None = None) -> None:
@@ -86,7 +91,7 @@ def add_command(subcommands, name: str, module_name: str, selected: str | None =
     of ``detta bench io``), so that it can import only that one."""
     module = importlib.import_module(module_name)
     doc = (module.__doc__ or "").strip()
-    subparser = subcommands.add_parser(name, help=doc.splitlines()[0], description=doc, epilog=OUTPUT_RULES,
+    subparser = subcommands.add_parser(name, help=docstring_summary(doc), description=doc, epilog=OUTPUT_RULES,
                                        formatter_class=argparse.RawDescriptionHelpFormatter)
     if "selected" in inspect.signature(module.add_arguments).parameters:
         module.add_arguments(subparser, selected=selected)

@@ -22,10 +22,14 @@ def _detta(*args: str, **options) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "detta_studio", *args], capture_output=True, text=True, timeout=120, **options)
 
 
-def test_summaries_are_the_modules_first_docstring_lines():
+def test_summaries_are_the_modules_first_docstring_paragraphs():
     for module_name in COMMANDS.values():
         source = Path(importlib.util.find_spec(module_name).origin).read_text()
-        assert module_summary(module_name) == ast.get_docstring(ast.parse(source)).splitlines()[0]
+        first_paragraph = ast.get_docstring(ast.parse(source)).split("\n\n")[0]
+        assert module_summary(module_name) == " ".join(first_paragraph.split())
+    # A summary that wraps onto a second line is shown whole, not cut at the line end.
+    assert module_summary("detta_studio.commands.train").endswith("(the small skeleton net distilled from `blazepose`).")
+    assert module_summary("detta_studio.bench.tracking").endswith("side by side on the same detections.")
     full = build_parser()  # every command's own arguments
     assert full.parse_args(["info", "x.mcap", "--json"]).json is True
 
