@@ -24,13 +24,6 @@ from detta_studio.errors import DettaError
 from detta_studio.geometry import iou_matrix
 from detta_studio.types import GroundTruth, Tracks
 
-SUMMARY_FIELDS: tuple[str, ...] = (
-    "HOTA", "DetA", "AssA", "LocA", "MOTA", "MOTP", "IDF1", "IDP", "IDR", "recall", "precision",
-    "TP", "FP", "FN", "IDS", "FM", "MT", "PT", "ML", "GT", "frames",
-)
-"""The keys of every result dict, in table order."""
-
-
 def _metrics():
     """The three TrackEval metric objects (silent configuration)."""
     from trackeval.metrics import CLEAR, HOTA, Identity
@@ -109,7 +102,8 @@ def _raw_scores(data: dict) -> dict:
 
 
 def _summary(raw: dict) -> dict:
-    """TrackEval's result dicts → one flat dict of :data:`SUMMARY_FIELDS` (percentages and ints)."""
+    """TrackEval's result dicts → the flat dict every score is: HOTA, DetA, AssA, LocA, MOTA, MOTP, IDF1, IDP, IDR,
+    recall, precision (percentages), then TP, FP, FN, IDS, FM, MT, PT, ML, GT, frames (counts), in that order."""
     hota, clear, identity = raw["HOTA"], raw["CLEAR"], raw["Identity"]
     summary = {
         "HOTA": 100 * float(np.mean(hota["HOTA"])),
@@ -143,7 +137,7 @@ def evaluate_sequence(
     num_frames: int | None = None,
     drop_tracks_on_ignored: bool = False,
 ) -> dict:
-    """Scores one sequence: a flat dict of :data:`SUMMARY_FIELDS`, plus ``"raw"``: TrackEval's own per-metric
+    """Scores one sequence: the flat dict of :func:`_summary`, plus ``"raw"``: TrackEval's own per-metric
     result dicts (needed by :func:`combine`)."""
     raw = _raw_scores(prepare_sequence(ground_truth, tracks, num_frames, drop_tracks_on_ignored))
     return {**_summary(raw), "raw": raw}

@@ -38,7 +38,6 @@ class SequenceInfo:
     width: int
     height: int
     image_dir: str = "img1"
-    image_ext: str = ".jpg"
 
 
 def read_seqinfo(path: str | os.PathLike) -> SequenceInfo:
@@ -54,7 +53,6 @@ def read_seqinfo(path: str | os.PathLike) -> SequenceInfo:
             width=int(section["imWidth"]),
             height=int(section["imHeight"]),
             image_dir=section.get("imDir", "img1"),
-            image_ext=section.get("imExt", ".jpg"),
         )
     except (OSError, configparser.Error) as error:
         raise DettaError(f"{path}: cannot read seqinfo ({error})") from None

@@ -74,7 +74,6 @@ class PipelineRun:
     frames_done: int = 0
     frames_total: int = 0
     error: str | None = None
-    queued_at: float = field(default_factory=time.time)
     started_at: float | None = None
     finished_at: float | None = None
     cancel: threading.Event = field(default_factory=threading.Event, repr=False)

@@ -197,8 +197,6 @@ class MdlTracker:
         self._age = np.zeros(0, np.int64)
         self._lost_s = np.zeros(0)
         self._appearance: np.ndarray | None = None  # (H, B) running histograms
-        self.last_selection = None
-        """The :class:`~detta_studio.track.selection.Selection` of the latest frame (for inspection and tests)."""
 
     def __len__(self) -> int:
         return len(self._ids)
@@ -263,9 +261,7 @@ class MdlTracker:
         # 3.–4. Score and select.
         overlap = self._physical_overlap(state_to_boxes(filters[:, :4]), ground[:, :2] if ground_xy is not None else None)
         Q = self._selection_matrix(support, appearance, overlap, int(timestamp_ns))
-        selection = select(Q, cfg.exact_limit)
-        self.last_selection = selection
-        chosen = selection.chosen & (lost_s <= motion.max_lost_s)
+        chosen = select(Q, cfg.exact_limit).chosen & (lost_s <= motion.max_lost_s)
 
         # 5. Identity.
         ids = self._assign_ids(ids, chosen, support, extended_count)

@@ -261,7 +261,6 @@ def test_prefill_from_ground_truth_and_from_results(make_client, results_path, t
 
 def test_undo_and_redo_per_client_with_conflicts(client):
     a = {"X-Detta-Client": "tab-a"}
-    b = {"X-Detta-Client": "tab-b"}
     first = put(client, 1, 1, {"box": BOX}, "tab-a").json()
     second = put(client, 1, 1, {"box": BOX, "head_yaw_deg": 45.0, "version": first["version"]}, "tab-a").json()
     put(client, 2, 2, {"box": BOX}, "tab-b")

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from annotator.formats import read_annotations
 from detta_studio.cli import main

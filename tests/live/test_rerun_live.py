@@ -10,7 +10,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from detta_studio.live.realtime import RealtimeConfig, run_realtime
 from detta_studio.live.sources import RecordingSource
