@@ -27,8 +27,8 @@ from detta_studio.types import JOINT_NAMES, index_of
 CACHE_DIR = RECORDINGS_DIR / "cache"
 
 
-def is_results_file(recording) -> bool:
-    """A results MCAP with raw observations (not a plain recording)."""
+def has_raw_observations(recording) -> bool:
+    """True for a results MCAP with raw observations (tracks and a raw head or skeleton channel), not a plain recording."""
     return recording.has_topic(channels.TRACKS) and (recording.has_topic(channels.HEAD_RAW) or recording.has_topic(channels.SKELETON_RAW))
 
 
@@ -38,7 +38,7 @@ def results_observations(path: str | os.PathLike, min_iou: float = 0.5) -> Obser
     from detta_studio.recording.reader import Recording
 
     with Recording(path) as recording:
-        if not is_results_file(recording):
+        if not has_raw_observations(recording):
             raise DettaError(f"{path}: not a results MCAP with raw observations (/detta/tracks and /detta/*/raw)")
         config = json.loads(recording.metadata.get(channels.METADATA_CONFIG, {}).get("json", "{}"))
         schedule = config.get("schedule", {})
@@ -152,7 +152,7 @@ def recording_observations(recording_path: str | os.PathLike, config, progress: 
     from detta_studio.recording.results import McapResultsSink
 
     with Recording(recording_path) as recording:
-        if is_results_file(recording):
+        if has_raw_observations(recording):
             return results_observations(recording_path), Path(recording_path), None
         if not recording.ground_truth():
             raise DettaError(f"{recording_path}: no ground truth (/detta/gt/...) to evaluate against")
@@ -183,7 +183,7 @@ def source_observations(source: str, config, progress: bool = True, stages=None)
 
     path = source_recording(source, progress)
     with Recording(path) as recording:
-        results = is_results_file(recording)
+        results = has_raw_observations(recording)
     observations, _, _ = recording_observations(path, config, progress, stages)
     return observations, None if results else path
 
