@@ -53,14 +53,16 @@ class StudioConfig:
 
 
 class RunOptionsBody(BaseModel):
+    """:class:`RunOptions` on the wire, with its defaults."""
+
     model_config = ConfigDict(extra="forbid")
-    detector: str = Field("hog", max_length=100)
-    tracker: str = Field("online", max_length=100)
-    head: str = Field("biternion", max_length=100)
-    skeleton: str = Field("mediapipe", max_length=100)
-    stride: int = Field(1, ge=1, le=100)
-    filter: str = Field("gh", max_length=100)
-    max_frames: int = Field(0, ge=0, description="0 = every frame")
+    detector: str = Field(RunOptions.detector, max_length=100)
+    tracker: str = Field(RunOptions.tracker, max_length=100)
+    head: str = Field(RunOptions.head, max_length=100)
+    skeleton: str = Field(RunOptions.skeleton, max_length=100)
+    stride: int = Field(RunOptions.stride, ge=1, le=100)
+    filter: str = Field(RunOptions.filter, max_length=100)
+    max_frames: int = Field(RunOptions.max_frames, ge=0, description="0 = every frame")
 
 
 class RunRequest(BaseModel):

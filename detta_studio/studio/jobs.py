@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
+from detta_studio.analyze import DEFAULT_SKELETON_MODULE
 from detta_studio.errors import DettaError
 
 
@@ -27,7 +28,7 @@ class RunOptions:
     detector: str = "hog"
     tracker: str = "online"
     head: str = "biternion"
-    skeleton: str = "mediapipe"
+    skeleton: str = DEFAULT_SKELETON_MODULE
     stride: int = 1
     filter: str = "gh"
     max_frames: int = 0

@@ -130,3 +130,7 @@ def test_the_run_form_offers_the_pipelines_defaults(client):
     choices = client.get("/api/choices").json()
     assert choices["default_skeleton"] == DEFAULT_SKELETON_MODULE and DEFAULT_SKELETON_MODULE in choices["skeleton"]
     assert choices["default_detector"]["small.mcap"] in choices["detector"]
+    # A run asked for without options gets the same skeleton module (the API's defaults are RunOptions').
+    assert RunOptions().skeleton == DEFAULT_SKELETON_MODULE
+    schema = client.get("/openapi.json").json()["components"]["schemas"]["RunOptionsBody"]["properties"]
+    assert {name: field["default"] for name, field in schema.items()} == vars(RunOptions())
