@@ -45,10 +45,10 @@ COMMANDS: dict[str, str] = {
 """Subcommand name → module implementing it."""
 
 QUIET_NATIVE_LOGS = {"GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "3", "ABSL_MIN_LOG_LEVEL": "2",
-                     "OPENCV_FFMPEG_LOGLEVEL": "-8", "OPENCV_LOG_LEVEL": "ERROR"}
+                     "OPENCV_FFMPEG_LOGLEVEL": "-8", "OPENCV_LOG_LEVEL": "SILENT"}
 """Environment that silences the info/warning lines native code prints on stderr (mediapipe's glog, TFLite and
-absl; OpenCV and its FFmpeg, e.g. "moov atom not found" for a truncated MP4): the command's own one-line error
-says what is wrong. Set before any command imports those libraries (a value the user set is kept)."""
+absl; OpenCV and its FFmpeg, e.g. "moov atom not found" for a truncated MP4, or OpenCV's own ERROR line for a
+camera index with no camera): the command's own one-line error says what is wrong. Set before any command imports those libraries (a value the user set is kept)."""
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -105,6 +105,14 @@ def test_run_chooses_replay_when_the_recording_has_public_detections(replayable,
     assert "detector: replay (the recording has /detta/public_detections" in capsys.readouterr().out
 
 
+def test_a_missing_camera_is_one_line(tmp_path):
+    """OpenCV logs its own ERROR line for a camera index with no camera; the command's line is the only one."""
+    shown = _detta("run", "99", "--out", str(tmp_path / "cam.mcap"), "--realtime")
+    assert shown.returncode == 2
+    assert shown.stderr.splitlines() == ["detta run: error: 99: cannot open as a video source (camera, stream or video file)"]
+    assert not (tmp_path / "cam.mcap").exists()
+
+
 def test_mediapipe_prints_nothing_on_stderr(capfd):
     from detta_studio.analyze.mediapipe_pose import MediapipeSkeleton
 
