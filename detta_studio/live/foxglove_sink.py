@@ -58,7 +58,6 @@ class FoxgloveServerSink:
         self.host, self.requested_port, self.name = host, port, name
         self.port: int | None = None
         self.subscriptions = _Subscriptions()
-        self.published = 0  # frames published to at least one subscribed channel
         self._server = None
 
     def __enter__(self) -> FoxgloveServerSink:
@@ -93,21 +92,17 @@ class FoxgloveServerSink:
         """Publishes one frame's image, annotations and JSON messages on the channels someone watches."""
         watched = self.subscriptions.watched
         frame, t = result.frame.index, result.frame.timestamp_ns
-        sent = False
         if watched(channels.COLOR):
             ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(result.frame.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
             if ok:
                 message = CompressedImage(frame_id="camera", data=jpeg.tobytes(), format="jpeg")
                 set_timestamp(message, t)
                 self._image.log(message.SerializeToString(), log_time=t)
-                sent = True
         if watched(channels.ANNOTATIONS):
             drawn = result_annotations(t, result.tracks, result.head, result.skeleton, result.head_raw, result.skeleton_raw)
             self._annotations.log(drawn.SerializeToString(), log_time=t)
-            sent = True
         if watched(channels.GT_ANNOTATIONS) and result.ground_truth is not None:
             self._gt_annotations.log(ground_truth_annotations(t, result.ground_truth).SerializeToString(), log_time=t)
-            sent = True
         encoders = {channels.DETECTIONS: (channels.encode_detections, result.detections), channels.TRACKS: (channels.encode_tracks, result.tracks),
                     channels.HEAD_RAW: (channels.encode_head, result.head_raw), channels.HEAD_FILTERED: (channels.encode_head, result.head),
                     channels.SKELETON_RAW: (channels.encode_skeleton, result.skeleton_raw),
@@ -115,8 +110,6 @@ class FoxgloveServerSink:
         for topic, (encode, record) in encoders.items():
             if record is not None and watched(topic):
                 self._json[topic].log(channels.dumps(encode(frame, t, record)), log_time=t)
-                sent = True
-        self.published += sent
 
     def __exit__(self, *exc: object) -> None:
         if self._server is not None:
