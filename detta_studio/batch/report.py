@@ -8,6 +8,7 @@ PCO and PCKh pool every scored person of every recording (the accumulators' sums
 from __future__ import annotations
 
 from detta_studio.evaluate import mot
+from detta_studio.evaluate.quality import format_number
 from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator
 
 MOT_FIELDS = ("MOTA", "IDF1", "HOTA", "MOTP", "TP", "FP", "FN", "IDS", "GT")
@@ -85,17 +86,13 @@ def batch_report(rows: list[dict], stats_by_name: dict[str, dict], wall_s: float
     }
 
 
-def _number(value, digits: int = 1) -> str:
-    return "–" if value is None else f"{value:.{digits}f}"
-
-
 def _cells(row: dict) -> list[str]:
     if row["status"] == "failed":
         return [row["name"], "failed", "", "", "", "", "", "", "", ""]
     motion = row["mot"] or {}
-    return [row["name"], row["status"], str(row["frames"]), _number(row["seconds"]), _number(row["hz"]),
-            _number(motion.get("MOTA")), _number(motion.get("IDF1")), _number(motion.get("HOTA")),
-            _number(row["pco"]), _number(row["pckh"])]
+    return [row["name"], row["status"], str(row["frames"]), format_number(row["seconds"]), format_number(row["hz"]),
+            format_number(motion.get("MOTA")), format_number(motion.get("IDF1")), format_number(motion.get("HOTA")),
+            format_number(row["pco"]), format_number(row["pckh"])]
 
 
 def _combined_cells(report: dict) -> list[str]:
@@ -104,9 +101,9 @@ def _combined_cells(report: dict) -> list[str]:
     head = (combined["attributes"]["head"] or {}).get("filtered") or {}
     skeleton = (combined["attributes"]["skeleton"] or {}).get("filtered") or {}
     status = f"{report['done']}+{report['skipped']} ok"
-    return ["COMBINED", status, str(report["frames"]), _number(report["processing_s"]), "",
-            _number(motion.get("MOTA")), _number(motion.get("IDF1")), _number(motion.get("HOTA")),
-            _number(head.get("pco")), _number((skeleton.get("pckh") or {}).get("mean"))]
+    return ["COMBINED", status, str(report["frames"]), format_number(report["processing_s"]), "",
+            format_number(motion.get("MOTA")), format_number(motion.get("IDF1")), format_number(motion.get("HOTA")),
+            format_number(head.get("pco")), format_number((skeleton.get("pckh") or {}).get("mean"))]
 
 
 HEADER = ["recording", "status", "frames", "s", "Hz", "MOTA", "IDF1", "HOTA", "PCO", "PCKh"]

@@ -268,8 +268,7 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def format_table(result: dict) -> str:
-    def number(value, digits: int = 1) -> str:
-        return "–" if value is None else f"{value:.{digits}f}"
+    from detta_studio.evaluate.quality import format_number
 
     header = (f"{'recording':<11} {'budget':>6} {'load':>5} {'target':>6} {'Hz':>5} {'p50':>6} {'p95':>6} {'max':>6} {'drop':>4} "
               f"{'stride h/s':>11} {'PCO':>5} {'PCKh':>5} {'fixed h/s':>9} {'PCO':>5} {'PCKh':>5}")
@@ -278,10 +277,10 @@ def format_table(result: dict) -> str:
         latency, stride, fixed = row["latency_ms"], row["effective_stride"], row["fixed_strides"]
         quality, fixed_quality = row["quality"], row["fixed_stride_quality"] or {"pco": None, "pckh_mean": None}
         fixed_text = f"{fixed['head'] or '–'}/{fixed['skeleton'] or '–'}"
-        lines.append(f"{row['recording']:<11} {row['budget_ms']:>6g} {number(row['load_average_1min']['before']):>5} {number(row['target_hz']):>6} {number(row['achieved_hz']):>5} "
-                     f"{number(latency['p50']):>6} {number(latency['p95']):>6} {number(latency['max']):>6} {row['dropped_frames']:>4} "
-                     f"{number(stride['head'], 2) + '/' + number(stride['skeleton'], 1):>11} {number(quality['pco']):>5} "
-                     f"{number(quality['pckh_mean']):>5} {fixed_text:>9} {number(fixed_quality['pco']):>5} {number(fixed_quality['pckh_mean']):>5}")
+        lines.append(f"{row['recording']:<11} {row['budget_ms']:>6g} {format_number(row['load_average_1min']['before']):>5} {format_number(row['target_hz']):>6} {format_number(row['achieved_hz']):>5} "
+                     f"{format_number(latency['p50']):>6} {format_number(latency['p95']):>6} {format_number(latency['max']):>6} {row['dropped_frames']:>4} "
+                     f"{format_number(stride['head'], 2) + '/' + format_number(stride['skeleton'], 1):>11} {format_number(quality['pco']):>5} "
+                     f"{format_number(quality['pckh_mean']):>5} {fixed_text:>9} {format_number(fixed_quality['pco']):>5} {format_number(fixed_quality['pckh_mean']):>5}")
     if result.get("equal_cost"):
         lines += ["", "equal modelled cost, replayed over cached stride-1 observations (quality %; deadline = the fixed "
                   "stride's cost frame by frame; constant = one budget per frame, no more in total)",
@@ -291,8 +290,8 @@ def format_table(result: dict) -> str:
             fixed, deadline, constant = row["fixed_stride_quality"], row["quality"], row["constant_budget_quality"]
             counts = {kind: "/".join(str(row["analyses"][m][kind]) for m in ("head", "skeleton") if m in row["analyses"])
                       for kind in ("fixed", "deadline", "constant_budget")}
-            lines.append(f"{row['tracks']:<7} {row['stride']:>6} {number(fixed.get('pco')):>9} {number(deadline.get('pco')):>8} "
-                         f"{number(constant.get('pco')):>8} {number(fixed.get('pckh_mean')):>10} {number(deadline.get('pckh_mean')):>8} "
-                         f"{number(constant.get('pckh_mean')):>8} {counts['fixed']:>18} {counts['deadline']:>9} {counts['constant_budget']:>9}")
+            lines.append(f"{row['tracks']:<7} {row['stride']:>6} {format_number(fixed.get('pco')):>9} {format_number(deadline.get('pco')):>8} "
+                         f"{format_number(constant.get('pco')):>8} {format_number(fixed.get('pckh_mean')):>10} {format_number(deadline.get('pckh_mean')):>8} "
+                         f"{format_number(constant.get('pckh_mean')):>8} {counts['fixed']:>18} {counts['deadline']:>9} {counts['constant_budget']:>9}")
     lines.append(f"machine: {result['machine']}")
     return "\n".join(lines)

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from detta_studio.errors import DettaError
+from detta_studio.evaluate.quality import format_number
 from detta_studio.metrics import OrientationAccumulator, SkeletonAccumulator
 from detta_studio.filters import FILTERS, AnalysisStep, FilterConfig, ScheduleConfig
 from detta_studio.filters.slots import TrackSlots
@@ -459,10 +460,6 @@ def freeflight_report(observations: ObservationSet, predict: FilterConfig = Filt
     return report
 
 
-def _cell(value: float | None, digits: int = 1) -> str:
-    return "–" if value is None else f"{value:.{digits}f}"
-
-
 def freeflight_markdown(report: dict) -> str:
     """The report as Markdown tables: Table III (PCKh per joint group), Table IV (PCO), filtered vs raw."""
     lines = [f"Source: {report['source']} — {', '.join(f'{k} {v}' for k, v in report['description'].items() if not isinstance(v, dict))}", ""]
@@ -472,22 +469,22 @@ def freeflight_markdown(report: dict) -> str:
 
     def performance(row: dict, attribute: str) -> str:
         if row.get("hz") is not None:
-            return _cell(row["hz"])
-        return _cell(100.0 * row["analysed_share"][attribute]) + " %"
+            return format_number(row["hz"])
+        return format_number(100.0 * row["analysed_share"][attribute]) + " %"
 
     if "wrists" in first["keep"]:
         lines += ["Free-flight, skeleton (PCKh %, the paper's Table III)", "",
                   "| stride | head/neck keep | predict | shoulders keep | predict | elbows keep | predict | wrists keep | predict "
                   f"| {hz_header} |", "|---" * 10 + "|"]
         for stride, row in strides.items():
-            cells = [f"{_cell(row['keep'][g])} | {_cell(row['predict'][g])}" for g in JOINT_GROUPS]
+            cells = [f"{format_number(row['keep'][g])} | {format_number(row['predict'][g])}" for g in JOINT_GROUPS]
             lines.append(f"| {stride} | " + " | ".join(cells) + f" | {performance(row, 'skeleton')} |")
         lines.append("")
     if "pco" in first["keep"]:
         lines += ["Free-flight, head orientation (PCO %, the paper's Table IV)", "",
                   f"| stride | keep | predict | {hz_header} |", "|---|---|---|---|"]
         for stride, row in strides.items():
-            lines.append(f"| {stride} | {_cell(row['keep']['pco'])} | {_cell(row['predict']['pco'])} | {performance(row, 'head')} |")
+            lines.append(f"| {stride} | {format_number(row['keep']['pco'])} | {format_number(row['predict']['pco'])} | {performance(row, 'head')} |")
         lines.append("")
     comparison = report["filtered_vs_raw"]
     sample = comparison["raw"]
@@ -495,25 +492,25 @@ def freeflight_markdown(report: dict) -> str:
     lines += ["Filtered vs raw at stride 1 (the paper's Fig. 3b / 4b; offsets px / degrees, the rest %)", "",
               "| | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for name, cells in comparison.items():
-        lines.append(f"| {name} | " + " | ".join(_cell(cells.get(c), 2 if "offset" in c or "mae" in c else 1) for c in columns) + " |")
+        lines.append(f"| {name} | " + " | ".join(format_number(cells.get(c), 2 if "offset" in c or "mae" in c else 1) for c in columns) + " |")
     if report.get("adaptive"):
         quality = "pckh_mean" if "pckh_mean" in sample else "pco"
         lines += ["", f"Adaptive vs fixed schedule, predict filter ({quality} %, share of track-frames analysed)", "",
                   "| nominal stride | fixed | share | adaptive | share |", "|---|---|---|---|---|"]
         for stride, row in report["adaptive"].items():
-            lines.append(f"| {stride} | {_cell(row['fixed'].get(quality))} | {_cell(100 * row['analysed_share']['fixed'])} % | "
-                         f"{_cell(row['adaptive'].get(quality))} | {_cell(100 * row['analysed_share']['adaptive'])} % |")
+            lines.append(f"| {stride} | {format_number(row['fixed'].get(quality))} | {format_number(100 * row['analysed_share']['fixed'])} % | "
+                         f"{format_number(row['adaptive'].get(quality))} | {format_number(100 * row['analysed_share']['adaptive'])} % |")
     if "joint_frame" in report:
         frames = report["joint_frame"]
         lines += ["", "Joints filtered in the image (the paper) vs relative to the track's box (mean PCKh %)", "",
                   "| stride | image keep | image predict | box keep | box predict |", "|---|---|---|---|---|"]
         for stride in frames["image"]:
-            cells = [_cell(frames[f][stride][column].get("pckh_mean")) for f in ("image", "box") for column in ("keep", "predict")]
+            cells = [format_number(frames[f][stride][column].get("pckh_mean")) for f in ("image", "box") for column in ("keep", "predict")]
             lines.append(f"| {stride} | " + " | ".join(cells) + " |")
     if "biternion_vs_circular" in report:
         lines += ["", "Head yaw: circular g-h against the biternion vector (PCO % / mean error °)", "",
                   "| stride | circular-gh PCO | gh (biternion) PCO | circular-gh error | gh error |", "|---|---|---|---|---|"]
         for stride, row in report["biternion_vs_circular"].items():
-            lines.append(f"| {stride} | {_cell(row['circular-gh']['pco'])} | {_cell(row['gh']['pco'])} | "
-                         f"{_cell(row['circular-gh']['mae_deg'], 2)} | {_cell(row['gh']['mae_deg'], 2)} |")
+            lines.append(f"| {stride} | {format_number(row['circular-gh']['pco'])} | {format_number(row['gh']['pco'])} | "
+                         f"{format_number(row['circular-gh']['mae_deg'], 2)} | {format_number(row['gh']['mae_deg'], 2)} |")
     return "\n".join(lines) + "\n"

@@ -85,7 +85,8 @@ class AttributeQualitySink:
                 "matched_track_frames": self.matched}
 
 
-def _number(value: float | None, digits: int = 1) -> str:
+def format_number(value: float | None, digits: int = 1) -> str:
+    """A table cell: ``value`` with ``digits`` decimals, "–" for None (not measured)."""
     return "–" if value is None else f"{value:.{digits}f}"
 
 
@@ -97,13 +98,13 @@ def format_quality(quality: dict) -> str:
         lines.append(f"{'skeleton':<10} " + " ".join(f"{g:>10}" for g in groups) + f" {'offset px':>10}")
         for name in ("raw", "filtered"):
             cells = quality["skeleton"][name]
-            values = " ".join(f"{_number(cells['pckh'][g]):>10}" for g in groups)
-            lines.append(f"{name:<10} {values} {_number(cells['offset_px'], 2):>10}")
+            values = " ".join(f"{format_number(cells['pckh'][g]):>10}" for g in groups)
+            lines.append(f"{name:<10} {values} {format_number(cells['offset_px'], 2):>10}")
     if quality["head"]:
         lines.append(f"{'head':<10} {'PCO %':>10} {'error °':>10}")
         for name in ("raw", "filtered"):
             cells = quality["head"][name]
-            lines.append(f"{name:<10} {_number(cells['pco']):>10} {_number(cells['mae_deg'], 2):>10}")
+            lines.append(f"{name:<10} {format_number(cells['pco']):>10} {format_number(cells['mae_deg'], 2):>10}")
     return "\n".join(lines)
 
 
