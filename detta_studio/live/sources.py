@@ -202,14 +202,12 @@ class McapFollowSource:
         from mcap.exceptions import McapError
         from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
         from mcap.stream_reader import StreamReader
-        from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
-        from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
         from detta_studio.recording import channels
         from detta_studio.recording.reader import (CALIBRATION_SCHEMAS, COLOR_ENCODINGS, DEPTH_ENCODINGS, IMAGE_SCHEMAS,
-                                                   decode_calibration, decode_image)
+                                                   decode_calibration, decode_image, decoder_factories)
 
-        factories = [ProtobufDecoderFactory(), Ros2DecoderFactory()]
+        factories = decoder_factories()
         schemas: dict[int, Schema] = {}
         channels_by_id: dict[int, Channel] = {}
         decoders: dict[int, Callable[[bytes], Any]] = {}

@@ -1,9 +1,11 @@
 """Reading MCAP recordings: camera frames (RGB, paired depth, calibration) and the project's JSON channels.
 
-Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rgb8, bgr8, rgba8, bgra8, mono8,
-16UC1 depth in mm, 32FC1 depth in m), ``foxglove.CameraCalibration``, and the ROS 2 ``sensor_msgs/msg/Image``,
+Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rgb8, bgr8, rgba8, bgra8, mono8, their
+16-bit forms rgb16 … bgra16, YUV 4:2:2 uyvy / yuyv, 16UC1 or mono16 depth in mm, 32FC1 depth in m),
+``foxglove.CameraCalibration``, in protobuf or JSON, and the ROS 2 ``sensor_msgs/msg/Image``,
 ``sensor_msgs/msg/CompressedImage`` and ``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
-and first message; every choice can be overridden.
+and first message; every choice can be overridden. A file written without a summary section (or without its
+statistics) is read by scanning it once.
 
 Frame ``i`` is the ``i``-th message of the image channel in the file, whatever the timestamps: two frames logged
 at the same time, or a frame logged before its predecessor, keep their places (:meth:`Recording.timestamp_anomalies`
@@ -12,23 +14,27 @@ counts such frames, ``detta info`` reports them). Every chunk read is checked ag
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 import os
 import struct
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, BinaryIO
 
 import cv2
 import numpy as np
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader, make_reader
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Message, Schema, Statistics
+from mcap.stream_reader import StreamReader
+from mcap.summary import Summary
 from mcap.writer import MCAP0_MAGIC
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
@@ -43,13 +49,41 @@ CONTENT_ID_FRAMES = 8
 """How many first frames :attr:`Recording.content_id` hashes."""
 IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
 CALIBRATION_SCHEMAS = {"foxglove.CameraCalibration", "sensor_msgs/msg/CameraInfo"}
-COLOR_ENCODINGS = {"rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC3", "8UC1"}
+YUV422_CONVERSIONS = {"uyvy": cv2.COLOR_YUV2RGB_UYVY, "yuv422": cv2.COLOR_YUV2RGB_UYVY,
+                      "yuyv": cv2.COLOR_YUV2RGB_YUYV, "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUYV}
+"""YUV 4:2:2 encodings (Foxglove's and ROS's names; ``yuv422`` is UYVY) → their OpenCV conversion to RGB."""
+RAW_COLOUR_LAYOUTS = {
+    "rgb8": (3, 1), "bgr8": (3, 1), "8UC3": (3, 1), "rgba8": (4, 1), "bgra8": (4, 1), "mono8": (1, 1), "8UC1": (1, 1),
+    "rgb16": (3, 2), "bgr16": (3, 2), "rgba16": (4, 2), "bgra16": (4, 2), **{name: (2, 1) for name in YUV422_CONVERSIONS},
+}
+"""Raw colour encodings → (values per pixel, bytes per value)."""
+COLOR_ENCODINGS = set(RAW_COLOUR_LAYOUTS)
 DEPTH_ENCODINGS = {"16UC1", "32FC1", "mono16"}
+
+
+def _json_camera_message(data: bytes) -> SimpleNamespace:
+    """A JSON image or calibration message (Foxglove's JSON form: ``data`` is base64) → an object with the
+    fields as attributes, as the protobuf and ROS 2 decoders give."""
+    fields = json.loads(data)
+    if not isinstance(fields, dict):
+        raise ValueError("the JSON message is not an object")
+    if "data" in fields:
+        fields["data"] = base64.b64decode(fields["data"], validate=True)
+    return SimpleNamespace(**fields)
 
 
 class _JsonDecoderFactory(DecoderFactory):
     def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
-        return json.loads if message_encoding == "json" else None
+        if message_encoding != "json":
+            return None
+        if schema is not None and schema.name in IMAGE_SCHEMAS | CALIBRATION_SCHEMAS:
+            return _json_camera_message
+        return json.loads
+
+
+def decoder_factories() -> list[DecoderFactory]:
+    """The message decoders of recordings: protobuf, ROS 2 CDR, JSON (camera messages as objects, others as dicts)."""
+    return [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
 
 
 @dataclass(frozen=True)
@@ -136,34 +170,35 @@ def encoded_image_size(data: bytes) -> tuple[int, int] | None:
 
 
 def _decode_raw(width: int, height: int, encoding: str, step: int, data: bytes) -> np.ndarray:
-    """Pixels of a raw image message → (H, W, 3) uint8 RGB, or (H, W) float32 metres for depth encodings."""
-    channels_by_encoding = {"rgb8": 3, "bgr8": 3, "8UC3": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1}
-    pixel_bytes = {"16UC1": 2, "mono16": 2, "32FC1": 4}.get(encoding) or channels_by_encoding.get(encoding)
-    if pixel_bytes is None:
+    """Pixels of a raw image message → (H, W, 3) uint8 RGB, or (H, W) float32 metres for depth encodings.
+    16-bit colour keeps each channel's high byte; 16-bit data is little-endian."""
+    layout = RAW_COLOUR_LAYOUTS.get(encoding) or {"16UC1": (1, 2), "mono16": (1, 2), "32FC1": (1, 4)}.get(encoding)
+    if layout is None:
         raise ValueError(f"unsupported image encoding {encoding!r}")
+    channel_count, channel_bytes = layout
     if width < 1 or height < 1:
         raise ValueError(f"image of {width}x{height} px (expected at least 1x1)")
-    if step < width * pixel_bytes or len(data) < height * step:
-        raise ValueError(f"{encoding} image {width}x{height} needs step >= {width * pixel_bytes} and "
-                         f"{height} rows of it, got step {step} and {len(data)} bytes")
+    if step < width * channel_count * channel_bytes or step % channel_bytes or len(data) < height * step:
+        raise ValueError(f"{encoding} image {width}x{height} needs step >= {width * channel_count * channel_bytes} (a "
+                         f"multiple of {channel_bytes}) and {height} rows of it, got step {step} and {len(data)} bytes")
+    dtype = {1: np.uint8, 2: "<u2", 4: "<f4"}[channel_bytes]
+    rows = np.frombuffer(data, dtype=dtype, count=height * step // channel_bytes).reshape(height, step // channel_bytes)
+    pixels = rows[:, : width * channel_count].reshape(height, width, channel_count)
     if encoding in ("16UC1", "mono16"):
-        rows = np.frombuffer(data, dtype="<u2", count=height * step // 2).reshape(height, step // 2)
-        return rows[:, :width].astype(np.float32) / 1000.0
+        return pixels[:, :, 0].astype(np.float32) / 1000.0
     if encoding == "32FC1":
-        rows = np.frombuffer(data, dtype="<f4", count=height * step // 4).reshape(height, step // 4)
-        return rows[:, :width].astype(np.float32)
-    n = channels_by_encoding[encoding]
-    rows = np.frombuffer(data, dtype=np.uint8, count=height * step).reshape(height, step)
-    pixels = rows[:, : width * n].reshape(height, width, n)
-    if encoding in ("bgr8", "8UC3"):
-        return np.ascontiguousarray(pixels[:, :, ::-1])
-    if encoding == "rgba8":
-        return np.ascontiguousarray(pixels[:, :, :3])
-    if encoding == "bgra8":
-        return np.ascontiguousarray(pixels[:, :, 2::-1])
-    if n == 1:
+        return pixels[:, :, 0].astype(np.float32)
+    if channel_bytes == 2:
+        pixels = (pixels >> 8).astype(np.uint8)
+    if encoding in YUV422_CONVERSIONS:
+        if width % 2:
+            raise ValueError(f"{encoding} image of odd width {width} (YUV 4:2:2 pairs pixels)")
+        return cv2.cvtColor(np.ascontiguousarray(pixels), YUV422_CONVERSIONS[encoding])
+    if channel_count == 1:
         return np.repeat(pixels, 3, axis=2)
-    return pixels.copy()
+    if encoding.startswith("bgr") or encoding == "8UC3":
+        return np.ascontiguousarray(pixels[:, :, 2::-1])
+    return np.ascontiguousarray(pixels[:, :, :3])
 
 
 def decode_compressed(data: bytes) -> np.ndarray:
@@ -196,6 +231,29 @@ def decode_calibration(schema_name: str, message: Any) -> Intrinsics:
         raise ValueError(f"camera matrix K {k} is not a valid 3x3 intrinsic matrix")
     distortion = tuple(float(v) for v in d) if any(d) else None
     return Intrinsics(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(message.width), int(message.height), distortion)
+
+
+def _scanned_summary(stream: BinaryIO) -> Summary:
+    """A summary made by reading every record, for a file written without one: its schemas, channels and message
+    counts and times, and no chunk indexes (its messages are then read in one pass, as an unchunked file's)."""
+    summary = Summary()
+    counts: Counter[int] = Counter()
+    times: list[int] = []
+    stream.seek(0)
+    for record in StreamReader(stream, validate_crcs=True).records:
+        if isinstance(record, Schema):
+            summary.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            summary.channels[record.id] = record
+        elif isinstance(record, Message):
+            counts[record.channel_id] += 1
+            times.append(record.log_time)
+    stream.seek(0)
+    summary.statistics = Statistics(
+        attachment_count=0, channel_count=len(summary.channels), channel_message_counts=dict(counts), chunk_count=0,
+        message_count=len(times), message_end_time=max(times, default=0), message_start_time=min(times, default=0),
+        metadata_count=0, schema_count=len(summary.schemas))
+    return summary
 
 
 class _MessageTable:
@@ -292,11 +350,14 @@ class Recording:
             self._stream.close()
             raise DettaError(f"{self.path}: not a readable MCAP file ({type(error).__name__}: {error})") from None
         if summary is None or summary.statistics is None:
-            self._stream.close()
-            raise DettaError(f"{self.path}: MCAP file has no summary (truncated or still being written)")
+            try:
+                summary = _scanned_summary(self._stream)
+            except (McapError, struct.error, ValueError, EOFError, OSError) as error:
+                self._stream.close()
+                raise DettaError(f"{self.path}: not a readable MCAP file ({type(error).__name__}: {error})") from None
         self._summary = summary
         self._chunks = ChunkReader(self._stream, summary)
-        self._decoder_factories: list[DecoderFactory] = [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
+        self._decoder_factories = decoder_factories()
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
         self._channels_by_topic = {c.topic: c for c in summary.channels.values()}
         self._image_index: _MessageTable | None = None
@@ -359,8 +420,25 @@ class Recording:
             return None
         if "Compressed" in schema:
             return "color"
-        encoding = self._channels_by_topic[topic].metadata.get("encoding") or self._first_message(topic).encoding
+        encoding = self._raw_encoding(topic)
         return "depth" if encoding in DEPTH_ENCODINGS else "color" if encoding in COLOR_ENCODINGS else None
+
+    def _raw_encoding(self, topic: str) -> str:
+        """The pixel encoding of a raw image topic (from its channel metadata, else its first message)."""
+        return self._channels_by_topic[topic].metadata.get("encoding") or self._first_message(topic).encoding
+
+    def _no_colour_topic(self, kinds: dict[str, str | None]) -> DettaError:
+        """The error for a file without a colour image topic, saying what each image topic is."""
+        def described(topic: str) -> str:
+            if not self._count(topic):
+                return "no messages"
+            if kinds[topic] == "depth":
+                return f"depth, {self._raw_encoding(topic)}"
+            return f"encoding {self._raw_encoding(topic)!r} not supported (supported: {', '.join(sorted(COLOR_ENCODINGS))})"
+
+        images = [f"{t} ({described(t)})" for t in kinds if self._schema_name(t) in IMAGE_SCHEMAS]
+        return DettaError(f"{self.path}: no colour image topic found (image topics: {'; '.join(images) or 'none'}; "
+                          f"all topics: {', '.join(kinds) or 'none'})")
 
     def _discover(self, image_topic: str | None, depth_topic: str | None, calibration_topic: str | None) -> tuple[str, str | None, str | None]:
         topics = sorted(self._channels_by_topic)
@@ -374,7 +452,7 @@ class Recording:
         if not image_topic:
             colors = [t for t in topics if kinds.get(t) == "color"]
             if not colors:
-                raise DettaError(f"{self.path}: no image topic found (topics: {', '.join(topics) or 'none'})")
+                raise self._no_colour_topic(kinds)
             # Prefer the topic with most frames, then a name that says colour.
             colors.sort(key=lambda t: (-self._count(t), not any(w in t.lower() for w in ("color", "rgb")), t))
             image_topic = colors[0]
@@ -424,12 +502,16 @@ class Recording:
             raise DettaError(f"{self.path}: topic {self.image_topic}: first image is {size[0]}x{size[1]} px")
         return size
 
-    def _first_and_last_time(self, topic: str) -> tuple[int, int]:
-        """Log times of a topic's first and last message (reads only the first and last chunk holding it)."""
-        first = next(self.raw_messages([topic]))[2].log_time
-        last = self._chunks.last_log_time(topic) if self._summary.chunk_indexes else None
+    def _frame_time_span(self) -> tuple[int, int]:
+        """Log times of the earliest and latest camera frame (of a chunked file, read only from the first and last
+        chunks holding frames)."""
+        if not self._summary.chunk_indexes:  # mcap's reverse iteration does not reverse an unchunked file
+            times = self._images().log_times
+            return int(times.min()), int(times.max())
+        first = next(self.raw_messages([self.image_topic]))[2].log_time
+        last = self._chunks.last_log_time(self.image_topic)
         if last is None:
-            last = next(self._reader.iter_messages(topics=[topic], reverse=True))[2].log_time
+            last = next(self._reader.iter_messages(topics=[self.image_topic], reverse=True))[2].log_time
         return int(first), int(last)
 
     def _read_info(self) -> RecordingInfo:
@@ -438,7 +520,7 @@ class Recording:
         start_ns = int(min(starts)) if starts else int(self._summary.statistics.message_start_time)
         end_ns = int(self._summary.statistics.message_end_time)
         if frame_count:
-            start_ns, end_ns = self._first_and_last_time(self.image_topic)
+            start_ns, end_ns = self._frame_time_span()
         duration_s = (end_ns - start_ns) / 1e9
         fps = (frame_count - 1) / duration_s if frame_count > 1 and duration_s > 0 else 0.0
         recorded_fps = self._metadata.get(channels.METADATA_RECORDING, {}).get("fps")
