@@ -204,8 +204,8 @@ class McapFollowSource:
         from mcap.stream_reader import StreamReader
 
         from detta_studio.recording import channels
-        from detta_studio.recording.reader import (CALIBRATION_SCHEMAS, COLOR_ENCODINGS, DEPTH_ENCODINGS, IMAGE_SCHEMAS,
-                                                   decode_calibration, decode_image, decoder_factories)
+        from detta_studio.recording.reader import (CALIBRATION_SCHEMAS, IMAGE_SCHEMAS, decode_calibration, decode_image,
+                                                   decoder_factories, encoding_kind, image_kind)
 
         factories = decoder_factories()
         schemas: dict[int, Schema] = {}
@@ -246,9 +246,9 @@ class McapFollowSource:
                 if name in CALIBRATION_SCHEMAS:
                     kind = "calibration"
                 elif name in IMAGE_SCHEMAS:
-                    encoding = "jpeg" if "Compressed" in name else channel.metadata.get("encoding") or decode(message).encoding
-                    candidate, wanted = (("depth", self.depth_topic) if encoding in DEPTH_ENCODINGS else
-                                         ("color", self.image_topic) if encoding in COLOR_ENCODINGS | {"jpeg"} else (None, None))
+                    encoding = channel.metadata.get("encoding")
+                    candidate = encoding_kind(encoding) if encoding and "Compressed" not in name else image_kind(name, decode(message))
+                    wanted = {"depth": self.depth_topic, "color": self.image_topic}.get(candidate)
                     taken = candidate in kinds.values()
                     if candidate and (channel.topic == wanted if wanted else not taken) and (candidate == "color" or self.depth):
                         kind = candidate

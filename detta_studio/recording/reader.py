@@ -3,7 +3,8 @@
 Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rgb8, bgr8, rgba8, bgra8, mono8, their
 16-bit forms rgb16 … bgra16, YUV 4:2:2 uyvy / yuyv, 16UC1 or mono16 depth in mm, 32FC1 depth in m),
 ``foxglove.CameraCalibration``, in protobuf or JSON, and the ROS 2 ``sensor_msgs/msg/Image``,
-``sensor_msgs/msg/CompressedImage`` and ``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
+``sensor_msgs/msg/CompressedImage`` (JPEG / PNG colour, or image_transport's 16UC1 ``compressedDepth``) and
+``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
 and first message; every choice can be overridden. A file written without a summary section (or without its
 statistics) is read by scanning it once.
 
@@ -214,9 +215,35 @@ def decode_compressed(data: bytes) -> np.ndarray:
     return rgb
 
 
+def _decode_compressed_depth(fmt: str, data: bytes) -> np.ndarray:
+    """image_transport's ``compressedDepth`` (format ``"16UC1; compressedDepth png"``): a 12-byte header, then a
+    16-bit PNG of depth in mm → (H, W) float32 metres. Its 32FC1 form (quantised inverse depth) is not read."""
+    if not fmt.startswith("16UC1"):
+        raise ValueError(f"compressedDepth image of format {fmt!r} (only 16UC1 is read)")
+    depth = cv2.imdecode(np.frombuffer(data[12:], np.uint8), cv2.IMREAD_UNCHANGED)
+    if depth is None or depth.dtype != np.uint16 or depth.ndim != 2:
+        raise ValueError("the compressedDepth data is not a 16-bit PNG after its 12-byte header")
+    return depth.astype(np.float32) / 1000.0
+
+
+def encoding_kind(encoding: str) -> str | None:
+    """'color', 'depth' or None (not read) for a raw image encoding."""
+    return "depth" if encoding in DEPTH_ENCODINGS else "color" if encoding in COLOR_ENCODINGS else None
+
+
+def image_kind(schema_name: str, message: Any) -> str | None:
+    """'color', 'depth' or None (not read) of a decoded image message: compressed images are colour except
+    image_transport's ``compressedDepth``; raw images by their encoding."""
+    if "Compressed" in schema_name:
+        return "depth" if "compresseddepth" in str(message.format).lower() else "color"
+    return encoding_kind(message.encoding)
+
+
 def decode_image(schema_name: str, message: Any) -> np.ndarray:
-    """A decoded image message (protobuf or ROS 2) → RGB (H, W, 3) uint8 or depth (H, W) float32 metres."""
+    """A decoded image message (protobuf, ROS 2 or ROS 1, JSON) → RGB (H, W, 3) uint8 or depth (H, W) float32 metres."""
     if schema_name in ("foxglove.CompressedImage", "sensor_msgs/msg/CompressedImage"):
+        if "compresseddepth" in str(message.format).lower():
+            return _decode_compressed_depth(str(message.format), bytes(message.data))
         return decode_compressed(bytes(message.data))
     if schema_name in ("foxglove.RawImage", "sensor_msgs/msg/Image"):
         return _decode_raw(message.width, message.height, message.encoding, message.step, bytes(message.data))
@@ -418,10 +445,10 @@ class Recording:
         schema = self._schema_name(topic)
         if schema not in IMAGE_SCHEMAS or self._count(topic) == 0:
             return None
-        if "Compressed" in schema:
-            return "color"
-        encoding = self._raw_encoding(topic)
-        return "depth" if encoding in DEPTH_ENCODINGS else "color" if encoding in COLOR_ENCODINGS else None
+        encoding = self._channels_by_topic[topic].metadata.get("encoding")  # written by this project's writer
+        if encoding and "Compressed" not in schema:
+            return encoding_kind(encoding)
+        return image_kind(schema, self._first_message(topic))
 
     def _raw_encoding(self, topic: str) -> str:
         """The pixel encoding of a raw image topic (from its channel metadata, else its first message)."""
@@ -433,7 +460,7 @@ class Recording:
             if not self._count(topic):
                 return "no messages"
             if kinds[topic] == "depth":
-                return f"depth, {self._raw_encoding(topic)}"
+                return "depth" if "Compressed" in self._schema_name(topic) else f"depth, {self._raw_encoding(topic)}"
             return f"encoding {self._raw_encoding(topic)!r} not supported (supported: {', '.join(sorted(COLOR_ENCODINGS))})"
 
         images = [f"{t} ({described(t)})" for t in kinds if self._schema_name(t) in IMAGE_SCHEMAS]

@@ -3,7 +3,7 @@ folder with ``metadata.yaml``), read with the pure-Python ``rosbags`` package.
 
 Topics used: one colour image topic (``sensor_msgs/Image`` in a colour encoding, or ``sensor_msgs/CompressedImage``
 whose bytes are copied as they are) → ``/camera/color``; one depth topic (``sensor_msgs/Image`` ``16UC1`` mm or
-``32FC1`` m) → ``/camera/depth``; the first ``sensor_msgs/CameraInfo`` → ``/camera/calibration`` (pinhole from
+``32FC1`` m, or image_transport's 16UC1 ``compressedDepth``) → ``/camera/depth``; the first ``sensor_msgs/CameraInfo`` → ``/camera/calibration`` (pinhole from
 ``K``, plumb-bob distortion from ``D``). Without ``--image-topic`` / ``--depth-topic`` the first topic of each kind in
 name order is taken. Each message is logged at its header stamp (the bag's receive time where the stamp is 0).
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 from detta_studio.errors import DettaError
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording import channels
-from detta_studio.recording.reader import COLOR_ENCODINGS, DEPTH_ENCODINGS, decode_image
+from detta_studio.recording.reader import decode_image, image_kind
 from detta_studio.recording.writer import McapWriter
 from detta_studio.types import Intrinsics
 
@@ -80,12 +80,10 @@ def _choose_topics(reader, source: Path, image_topic: str | None, depth_topic: s
     kinds: dict[str, str] = {}
     for topic in sorted(by_topic):
         msgtype = by_topic[topic][0].msgtype
-        if msgtype == COMPRESSED_IMAGE:
-            kinds[topic] = "colour"
-        elif msgtype == IMAGE:
+        if msgtype in (IMAGE, COMPRESSED_IMAGE):
             first = _first_message(reader, by_topic[topic])
-            encoding = getattr(first, "encoding", "")
-            kinds[topic] = "colour" if encoding in COLOR_ENCODINGS else "depth" if encoding in DEPTH_ENCODINGS else "other image"
+            kind = image_kind(msgtype, first) if first is not None else "no messages"
+            kinds[topic] = {"color": "colour", "depth": "depth"}.get(kind, kind or "other image")
         elif msgtype == CAMERA_INFO:
             kinds[topic] = "calibration"
     listed = ", ".join(f"{t} ({k})" for t, k in kinds.items()) or "none"
@@ -143,11 +141,9 @@ def import_ros_bag(source: str | os.PathLike, out: str | os.PathLike, image_topi
                     else:
                         writer.write_rgb(channels.COLOR, timestamp_ns, _decode(source, topic, message))
                     frames += 1
-                else:
+                else:  # depth: raw 16UC1 / 32FC1, or compressedDepth (16UC1)
                     writer.write_depth(channels.DEPTH, timestamp_ns, _decode(source, topic, message),
-                                       "32FC1" if message.encoding == "32FC1" else "16UC1")
-            if frames == 0:
-                raise DettaError(f"{source}: topic {colour} holds no messages")
+                                       "32FC1" if getattr(message, "encoding", "") == "32FC1" else "16UC1")
     finally:
         reader.close()
     return frames
@@ -155,7 +151,7 @@ def import_ros_bag(source: str | os.PathLike, out: str | os.PathLike, image_topi
 
 def _decode(source: Path, topic: str, message):
     try:
-        return decode_image(IMAGE, message)
+        return decode_image(COMPRESSED_IMAGE if hasattr(message, "format") else IMAGE, message)
     except ValueError as error:
         raise DettaError(f"{source}: topic {topic}: {error}") from None
 

@@ -144,3 +144,47 @@ def test_our_own_recordings_are_not_ros_bags_and_a_broken_bag_is_one_error(tmp_p
     with pytest.raises(DettaError, match="broken.bag"):
         import_ros_bag(broken, tmp_path / "out.mcap", progress=False)
     assert not (tmp_path / "out.mcap").exists()
+
+
+def _with_compressed_depth(typestore, ros1: bool) -> list[tuple[str, str, int, object]]:
+    """The bag's messages with depth as image_transport's ``compressedDepth`` (a 12-byte header, then a 16-bit PNG)
+    on a topic that sorts before the colour topic, as a RealSense driver names them."""
+    image_type = typestore.types["sensor_msgs/msg/CompressedImage"]
+    messages = []
+    for topic, msgtype, time_ns, message in _messages(typestore, ros1, compressed=True):
+        if topic == "/camera/depth/image":
+            depth_mm = np.frombuffer(bytes(message.data), np.uint16).reshape(HEIGHT, WIDTH)
+            data = np.concatenate([np.zeros(12, np.uint8), cv2.imencode(".png", depth_mm)[1].ravel()])
+            message = image_type(header=message.header, format="16UC1; compressedDepth png", data=data)
+            topic, msgtype = "/camera/aligned_depth_to_color/image_raw/compressedDepth", image_type.__msgtype__
+        messages.append((topic, msgtype, time_ns, message))
+    return messages
+
+
+def test_compressed_depth_is_depth_not_the_colour_topic(tmp_path):
+    """Import of a ROS 1 bag, and a ROS 2 bag's MCAP file read as a recording: compressedDepth is the depth topic."""
+    from rosbags.rosbag1 import Writer as Ros1Writer
+    from rosbags.rosbag2 import StoragePlugin, Writer as Ros2Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ros1 = get_typestore(Stores.ROS1_NOETIC)
+    with Ros1Writer(tmp_path / "run.bag") as writer:
+        connections = {}
+        for topic, msgtype, time_ns, message in _with_compressed_depth(ros1, ros1=True):
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=ros1)
+            writer.write(connections[topic], time_ns, ros1.serialize_ros1(message, msgtype))
+    assert import_ros_bag(tmp_path / "run.bag", tmp_path / "run.mcap", progress=False) == FRAMES
+    _check_recording(tmp_path / "run.mcap")
+
+    ros2 = get_typestore(Stores.ROS2_HUMBLE)
+    with Ros2Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {}
+        for topic, msgtype, time_ns, message in _with_compressed_depth(ros2, ros1=False):
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=ros2)
+            writer.write(connections[topic], time_ns, ros2.serialize_cdr(message, msgtype))
+    with Recording(next((tmp_path / "bag").glob("*.mcap"))) as recording:
+        assert recording.image_topic == "/camera/color/image"
+        assert recording.depth_topic == "/camera/aligned_depth_to_color/image_raw/compressedDepth"
+        assert all(np.allclose(frame.depth, 2.0 + 0.1 * frame.index) for frame in recording.frames())
