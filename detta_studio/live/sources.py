@@ -95,7 +95,7 @@ class RecordingSource:
 
 class VideoSource:
     """OpenCV ``VideoCapture`` on ``spec``: a device index or ``/dev/videoN`` (live), an RTSP/HTTP URL (live) or a
-    video file (paced at the file's frame rate; timestamps from the file). Live frames are stamped with the wall
+    video file (paced by its frames' presentation times). Live frames are stamped with the wall
     clock (ns) at arrival. ``stall_timeout_s`` bounds how long OpenCV may wait to open or read a live stream."""
 
     def __init__(self, spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S) -> None:
@@ -120,8 +120,10 @@ class VideoSource:
     def frames(self) -> Iterator[Frame]:
         import cv2
 
+        from detta_studio.recording.importers import video_frame_time_ns
+
         check = FrameSizeCheck(self.name)
-        index = 0
+        index, timestamp_ns = 0, None
         while True:
             ok, bgr = self._capture.read()
             if not ok or bgr is None:
@@ -129,7 +131,7 @@ class VideoSource:
                     return  # end of the file
                 raise SourceEnded(f"{self.name}: the stream stopped delivering frames (disconnected or stalled)")
             if self.paced:
-                timestamp_ns = int(round(index * 1e9 / self.fps))
+                timestamp_ns = video_frame_time_ns(self._capture, index, self.fps, timestamp_ns)
             else:
                 timestamp_ns = time.time_ns()
             rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB) if bgr.ndim == 3 else np.repeat(bgr[:, :, None], 3, axis=2)

@@ -4,7 +4,7 @@ Images go to ``/camera/color`` as ``foxglove.CompressedImage`` (JPEG files are c
 is encoded once); a MOTChallenge ``det/det.txt`` becomes ``/detta/public_detections`` and ``gt/gt.txt`` the
 ``/detta/gt/tracks`` channel, one message per frame; a Tsai calibration file in ``calibration/*.xml`` (PETS 2009)
 goes whole into the recording metadata (``detta.recording`` key ``tsai_calibration``). Frame i is logged at
-``round(i * 1e9 / fps)`` ns.
+``round(i * 1e9 / fps)`` ns, except a video file's frames, which keep their presentation times.
 """
 
 from __future__ import annotations
@@ -65,21 +65,32 @@ def _encoded_images(files: list[Path], progress: bool) -> Iterator[tuple[bytes, 
         yield encoded, fmt
 
 
-def _video_frames(path: Path, progress: bool) -> Iterator[bytes]:
-    """Yields each frame of a video as JPEG bytes."""
+def video_frame_time_ns(capture: cv2.VideoCapture, index: int, fps: float, previous_ns: int | None) -> int:
+    """Timestamp of frame ``index``, which ``capture`` just read, ns: its presentation time in the file (so a
+    variable frame rate keeps its spacing), or ``index / fps`` where the file gives none (a time not after
+    ``previous_ns``, the previous frame's)."""
+    time_ns = int(round(capture.get(cv2.CAP_PROP_POS_MSEC) * 1e6))
+    if index > 0 and time_ns <= previous_ns:
+        return frame_time_ns(index, fps)
+    return time_ns
+
+
+def _video_frames(path: Path, fps: float, progress: bool) -> Iterator[tuple[int, bytes]]:
+    """Yields (timestamp ns, JPEG bytes) of each frame of a video."""
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise DettaError(f"{path}: not a readable video")
     total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-    count = 0
+    count, time_ns = 0, None
     with progress_bar(desc="import", total=total, enabled=progress) as bar:
         while True:
             ok, image = capture.read()
             if not ok:
                 break
+            time_ns = video_frame_time_ns(capture, count, fps, time_ns)
             count += 1
             bar.update()
-            yield cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
+            yield time_ns, cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
     capture.release()
     if count == 0:
         raise DettaError(f"{path}: video has no decodable frames")
@@ -114,8 +125,8 @@ def import_video(source: str | os.PathLike, out: str | os.PathLike, fps: float |
     with McapWriter(out) as writer:
         writer.write_metadata(channels.METADATA_RECORDING, {"source": "video", "path": str(source), "fps": fps})
         count = 0
-        for index, jpeg in enumerate(_video_frames(source, progress)):
-            writer.write_compressed_image(channels.COLOR, frame_time_ns(index, fps), jpeg, "jpeg")
+        for time_ns, jpeg in _video_frames(source, fps, progress):
+            writer.write_compressed_image(channels.COLOR, time_ns, jpeg, "jpeg")
             count += 1
     return count
 
@@ -152,7 +163,7 @@ def motchallenge_images(source: str | os.PathLike, video: str | os.PathLike | No
     if video_path is None:
         raise DettaError(f"{source}: no {info.image_dir}/ folder and no video; pass --video FILE")
     check_input_file(video_path, "video file")
-    return itertools.islice(((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress)), info.length)
+    return itertools.islice(((jpeg, "jpeg") for _, jpeg in _video_frames(video_path, info.fps, progress)), info.length)
 
 
 def import_motchallenge(
