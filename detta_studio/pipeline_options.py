@@ -53,22 +53,21 @@ def default_detector(recording) -> tuple[str, str]:
     """(detector name, why) for a recording when ``--detector`` is not given (:func:`detector_for_channels`)."""
     from detta_studio.recording import channels
 
-    public = recording.has_topic(channels.PUBLIC_DETECTIONS)
-    calibration = recording.intrinsics is not None
-    detector = detector_for_channels(public_detections=public, depth=recording.depth_topic is not None,
-                                     calibration=calibration)
+    detector = detector_for_channels(public_detections=recording.has_topic(channels.PUBLIC_DETECTIONS),
+                                     depth=recording.depth_topic is not None, calibration=recording.intrinsics is not None,
+                                     ground_plane=recording.ground_plane is not None)
     why = {"replay": f"the recording has {channels.PUBLIC_DETECTIONS}",
-           "depth": f"the recording has depth ({recording.depth_topic}) and a calibration",
-           "hog": "the recording has neither public detections nor depth with a calibration"}[detector]
+           "depth": f"the recording has depth ({recording.depth_topic}), a calibration and a ground plane",
+           "hog": "the recording has neither public detections nor depth with a calibration and a ground plane"}[detector]
     return detector, why
 
 
-def detector_for_channels(*, public_detections: bool, depth: bool, calibration: bool) -> str:
+def detector_for_channels(*, public_detections: bool, depth: bool, calibration: bool, ground_plane: bool) -> str:
     """The default detector for what a recording holds: ``replay`` when it has public detections, ``depth`` when it
-    has depth images and a camera calibration, else ``hog``."""
+    has depth images, a camera calibration and a ground plane (what the depth detector needs), else ``hog``."""
     if public_detections:
         return "replay"
-    if depth and calibration:
+    if depth and calibration and ground_plane:
         return "depth"
     return "hog"
 

@@ -5,7 +5,7 @@
 * ``GET /api/recordings`` — every recording of the folder (rescanned each time: new files appear) with frames,
   duration, size, channels, annotation progress and its results files; ``GET /api/recordings/{name}/thumbnail``.
 * ``GET /api/choices`` — the detectors, trackers, modules and filters a run may use, and the default detector per
-  recording (public detections → replay, depth + calibration → depth, else hog).
+  recording (public detections → replay, depth + calibration + ground plane → depth, else hog).
 * ``POST /api/runs`` ``{"recording", "options": {...}}`` — queue a pipeline run; ``GET /api/runs`` ·
   ``GET /api/runs/{id}`` · ``GET /api/runs/{id}/events`` (server-sent events, one per progress change, until the run
   ends) · ``POST /api/runs/{id}/cancel``.
@@ -80,8 +80,8 @@ def _default_detector(channels: dict[str, bool]) -> str:
     """The detector ``detta run`` would choose for a catalog entry's channels."""
     from detta_studio.pipeline_options import detector_for_channels
 
-    return detector_for_channels(public_detections=bool(channels.get("public_detections")),
-                                 depth=bool(channels.get("depth")), calibration=bool(channels.get("calibration")))
+    return detector_for_channels(public_detections=bool(channels.get("public_detections")), depth=bool(channels.get("depth")),
+                                 calibration=bool(channels.get("calibration")), ground_plane=bool(channels.get("ground_plane")))
 
 
 class StudioState:

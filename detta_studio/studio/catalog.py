@@ -63,6 +63,7 @@ def _summarise(path: Path) -> FileSummary:
             present = {
                 "depth": info.depth_topic is not None,
                 "calibration": info.calibration_topic is not None,
+                "ground_plane": recording.ground_plane is not None,
                 "ground_truth": channels.GT_TRACKS in topics,
                 "public_detections": channels.PUBLIC_DETECTIONS in topics,
             }

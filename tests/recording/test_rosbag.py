@@ -188,3 +188,16 @@ def test_compressed_depth_is_depth_not_the_colour_topic(tmp_path):
         assert recording.image_topic == "/camera/color/image"
         assert recording.depth_topic == "/camera/aligned_depth_to_color/image_raw/compressedDepth"
         assert all(np.allclose(frame.depth, 2.0 + 0.1 * frame.index) for frame in recording.frames())
+
+
+def test_a_robot_recording_without_ground_plane_runs_with_hog_by_default(tmp_path):
+    """A ROS 2 bag's MCAP with depth and CameraInfo but no ground plane: `detta run` picks `hog` (the depth detector
+    needs a ground plane, and refused frame 0)."""
+    folder = write_ros2_bag(tmp_path / "bag", "mcap")
+    recording = next(folder.glob("*.mcap"))
+    done = subprocess.run([sys.executable, "-m", "detta_studio", "run", str(recording), "--out", str(tmp_path / "results.mcap"),
+                           "--head", "none", "--skeleton", "none", "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "detector: hog" in done.stdout
+    with Recording(tmp_path / "results.mcap") as results:
+        assert len(results) == FRAMES

@@ -42,7 +42,8 @@ def test_lists_recordings_with_their_results_and_annotation_progress(folder, cli
     assert [r["name"] for r in listing] == ["small.mcap"]  # the results file is not a recording
     small = listing[0]
     assert small["frames"] == 24 and small["duration_s"] == pytest.approx(2.3)
-    assert small["channels"] == {"depth": True, "calibration": True, "ground_truth": True, "public_detections": False}
+    assert small["channels"] == {"depth": True, "calibration": True, "ground_plane": True, "ground_truth": True,
+                                 "public_detections": False}
     assert [r["name"] for r in small["results"]] == ["small.results.mcap"]
     assert small["annotations"]["tracks"] == 1 and small["annotations"]["keyframes"] == 1
 
@@ -82,9 +83,11 @@ def test_bad_run_options_get_422_naming_the_problem(client):
 
 
 def test_default_detector_follows_the_channels():
-    assert detector_for_channels(public_detections=True, depth=True, calibration=True) == "replay"
-    assert detector_for_channels(public_detections=False, depth=True, calibration=True) == "depth"
-    assert detector_for_channels(public_detections=False, depth=True, calibration=False) == "hog"
+    assert detector_for_channels(public_detections=True, depth=True, calibration=True, ground_plane=True) == "replay"
+    assert detector_for_channels(public_detections=False, depth=True, calibration=True, ground_plane=True) == "depth"
+    assert detector_for_channels(public_detections=False, depth=True, calibration=False, ground_plane=True) == "hog"
+    # A robot's recording: depth and CameraInfo but no ground plane, which the depth detector needs.
+    assert detector_for_channels(public_detections=False, depth=True, calibration=True, ground_plane=False) == "hog"
 
 
 def test_a_cancelled_run_leaves_no_file(tmp_path):

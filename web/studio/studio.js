@@ -33,7 +33,7 @@ function status(message, isError = false) {
 function megabytes(bytes) { return `${(bytes / 1e6).toFixed(1)} MB`; }
 
 function channelBadges(channels) {
-  const names = { depth: "depth", calibration: "calibration", ground_truth: "ground truth", public_detections: "public detections" };
+  const names = { depth: "depth", calibration: "calibration", ground_plane: "ground plane", ground_truth: "ground truth", public_detections: "public detections" };
   return Object.entries(names).map(([key, label]) =>
     `<span class="channel${channels[key] ? " present" : ""}" data-channel="${key}" title="${channels[key] ? "has" : "no"} ${label}">${label}</span>`).join("");
 }
