@@ -73,7 +73,7 @@ def run_realtime_command(args: argparse.Namespace, config) -> int:
         if foxglove is not None:
             sinks.append(outputs.enter_context(foxglove))
             print(f"Foxglove: open ws://{args.foxglove_host}:{foxglove.port} in the Foxglove app", flush=True)
-        results = outputs.enter_context(results_sink(args.out, recording, config))
+        results = outputs.enter_context(results_sink(args.out, recording, config, source_name=args.recording))
         stats, live = run_realtime(source, config, realtime, [results, *sinks], recording)
         report = stats.to_json(config, args.recording)
         report["realtime"] = live.to_json()

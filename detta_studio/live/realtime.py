@@ -152,13 +152,15 @@ def format_realtime(report: dict) -> str:
     return "\n".join(lines)
 
 
-def results_sink(path, recording, config):
+def results_sink(path, recording, config, source_name: str = ""):
     """The results MCAP of a real-time run: no ``/detta/annotated_image`` and no ``/detta/gt/annotations`` (drawing
     them would take much of a frame's time; viewers draw the results' ImageAnnotations themselves, ``detta rerun``
-    draws the ground truth from its channels). ``recording`` None: a live source (its frames are written)."""
+    draws the ground truth from its channels). ``recording`` None: a live source named ``source_name`` (its frames
+    are written)."""
     from detta_studio.recording.results import McapResultsSink
 
-    return McapResultsSink(path, recording, config.to_json(), annotated_images=False, ground_truth_annotations=False)
+    return McapResultsSink(path, recording, config.to_json(), annotated_images=False, ground_truth_annotations=False,
+                           source_name=source_name)
 
 
 class _LatencySink:

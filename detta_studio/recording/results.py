@@ -40,11 +40,12 @@ class McapResultsSink(CompleteOrDiscard):
     """Writes one results MCAP; use as a context manager, call :meth:`write` once per frame in order.
     ``annotated_images``: also write ``/detta/annotated_image`` (one JPEG per frame, about a copied frame's size);
     ``ground_truth_annotations``: also write ``/detta/gt/annotations`` (where the input has ground truth).
-    ``recording`` None (a live source): each frame's image is written (JPEG, on ``/camera/color``), and the
-    calibration once, instead of copying them."""
+    ``recording`` None (a live source, named ``source_name``): each frame's image is written (JPEG, on
+    ``/camera/color``), and the calibration once, instead of copying them; ``detta.results`` then names the source
+    and the frames written (no content id), recorded when the file is closed."""
 
     def __init__(self, path: str | os.PathLike, recording: Recording | None, config: dict, copy_depth: bool = False,
-                 annotated_images: bool = True, ground_truth_annotations: bool = True) -> None:
+                 annotated_images: bool = True, ground_truth_annotations: bool = True, source_name: str = "") -> None:
         self._annotated_images = annotated_images
         self._ground_truth_annotations = ground_truth_annotations
         self._writer = McapWriter(path)
@@ -54,6 +55,8 @@ class McapResultsSink(CompleteOrDiscard):
             self._writer.write_config(config)
             self._copies: Iterator | None = None
             self._calibrated = False
+            self._source_name = source_name
+            self._live_frames, self._live_first_ns, self._live_last_ns = 0, 0, 0  # frames written, their time span
             return
         for name, values in recording.metadata.items():
             if name not in (channels.METADATA_CONFIG, METADATA_RESULTS):
@@ -101,6 +104,9 @@ class McapResultsSink(CompleteOrDiscard):
                 self._writer.write_calibration(channels.CALIBRATION, t, result.frame.intrinsics)
                 self._calibrated = True
             self._writer.write_rgb(channels.COLOR, t, result.frame.rgb)
+            self._live_first_ns = t if self._live_frames == 0 else self._live_first_ns
+            self._live_last_ns = t
+            self._live_frames += 1
         write = self._writer.write_json
         write(channels.DETECTIONS, t, channels.encode_detections(frame, t, result.detections))
         write(channels.TRACKS, t, channels.encode_tracks(frame, t, result.tracks))
@@ -123,6 +129,11 @@ class McapResultsSink(CompleteOrDiscard):
         self._writer.write_metadata(METADATA_STATS, {"json": json.dumps(stats, default=str)})  # stage order kept
 
     def close(self) -> None:
+        if self._recording is None:
+            self._writer.write_metadata(METADATA_RESULTS, {"source_recording": self._source_name,
+                                                           "source_frames": str(self._live_frames),
+                                                           "source_start_ns": str(self._live_first_ns),
+                                                           "source_end_ns": str(self._live_last_ns)})
         self._writer.close()
 
     def abort(self) -> None:

@@ -62,6 +62,10 @@ def test_a_video_file_is_played_at_its_real_rate(tmp_path: Path, capsys: pytest.
     with Recording(out) as results:
         assert results.info.width == 160 and len(results) == report["frames"]
         assert np.allclose(np.diff(results.timestamps_ns), np.diff(np.asarray(frames)) * 1e9 / fps, atol=2e6)
+    # The results of a live source are a results file like any run's: `detta report` names the video.
+    page = tmp_path / "clip.html"
+    assert main(["report", str(out), "--out", str(page)]) == 0
+    assert str(video) in page.read_text()
 
 
 class _MjpegStream(http.server.BaseHTTPRequestHandler):
