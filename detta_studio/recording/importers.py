@@ -1,4 +1,5 @@
-"""Importers: a video file, a folder of images, a MOTChallenge sequence folder or a ROS bag → an MCAP recording.
+"""Importers: a video file, a folder of images, a MOTChallenge sequence folder, a ROS bag or another tool's MCAP → an
+MCAP recording.
 
 Images go to ``/camera/color`` as ``foxglove.CompressedImage`` (JPEG files are copied byte for byte, anything else
 is encoded once); a MOTChallenge ``det/det.txt`` becomes ``/detta/public_detections`` and ``gt/gt.txt`` the
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from mcap.writer import MCAP0_MAGIC
 
 from detta_studio.errors import DettaError
 from detta_studio.files import check_input_file
@@ -208,10 +210,42 @@ def import_motchallenge(
     return count
 
 
+def _starts_as_mcap(path: Path) -> bool:
+    with open(path, "rb") as file:
+        return file.read(len(MCAP0_MAGIC)) == MCAP0_MAGIC
+
+
+def import_mcap(source: str | os.PathLike, out: str | os.PathLike, image_topic: str | None = None,
+                depth_topic: str | None = None, progress: bool = True) -> int:
+    """An MCAP of another tool (Foxglove, a ROS 2 writer) → a recording of one camera: the chosen (or discovered)
+    colour topic on ``/camera/color`` (compressed frames copied as they are, raw ones JPEG-encoded), its paired depth
+    on ``/camera/depth`` and the calibration, logged at the source's times. Returns the number of frames."""
+    from detta_studio.recording.reader import Recording
+
+    with Recording(source, image_topic=image_topic, depth_topic=depth_topic) as recording, McapWriter(out) as writer:
+        writer.write_metadata(channels.METADATA_RECORDING, {
+            **recording.metadata.get(channels.METADATA_RECORDING, {}), "source": f"mcap {Path(source).name}",
+            "image_topic": recording.image_topic, "depth_topic": recording.depth_topic or ""})
+        if recording.intrinsics is not None and len(recording):
+            writer.write_calibration(channels.CALIBRATION, int(recording.timestamps_ns[0]), recording.intrinsics)
+        records = recording.image_records()
+        for frame in progress_bar(recording.frames(), desc="import", total=len(recording), enabled=progress):
+            _, schema, channel, message = next(records)
+            encoded = recording.encoded_image(message, schema, channel)
+            if encoded is not None:
+                writer.write_compressed_image(channels.COLOR, frame.timestamp_ns, encoded[0], "png" if "png" in encoded[1].lower() else "jpeg")
+            else:
+                writer.write_rgb(channels.COLOR, frame.timestamp_ns, frame.rgb)
+            if frame.depth is not None:
+                writer.write_depth(channels.DEPTH, frame.timestamp_ns, frame.depth)
+        return len(recording)
+
+
 def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, video: str | None = None,
                progress: bool = True, image_topic: str | None = None, depth_topic: str | None = None) -> int:
-    """Chooses the importer from what ``source`` is: a ROS bag (:mod:`recording.rosbag`; ``image_topic`` /
-    ``depth_topic`` choose its topics), a MOTChallenge folder (has seqinfo.ini), an image folder, or a video file."""
+    """Chooses the importer from what ``source`` is: a ROS bag (:mod:`recording.rosbag`), another MCAP file
+    (:func:`import_mcap`; for both ``image_topic`` / ``depth_topic`` choose the topics), a MOTChallenge folder (has
+    seqinfo.ini), an image folder, or a video file."""
     from detta_studio.recording import rosbag
 
     source = Path(source)
@@ -219,6 +253,8 @@ def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | N
         check_fps(fps, "--fps")
     if rosbag.is_ros_bag(source):
         return rosbag.import_ros_bag(source, out, image_topic, depth_topic, progress=progress)
+    if source.is_file() and _starts_as_mcap(source):
+        return import_mcap(source, out, image_topic, depth_topic, progress=progress)
     if source.is_dir() and (source / "seqinfo.ini").is_file():
         return import_motchallenge(source, out, video=video, progress=progress)
     if source.is_dir():

@@ -63,12 +63,14 @@ DEPTH_ENCODINGS = {"16UC1", "32FC1", "mono16"}
 
 
 def _json_camera_message(data: bytes) -> SimpleNamespace:
-    """A JSON image or calibration message (Foxglove's JSON form: ``data`` is base64) → an object with the
-    fields as attributes, as the protobuf and ROS 2 decoders give."""
+    """A JSON image or calibration message (Foxglove's JSON form: ``data`` in base64, or a list of byte values) → an
+    object with the fields as attributes, as the protobuf and ROS 2 decoders give."""
     fields = json.loads(data)
     if not isinstance(fields, dict):
         raise ValueError("the JSON message is not an object")
-    if "data" in fields:
+    if isinstance(fields.get("data"), list):
+        fields["data"] = bytes(fields["data"])
+    elif "data" in fields:
         fields["data"] = base64.b64decode(fields["data"], validate=True)
     return SimpleNamespace(**fields)
 

@@ -58,7 +58,8 @@ def _levels(recording: Recording) -> list[int]:
 
 
 def test_foxglove_json_images_and_calibration(tmp_path):
-    """Foxglove's JSON encoding (jsonschema schemas, ``data`` in base64), compressed and raw, with a calibration."""
+    """Foxglove's JSON encoding (jsonschema schemas, ``data`` in base64 or as a list), compressed and raw, with a
+    calibration."""
     path = tmp_path / "json.mcap"
     with open(path, "wb") as stream:
         writer = Writer(stream)
@@ -72,9 +73,11 @@ def test_foxglove_json_images_and_calibration(tmp_path):
         for i in range(FRAMES):
             jpeg = cv2.imencode(".jpg", _grey(i), [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
             writer.add_message(compressed, _time_ns(i), json.dumps({"format": "jpeg", "data": base64.b64encode(jpeg).decode()}).encode(), _time_ns(i))
-            if i < FRAMES - 1:
+            if i < FRAMES - 1:  # the bytes in base64, or (odd frames) as a list of byte values
+                pixels = _grey(i).tobytes()
+                data = list(pixels) if i % 2 else base64.b64encode(pixels).decode()
                 writer.add_message(raw, _time_ns(i), json.dumps({"width": 64, "height": 48, "encoding": "rgb8", "step": 192,
-                                                                 "data": base64.b64encode(_grey(i).tobytes()).decode()}).encode(), _time_ns(i))
+                                                                 "data": data}).encode(), _time_ns(i))
         writer.finish()
     with Recording(path) as recording:
         assert recording.image_topic == "/front" and recording.calibration_topic == "/front_info"
@@ -146,3 +149,28 @@ def test_no_colour_topic_says_what_each_image_topic_is(tmp_path):
     assert shown.stderr.count("\n") == 1
     assert "no colour image topic found (image topics: /camera/bayer (encoding 'bayer_rggb8' not supported" in shown.stderr
     assert "/camera/ir (depth, mono16)" in shown.stderr
+
+
+def test_detta_import_takes_the_chosen_camera_of_a_foxglove_file(tmp_path):
+    """Two cameras, raw and compressed: `detta import --image-topic` makes a recording of one (JPEG bytes copied as
+    they are, raw frames encoded once); a topic the file lacks is one line and no output."""
+    path = tmp_path / "two-cameras.mcap"
+    front = list(_jpeg_frames())
+    rear = [("/rear", RawImage(width=64, height=48, encoding="bgr8", step=192, data=np.full((48, 64, 3), 200 - 10 * i, np.uint8).tobytes()),
+             _time_ns(2 * i)) for i in range(FRAMES // 2)]
+    _protobuf_images(path, sorted(front + rear, key=lambda message: message[2]))
+    command = [sys.executable, "-m", "detta_studio", "import", str(path), "--no-progress"]
+    for topic, out in (("/rear", tmp_path / "rear.mcap"), (None, tmp_path / "front.mcap")):
+        done = subprocess.run([*command, "--out", str(out), *(["--image-topic", topic] if topic else [])],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+    with Recording(tmp_path / "rear.mcap") as recording:
+        assert recording.timestamps_ns.tolist() == [_time_ns(2 * i) for i in range(FRAMES // 2)]
+        assert _levels(recording) == [200 - 10 * i for i in range(FRAMES // 2)]
+    with Recording(tmp_path / "front.mcap") as recording:  # the camera with most frames, its JPEGs unchanged
+        assert [bytes(recording.encoded_image(m, s, c)[0]) for _, s, c, m in recording.image_records()] == \
+            [message.data for _, message, _ in front]
+    wrong = subprocess.run([*command, "--out", str(tmp_path / "x.mcap"), "--image-topic", "/side"], capture_output=True,
+                           text=True, timeout=120)
+    assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1 and "no image topic '/side'" in wrong.stderr
+    assert not (tmp_path / "x.mcap").exists()
