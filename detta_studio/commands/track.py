@@ -20,8 +20,8 @@ TRACKER_NAMES = ("mdl", "online")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", help="MCAP recording")
-    parser.add_argument("--detector", default="replay",
-                        help=f"detector name, or comma-separated names fused with NMS ({', '.join(DETECTOR_NAMES)}; default replay)")
+    parser.add_argument("--detector", help=f"detector name, or comma-separated names fused with NMS ({', '.join(DETECTOR_NAMES)}; "
+                        "default: as detta run, from the recording's channels)")
     parser.add_argument("--tracker", default="online", help=f"tracker ({', '.join(TRACKER_NAMES)}; default online)")
     parser.add_argument("--min-score", type=float, help="replay: drop stored detections below this score")
     parser.add_argument("--out", help="write the tracks here in MOTChallenge format (frame,id,left,top,width,height,1,-1,-1,-1)")
@@ -35,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from detta_studio.detect import DetectionConfig, ReplayConfig
     from detta_studio.evaluate import mot
     from detta_studio.files import check_outputs
+    from detta_studio.pipeline_options import default_detector
     from detta_studio.recording import motchallenge
     from detta_studio.recording.reader import Recording
     from detta_studio.recording.results import McapResultsSink
@@ -46,16 +47,20 @@ def run(args: argparse.Namespace) -> int:
     if args.min_score is not None:
         detection_config = dataclasses.replace(detection_config, replay=ReplayConfig(min_score=args.min_score))
     tracking_config = TrackingConfig()
-    config = {"detector": args.detector, "tracker": args.tracker, "detection": dataclasses.asdict(detection_config),
-              "tracking": dataclasses.asdict(tracking_config)}
     with Recording(args.recording) as recording:
+        detector = args.detector
+        if detector is None:
+            detector, why = default_detector(recording)
+            print(f"detector: {detector} ({why}; choose another with --detector)")
+        config = {"detector": detector, "tracker": args.tracker, "detection": dataclasses.asdict(detection_config),
+                  "tracking": dataclasses.asdict(tracking_config)}
         if recording.timestamp_warning():
             print(f"detta track: warning: {recording.timestamp_warning()}", file=sys.stderr)
         if args.results:
             with McapResultsSink(args.results, recording, config) as sink:
-                result = track_recording(recording, args.detector, args.tracker, detection_config, tracking_config, sink, not args.no_progress)
+                result = track_recording(recording, detector, args.tracker, detection_config, tracking_config, sink, not args.no_progress)
         else:
-            result = track_recording(recording, args.detector, args.tracker, detection_config, tracking_config, None, not args.no_progress)
+            result = track_recording(recording, detector, args.tracker, detection_config, tracking_config, None, not args.no_progress)
         truth = recording.ground_truth()
         frames = len(recording)
     if args.out:

@@ -140,3 +140,14 @@ def test_replayed_detections_with_signed_scores_track_as_the_originals(tud_campu
     original, replayed = motchallenge.read_tracks(tmp_path / "original.txt"), motchallenge.read_tracks(tmp_path / "signed.txt")
     assert sorted(original) == sorted(replayed)
     assert all(np.allclose(original[f].boxes, replayed[f].boxes, atol=1e-3) for f in original)
+
+
+def test_track_chooses_the_detector_from_the_channels_as_run_does(tmp_path, capsys):
+    """A recording without public detections (a camera's, a bag's) is tracked with `hog` or `depth`, not refused
+    for want of detections to replay."""
+    from tests.viz.conftest import write_recording
+
+    for depth, expected in ((False, "hog"), (True, "depth")):
+        recording = write_recording(tmp_path / f"depth-{depth}.mcap", frames=4, depth=depth)
+        assert main(["track", str(recording), "--out", str(tmp_path / "tracks.txt"), "--no-progress"]) == 0
+        assert f"detector: {expected} (" in capsys.readouterr().out
