@@ -222,22 +222,26 @@ def import_mcap(source: str | os.PathLike, out: str | os.PathLike, image_topic: 
     on ``/camera/depth`` and the calibration, logged at the source's times. Returns the number of frames."""
     from detta_studio.recording.reader import Recording
 
-    with Recording(source, image_topic=image_topic, depth_topic=depth_topic) as recording, McapWriter(out) as writer:
-        writer.write_metadata(channels.METADATA_RECORDING, {
-            **recording.metadata.get(channels.METADATA_RECORDING, {}), "source": f"mcap {Path(source).name}",
-            "image_topic": recording.image_topic, "depth_topic": recording.depth_topic or ""})
-        if recording.intrinsics is not None and len(recording):
-            writer.write_calibration(channels.CALIBRATION, int(recording.timestamps_ns[0]), recording.intrinsics)
-        records = recording.image_records()
-        for frame in progress_bar(recording.frames(), desc="import", total=len(recording), enabled=progress):
-            _, schema, channel, message = next(records)
-            encoded = recording.encoded_image(message, schema, channel)
-            if encoded is not None:
-                writer.write_compressed_image(channels.COLOR, frame.timestamp_ns, encoded[0], "png" if "png" in encoded[1].lower() else "jpeg")
-            else:
-                writer.write_rgb(channels.COLOR, frame.timestamp_ns, frame.rgb)
-            if frame.depth is not None:
-                writer.write_depth(channels.DEPTH, frame.timestamp_ns, frame.depth)
+    with Recording(source, image_topic=image_topic, depth_topic=depth_topic) as recording:
+        if len(recording) == 0:
+            raise DettaError(f"{source}: topic {recording.image_topic} holds no messages")
+        with McapWriter(out) as writer:
+            writer.write_metadata(channels.METADATA_RECORDING, {
+                **recording.metadata.get(channels.METADATA_RECORDING, {}), "source": f"mcap {Path(source).name}",
+                "image_topic": recording.image_topic, "depth_topic": recording.depth_topic or ""})
+            if recording.intrinsics is not None:
+                writer.write_calibration(channels.CALIBRATION, int(recording.timestamps_ns[0]), recording.intrinsics)
+            records = recording.image_records()
+            for frame in progress_bar(recording.frames(), desc="import", total=len(recording), enabled=progress):
+                _, schema, channel, message = next(records)
+                encoded = recording.encoded_image(message, schema, channel)
+                if encoded is None:
+                    writer.write_rgb(channels.COLOR, frame.timestamp_ns, frame.rgb)
+                else:
+                    data, fmt = encoded
+                    writer.write_compressed_image(channels.COLOR, frame.timestamp_ns, data, "png" if "png" in fmt.lower() else "jpeg")
+                if frame.depth is not None:
+                    writer.write_depth(channels.DEPTH, frame.timestamp_ns, frame.depth)
         return len(recording)
 
 

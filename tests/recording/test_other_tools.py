@@ -174,3 +174,21 @@ def test_detta_import_takes_the_chosen_camera_of_a_foxglove_file(tmp_path):
                            text=True, timeout=120)
     assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1 and "no image topic '/side'" in wrong.stderr
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_detta_import_of_an_empty_camera_topic_writes_nothing(tmp_path):
+    path = tmp_path / "empty-camera.mcap"
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="", library="test")
+        schema = writer.register_schema("foxglove.CompressedImage", "protobuf",
+                                        build_file_descriptor_set(CompressedImage).SerializeToString())
+        writer.register_channel("/side", "protobuf", schema)
+        front = writer.register_channel("/front", "protobuf", schema)
+        for _, message, time_ns in _jpeg_frames():
+            writer.add_message(front, time_ns, message.SerializeToString(), time_ns)
+        writer.finish()
+    done = subprocess.run([sys.executable, "-m", "detta_studio", "import", str(path), "--image-topic", "/side", "--out",
+                           str(tmp_path / "side.mcap"), "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "topic /side holds no messages" in done.stderr
+    assert not (tmp_path / "side.mcap").exists()
