@@ -87,6 +87,28 @@ def test_foxglove_json_images_and_calibration(tmp_path):
         assert [frame.rgb.tolist() for frame in recording.frames()] == [_grey(i).tolist() for i in range(FRAMES - 1)]
 
 
+def test_a_foxglove_json_file_followed_as_it_is_written(tmp_path):
+    """The real-time source for an MCAP being written decodes JSON images the same way (here read to its end)."""
+    from detta_studio.live.sources import McapFollowSource
+
+    path = tmp_path / "json.mcap"
+    with open(path, "wb") as stream:
+        writer = Writer(stream, chunk_size=1024)
+        writer.start(profile="", library="test")
+        channel = writer.register_channel("/camera", "json", writer.register_schema("foxglove.CompressedImage", "jsonschema", b"{}"))
+        for _, message, time_ns in _jpeg_frames():
+            body = {"format": "jpeg", "data": base64.b64encode(message.data).decode()}
+            writer.add_message(channel, time_ns, json.dumps(body).encode(), time_ns)
+        writer.finish()
+    source = McapFollowSource(path)
+    try:
+        frames = list(source.frames())
+    finally:
+        source.close()
+    assert [frame.timestamp_ns for frame in frames] == [_time_ns(i) for i in range(FRAMES)]
+    assert [int(round(float(frame.rgb.mean()))) for frame in frames] == [30 * (i + 1) for i in range(FRAMES)]
+
+
 @pytest.mark.parametrize("chunked", [True, False])
 def test_a_file_without_summary_is_read_by_scanning(tmp_path, chunked):
     path = tmp_path / "no-summary.mcap"
