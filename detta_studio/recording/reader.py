@@ -4,8 +4,8 @@ Supported image schemas: ``foxglove.CompressedImage``, ``foxglove.RawImage`` (rg
 16-bit forms rgb16 … bgra16, YUV 4:2:2 uyvy / yuyv, 16UC1 or mono16 depth in mm, 32FC1 depth in m),
 ``foxglove.CameraCalibration``, in protobuf or JSON, and the ROS 2 ``sensor_msgs/msg/Image``,
 ``sensor_msgs/msg/CompressedImage`` (JPEG / PNG colour, or image_transport's 16UC1 ``compressedDepth``) and
-``sensor_msgs/msg/CameraInfo``. Topics are discovered from their schemas
-and first message; every choice can be overridden. A file written without a summary section (or without its
+``sensor_msgs/msg/CameraInfo`` in CDR, and the same three ROS 1 types in ROS 1 serialisation. Topics are discovered
+from their schemas and first message; every choice can be overridden. A file written without a summary section (or without its
 statistics) is read by scanning it once.
 
 Frame ``i`` is the ``i``-th message of the image channel in the file, whatever the timestamps: two frames logged
@@ -48,8 +48,11 @@ from detta_studio.types import Detections, Frame, GroundPlane, GroundTruth, Intr
 
 CONTENT_ID_FRAMES = 8
 """How many first frames :attr:`Recording.content_id` hashes."""
-IMAGE_SCHEMAS = {"foxglove.CompressedImage", "foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"}
-CALIBRATION_SCHEMAS = {"foxglove.CameraCalibration", "sensor_msgs/msg/CameraInfo"}
+ROS1_SCHEMAS = {"sensor_msgs/Image", "sensor_msgs/CompressedImage", "sensor_msgs/CameraInfo"}
+"""The ROS 1 names (``ros1msg`` schemas, as ``mcap convert`` of a ``.bag`` writes them) of the ROS types read."""
+COMPRESSED_IMAGE_SCHEMAS = {"foxglove.CompressedImage", "sensor_msgs/msg/CompressedImage", "sensor_msgs/CompressedImage"}
+IMAGE_SCHEMAS = COMPRESSED_IMAGE_SCHEMAS | {"foxglove.RawImage", "sensor_msgs/msg/Image", "sensor_msgs/Image"}
+CALIBRATION_SCHEMAS = {"foxglove.CameraCalibration", "sensor_msgs/msg/CameraInfo", "sensor_msgs/CameraInfo"}
 YUV422_CONVERSIONS = {"uyvy": cv2.COLOR_YUV2RGB_UYVY, "yuv422": cv2.COLOR_YUV2RGB_UYVY,
                       "yuyv": cv2.COLOR_YUV2RGB_YUYV, "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUYV}
 """YUV 4:2:2 encodings (Foxglove's and ROS's names; ``yuv422`` is UYVY) → their OpenCV conversion to RGB."""
@@ -84,9 +87,23 @@ class _JsonDecoderFactory(DecoderFactory):
         return json.loads
 
 
+class _Ros1DecoderFactory(DecoderFactory):
+    """ROS 1 serialised camera messages (:data:`ROS1_SCHEMAS`), decoded with rosbags' ROS 1 types."""
+
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
+        if message_encoding != "ros1" or schema is None or schema.name not in ROS1_SCHEMAS:
+            return None
+        from rosbags.typesys import Stores, get_typestore
+
+        typestore = get_typestore(Stores.ROS1_NOETIC)
+        msgtype = schema.name.replace("/", "/msg/")
+        return lambda data: typestore.deserialize_ros1(data, msgtype)
+
+
 def decoder_factories() -> list[DecoderFactory]:
-    """The message decoders of recordings: protobuf, ROS 2 CDR, JSON (camera messages as objects, others as dicts)."""
-    return [ProtobufDecoderFactory(), Ros2DecoderFactory(), _JsonDecoderFactory()]
+    """The message decoders of recordings: protobuf, ROS 2 CDR, ROS 1 (camera messages), JSON (camera messages as
+    objects, others as dicts)."""
+    return [ProtobufDecoderFactory(), Ros2DecoderFactory(), _Ros1DecoderFactory(), _JsonDecoderFactory()]
 
 
 @dataclass(frozen=True)
@@ -243,19 +260,21 @@ def image_kind(schema_name: str, message: Any) -> str | None:
 
 def decode_image(schema_name: str, message: Any) -> np.ndarray:
     """A decoded image message (protobuf, ROS 2 or ROS 1, JSON) → RGB (H, W, 3) uint8 or depth (H, W) float32 metres."""
-    if schema_name in ("foxglove.CompressedImage", "sensor_msgs/msg/CompressedImage"):
+    if schema_name in COMPRESSED_IMAGE_SCHEMAS:
         if "compresseddepth" in str(message.format).lower():
             return _decode_compressed_depth(str(message.format), bytes(message.data))
         return decode_compressed(bytes(message.data))
-    if schema_name in ("foxglove.RawImage", "sensor_msgs/msg/Image"):
+    if schema_name in IMAGE_SCHEMAS:
         return _decode_raw(message.width, message.height, message.encoding, message.step, bytes(message.data))
     raise ValueError(f"schema {schema_name!r} is not an image")
 
 
 def decode_calibration(schema_name: str, message: Any) -> Intrinsics:
-    """A CameraCalibration / CameraInfo message → :class:`Intrinsics`."""
-    k = list(message.K if schema_name == "foxglove.CameraCalibration" else message.k)
-    d = list(message.D if schema_name == "foxglove.CameraCalibration" else message.d)
+    """A CameraCalibration / CameraInfo message → :class:`Intrinsics` (``K``, ``D`` in Foxglove's and ROS 1's
+    fields, ``k``, ``d`` in ROS 2's)."""
+    ros2 = schema_name == "sensor_msgs/msg/CameraInfo"
+    k = list(message.k if ros2 else message.K)
+    d = list(message.d if ros2 else message.D)
     if len(k) != 9 or k[0] <= 0 or k[4] <= 0:
         raise ValueError(f"camera matrix K {k} is not a valid 3x3 intrinsic matrix")
     distortion = tuple(float(v) for v in d) if any(d) else None

@@ -201,3 +201,32 @@ def test_a_robot_recording_without_ground_plane_runs_with_hog_by_default(tmp_pat
     assert "detector: hog" in done.stdout
     with Recording(tmp_path / "results.mcap") as results:
         assert len(results) == FRAMES
+
+
+@pytest.mark.parametrize("compressed", [False, True], ids=["raw", "compressed"])
+def test_a_ros1_mcap_is_read_as_a_recording(tmp_path, compressed):
+    """An MCAP of ROS 1 messages (profile ``ros1``, ``ros1msg`` schemas: what ``mcap convert run.bag`` writes) is read
+    directly, with its depth and CameraInfo, and imported by `detta import`."""
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS1_NOETIC)
+    path = tmp_path / "converted.mcap"
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="ros1", library="test")
+        ids: dict[str, int] = {}
+        for topic, msgtype, _, message in _messages(typestore, True, compressed):
+            if topic not in ids:
+                schema = writer.register_schema(msgtype.replace("/msg/", "/"), "ros1msg", typestore.generate_msgdef(msgtype)[0].encode())
+                ids[topic] = writer.register_channel(topic, "ros1", schema)
+            stamp = message.header.stamp
+            time_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            writer.add_message(ids[topic], time_ns, bytes(typestore.serialize_ros1(message, msgtype)), time_ns)
+        writer.finish()
+    assert not is_ros_bag(path)  # not a rosbag2 file: read by the recording reader
+    done = subprocess.run([sys.executable, "-m", "detta_studio", "import", str(path), "--out", str(tmp_path / "run.mcap"),
+                           "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    for recording in (path, tmp_path / "run.mcap"):
+        _check_recording(recording)
