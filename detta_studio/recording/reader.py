@@ -485,6 +485,8 @@ class Recording:
             return f"encoding {self._raw_encoding(topic)!r} not supported (supported: {', '.join(sorted(COLOR_ENCODINGS))})"
 
         images = [f"{t} ({described(t)})" for t in kinds if self._schema_name(t) in IMAGE_SCHEMAS]
+        images += [f"{t} (foxglove.CompressedVideo: video packets are not read; record or export images)"
+                   for t in kinds if self._schema_name(t) == "foxglove.CompressedVideo"]
         return DettaError(f"{self.path}: no colour image topic found (image topics: {'; '.join(images) or 'none'}; "
                           f"all topics: {', '.join(kinds) or 'none'})")
 

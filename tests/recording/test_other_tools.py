@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
@@ -165,12 +166,14 @@ def test_yuv422_of_odd_width_is_one_line(tmp_path):
 def test_no_colour_topic_says_what_each_image_topic_is(tmp_path):
     path = tmp_path / "bayer.mcap"
     _protobuf_images(path, [("/camera/bayer", RawImage(width=4, height=2, encoding="bayer_rggb8", step=4, data=bytes(8)), 0),
-                            ("/camera/ir", RawImage(width=4, height=2, encoding="mono16", step=8, data=bytes(16)), 0)])
+                            ("/camera/ir", RawImage(width=4, height=2, encoding="mono16", step=8, data=bytes(16)), 0),
+                            ("/camera/h264", CompressedVideo(data=bytes(8), format="h264"), 0)])
     shown = subprocess.run([sys.executable, "-m", "detta_studio", "info", str(path)], capture_output=True, text=True, timeout=120)
     assert shown.returncode == 2 and shown.stdout == ""
     assert shown.stderr.count("\n") == 1
     assert "no colour image topic found (image topics: /camera/bayer (encoding 'bayer_rggb8' not supported" in shown.stderr
     assert "/camera/ir (depth, mono16)" in shown.stderr
+    assert "/camera/h264 (foxglove.CompressedVideo: video packets are not read" in shown.stderr
 
 
 def test_detta_import_takes_the_chosen_camera_of_a_foxglove_file(tmp_path):
