@@ -82,8 +82,10 @@ def _choose_topics(reader, source: Path, image_topic: str | None, depth_topic: s
         msgtype = by_topic[topic][0].msgtype
         if msgtype in (IMAGE, COMPRESSED_IMAGE):
             first = _first_message(reader, by_topic[topic])
-            kind = image_kind(msgtype, first) if first is not None else "no messages"
-            kinds[topic] = {"color": "colour", "depth": "depth"}.get(kind, kind or "other image")
+            if first is None:
+                kinds[topic] = "no messages"
+            else:
+                kinds[topic] = {"color": "colour", "depth": "depth"}.get(image_kind(msgtype, first), "other image")
         elif msgtype == CAMERA_INFO:
             kinds[topic] = "calibration"
     listed = ", ".join(f"{t} ({k})" for t, k in kinds.items()) or "none"
