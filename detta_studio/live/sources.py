@@ -95,7 +95,7 @@ class RecordingSource:
 
 class VideoSource:
     """OpenCV ``VideoCapture`` on ``spec``: a device index or ``/dev/videoN`` (live), an RTSP/HTTP URL (live) or a
-    video file (paced at the file's frame rate; timestamps from the file). Live frames are stamped with the wall
+    video file (paced by its frames' presentation times). Live frames are stamped with the wall
     clock (ns) at arrival. ``stall_timeout_s`` bounds how long OpenCV may wait to open or read a live stream."""
 
     def __init__(self, spec: str, stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S) -> None:
@@ -120,8 +120,10 @@ class VideoSource:
     def frames(self) -> Iterator[Frame]:
         import cv2
 
+        from detta_studio.recording.importers import video_frame_time_ns
+
         check = FrameSizeCheck(self.name)
-        index = 0
+        index, timestamp_ns = 0, None
         while True:
             ok, bgr = self._capture.read()
             if not ok or bgr is None:
@@ -129,7 +131,7 @@ class VideoSource:
                     return  # end of the file
                 raise SourceEnded(f"{self.name}: the stream stopped delivering frames (disconnected or stalled)")
             if self.paced:
-                timestamp_ns = int(round(index * 1e9 / self.fps))
+                timestamp_ns = video_frame_time_ns(self._capture, index, self.fps, timestamp_ns)
             else:
                 timestamp_ns = time.time_ns()
             rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB) if bgr.ndim == 3 else np.repeat(bgr[:, :, None], 3, axis=2)
@@ -202,14 +204,12 @@ class McapFollowSource:
         from mcap.exceptions import McapError
         from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
         from mcap.stream_reader import StreamReader
-        from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
-        from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
         from detta_studio.recording import channels
-        from detta_studio.recording.reader import (CALIBRATION_SCHEMAS, COLOR_ENCODINGS, DEPTH_ENCODINGS, IMAGE_SCHEMAS,
-                                                   decode_calibration, decode_image)
+        from detta_studio.recording.reader import (CALIBRATION_SCHEMAS, IMAGE_SCHEMAS, decode_calibration, decode_image,
+                                                   decoder_factories, encoding_kind, image_kind)
 
-        factories = [ProtobufDecoderFactory(), Ros2DecoderFactory()]
+        factories = decoder_factories()
         schemas: dict[int, Schema] = {}
         channels_by_id: dict[int, Channel] = {}
         decoders: dict[int, Callable[[bytes], Any]] = {}
@@ -248,9 +248,9 @@ class McapFollowSource:
                 if name in CALIBRATION_SCHEMAS:
                     kind = "calibration"
                 elif name in IMAGE_SCHEMAS:
-                    encoding = "jpeg" if "Compressed" in name else channel.metadata.get("encoding") or decode(message).encoding
-                    candidate, wanted = (("depth", self.depth_topic) if encoding in DEPTH_ENCODINGS else
-                                         ("color", self.image_topic) if encoding in COLOR_ENCODINGS | {"jpeg"} else (None, None))
+                    encoding = channel.metadata.get("encoding")
+                    candidate = encoding_kind(encoding) if encoding and "Compressed" not in name else image_kind(name, decode(message))
+                    wanted = {"depth": self.depth_topic, "color": self.image_topic}.get(candidate)
                     taken = candidate in kinds.values()
                     if candidate and (channel.topic == wanted if wanted else not taken) and (candidate == "color" or self.depth):
                         kind = candidate

@@ -1,10 +1,11 @@
-"""Importers: a video file, a folder of images, a MOTChallenge sequence folder or a ROS bag → an MCAP recording.
+"""Importers: a video file, a folder of images, a MOTChallenge sequence folder, a ROS bag or another tool's MCAP → an
+MCAP recording.
 
 Images go to ``/camera/color`` as ``foxglove.CompressedImage`` (JPEG files are copied byte for byte, anything else
 is encoded once); a MOTChallenge ``det/det.txt`` becomes ``/detta/public_detections`` and ``gt/gt.txt`` the
 ``/detta/gt/tracks`` channel, one message per frame; a Tsai calibration file in ``calibration/*.xml`` (PETS 2009)
 goes whole into the recording metadata (``detta.recording`` key ``tsai_calibration``). Frame i is logged at
-``round(i * 1e9 / fps)`` ns.
+``round(i * 1e9 / fps)`` ns, except a video file's frames, which keep their presentation times.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from mcap.writer import MCAP0_MAGIC
 
 from detta_studio.errors import DettaError
 from detta_studio.files import check_input_file
@@ -65,21 +67,32 @@ def _encoded_images(files: list[Path], progress: bool) -> Iterator[tuple[bytes, 
         yield encoded, fmt
 
 
-def _video_frames(path: Path, progress: bool) -> Iterator[bytes]:
-    """Yields each frame of a video as JPEG bytes."""
+def video_frame_time_ns(capture: cv2.VideoCapture, index: int, fps: float, previous_ns: int | None) -> int:
+    """Timestamp of frame ``index``, which ``capture`` just read, ns: its presentation time in the file (so a
+    variable frame rate keeps its spacing), or ``index / fps`` where the file gives none (a time not after
+    ``previous_ns``, the previous frame's)."""
+    time_ns = int(round(capture.get(cv2.CAP_PROP_POS_MSEC) * 1e6))
+    if index > 0 and time_ns <= previous_ns:
+        return frame_time_ns(index, fps)
+    return time_ns
+
+
+def _video_frames(path: Path, fps: float, progress: bool) -> Iterator[tuple[int, bytes]]:
+    """Yields (timestamp ns, JPEG bytes) of each frame of a video."""
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise DettaError(f"{path}: not a readable video")
     total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-    count = 0
+    count, time_ns = 0, None
     with progress_bar(desc="import", total=total, enabled=progress) as bar:
         while True:
             ok, image = capture.read()
             if not ok:
                 break
+            time_ns = video_frame_time_ns(capture, count, fps, time_ns)
             count += 1
             bar.update()
-            yield cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
+            yield time_ns, cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
     capture.release()
     if count == 0:
         raise DettaError(f"{path}: video has no decodable frames")
@@ -114,8 +127,8 @@ def import_video(source: str | os.PathLike, out: str | os.PathLike, fps: float |
     with McapWriter(out) as writer:
         writer.write_metadata(channels.METADATA_RECORDING, {"source": "video", "path": str(source), "fps": fps})
         count = 0
-        for index, jpeg in enumerate(_video_frames(source, progress)):
-            writer.write_compressed_image(channels.COLOR, frame_time_ns(index, fps), jpeg, "jpeg")
+        for time_ns, jpeg in _video_frames(source, fps, progress):
+            writer.write_compressed_image(channels.COLOR, time_ns, jpeg, "jpeg")
             count += 1
     return count
 
@@ -152,7 +165,7 @@ def motchallenge_images(source: str | os.PathLike, video: str | os.PathLike | No
     if video_path is None:
         raise DettaError(f"{source}: no {info.image_dir}/ folder and no video; pass --video FILE")
     check_input_file(video_path, "video file")
-    return itertools.islice(((jpeg, "jpeg") for jpeg in _video_frames(video_path, progress)), info.length)
+    return itertools.islice(((jpeg, "jpeg") for _, jpeg in _video_frames(video_path, info.fps, progress)), info.length)
 
 
 def import_motchallenge(
@@ -197,10 +210,46 @@ def import_motchallenge(
     return count
 
 
+def _starts_as_mcap(path: Path) -> bool:
+    with open(path, "rb") as file:
+        return file.read(len(MCAP0_MAGIC)) == MCAP0_MAGIC
+
+
+def import_mcap(source: str | os.PathLike, out: str | os.PathLike, image_topic: str | None = None,
+                depth_topic: str | None = None, progress: bool = True) -> int:
+    """An MCAP of another tool (Foxglove, a ROS 2 writer) → a recording of one camera: the chosen (or discovered)
+    colour topic on ``/camera/color`` (compressed frames copied as they are, raw ones JPEG-encoded), its paired depth
+    on ``/camera/depth`` and the calibration, logged at the source's times. Returns the number of frames."""
+    from detta_studio.recording.reader import Recording
+
+    with Recording(source, image_topic=image_topic, depth_topic=depth_topic) as recording:
+        if len(recording) == 0:
+            raise DettaError(f"{source}: topic {recording.image_topic} holds no messages")
+        with McapWriter(out) as writer:
+            writer.write_metadata(channels.METADATA_RECORDING, {
+                **recording.metadata.get(channels.METADATA_RECORDING, {}), "source": f"mcap {Path(source).name}",
+                "image_topic": recording.image_topic, "depth_topic": recording.depth_topic or ""})
+            if recording.intrinsics is not None:
+                writer.write_calibration(channels.CALIBRATION, int(recording.timestamps_ns[0]), recording.intrinsics)
+            records = recording.image_records()
+            for frame in progress_bar(recording.frames(), desc="import", total=len(recording), enabled=progress):
+                _, schema, channel, message = next(records)
+                encoded = recording.encoded_image(message, schema, channel)
+                if encoded is None:
+                    writer.write_rgb(channels.COLOR, frame.timestamp_ns, frame.rgb)
+                else:
+                    data, fmt = encoded
+                    writer.write_compressed_image(channels.COLOR, frame.timestamp_ns, data, "png" if "png" in fmt.lower() else "jpeg")
+                if frame.depth is not None:
+                    writer.write_depth(channels.DEPTH, frame.timestamp_ns, frame.depth)
+        return len(recording)
+
+
 def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | None = None, video: str | None = None,
                progress: bool = True, image_topic: str | None = None, depth_topic: str | None = None) -> int:
-    """Chooses the importer from what ``source`` is: a ROS bag (:mod:`recording.rosbag`; ``image_topic`` /
-    ``depth_topic`` choose its topics), a MOTChallenge folder (has seqinfo.ini), an image folder, or a video file."""
+    """Chooses the importer from what ``source`` is: a ROS bag (:mod:`recording.rosbag`), another MCAP file
+    (:func:`import_mcap`; for both ``image_topic`` / ``depth_topic`` choose the topics), a MOTChallenge folder (has
+    seqinfo.ini), an image folder, or a video file."""
     from detta_studio.recording import rosbag
 
     source = Path(source)
@@ -208,6 +257,8 @@ def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | N
         check_fps(fps, "--fps")
     if rosbag.is_ros_bag(source):
         return rosbag.import_ros_bag(source, out, image_topic, depth_topic, progress=progress)
+    if source.is_file() and _starts_as_mcap(source):
+        return import_mcap(source, out, image_topic, depth_topic, progress=progress)
     if source.is_dir() and (source / "seqinfo.ini").is_file():
         return import_motchallenge(source, out, video=video, progress=progress)
     if source.is_dir():
