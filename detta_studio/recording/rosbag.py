@@ -91,7 +91,7 @@ def _choose_topics(reader, source: Path, image_topic: str | None, depth_topic: s
     listed = ", ".join(f"{t} ({k})" for t, k in kinds.items()) or "none"
     for flag, wanted, kind in (("--image-topic", image_topic, "colour"), ("--depth-topic", depth_topic, "depth")):
         if wanted is not None and kinds.get(wanted) != kind:
-            raise DettaError(f"{source}: {flag} {wanted}: not a {kind} image topic of the bag (image topics: {listed})")
+            raise DettaError(f"{source}: {flag} {wanted}: not a {kind} image topic of the bag (topics: {listed})")
     colour = image_topic or next((t for t, k in kinds.items() if k == "colour"), None)
     if colour is None:
         raise DettaError(f"{source}: no colour image topic (sensor_msgs/Image or CompressedImage); topics: {listed}")
