@@ -183,7 +183,7 @@ whole module calls, two frames ahead, ..."). Serial runs keep the reader's defau
 
 PIPELINED_MODULE_OPTIONS = {"biternion": {"threads": 1}}
 """Module name → the options each instance of it gets in a pipelined run with two or more instances per module
-(``workers`` >= 2) unless the run's own options set them: one ONNX Runtime intra-op thread for the head module
+(``workers`` >= 2) unless the run's own options set them: one intra-op thread for the head module (OpenVINO or ONNX Runtime)
 (serial: the library's default, one per core), as ``blazepose`` has by default, so that the instances side by side
 do not oversubscribe the cores. The results are the same as serial's (a test compares the streams)."""
 

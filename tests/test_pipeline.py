@@ -247,10 +247,15 @@ def test_a_pipelined_run_has_workers_instances_of_each_module(tiny_scene):
     config = PipelineConfig(tracker="gt", skeleton_options={"max_batch": 2})
     with Recording(tiny_scene) as recording:
         serial, pipelined = build_stages(config, recording), build_stages(config, recording, 3)
-    assert not isinstance(serial.head, ShardedModule) and serial.head._session.get_session_options().intra_op_num_threads == 0
+
+    def head_threads(head):  # intra-op threads of the head's runtime for calls of several crops (ONNX Runtime: 0 = its own)
+        return head._openvino.threads if head.backend == "openvino" else head._session.get_session_options().intra_op_num_threads
+
+    assert not isinstance(serial.head, ShardedModule) and serial.head.config.threads is None
+    assert head_threads(serial.head) >= 1 if serial.head.backend == "openvino" else head_threads(serial.head) == 0
     for module in (pipelined.head, pipelined.skeleton):
         assert isinstance(module, ShardedModule) and len(module.replicas) == 3
-    assert all(replica._session.get_session_options().intra_op_num_threads == 1 for replica in pipelined.head.replicas)
+    assert all(head_threads(replica) == 1 for replica in pipelined.head.replicas)
     assert all(replica.config.max_batch == 2 for replica in pipelined.skeleton.replicas)
 
 

@@ -14,7 +14,7 @@ Registries (what the CLI flags choose from): :data:`HEAD_MODULES`, :data:`SKELET
 :func:`make_skeleton_module` build one by name. Example::
 
     from detta_studio.analyze import make_head_module, make_skeleton_module
-    head = make_head_module("biternion", {"backend": "onnx"})       # shipped weights, ONNX Runtime
+    head = make_head_module("biternion", {})       # shipped weights, OpenVINO bfloat16 (or ONNX Runtime)
     skeleton = make_skeleton_module("mediapipe", {})
     yaw = head.analyze(frame, tracks)          # HeadOrientation, rows = analysable tracks
     joints = skeleton.analyze(frame, tracks)   # Skeleton
@@ -74,7 +74,7 @@ class AnalysisCost:
 
 
 class AnalysisModule(Protocol):
-    """What the pipeline calls. ``attribute`` is ``"head"`` or ``"skeleton"``; ``name`` e.g. ``"head.onnx"``."""
+    """What the pipeline calls. ``attribute`` is ``"head"`` or ``"skeleton"``; ``name`` e.g. ``"head.openvino"``."""
 
     name: str
     attribute: str
@@ -144,7 +144,7 @@ def _config(cls: type, options: dict, name: str):
 
 HEAD_MODULES: Registry[AnalysisModule] = Registry("head module", dict, {"biternion": _head_biternion})
 """Head-orientation module name → factory(options). ``biternion`` options: see :class:`head.BiternionConfig`
-(``weights``, ``backend`` = ``torch`` | ``onnx``, ``threads``, ``min_crop_px``)."""
+(``weights``, ``backend`` = ``torch`` | ``onnx`` | ``openvino``, ``precision``, ``threads``, ``min_crop_px``)."""
 
 SKELETON_MODULES: Registry[AnalysisModule] = Registry("skeleton module", dict, {
     "mediapipe": _skeleton_mediapipe,

@@ -36,9 +36,7 @@ the same from run to run on one machine. A CPU with bfloat16 gives other figures
 
 from __future__ import annotations
 
-import functools
 import importlib.util
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +46,7 @@ from scipy.special import expit
 from detta_studio.analyze import AnalysisCost, Timer
 from detta_studio.analyze.crops import CropBatch, extract_crops
 from detta_studio.analyze.mediapipe_pose import landmarks_to_skeleton, masked_crops, person_crops
+from detta_studio.analyze.openvino_cpu import OpenVINOPass, resolved_precision
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, Skeleton, Tracks
 
@@ -58,32 +57,9 @@ BODY_LANDMARKS = 33
 VALUES_PER_LANDMARK = 5  # x, y (input px), z, visibility logit, presence logit
 HEATMAP_KERNEL = 7
 MIN_HEATMAP_CONFIDENCE = 0.5  # mediapipe's RefineLandmarksFromHeatmap default
-PRECISIONS = ("bf16", "f32")
 ROI_CENTRE, ROI_SCALE = 33, 34  # BlazePose's auxiliary landmarks: hip centre, a point on the body's enclosing circle
 ROI_SCALE_UP = 1.25  # mediapipe's region from landmarks: square, 1.25 times 2 × their distance
 TFLITE_OUTPUTS = {"Identity": "landmarks", "Identity_1": "presence", "Identity_3": "heatmaps"}
-
-
-@functools.cache
-def cpu_has_bf16() -> bool:
-    """Whether OpenVINO computes bfloat16 natively on this CPU (its ``BF16`` optimisation capability)."""
-    import openvino
-
-    return "BF16" in openvino.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
-
-
-def resolved_precision(precision: str | None) -> str:
-    """The precision the module computes in on this machine for the ``precision`` option (None: ``bf16`` where the
-    CPU has it, else ``f32``); raises DettaError for an unknown one or ``bf16`` on a CPU without it."""
-    if precision not in (None, *PRECISIONS):
-        raise DettaError(f"blazepose: unknown precision {precision!r} (known: {', '.join(PRECISIONS)})")
-    if precision == "f32":
-        return precision
-    if cpu_has_bf16():
-        return "bf16"
-    if precision == "bf16":
-        raise DettaError("blazepose: precision bf16: this CPU does not compute bfloat16 natively; use f32")
-    return "f32"
 
 
 def bundled_model_path() -> Path:
@@ -158,7 +134,7 @@ class BlazePoseSkeleton:
     name = "skeleton.blazepose"
 
     def __init__(self, config: BlazePoseConfig = BlazePoseConfig()) -> None:
-        precision = resolved_precision(config.precision)
+        precision = resolved_precision("blazepose", config.precision)
         from detta_studio.analyze.tflite_onnx import tflite_to_onnx
 
         self.config = config
@@ -167,16 +143,7 @@ class BlazePoseSkeleton:
         self.last_skipped: dict[int, str] = {}
         graph = tflite_to_onnx(str(bundled_model_path()), TFLITE_OUTPUTS)
         if precision == "bf16":
-            import openvino
-
-            core = openvino.Core()
-            # One stream, no pinning: on a few shared cores pinned threads would fight the rest of the pipeline.
-            properties = {"PERFORMANCE_HINT": "LATENCY", "ENABLE_CPU_PINNING": False,
-                          "INFERENCE_PRECISION_HINT": "bf16"}
-            if config.threads:
-                properties["INFERENCE_NUM_THREADS"] = config.threads
-            compiled = core.compile_model(core.read_model(io.BytesIO(graph)), "CPU", properties)
-            self._request, self._outputs, self._session = compiled.create_infer_request(), compiled.outputs, None
+            self._openvino, self._session = OpenVINOPass(graph, precision, config.threads), None
         else:
             import onnxruntime
 
@@ -189,17 +156,10 @@ class BlazePoseSkeleton:
 
     def _run(self, crops: np.ndarray) -> list[np.ndarray]:
         """One pass: (B, 256, 256, 3) uint8 crops, fed as float32 RGB in [0, 1] → [landmarks (B, 195), pose score
-        (B, 1), heatmaps (B, 39, 64, 64)]. OpenVINO gets its input written into its request's own tensor and gives
-        its request's own output buffers (no copies; valid until the next pass), cheaper per pass than handing it an
-        array of ours (BENCHMARKS.md, "Fixed costs per call")."""
+        (B, 1), heatmaps (B, 39, 64, 64)]; OpenVINO's are its request's own buffers, valid until the next pass."""
         if self._session is not None:
             return self._session.run(list(TFLITE_OUTPUTS.values()), {"input": crops.astype(np.float32) / np.float32(255)})
-        tensor = self._request.get_input_tensor()
-        if tuple(tensor.shape) != crops.shape:
-            tensor.shape = crops.shape
-        np.divide(crops, np.float32(255), out=tensor.data)
-        result = self._request.infer(share_outputs=True)
-        return [result[output] for output in self._outputs]
+        return self._openvino.run(crops)
 
     def _landmarks(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, 256, 256, 3) uint8 crops → (pose score (K,), all 39 landmarks (K, 39, 2) crop px, visibility (K, 39)),

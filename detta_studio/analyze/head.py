@@ -2,11 +2,20 @@
 
 Weights files (``.pt``, written by ``detta train head``) hold the architecture name, the net's state dict and what
 the net was trained on (recordings, persons, split, accuracy). The shipped ones are in ``analyze/weights/`` with a
-model card (``analyze/weights/MODEL_CARD.md``). Two backends run the same weights:
+model card (``analyze/weights/MODEL_CARD.md``). Three backends run the same weights:
 
 * ``torch``: eager PyTorch on the CPU;
-* ``onnx``: ONNX Runtime, from the ``.onnx`` file beside the weights (``detta train head`` writes it) or, when there
-  is none, from an export made in memory when the module is built (a single-file graph, no external data).
+* ``onnx``: ONNX Runtime in float32, from the ``.onnx`` file beside the weights (``detta train head`` writes it) or,
+  when there is none, from an export made in memory when the module is built (a single-file graph, no external
+  data);
+* ``openvino``: the ``onnx`` backend's graph on OpenVINO, at ``precision`` ``bf16`` (convolutions in bfloat16; where
+  the CPU computes it natively, e.g. AVX512_BF16 or AMX) or ``f32``.
+
+The default is ``openvino`` in ``bf16`` where the CPU computes bfloat16 natively (about twice as fast as ``onnx``
+here, yaw within a few degrees of it, the same PCO; BENCHMARKS.md, "The head module on OpenVINO in bfloat16"), else
+``onnx`` (faster than OpenVINO's float32). A crop's outputs do not depend on the other crops of its call nor on the
+thread count (``tests/analyze/test_head.py``), except ``openvino`` ``f32`` with the ``gcpr15`` net, whose last bits
+vary with the number of crops in a call.
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ from detta_studio.analyze import AnalysisCost, Timer
 from detta_studio.analyze.biternion import ARCHITECTURES, biternion_to_angle
 from detta_studio.analyze.checkpoint import load_checkpoint
 from detta_studio.analyze.crops import CropBatch, extract_crops, head_and_shoulders, head_square
+from detta_studio.analyze.openvino_cpu import OpenVINOPass, cpu_has_bf16, resolved_precision
 from detta_studio.errors import DettaError
 from detta_studio.types import Frame, HeadOrientation, Tracks
 
@@ -32,7 +42,7 @@ SHIPPED_WEIGHTS = {"gcpr15": WEIGHTS_DIR / "biternion-gcpr15.pt", "fcn": WEIGHTS
 WEIGHTS_FORMAT = "detta-biternion-1"
 CROP_REGIONS = {"gcpr15": head_square, "fcn": head_and_shoulders}
 """Architecture → the crop region it takes from full-body person boxes (see :mod:`analyze.crops`)."""
-BACKENDS = ("torch", "onnx")
+BACKENDS = ("torch", "onnx", "openvino")
 
 
 @dataclass(frozen=True)
@@ -40,17 +50,32 @@ class BiternionConfig:
     """Options of the ``biternion`` head module.
 
     ``weights``: a ``.pt`` file from ``detta train head``; None = the shipped weights of ``architecture``
-    (``gcpr15`` or ``fcn``). ``backend``: ``onnx`` (default: the same weights, about twice as fast on this CPU,
-    see BENCHMARKS.md) or ``torch``. ``threads``: intra-op threads for ONNX Runtime (calls of one crop run on one
-    thread whatever it is), and for torch when set (torch's setting is process-wide); None = the library default.
+    (``gcpr15`` or ``fcn``). ``backend``: ``torch``, ``onnx`` or ``openvino`` (see the module docstring); None =
+    ``openvino`` where the CPU computes bfloat16 natively (or when ``precision`` is given), else ``onnx``.
+    ``precision`` (``openvino`` only): ``bf16`` | ``f32`` | None = ``bf16`` where the CPU computes it natively, else
+    ``f32``. ``threads``: intra-op threads for ONNX Runtime and OpenVINO (calls of one crop run on one thread
+    whatever it is), and for torch when set (torch's setting is process-wide); None = the library default.
     ``min_crop_px``: crops whose part inside the image is smaller on a side are skipped.
     """
 
     weights: str | None = None
     architecture: str = "fcn"
-    backend: str = "onnx"
+    backend: str | None = None
+    precision: str | None = None
     threads: int | None = None
     min_crop_px: float = 6.0
+
+
+def resolved_backend(backend: str | None, precision: str | None) -> tuple[str, str | None]:
+    """(backend, precision) the module runs on this machine for its options (see :class:`BiternionConfig`; the
+    precision is None for ``torch`` and ``onnx``, which compute float32); raises DettaError for an unknown backend,
+    a ``precision`` given to another backend than ``openvino``, or one the CPU cannot compute."""
+    if backend not in (None, *BACKENDS):
+        raise DettaError(f"biternion: unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
+    if precision is not None and backend not in (None, "openvino"):
+        raise DettaError(f"biternion: precision is an option of the openvino backend (backend {backend} computes float32)")
+    backend = backend or ("openvino" if precision is not None or cpu_has_bf16() else "onnx")
+    return (backend, resolved_precision("biternion", precision)) if backend == "openvino" else (backend, None)
 
 
 def crops_to_input(crops: np.ndarray) -> np.ndarray:
@@ -90,8 +115,7 @@ class BiternionHead:
     attribute = "head"
 
     def __init__(self, config: BiternionConfig = BiternionConfig()) -> None:
-        if config.backend not in BACKENDS:
-            raise DettaError(f"biternion: unknown backend {config.backend!r} (known: {', '.join(BACKENDS)})")
+        self.backend, self.precision = resolved_backend(config.backend, config.precision)
         if config.weights is None and config.architecture not in SHIPPED_WEIGHTS:
             raise DettaError(f"biternion: no shipped weights for architecture {config.architecture!r} "
                              f"(known: {', '.join(SHIPPED_WEIGHTS)})")
@@ -102,52 +126,56 @@ class BiternionHead:
         self.training = checkpoint.get("training", {})
         self.input_hw = ARCHITECTURES[self.architecture].input_hw
         self.region = CROP_REGIONS[self.architecture]
-        self.name = f"head.{config.backend}"
+        self.name = f"head.{self.backend}"
         self.cost = AnalysisCost()
         self.last_skipped: dict[int, str] = {}
         net = build_net(checkpoint)
-        if config.backend == "torch":
+        self._net = self._session = self._openvino = None
+        if self.backend == "torch":
             if config.threads:
                 torch.set_num_threads(config.threads)
             self._net = net
-            self._session = None
+            return
+        onnx_file = self.weights_path.with_suffix(".onnx")
+        if onnx_file.is_file():
+            graph = onnx_file.read_bytes()
         else:
-            import onnxruntime
+            buffer = io.BytesIO()
+            export_onnx(net, buffer)
+            graph = buffer.getvalue()
+        # One crop is too little work to share: waking the other threads costs more than they save (free-flight at
+        # stride 5 analyses about one crop per call; BENCHMARKS.md, "Fixed costs per call"), so one-crop calls run
+        # on a single-threaded session of the same graph (the same outputs: thread counts do not change them).
+        if self.backend == "openvino":
+            self._openvino = OpenVINOPass(graph, self.precision, config.threads)
+            self._one_crop_openvino = self._openvino if config.threads == 1 else OpenVINOPass(graph, self.precision, 1)
+            return
+        import onnxruntime
 
-            onnx_file = self.weights_path.with_suffix(".onnx")
-            if onnx_file.is_file():
-                model: bytes | str = str(onnx_file)
-            else:
-                buffer = io.BytesIO()
-                export_onnx(net, buffer)
-                model = buffer.getvalue()
+        def session(threads: int | None):
+            options = onnxruntime.SessionOptions()
+            # No busy-waiting between runs: on a few shared cores it would starve torch and the rest of the pipeline.
+            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+            if threads:
+                options.intra_op_num_threads = threads
+            return onnxruntime.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
 
-            def session(threads: int | None):
-                options = onnxruntime.SessionOptions()
-                # No busy-waiting between runs: on a few shared cores it would starve torch and the rest of the pipeline.
-                options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-                if threads:
-                    options.intra_op_num_threads = threads
-                return onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
-
-            self._session = session(config.threads)
-            # One crop is too little work to share: waking the other threads costs more than they save (free-flight
-            # at stride 5 analyses about one crop per call; BENCHMARKS.md, "Fixed costs per call"), so one-crop calls
-            # run on a single-threaded session of the same graph (the same outputs: thread counts do not change them).
-            self._one_crop_session = self._session if config.threads == 1 else session(1)
-            self._net = None
+        self._session = session(config.threads)
+        self._one_crop_session = self._session if config.threads == 1 else session(1)
 
     def predict_crops(self, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, H, W, 3) uint8 crops of ``input_hw`` → (yaw (N,) rad, κ (N,)), one forward pass."""
         if len(crops) == 0:
             return np.zeros(0), np.zeros(0)
-        batch = crops_to_input(crops)
-        if self._session is not None:
-            session = self._one_crop_session if len(batch) == 1 else self._session
-            output = session.run(None, {"crops": batch})[0]
+        if self._openvino is not None:
+            runtime = self._one_crop_openvino if len(crops) == 1 else self._openvino
+            output = runtime.run(np.asarray(crops).transpose(0, 3, 1, 2))[0]
+        elif self._session is not None:
+            session = self._one_crop_session if len(crops) == 1 else self._session
+            output = session.run(None, {"crops": crops_to_input(crops)})[0]
         else:
             with torch.inference_mode():
-                output = self._net(torch.from_numpy(batch)).numpy()
+                output = self._net(torch.from_numpy(crops_to_input(crops))).numpy()
         return biternion_to_angle(output[:, :2]), output[:, 2].astype(np.float64)
 
     def crops(self, frame: Frame, tracks: Tracks) -> CropBatch:

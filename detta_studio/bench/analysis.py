@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="rounds; the best counts (default 3)")
     parser.add_argument("--threads", type=int, default=1,
                         help="intra-op threads for torch, ONNX Runtime and OpenVINO (default 1: on this shared 2-core machine, 2 threads made torch erratic; mediapipe always runs one)")
-    parser.add_argument("--modules", default="head.torch,head.onnx,head.gcpr15.torch,head.gcpr15.onnx,skeleton.mediapipe,"
+    parser.add_argument("--modules", default="head.torch,head.onnx,head.openvino,head.gcpr15.torch,head.gcpr15.onnx,"
+                        "head.gcpr15.openvino,skeleton.mediapipe,"
                         "skeleton.blazepose,skeleton.blazepose.f32,skeleton.tinypose,skeleton.googlenet",
                         help="comma-separated subset of the modules (default all)")
 
@@ -84,8 +85,10 @@ def _make_modules(names: list[str], threads: int) -> dict:
     factories = {
         "head.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "fcn", "threads": threads}),
         "head.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "fcn", "threads": threads}),
+        "head.openvino": lambda: make_head_module("biternion", {"backend": "openvino", "architecture": "fcn", "threads": threads}),
         "head.gcpr15.torch": lambda: make_head_module("biternion", {"backend": "torch", "architecture": "gcpr15", "threads": threads}),
         "head.gcpr15.onnx": lambda: make_head_module("biternion", {"backend": "onnx", "architecture": "gcpr15", "threads": threads}),
+        "head.gcpr15.openvino": lambda: make_head_module("biternion", {"backend": "openvino", "architecture": "gcpr15", "threads": threads}),
         "skeleton.mediapipe": lambda: make_skeleton_module("mediapipe", {}),
         "skeleton.blazepose": lambda: make_skeleton_module("blazepose", {"threads": threads}),
         "skeleton.blazepose.f32": lambda: make_skeleton_module("blazepose", {"precision": "f32", "threads": threads}),

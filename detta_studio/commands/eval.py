@@ -55,7 +55,8 @@ def _head_arguments(head: argparse.ArgumentParser) -> None:
     head.add_argument("--module", default="biternion", help="head module (default biternion)")
     head.add_argument("--weights", help="weights from detta train head (default: the shipped ones of --arch)")
     head.add_argument("--arch", default="fcn", choices=["fcn", "gcpr15"], help="which shipped weights (default fcn)")
-    head.add_argument("--backend", default="onnx", choices=["onnx", "torch"], help="inference backend (default onnx)")
+    head.add_argument("--backend", choices=["openvino", "onnx", "torch"],
+                      help="inference backend (default: openvino in bfloat16 where the CPU computes it natively, else onnx)")
     head.add_argument("--json", metavar="FILE", help="write the result as JSON")
     head.add_argument("--no-progress", action="store_true", help="no progress bars")
     head.set_defaults(evaluate=_eval_head)
@@ -205,14 +206,17 @@ def _eval_head(args: argparse.Namespace) -> int:
     from detta_studio.files import check_outputs
 
     check_outputs({"--json": args.json}, [args.recording, args.weights])
-    options = {"backend": args.backend, "architecture": args.arch}
+    options = {"architecture": args.arch}
+    if args.backend:
+        options["backend"] = args.backend
     if args.weights:
         options["weights"] = args.weights
     module = make_head_module(args.module, options)
     training = getattr(module, "training", {})
     trained = set(training.get("split", {}).get("train_persons", []))
     result = evaluate_head(module, args.recording, trained, progress=not args.no_progress)
-    result["module"] = {"name": args.module, **options, "weights": str(getattr(module, "weights_path", "")),
+    result["module"] = {"name": args.module, **options, "backend": getattr(module, "backend", args.backend),
+                        "precision": getattr(module, "precision", None), "weights": str(getattr(module, "weights_path", "")),
                         "trained_on": [d["recording"] for d in training.get("data", [])]}
     print(f"{result['recording']} ({result['label_method']}): {len(result['persons_scored'])} persons scored, "
           f"{len(result['persons_excluded_trained_on'])} left out (trained on)")

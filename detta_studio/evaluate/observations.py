@@ -131,13 +131,18 @@ def cache_path(recording_path: str | os.PathLike, config_json: dict, directory: 
 
 def observation_cache_key(config) -> dict:
     """What the cached observations of a run under ``config`` (a PipelineConfig) depend on: its JSON and, for the
-    ``blazepose`` skeleton module, the precision it resolves to on this machine (its default depends on the CPU),
-    so that a cache made at another precision (e.g. before bfloat16 became the default) is not reused."""
+    ``blazepose`` skeleton module and the ``biternion`` head module, the precision (and the head's backend) they
+    resolve to on this machine (their defaults depend on the CPU), so that a cache made at another precision or on
+    another backend (e.g. before bfloat16 became the default) is not reused."""
+    from detta_studio.analyze.openvino_cpu import resolved_precision
+
     key = config.to_json()
     if config.skeleton == "blazepose":
-        from detta_studio.analyze.blazepose import resolved_precision
+        key["skeleton_precision"] = resolved_precision("blazepose", config.skeleton_options.get("precision"))
+    if config.head == "biternion":
+        from detta_studio.analyze.head import resolved_backend
 
-        key["skeleton_precision"] = resolved_precision(config.skeleton_options.get("precision"))
+        key["head_backend"] = list(resolved_backend(config.head_options.get("backend"), config.head_options.get("precision")))
     return key
 
 

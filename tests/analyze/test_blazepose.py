@@ -6,8 +6,9 @@ import pytest
 
 from detta_studio.analyze import make_skeleton_module
 from detta_studio.analyze.blazepose import (INPUT_PX, LANDMARKS, TFLITE_OUTPUTS, VALUES_PER_LANDMARK, bundled_model_path,
-                                            cpu_has_bf16, refine_from_heatmaps)
+                                            refine_from_heatmaps)
 from detta_studio.analyze.mediapipe_pose import masked_crops
+from detta_studio.analyze.openvino_cpu import cpu_has_bf16
 from detta_studio.errors import DettaError
 from detta_studio.types import JOINT_NAMES
 from tests.analyze.people import confirmed_tracks, tud_campus_frame, tud_campus_frames

@@ -18,7 +18,8 @@ def _same(one, other):
 
 
 MODULES = {
-    "biternion": lambda options: make_head_module("biternion", {"threads": 1} | options),
+    "biternion": lambda options: make_head_module("biternion", {"threads": 1} | options),  # openvino where bf16, else onnx
+    "biternion.onnx": lambda options: make_head_module("biternion", {"backend": "onnx", "threads": 1} | options),
     "blazepose": lambda options: make_skeleton_module("blazepose", options),
     "mediapipe": lambda options: make_skeleton_module("mediapipe", options),
     "tinypose": lambda options: make_skeleton_module("tinypose", options),

@@ -82,16 +82,19 @@ def test_cache_names_change_with_the_configuration(recording, tmp_path):
     assert first != cache_path(recording, {"head": "none"}, tmp_path)
 
 
-def test_the_cache_key_holds_the_precision_blazepose_resolves_to_on_this_machine():
-    from detta_studio.analyze.blazepose import resolved_precision
+def test_the_cache_key_holds_the_precision_blazepose_and_the_head_resolve_to_on_this_machine():
+    from detta_studio.analyze.openvino_cpu import cpu_has_bf16, resolved_precision
     from detta_studio.evaluate.observations import observation_cache_key
     from detta_studio.pipeline import PipelineConfig
 
     default = observation_cache_key(PipelineConfig(skeleton="blazepose"))
-    assert default["skeleton_precision"] == resolved_precision(None) in ("bf16", "f32")
+    assert default["skeleton_precision"] == resolved_precision("blazepose", None) in ("bf16", "f32")
     assert observation_cache_key(PipelineConfig(skeleton="blazepose", skeleton_options={"precision": "f32"}))[
         "skeleton_precision"] == "f32"
     assert "skeleton_precision" not in observation_cache_key(PipelineConfig(skeleton="mediapipe"))
+    assert default["head_backend"] == (["openvino", "bf16"] if cpu_has_bf16() else ["onnx", None])
+    assert observation_cache_key(PipelineConfig(head_options={"backend": "onnx"}))["head_backend"] == ["onnx", None]
+    assert "head_backend" not in observation_cache_key(PipelineConfig(head="none"))
 
 
 def test_quality_sink_scores_filtered_every_frame_and_raw_only_where_observed(recording, tmp_path):

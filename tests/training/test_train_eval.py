@@ -32,7 +32,7 @@ def test_training_is_reproducible_and_never_scored_on_its_own_persons(tud_record
     assert report["train"]["n"] + report["val"]["n"] == report["data"][0]["labels"]
     path = tmp_path / "head.pt"
     torch.save(checkpoint, path)
-    module = BiternionHead(BiternionConfig(weights=str(path)))
+    module = BiternionHead(BiternionConfig(weights=str(path), backend="onnx"))  # float32, as the training's validation
     trained = set(module.training["split"]["train_persons"])
     result = evaluate_head(module, tud_recording, trained, progress=False)
     assert result["persons_excluded_trained_on"] == sorted(trained)
@@ -55,6 +55,14 @@ def test_train_and_eval_commands_write_their_files(tud_recording, tmp_path, caps
     assert {"pco", "mae_deg", "n"} <= set(result) and result["n"] > 0
     assert result["module"]["backend"] == "onnx" and result["module"]["trained_on"] == ["TUD-Campus"]
     assert "PCO@45" in capsys.readouterr().out
+    # the default backend reads the same .onnx file beside the weights (OpenVINO in bfloat16 where the CPU has it)
+    from detta_studio.analyze.openvino_cpu import cpu_has_bf16
+
+    assert main(["eval", "head", str(tud_recording), "--weights", str(weights), "--json", str(tmp_path / "eval2.json"),
+                 "--no-progress"]) == 0
+    default = json.loads((tmp_path / "eval2.json").read_text())
+    assert default["module"]["backend"] == ("openvino" if cpu_has_bf16() else "onnx") and default["n"] == result["n"]
+    assert abs(default["pco"] - result["pco"]) <= 100 * 3 / result["n"]  # bfloat16 may move a crop or three across 45°
     assert main(["train", "head", "--data", str(tmp_path / "none.mcap"), "--out", str(weights), "--no-progress"]) == 2
 
 
