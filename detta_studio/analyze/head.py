@@ -11,9 +11,9 @@ model card (``analyze/weights/MODEL_CARD.md``). Three backends run the same weig
 * ``openvino``: the ``onnx`` backend's graph on OpenVINO, at ``precision`` ``bf16`` (convolutions in bfloat16; where
   the CPU computes it natively, e.g. AVX512_BF16 or AMX) or ``f32``.
 
-The default is ``openvino`` in ``bf16`` where the CPU computes bfloat16 natively (about twice as fast as ``onnx``
-here, yaw within a few degrees of it, the same PCO; BENCHMARKS.md, "The head module on OpenVINO in bfloat16"), else
-``onnx`` (faster than OpenVINO's float32). A crop's outputs do not depend on the other crops of its call nor on the
+The default is ``openvino`` in ``bf16`` where the CPU computes bfloat16 natively (here 1.4× ``onnx``'s crops/s for one
+crop, about 2× for batches; yaw 0.2–0.5° from it on average, PCO within noise; BENCHMARKS.md, "The head module on
+OpenVINO in bfloat16"), else ``onnx`` (faster than OpenVINO's float32). A crop's outputs do not depend on the other crops of its call nor on the
 thread count (``tests/analyze/test_head.py``), except ``openvino`` ``f32`` with the ``gcpr15`` net, whose last bits
 vary with the number of crops in a call.
 """
