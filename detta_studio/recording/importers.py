@@ -18,13 +18,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from mcap.writer import MCAP0_MAGIC
 
 from detta_studio.errors import DettaError
 from detta_studio.files import check_input_file
 from detta_studio.progress import progress as progress_bar
 from detta_studio.recording import channels, motchallenge
-from detta_studio.recording.reader import encoded_image_size
+from detta_studio.recording.reader import encoded_image_size, starts_as_mcap
 from detta_studio.recording.writer import McapWriter
 from detta_studio.types import Detections, GroundTruth, Tracks
 
@@ -210,11 +209,6 @@ def import_motchallenge(
     return count
 
 
-def _starts_as_mcap(path: Path) -> bool:
-    with open(path, "rb") as file:
-        return file.read(len(MCAP0_MAGIC)) == MCAP0_MAGIC
-
-
 def import_mcap(source: str | os.PathLike, out: str | os.PathLike, image_topic: str | None = None,
                 depth_topic: str | None = None, progress: bool = True) -> int:
     """An MCAP of another tool (Foxglove, a ROS 2 writer) → a recording of one camera: the chosen (or discovered)
@@ -257,7 +251,7 @@ def import_any(source: str | os.PathLike, out: str | os.PathLike, fps: float | N
         check_fps(fps, "--fps")
     if rosbag.is_ros_bag(source):
         return rosbag.import_ros_bag(source, out, image_topic, depth_topic, progress=progress)
-    if source.is_file() and _starts_as_mcap(source):
+    if source.is_file() and starts_as_mcap(source):
         return import_mcap(source, out, image_topic, depth_topic, progress=progress)
     if source.is_dir() and (source / "seqinfo.ini").is_file():
         return import_motchallenge(source, out, video=video, progress=progress)

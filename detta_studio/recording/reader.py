@@ -159,6 +159,12 @@ class RecordingInfo:
         }
 
 
+def starts_as_mcap(path: str | os.PathLike) -> bool:
+    """True when the file begins with MCAP's opening magic."""
+    with open(path, "rb") as file:
+        return file.read(len(MCAP0_MAGIC)) == MCAP0_MAGIC
+
+
 def mcap_is_finished(path: str | os.PathLike) -> bool:
     """True when the file ends with MCAP's closing magic (its writer finished it)."""
     size = os.path.getsize(path)
@@ -382,15 +388,12 @@ class Recording:
         self.depth_tolerance_ns = int(depth_tolerance_ns)
         if check_input_file(self.path, "recording (MCAP file)").stat().st_size == 0:
             raise DettaError(f"{self.path}: is empty (0 bytes), not an MCAP file")
-        self._stream = open(self.path, "rb")
-        if self._stream.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
-            self._stream.close()
+        if not starts_as_mcap(self.path):
             raise DettaError(f"{self.path}: not a readable MCAP file (it does not start as one; `detta import` makes "
                              "recordings of videos, image folders, MOTChallenge sequences and ROS bags)")
         if not mcap_is_finished(self.path):
-            self._stream.close()
             raise DettaError(f"{self.path}: not a finished MCAP file (no closing magic: truncated, or still being written)")
-        self._stream.seek(0)
+        self._stream = open(self.path, "rb")
         try:
             self._reader: SeekingReader = make_reader(self._stream, validate_crcs=True)  # type: ignore[assignment]
             summary = self._reader.get_summary()
