@@ -104,7 +104,8 @@ class McapResultsSink(CompleteOrDiscard):
                 self._writer.write_calibration(channels.CALIBRATION, t, result.frame.intrinsics)
                 self._calibrated = True
             self._writer.write_rgb(channels.COLOR, t, result.frame.rgb)
-            self._live_first_ns = t if self._live_frames == 0 else self._live_first_ns
+            if self._live_frames == 0:
+                self._live_first_ns = t
             self._live_last_ns = t
             self._live_frames += 1
         write = self._writer.write_json
